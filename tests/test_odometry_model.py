@@ -9,7 +9,7 @@ import pytest
 
 from classic.config import from_mapping
 from classic.errors import ConfigError
-from wheelenv.sensors.gps import SensorError
+from wheelenv.sensors.errors import SensorError
 from wheelenv.sensors.odometry import OdometryConf, WheelEncoders
 
 EXACT = {"sigma_v_m_s": 0.0, "sigma_omega_rad_s": 0.0, "radius_error_std": 0.0, "track_error_std": 0.0,

@@ -23,179 +23,45 @@ a fixed number of random numbers per epoch and steps through every epoch up to t
 error at epoch ``k`` depends only on the seed and ``k`` (and the shadow given), whatever rate the
 caller samples at.
 
-Measured preset figures (horizontal error, ``.venv/bin/python -m wheelenv.sensors.gps --calibrate``,
-8 receivers x 24 h at 5 Hz, shadow 0; also in :data:`PRESET_FIGURES`):
-
-=============  ========  =========  =========  =====================================
-preset         RMS       p95        jumps/h    notes
-=============  ========  =========  =========  =====================================
-gps18-waas     2.45 m    4.35 m     4.0        §2.9-2.10: 2-3 m RMS, 95 % < 5 m; 4.9 cm parked step
-gps18-nowaas   9.96 m    18.0 m     6.2        "up to 10 m" (§2.9), spec 15 m (§2.10)
-urban          5.51 m    10.2 m     35         jumps up to 30 m (§2.11), 0.7 % no-fix epochs
-rtk            0.021 m   0.036 m    0          the occasional precise device (§3.7.4)
-=============  ========  =========  =========  =====================================
+The configuration and the named presets (with their measured figures) are in
+:mod:`wheelenv.sensors.gps_presets`; the demo log and the calibration CLI (``python -m
+wheelenv.sensors.gps --write-demo-log PATH | --calibrate``) in :mod:`wheelenv.sensors.gps_tools`. All
+their names stay importable from here.
 """
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
 import datetime as _dt
-import logging
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from scipy.signal import lfilter
 
-from classic.config import from_mapping
-from classic.errors import ConfigError, WheelnavError
 from classic.nmea import format_lat, format_lon, nmea_sentence
 from classic.types import GpsFix
+from wheelenv.sensors.errors import SensorError
+from wheelenv.sensors.gps_presets import PRESET_FIGURES, GpsErrorConf, gps_preset
 
-log = logging.getLogger(__name__)
+# (plus the tools' names in _TOOLS, resolved lazily by __getattr__)
+__all__ = ["KNOT_M_S", "PRESET_FIGURES", "GpsErrorConf", "GpsErrorParts", "GpsErrorSeries", "GpsSimulator",
+           "SensorError", "gps_preset", "nmea_epoch"]
 
 KNOT_M_S = 1852.0 / 3600.0
 _N_NORMAL = 11  # standard normals consumed per epoch (fixed, for rate-independent reproducibility)
 _N_UNIFORM = 6  # uniforms consumed per epoch
 _BLOCK = 2048  # epochs drawn per block
 _PRNS = (2, 4, 5, 9, 12, 15, 17, 21, 24, 26, 29, 31)
+_TOOLS = ("DEMO_PARK_S", "DEMO_ROUTE", "main", "measure_preset", "write_demo_log")
 
 
-class SensorError(WheelnavError):
-    """Bad input to a simulated sensor (shadow outside [0, 1], time running backwards, dt <= 0)."""
+def __getattr__(name: str):
+    """The tools' names (demo log, calibration), imported on first use: gps_tools imports this module."""
+    if name in _TOOLS:
+        from wheelenv.sensors import gps_tools
 
-
-@dataclass(frozen=True)
-class GpsErrorConf:
-    """GPS receiver error model. Lengths in m, times in s, rates in events per second (Hz)."""
-
-    rate_hz: float = 5.0
-    """Output rate of the GPS 18 5Hz (§2.7)."""
-    bias_sigma_m: float = 1.62
-    """Stationary std of the slow bias, per axis."""
-    bias_tau_s: float = 3600.0
-    wander_sigma_m: float = 0.35
-    """Stationary std of the faster correlated error, per axis.
-
-    Sized from the thesis' field evidence rather than only from the total RMS: the error is "roughly
-    fixed over a period" so the initial bias subtraction holds for up to 30 min (§2.18.2, §3.8.4), and
-    its filter returned to the start within 0.5-0.6 m (§3.8.3-3.8.4). With 0.35 m over 15 min the
-    error drifts ~0.2 m per axis during a 3-minute test; 0.7 m over 10 min (drift ~0.5 m) contradicted
-    that evidence.
-    """
-    wander_tau_s: float = 900.0
-    noise_sigma_m: float = 0.022
-    """White noise per axis; with the Gauss-Markov increments it gives ~5 cm between parked readings."""
-    jump_rate_hz: float = 1.0 / 900.0
-    jump_min_m: float = 3.0
-    jump_max_m: float = 12.0
-    jump_min_s: float = 2.0
-    jump_max_s: float = 30.0
-    dropout_rate_hz: float = 0.0
-    """Rate of spontaneous no-fix intervals at shadow 0."""
-    dropout_shadow_rate_hz: float = 1.0 / 120.0
-    """Extra dropout rate at shadow 1."""
-    dropout_min_s: float = 1.0
-    dropout_max_s: float = 10.0
-    shadow_noise_gain: float = 10.0
-    shadow_wander_gain: float = 1.0
-    shadow_jump_gain: float = 10.0
-    hdop: float = 0.9
-    """HDOP in open sky."""
-    hdop_shadow_gain: float = 1.5
-    hdop_jitter: float = 0.05
-    """Log-normal jitter of the reported HDOP per epoch."""
-    num_sats: int = 10
-    uere_m: float = 2.0
-    """Receiver's user-equivalent range error: HPE = uere_m * HDOP * noise level factor (PGRME)."""
-    vdop_ratio: float = 1.6
-    """VDOP / HDOP, and vertical / horizontal error."""
-    fix_quality: int = 2
-    """GGA quality reported with a fix: 1 GPS, 2 DGPS/WAAS, 4 RTK fixed."""
-    speed_sigma_m_s: float = 0.05
-    alt_m: float = 40.0
-    """True altitude above mean sea level of the (flat) world."""
-    geoid_sep_m: float = -32.0
-    """Geoid separation reported in GGA (Montréal ~ -32 m)."""
-    utc_start_s: float = 14.0 * 3600.0
-    """UTC seconds of day at t_s = 0."""
-    date: str = "2010-06-15"
-    """UTC date at t_s = 0 (ISO)."""
-    minute_decimals: int = 5
-    """Decimals of the minutes in NMEA lat/lon (5: 1.9 cm in latitude)."""
-
-    def __post_init__(self) -> None:
-        positive = ("rate_hz", "bias_tau_s", "wander_tau_s", "jump_min_m", "jump_min_s", "dropout_min_s",
-                    "hdop", "uere_m", "vdop_ratio")
-        for name in positive:
-            if not getattr(self, name) > 0.0:
-                raise ConfigError(f"GpsErrorConf.{name} must be > 0, got {getattr(self, name)!r}")
-        for name, value in dataclasses.asdict(self).items():
-            if not isinstance(value, float) or name == "geoid_sep_m":
-                continue
-            if not math.isfinite(value) or value < 0.0:
-                raise ConfigError(f"GpsErrorConf.{name} must be finite and >= 0, got {value!r}")
-        if self.jump_max_m < self.jump_min_m or self.jump_max_s < self.jump_min_s:
-            raise ConfigError("GpsErrorConf: jump_max_* must be >= jump_min_*")
-        if self.dropout_max_s < self.dropout_min_s:
-            raise ConfigError("GpsErrorConf: dropout_max_s must be >= dropout_min_s")
-        if not 4 <= self.num_sats <= 12:
-            raise ConfigError(f"GpsErrorConf.num_sats must be in [4, 12], got {self.num_sats}")
-        if self.fix_quality not in (1, 2, 4, 5):
-            raise ConfigError(f"GpsErrorConf.fix_quality must be 1, 2, 4 or 5, got {self.fix_quality}")
-        if not 1 <= self.minute_decimals <= 8:
-            raise ConfigError("GpsErrorConf.minute_decimals must be in [1, 8]")
-        try:
-            _dt.date.fromisoformat(self.date)
-        except ValueError as exc:
-            raise ConfigError(f"GpsErrorConf.date: {exc}") from exc
-
-    @classmethod
-    def from_mapping(cls, data) -> GpsErrorConf:
-        return from_mapping(cls, data)
-
-
-_PRESETS: dict[str, dict] = {
-    # Garmin GPS 18 5Hz with WAAS in a residential street (§2.9-2.10: "3 m", measured larger).
-    "gps18-waas": {},
-    # No correction signal: specification "15 m", thesis "up to 10 m" (§2.9-2.10).
-    "gps18-nowaas": {"bias_sigma_m": 6.5, "bias_tau_s": 3600.0, "wander_sigma_m": 2.5,
-                     "wander_tau_s": 600.0, "noise_sigma_m": 0.02, "jump_rate_hz": 1.0 / 600.0,
-                     "jump_min_m": 5.0, "jump_max_m": 30.0, "hdop": 1.1, "uere_m": 7.0, "fix_quality": 1,
-                     "num_sats": 8},
-    # Trees and buildings along the sidewalk (§2.9 left sidewalk, §2.11): frequent jumps up to 30 m.
-    "urban": {"bias_sigma_m": 2.0, "wander_sigma_m": 1.2, "wander_tau_s": 300.0, "noise_sigma_m": 0.05,
-              "jump_rate_hz": 1.0 / 90.0, "jump_min_m": 3.0, "jump_max_m": 30.0,
-              "dropout_rate_hz": 1.0 / 600.0, "hdop": 1.6, "uere_m": 3.0, "num_sats": 7},
-    # The "precise device used only occasionally" of §3.7.4: RTK fixed, centimetres.
-    "rtk": {"bias_sigma_m": 0.012, "bias_tau_s": 600.0, "wander_sigma_m": 0.006, "wander_tau_s": 60.0,
-            "noise_sigma_m": 0.006, "jump_rate_hz": 0.0, "jump_min_m": 0.05, "jump_max_m": 0.1,
-            "shadow_noise_gain": 2.0, "shadow_jump_gain": 0.0, "hdop": 0.7, "uere_m": 0.02,
-            "fix_quality": 4, "num_sats": 12, "speed_sigma_m_s": 0.01, "minute_decimals": 7},
-}
-
-PRESET_FIGURES: dict[str, str] = {
-    # measured: .venv/bin/python -m wheelenv.sensors.gps --calibrate (8 receivers x 24 h, 5 Hz, shadow 0)
-    "gps18-waas": "RMS 2.45 m, p95 4.35 m, 4.0 jumps/h, ~5 cm between parked readings",
-    "gps18-nowaas": "RMS 9.96 m, p95 18.0 m, 6.2 jumps/h, 12 cm between parked readings",
-    "urban": "RMS 5.51 m, p95 10.2 m, 35 jumps/h, 0.7 % of epochs without fix, 11 cm between readings",
-    "rtk": "RMS 0.021 m, p95 0.036 m, no jumps, 1.1 cm between parked readings",
-}
-
-
-def gps_preset(name: str) -> GpsErrorConf:
-    """The named error preset; measured figures at shadow 0 (8 receivers x 24 h):
-
-    * ``gps18-waas``: RMS 2.45 m, p95 4.35 m, 4.0 jumps/h (the default GpsErrorConf);
-    * ``gps18-nowaas``: RMS 9.96 m, p95 18.0 m, 6.2 jumps/h;
-    * ``urban``: RMS 5.51 m, p95 10.2 m, 35 jumps/h, 0.7 % epochs without fix;
-    * ``rtk``: RMS 0.021 m, p95 0.036 m, no jumps.
-    """
-    if name not in _PRESETS:
-        raise ConfigError(f"unknown GPS preset {name!r}; choose one of {', '.join(_PRESETS)}")
-    return from_mapping(GpsErrorConf, _PRESETS[name], where=f"gps preset {name}")
+        return getattr(gps_tools, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)
@@ -454,78 +320,7 @@ def nmea_epoch(fix: GpsFix, minute_decimals: int = 5) -> bytes:
     return "".join(nmea_sentence(body) for body in lines).encode("ascii")
 
 
-# ---- the bundled demo log ---------------------------------------------------------------------------
-DEMO_ROUTE = Path(__file__).resolve().parents[2] / "wheelnav" / "data" / "thesis_square.gpx"
-DEMO_PARK_S = 10.0
-"""Seconds parked at the start before driving (for the §2.18.2 initial-bias estimate)."""
-
-
-def write_demo_log(path: str | Path, seed: int = 0, preset: str = "gps18-waas") -> int:
-    """Drive the bundled thesis square at 0.8 m/s and write the simulated NMEA stream; returns epochs.
-
-    The chair parks ``DEMO_PARK_S`` at the start, then follows the square (kinematic generator,
-    10 Hz); the receiver (``preset``) is sampled at every tick, so the log holds its 5 Hz epochs.
-    """
-    from classic.route import load_gpx
-    from wheelenv.sensors.kinematic import drive_route
-
-    route = load_gpx(DEMO_ROUTE)
-    gps_rng, kin_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-    traj = drive_route(route.densify(0.5), speed_m_s=0.8, dt_s=0.1, rng=kin_rng)
-    dt = 0.1
-    n_park = round(DEMO_PARK_S / dt)
-    t = np.concatenate([np.arange(n_park) * dt, traj.t_s + n_park * dt])
-    x = np.concatenate([np.full(n_park, traj.x_m[0]), traj.x_m])
-    y = np.concatenate([np.full(n_park, traj.y_m[0]), traj.y_m])
-    sim = GpsSimulator(gps_preset(preset), route.frame, gps_rng)
-    chunks = [f"# wheelnav simulated GPS 18 5Hz log: preset {preset}, seed {seed}, route {DEMO_ROUTE.name} "
-              f"({route.total_length_m:.1f} m) at 0.8 m/s after {DEMO_PARK_S:.0f} s parked; generated by "
-              f"`python -m wheelenv.sensors.gps --write-demo-log PATH --seed {seed}`\r\n".encode("ascii")]
-    epochs = 0
-    for ti, xi, yi in zip(t.tolist(), x.tolist(), y.tolist(), strict=True):
-        fix = sim.sample(ti, xi, yi)
-        if fix is not None:
-            chunks.append(sim.nmea(fix))
-            epochs += 1
-    Path(path).write_bytes(b"".join(chunks))
-    log.info("wrote %d epochs to %s", epochs, path)
-    return epochs
-
-
-def measure_preset(name: str, hours: float = 24.0, seeds: int = 8) -> dict[str, float]:
-    """RMS, p95 and jump rate (per hour) of a preset's horizontal error at shadow 0."""
-    conf = gps_preset(name)
-    errs, jumps, fixes = [], 0, 0
-    n = round(hours * 3600.0 * conf.rate_hz)
-    for seed in range(seeds):
-        sim = GpsSimulator(conf, None, np.random.default_rng(seed))
-        s = sim.error_series(n)
-        e = np.hypot(*s.total[s.fix].T)
-        errs.append(e)
-        jumping = np.any(s.jump != 0.0, axis=1)
-        jumps += int(np.count_nonzero(jumping[1:] & ~jumping[:-1]) + jumping[0])
-        fixes += int(np.count_nonzero(s.fix))
-    e = np.concatenate(errs)
-    return {"rms_m": float(np.sqrt(np.mean(e**2))), "p95_m": float(np.percentile(e, 95)),
-            "jumps_per_h": jumps / (hours * seeds), "fix_fraction": fixes / (n * seeds)}
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="GPS error model tools")
-    parser.add_argument("--write-demo-log", metavar="PATH")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--calibrate", action="store_true", help="print each preset's measured figures")
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(message)s")
-    if args.write_demo_log:
-        write_demo_log(args.write_demo_log, seed=args.seed)
-    if args.calibrate:
-        for name in _PRESETS:
-            m = measure_preset(name)
-            log.info("%-13s RMS %.3f m  p95 %.3f m  jumps %.1f/h  fix %.4f", name, m["rms_m"], m["p95_m"],
-                     m["jumps_per_h"], m["fix_fraction"])
-    return 0
-
-
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from wheelenv.sensors.gps_tools import main as _main
+
+    raise SystemExit(_main())

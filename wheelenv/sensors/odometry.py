@@ -32,7 +32,7 @@ import numpy as np
 from classic.config import from_mapping
 from classic.errors import ConfigError
 from classic.types import Odometry
-from wheelenv.sensors.gps import SensorError
+from wheelenv.sensors.errors import SensorError
 
 TWO_PI = 2.0 * math.pi
 

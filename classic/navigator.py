@@ -13,7 +13,10 @@ Interpretation of the thesis, section by section:
   the switch then happens ``shift_m − R`` past A — with the default ``shift_m = R`` right abreast the
   centre A, i.e. on the boundary between the circle's first and second halves; ``R <= shift_m <= 2R``
   keeps the switch inside the far ("coloured") half. The last point is not shifted: it is the
-  arrival point, reached within ``arrival_tol_m`` ("l'erreur du point d'arrivée", §C.4.1 (4)).
+  arrival point, reached within ``arrival_tol_m`` ("l'erreur du point d'arrivée", §C.4.1 (4)), not
+  within R: the speed comes down to 0 on it. Passed off to the side by more than the tolerance, the
+  chair turns in place to face it and drives straight at it again (``final_retries`` times, so it
+  never orbits it), else it stops where it passed it.
   The thesis also asks to bring the points closer together (§C.4.2): the planner spaces them ≤ 2R.
 * Pivot corners (project addition, not in the thesis): at a point where the path turns by
   ``pivot_turn_deg`` (45°) or more, A′ is never moved past the corner, the speed profile stops the
@@ -63,7 +66,11 @@ class NavConf:
     shift_m: float = 1.0
     """A′ = A moved this far forward along the path (§C.4.2, Fig C.7); in [0, 2R]."""
     arrival_tol_m: float = 0.2
-    """Arrival error allowed at the final point."""
+    """Arrival error allowed at the final point (§C.4.1 (4)): the chair stops once within it, or once it
+    has passed the point (along its approach) within it sideways."""
+    final_retries: int = 1
+    """Passed the final point farther than ``arrival_tol_m`` (it lay off to the side): turn in place to
+    face it and drive straight at it again, at most this many times; then stop where the chair is."""
     cruise_m_s: float = 0.8
     """Constant cruise speed (ConstSpeedProfile, §B.3)."""
     turn_speed_m_s: float = 0.4
@@ -124,6 +131,8 @@ class NavConf:
             raise ConfigError("NavConf.final_steer_m must be >= 0 and sharp_turn_deg in (0, 180)")
         if self.advance_points < 0:
             raise ConfigError(f"NavConf.advance_points must be >= 0, got {self.advance_points}")
+        if self.final_retries < 0:
+            raise ConfigError(f"NavConf.final_retries must be >= 0, got {self.final_retries}")
 
 
 class JerkLimiter:
@@ -224,6 +233,9 @@ class NavPointToPoint:
         self._slow_radius = np.zeros(0)
         self._index = 0
         self._done = False
+        self._arrived = False
+        self._final_dir: np.ndarray | None = None
+        self._final_tries = 0
         self._last_t: float | None = None
 
     # ------------------------------------------------------------------ the list of points
@@ -259,6 +271,8 @@ class NavPointToPoint:
         self._index = int(start_index)
         self._done = False
         self._pivoting = False
+        self._arrived = False
+        self._final_dir, self._final_tries = None, 0
         if reset_speeds:
             self._v.reset()
             self._w.reset()
@@ -377,7 +391,7 @@ class NavPointToPoint:
         v = self._v.step(v_ref, dt)
         w = self._w.step(w_ref, dt)
         last = self._index == self.last_index
-        if last and not self._done and v <= self.conf.stop_speed_m_s and v_ref <= self.conf.stop_speed_m_s:
+        if last and not self._done and self._arrived and v <= self.conf.stop_speed_m_s:
             self._done = True
             err = float(np.hypot(*(p - self._points[-1])))
             if err > self.conf.arrival_tol_m:
@@ -399,11 +413,25 @@ class NavPointToPoint:
         seg = self._points[-1] - self._points[-2]
         seg_len = float(np.hypot(*seg))
         u_last = seg / seg_len if seg_len > 0 else np.array([math.cos(theta), math.sin(theta)])
+        self._arrived = False
         if k == self.last_index:
-            along = float((final - p) @ u_last)  # signed distance still to go along the last segment
-            dist_final = float(np.hypot(*(final - p)))
-            if along <= 0.0 or dist_final <= c.arrival_tol_m * 0.25:
+            if self._final_dir is not None:
+                u_last = self._final_dir  # re-approaching a final point passed off to the side
+            to_final = final - p
+            along = float(to_final @ u_last)  # signed distance still to go along the approach
+            dist_final = float(np.hypot(*to_final))
+            if dist_final <= c.arrival_tol_m * 0.25:
+                self._arrived = True
                 return 0.0, 0.0
+            if along <= 0.0:  # the point is passed (abeam or behind)
+                if dist_final <= c.arrival_tol_m or self._final_tries >= c.final_retries:
+                    self._arrived = True
+                    return 0.0, 0.0
+                self._final_tries += 1  # off to the side: turn to face it, then straight at it
+                self._final_dir = u_last = to_final / dist_final
+                self._pivoting = True
+                along = dist_final
+                log.info("final point passed %.2f m off: re-approach %d", dist_final, self._final_tries)
         # speed profile: v <= sqrt(v_allow_j² + 2 b d_j) over the points ahead (d_j: path distance)
         d_cur = float(np.hypot(*(self._points[k] - p)))
         if k == self.last_index:

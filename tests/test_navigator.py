@@ -326,3 +326,46 @@ def test_conf_from_mapping_and_validation():
         NavConf(shift_m=2.5)  # beyond 2R: the switch would leave the circle
     with pytest.raises(ConfigError):
         NavConf(cruise_m_s=0.0)
+
+
+def test_out_and_back_line_returns_to_the_start():
+    """§3.8.4 test 4: 45.14 m out and back (a 180° pivot at the far end); the chair comes back to the
+    start within the arrival tolerance (thesis: 0.5 m) and the speeds keep their limits."""
+    conf = NavConf(point_radius_m=1.5)
+    out = np.column_stack([np.linspace(0.0, 45.14, 24), np.zeros(24)])
+    nav = NavPointToPoint(conf)
+    nav.set_points(np.vstack([out, out[-2::-1]]))
+    xy, cmd = drive(nav, Pose2D(0.0, 0.0, 0.0))
+    assert nav.done
+    assert np.hypot(*xy[-1]) <= conf.arrival_tol_m
+    assert xy[:, 0].max() >= 45.14 - conf.pivot_radius_m  # it went to the far end before turning
+    assert np.abs(xy[:, 1]).max() <= 0.05  # the pivot is in place: no loop round the far point
+    assert_limits(cmd, conf)
+
+
+@pytest.mark.parametrize("ahead_m, side_m", [(0.3, 0.6), (0.1, -0.5), (-0.2, 0.4)])
+def test_final_point_off_to_the_side_is_reapproached(ahead_m, side_m):
+    """The chair reaches the last segment's end with the final point (almost) abeam, farther than the
+    tolerance: it turns in place to face it and drives straight to it (once), no orbit round it."""
+    conf = NavConf()
+    nav = NavPointToPoint(conf)
+    nav.set_points(np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]]), start_index=2)
+    start = Pose2D(10.0 - ahead_m, -side_m, 0.0)
+    xy, cmd = drive(nav, start, max_steps=600)
+    assert nav.done
+    assert np.hypot(xy[-1, 0] - 10.0, xy[-1, 1]) <= conf.arrival_tol_m
+    turned = np.abs(cmd[:, 1]).sum() * DT
+    assert turned <= math.pi  # one turn to face the point (< 180°), and back at most: no orbit
+    assert_limits(cmd, conf)
+
+
+def test_final_retries_zero_stops_where_the_point_is_passed():
+    """With no re-approach allowed the chair stops once the point is passed, whatever the side error."""
+    conf = NavConf(final_retries=0)
+    nav = NavPointToPoint(conf)
+    nav.set_points(np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]]), start_index=2)
+    xy, _cmd = drive(nav, Pose2D(9.9, -0.6, 0.0), max_steps=600)
+    assert nav.done and np.hypot(xy[-1, 0] - 10.0, xy[-1, 1]) > conf.arrival_tol_m
+    assert xy[-1, 0] - 10.0 <= 0.2  # stopped right after passing it
+    with pytest.raises(ConfigError):
+        NavConf(final_retries=-1)

@@ -12,7 +12,11 @@ Each :meth:`ClassicalController.step`:
    (:attr:`frontal`) and the scan is read as :func:`classic.curb_margins.frontal_view`. A missing or
    stale scan (older than ``laser_max_age_s``) stops the chair: no curb detection without it;
 3. PlanAlgo (§C.4.3): a non-edge obstacle in the corridor asks :func:`classic.planner.avoid_far_obstacle`
-   for a detour (``detour``); a :class:`~classic.planner.Blocked` with no room stops the navigator;
+   for a detour (``detour``); a :class:`~classic.planner.Blocked` with no room stops the navigator.
+   Planner trouble (a :class:`~classic.errors.WheelnavError` from the planner or the new list) never
+   leaves step(): the route is kept (no detour, the obstacle reflex of the arbiter still stops the chair
+   short of the obstacle, as in the thesis' reactive mode), a warning is logged and
+   :attr:`ClassicalController.plan_fault` says why (``plan_faults`` counts the ticks);
 4. NavPointToPoint (§C.4) gives the autonomy command (every tick, in every mode: the blend and
    residual policies read :attr:`autonomy_command`); optional wall alignment (§C.4.7, ``wall_follow``)
    takes its yaw rate when a wall bounds one side;
@@ -179,6 +183,10 @@ class ClassicalController:
         self.decision: Decision | None = None
         self.autonomy_command: Command = Command.stop("navigator")
         self.blocked: Blocked | None = None
+        self.plan_fault: str | None = None
+        """Why the detour planning failed this tick (the route was kept), None when it did not."""
+        self.plan_faults = 0
+        """Ticks of this episode on which the detour planning failed."""
         self._ready = True
 
     # ------------------------------------------------------------------ properties for plots / obs
@@ -300,8 +308,16 @@ class ClassicalController:
         if c.mode == "autonomous" and self._fixes == 0 and t_s - self._t0 < c.wait_first_fix_s:
             return Command.stop("wait_fix")
         self.blocked = None
+        fault, self.plan_fault = self.plan_fault, None
         if c.detour and self.curb is not None:
-            self._plan_detour(pose)
+            try:
+                self._plan_detour(pose)
+            except WheelnavError as e:  # never crash the chair on planner trouble: keep the route
+                self.plan_fault = f"{type(e).__name__}: {e}"
+                self.plan_faults += 1
+                if fault is None:  # once per run of failing ticks, not at 10 Hz
+                    log.warning("detour planning failed, keeping the route (reactive reflexes only): %s",
+                                self.plan_fault)
         if self.frontal.active and self._frontal_x() <= stop_distance_m(c.arbiter) + 0.05:
             self.nav.take_corner(pose)  # held short of an outer corner's edge: the corner is here
         cmd = self.nav.step(pose, t_s)

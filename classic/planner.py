@@ -56,6 +56,10 @@ class PlanConf:
     """Along-path length over which the chair moves sideways onto (and back from) the detour."""
     chair_length_front_m: float = 0.85
     """How far the chair extends ahead of its reference point (the URDF footprint: −0.25 to 0.85)."""
+    unknown_edge_lateral_m: float = 1.0
+    """Largest lateral offset (m) of a detour toward a side with no known edge (margin ``math.inf``):
+    the nominal deviation is allowed up to this (the project's bound, not the thesis'; it clears a
+    0.3 m-radius obstacle on the path: 0.3 + clearance 0.3 + half-width 0.35 = 0.95 m)."""
 
     def __post_init__(self) -> None:
         if self.side not in ("right", "left"):
@@ -63,7 +67,7 @@ class PlanConf:
         for name in ("offset_m", "spacing_m", "detour_gap_m", "detour_ramp_m"):
             if not getattr(self, name) > 0.0:
                 raise ConfigError(f"PlanConf.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("clearance_m", "edge_margin_m", "chair_length_front_m"):
+        for name in ("clearance_m", "edge_margin_m", "chair_length_front_m", "unknown_edge_lateral_m"):
             if not getattr(self, name) >= 0.0:
                 raise ConfigError(f"PlanConf.{name} must be >= 0, got {getattr(self, name)}")
 
@@ -139,20 +143,25 @@ def avoid_far_obstacle(points, current_index: int, obstacle_xy, obstacle_radius_
     ``points`` (M, 2) ENU m is the current list and ``current_index`` the point NavPointToPoint is
     heading for; ``obstacle_xy`` (ENU m) and ``obstacle_radius_m`` describe the obstacle (a disc);
     ``margin_right_m``/``margin_left_m`` are the lateral distances from the path to the right and left
-    sidewalk edges abreast the obstacle (MRDD/MRDG measured from the chair's centre line); the chair
-    is ``2·chair_half_width_m`` wide. Two points sit before the obstacle (``detour_gap_m`` apart, the
-    second abreast its near edge less the chair's front overhang) and two after it (the first abreast
-    its far edge), all at the same lateral offset; the list's points from the start of the ramp to
-    its end are replaced. Raises :class:`PlanError` for bad input.
+    sidewalk edges abreast the obstacle (MRDD/MRDG measured from the chair's centre line), each >= 0
+    or ``math.inf`` for an absent edge (no known limit: the detour's nominal offset toward that side is
+    allowed up to ``conf.unknown_edge_lateral_m``); the chair is ``2·chair_half_width_m`` wide. Two
+    points sit before the obstacle (``detour_gap_m`` apart, the second abreast its near edge less the
+    chair's front overhang) and two after it (the first abreast its far edge), all at the same lateral
+    offset; the list's points from the start of the ramp to its end are replaced. Raises
+    :class:`PlanError` for bad input (NaN, a negative margin).
     """
     conf = conf or PlanConf()
     pts = np.asarray(points, dtype=float)
     obs = np.asarray(obstacle_xy, dtype=float).reshape(-1)
-    values = (obstacle_radius_m, margin_right_m, margin_left_m, chair_half_width_m)
     if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2 or not np.all(np.isfinite(pts)):
         raise PlanError(f"points must be a finite (M>=2, 2) array, got shape {pts.shape}")
-    if obs.shape != (2,) or not np.all(np.isfinite(obs)) or not all(math.isfinite(v) for v in values):
-        raise PlanError("obstacle position, radius, margins and chair width must be finite")
+    if obs.shape != (2,) or not np.all(np.isfinite(obs)) or not all(
+            math.isfinite(v) for v in (obstacle_radius_m, chair_half_width_m)):
+        raise PlanError("obstacle position, radius and chair width must be finite")
+    for name, m in (("margin_right_m", margin_right_m), ("margin_left_m", margin_left_m)):
+        if not (m >= 0.0):  # NaN fails too; math.inf (an absent edge) passes
+            raise PlanError(f"{name} must be >= 0 or math.inf (no known edge), got {m!r}")
     if obstacle_radius_m < 0.0 or chair_half_width_m <= 0.0:
         raise PlanError("obstacle radius must be >= 0 and the chair half-width > 0")
     if not 0 <= current_index < len(pts):
@@ -167,16 +176,29 @@ def avoid_far_obstacle(points, current_index: int, obstacle_xy, obstacle_radius_
     if abs(c) >= r + w + conf.clearance_m:
         log.debug("far obstacle %.2f m beside the path: no detour needed", c)
         return Detour(pts, "none", 0.0, current_index, room_left, room_right)
-    fits = {"left": room_left >= needed, "right": room_right >= needed}
+    offsets = {"left": c + r + conf.clearance_m + w, "right": c - r - conf.clearance_m - w}
+    known = {"left": math.isfinite(margin_left_m), "right": math.isfinite(margin_right_m)}
+    rooms = {"left": room_left, "right": room_right}
+    # a measured side fits when its room does; an unknown one when the nominal offset is within the bound
+    fits = {k: rooms[k] >= needed if known[k] else abs(offsets[k]) <= conf.unknown_edge_lateral_m
+            for k in rooms}
     if not any(fits.values()):
         log.info("far obstacle blocks the sidewalk: room left %.2f m, right %.2f m, need %.2f m",
                  room_left, room_right, needed)
-        return Blocked("no room on either side of the obstacle", room_left, room_right, needed)
+        reason = "no room on either side of the obstacle"
+        if not all(known.values()):
+            reason += f" (nominal offset beyond {conf.unknown_edge_lateral_m:.2f} m toward an unknown edge)"
+        return Blocked(reason, room_left, room_right, needed)
     if fits["left"] and fits["right"]:
-        side = "left" if room_left >= room_right else "right"
+        if known["left"] and known["right"]:
+            side = "left" if room_left >= room_right else "right"
+        elif known["left"] != known["right"]:
+            side = "left" if known["left"] else "right"  # a measured room before an unknown one
+        else:  # both unknown: as two equal margins, the roomier side is away from the obstacle
+            side = "left" if abs(offsets["left"]) <= abs(offsets["right"]) else "right"
     else:
         side = "left" if fits["left"] else "right"
-    lateral = c + r + conf.clearance_m + w if side == "left" else c - r - conf.clearance_m - w
+    lateral = offsets[side]
     # along the path: abreast the obstacle's extent, widened by the chair's overhang front and back
     s_near = s_obs - r - conf.clearance_m - conf.chair_length_front_m
     s_far = s_obs + r + conf.clearance_m + conf.chair_length_front_m

@@ -190,6 +190,60 @@ def test_frontal_drop_stops_the_chair_before_the_edge_and_lets_it_turn_away():
     assert not ctl.frontal.active and ctl.active == "joystick"
 
 
+def test_obstacle_beyond_a_frontal_drop_edge_is_planned_with_unknown_margins(monkeypatch):
+    """Issue 5 regression: at an outer corner the frontal view has no Den1/Den2 (margins unknown); a pole
+    in the corridor then reached the planner with math.inf margins, which raised PlanError out of
+    step(). Now the planner takes inf as "no known edge" and the chair still stops at the edge."""
+    import classic.controller as controller
+
+    calls = []
+
+    def spy(*args, **kwargs):
+        out = avoid(*args, **kwargs)
+        calls.append((args[4], args[5], out))
+        return out
+
+    avoid = controller.avoid_far_obstacle
+    monkeypatch.setattr(controller, "avoid_far_obstacle", spy)
+    street = np.minimum(GEOM.expected_range_flat(ANGLES, 0.12), GEOM.max_range_m)
+    pole = street.copy()
+    pole[85:96] = 1.0  # 0.26 m above the street level: kept by frontal_view as a real obstacle
+
+    def ranges(t):
+        return FLAT if t < 3.0 else (street if t < 3.6 else pole)
+
+    conf = from_mapping(ControllerConf, {"mode": "manual"})
+    ctl, _, log = drive(conf, seed=8, steps=80, stick=lambda t: (1.0, 0.0), ranges=ranges)
+    assert ctl.frontal.active and ctl.curb.positive and ctl.margins == (None, None)
+    assert calls and all(r == math.inf and g == math.inf for r, g, _ in calls)
+    assert ctl.plan_fault is None and ctl.plan_faults == 0
+    k_edge = next(k for k, r in enumerate(log) if r[6] == "obstacle")
+    assert all(r[6] == "obstacle" for r in log[k_edge:]) and log[-1][4] < 0.01  # held at the edge
+
+
+def test_planner_trouble_keeps_the_route_instead_of_raising(monkeypatch, caplog):
+    """A planner that raises (any WheelnavError) must not crash the chair: step() keeps the route, i.e.
+    commands exactly what the controller with detours off commands, warns once and reports the fault."""
+    import classic.controller as controller
+    from classic.planner import PlanError
+
+    def broken(*args, **kwargs):
+        raise PlanError("injected fault")
+
+    ranges = FLAT.copy()
+    ranges[80:101] = 1.0  # a pole ahead, in the corridor, on every scan
+    base = {"mode": "semi_autonomous"}
+    _, _, ref = drive(from_mapping(ControllerConf, {**base, "detour": False}), seed=6, steps=40,
+                      ranges=ranges)
+    monkeypatch.setattr(controller, "avoid_far_obstacle", broken)
+    with caplog.at_level("WARNING", logger="classic.controller"):
+        ctl, _, log = drive(from_mapping(ControllerConf, base), seed=6, steps=40, ranges=ranges)
+    assert log == ref
+    assert ctl.plan_fault == "PlanError: injected fault" and ctl.plan_faults == 40
+    assert sum("detour planning failed" in r.getMessage() for r in caplog.records) == 1
+    assert ctl.active == "obstacle"  # the arbiter's reflex still handles the pole
+
+
 def test_same_frames_same_commands_bit_for_bit():
     conf = from_mapping(ControllerConf, {"mode": "semi_autonomous"})
 

@@ -139,6 +139,42 @@ def test_navigator_drives_the_detour_on_the_square():
     assert lateral[on_side].max() + W <= m_left and lateral[on_side].min() - W >= -m_right
 
 
+def test_absent_edge_is_no_known_limit_bounded_by_the_conf():
+    """Issue 5: an absent Den edge (margin math.inf) used to raise PlanError mid-episode. No known limit
+    on that side: the nominal (smallest clearing) offset is allowed up to unknown_edge_lateral_m."""
+    pts, inf, conf = line_points(), math.inf, PlanConf()
+    nominal = 0.3 + conf.clearance_m + W  # obstacle radius + clearance + half-width
+    # both edges unknown, obstacle 0.2 m left: left would need 1.15 m (> 1.0 m bound), right 0.75 m
+    out = avoid_far_obstacle(pts, 0, (20.0, 0.2), 0.3, inf, inf, W, conf)
+    assert out.side == "right" and out.lateral_m == pytest.approx(0.2 - nominal)
+    assert out.room_left_m == out.room_right_m == inf
+    assert planned_clearance(out.points, (20.0, 0.2), 0.3) >= conf.clearance_m - 1e-9
+    # the bound is the conf's: raised to 1.2 m, both fit and the side away from the obstacle is kept
+    assert avoid_far_obstacle(pts, 0, (20.0, 0.2), 0.3, inf, inf, W,
+                              PlanConf(unknown_edge_lateral_m=1.2)).side == "right"
+    # centred, both unknown: the same offset both ways, left (the tie rule of equal rooms)
+    centred = avoid_far_obstacle(pts, 0, (20.0, 0.0), 0.3, inf, inf, W, conf)
+    assert centred.side == "left" and centred.lateral_m == pytest.approx(nominal)
+    # right measured but too narrow (1.0 - 0.3 = 0.7 < 1.1 m), left unknown: left at the nominal offset
+    out = avoid_far_obstacle(pts, 0, (20.0, 0.0), 0.3, 1.0, inf, W, conf)
+    assert out.side == "left" and out.lateral_m == pytest.approx(nominal)
+    # right measured and roomy enough (2.0 - 0.3 = 1.7 >= 1.1 m): preferred to the unknown left
+    out = avoid_far_obstacle(pts, 0, (20.0, 0.0), 0.3, 2.0, inf, W, conf)
+    assert out.side == "right" and out.room_right_m == pytest.approx(1.7) and out.room_left_m == inf
+    # a big obstacle: the nominal offset (0.6 + 0.65 = 1.25 m) exceeds the bound on both unknown sides
+    blocked = avoid_far_obstacle(pts, 0, (20.0, 0.0), 0.6, inf, inf, W, conf)
+    assert isinstance(blocked, Blocked) and "unknown edge" in blocked.reason
+    # measured right too narrow, unknown left beyond the bound: blocked as well
+    assert isinstance(avoid_far_obstacle(pts, 0, (20.0, 0.0), 0.6, 1.0, inf, W, conf), Blocked)
+    for bad in (math.nan, -0.1, -inf):
+        with pytest.raises(PlanError):
+            avoid_far_obstacle(pts, 0, (20.0, 0.0), 0.3, bad, 1.0, W)
+        with pytest.raises(PlanError):
+            avoid_far_obstacle(pts, 0, (20.0, 0.0), 0.3, 1.0, bad, W)
+    with pytest.raises(ConfigError):
+        PlanConf(unknown_edge_lateral_m=-1.0)
+
+
 def test_bad_input():
     pts = line_points()
     with pytest.raises(PlanError):

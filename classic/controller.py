@@ -6,7 +6,9 @@ Each :meth:`ClassicalController.step`:
    ``update_gps`` with the frame's fix when it is a new one (not the one of the last tick);
 2. perception (App. C.2, §C.4.6): :class:`classic.curbs.CurbDetector` on a new laser scan, then
    :class:`classic.curb_margins.CurbTracker`; negative obstacles are also remembered in the world frame
-   for ``drop_memory_s`` (a drop that has passed under the scan line still bounds the speed). The
+   (a drop that has passed under the scan line still bounds the speed, :meth:`drop_hazards`) until the
+   chair has travelled ``drop_memory_travel_m`` (odometry) since it was seen, or it is both behind the
+   axle and farther than ``drop_memory_m``: never by time alone (a chair standing at a hole keeps it). The
    :class:`classic.curb_margins.FrontalDropDetector` follows the ground fit against the odometry: a drop
    ahead spanning the scan (an outer corner's curb) becomes a hazard across the corridor
    (:attr:`frontal`) and the scan is read as :func:`classic.curb_margins.frontal_view`. A missing or
@@ -96,10 +98,15 @@ class ControllerConf:
     """Autonomous start: wait up to this long (s) for the first GPS fix at the known start (§2.18.2)."""
     touch_m: float = 0.5
     """Semi-autonomous: a stick excursion shorter than this (odometry, m) is a touch: advance 3 points."""
-    drop_memory_s: float = 5.0
-    """How long (s) a detected drop is remembered in the world frame."""
+    drop_memory_travel_m: float = 4.0
+    """A remembered drop is forgotten once the chair has travelled this far (odometry, m) since it was
+    last seen (the estimate's drift grows with travel; the former 5 s at the 0.8 m/s cruise)."""
     drop_memory_m: float = 4.0
-    """Remembered drops farther than this from the chair (m) are forgotten."""
+    """Remembered drops farther than this from the chair (m) bound no speed; forgotten once also behind."""
+    drop_cell_m: float = 0.05
+    """Remembered drop points closer than this grid cell (m) are one (a re-detection refreshes it)."""
+    drop_memory_max: int = 4000
+    """Most drop points remembered; beyond it the farthest from the chair are forgotten first."""
     history_len: int = 3000
     """Ticks kept in :attr:`ClassicalController.history` (5 min at 10 Hz)."""
 
@@ -108,10 +115,15 @@ class ControllerConf:
             raise ConfigError(f"ControllerConf.mode must be one of {', '.join(MODES)}, got {self.mode!r}")
         if self.path not in ("plan", "route"):
             raise ConfigError(f"ControllerConf.path must be 'plan' or 'route', got {self.path!r}")
-        for name in ("laser_max_age_s", "wait_first_fix_s", "touch_m", "drop_memory_s", "drop_memory_m"):
+        for name in ("laser_max_age_s", "wait_first_fix_s", "touch_m", "drop_memory_travel_m",
+                     "drop_memory_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"ControllerConf.{name} must be a finite number >= 0, got {value!r}")
+        if not (math.isfinite(self.drop_cell_m) and self.drop_cell_m > 0.0):
+            raise ConfigError(f"ControllerConf.drop_cell_m must be finite and > 0, got {self.drop_cell_m}")
+        if self.drop_memory_max < 1:
+            raise ConfigError(f"ControllerConf.drop_memory_max must be >= 1, got {self.drop_memory_max}")
         if self.history_len < 0:
             raise ConfigError(f"ControllerConf.history_len must be >= 0, got {self.history_len}")
 
@@ -174,7 +186,9 @@ class ClassicalController:
         self._last_fix = None
         self._fixes = 0
         self._last_scan_t: float | None = None
-        self._drops: list[tuple[float, np.ndarray]] = []  # (time seen, (x, y) world) of drop points
+        self._drop_xy = np.empty((0, 2))  # remembered drop points (x, y) ENU m
+        self._drop_seen = np.empty(0)  # odometry travel (m) when each was last seen
+        self._travel_m = 0.0  # odometry distance travelled this episode (m)
         self._stick_on = False
         self._excursion_m = 0.0
         self.estimate: Estimate = self.localizer.estimate()
@@ -214,6 +228,7 @@ class ClassicalController:
             self.localizer.predict(odo)
             self._last_odo_t = odo.t_s
             self._scan_travel_m += abs(odo.v_m_s) * odo.dt_s
+            self._travel_m += abs(odo.v_m_s) * odo.dt_s
             self._scan_turn_rad += odo.omega_rad_s * odo.dt_s
             if self._stick_on:
                 self._excursion_m += abs(odo.v_m_s) * odo.dt_s
@@ -253,16 +268,30 @@ class ClassicalController:
             else:
                 obs = self.tracker.update(raw)
             self.curb, self.margins = obs, (obs.mrdd_m, obs.mrdg_m)
-            self._remember_drops(obs, pose, scan.t_s)
+            self._remember_drops(obs, pose)
         return True
 
-    def _remember_drops(self, obs: CurbObservation, pose: Pose2D, t_s: float) -> None:
+    def _remember_drops(self, obs: CurbObservation, pose: Pose2D) -> None:
+        """Add the scan's drop points (world frame), merge those in one grid cell, forget the expired."""
+        conf = self.conf
         c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        keep = [(t, p) for t, p in self._drops if t_s - t <= self.conf.drop_memory_s]
-        for o in obs.negative:
-            for y in (o.lateral_min_m, o.y_m, o.lateral_max_m):
-                keep.append((t_s, np.array([pose.x_m + c * o.x_m - s * y, pose.y_m + s * o.x_m + c * y])))
-        self._drops = keep[-600:]
+        new = [(pose.x_m + c * o.x_m - s * y, pose.y_m + s * o.x_m + c * y)
+               for o in obs.negative for y in (o.lateral_min_m, o.y_m, o.lateral_max_m)]
+        xy = np.vstack([self._drop_xy, np.asarray(new, dtype=float).reshape(-1, 2)])
+        seen = np.concatenate([self._drop_seen, np.full(len(new), self._travel_m)])
+        if new:  # one point per cell: the latest (a re-detection refreshes its travel stamp)
+            cells = np.floor(xy / conf.drop_cell_m).astype(np.int64)
+            _, last = np.unique(cells[::-1], axis=0, return_index=True)
+            idx = np.sort(len(xy) - 1 - last)
+            xy, seen = xy[idx], seen[idx]
+        dx, dy = xy[:, 0] - pose.x_m, xy[:, 1] - pose.y_m
+        dist, ahead = np.hypot(dx, dy), c * dx + s * dy > 0.0
+        keep = (self._travel_m - seen <= conf.drop_memory_travel_m) & ((dist <= conf.drop_memory_m) | ahead)
+        xy, seen, dist = xy[keep], seen[keep], dist[keep]
+        if len(xy) > conf.drop_memory_max:  # the nearest are the ones that matter
+            near = np.sort(np.argsort(dist, kind="stable")[: conf.drop_memory_max])
+            xy, seen = xy[near], seen[near]
+        self._drop_xy, self._drop_seen = xy, seen
 
     def _frontal_x(self) -> float:
         """Upper bound (m) of the distance ahead to the frontal drop, less the travel since its scan."""
@@ -275,14 +304,14 @@ class ClassicalController:
         if self.frontal.active and self.curb is not None:
             half = self.conf.scanner.half_width_m + self.conf.arbiter.corridor_margin_m
             out.append(Hazard("negative", self._frontal_x(), 0.0, -half, half, True))
-        if not self._drops:
+        if not len(self._drop_xy):
             return tuple(out)
         c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        for _, p in self._drops:
-            dx, dy = p[0] - pose.x_m, p[1] - pose.y_m
-            bx, by = c * dx + s * dy, -s * dx + c * dy
-            if bx > 0.0 and math.hypot(bx, by) <= self.conf.drop_memory_m:
-                out.append(Hazard("negative", bx, by, by, by, True))
+        dx, dy = self._drop_xy[:, 0] - pose.x_m, self._drop_xy[:, 1] - pose.y_m
+        bx, by = c * dx + s * dy, -s * dx + c * dy
+        near = (bx > 0.0) & (np.hypot(bx, by) <= self.conf.drop_memory_m)
+        out.extend(Hazard("negative", float(x), float(y), float(y), float(y), True)
+                   for x, y in zip(bx[near], by[near], strict=True))
         return tuple(out)
 
     def _joystick_events(self, frame: Frame, pose: Pose2D) -> None:

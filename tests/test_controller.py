@@ -15,7 +15,7 @@ from classic.config import from_mapping
 from classic.controller import ClassicalController, ControllerConf, ControllerError
 from classic.errors import ConfigError
 from classic.navigator import path_arclength
-from classic.route import load_gpx
+from classic.route import Route, load_gpx
 from classic.scanner import ScannerGeometry
 from classic.types import Frame, Joystick, LaserScan, Odometry, Pose2D
 from wheelenv.sensors.gps import GpsSimulator, gps_preset
@@ -242,6 +242,46 @@ def test_planner_trouble_keeps_the_route_instead_of_raising(monkeypatch, caplog)
     assert ctl.plan_fault == "PlanError: injected fault" and ctl.plan_faults == 40
     assert sum("detour planning failed" in r.getMessage() for r in caplog.records) == 1
     assert ctl.active == "obstacle"  # the arbiter's reflex still handles the pole
+
+
+LINE = Route.from_local(np.array([[0.0, 0.0], [0.0, 30.0]]), 45.5, -73.6, "line")
+
+
+def hole_scan(t, x, y, hole=(6.0, 6.6, -0.3, 0.3, 0.10)):
+    """The tilted laser of a chair at (x, y) heading +y over flat ground with a hole (world y0..y1,
+    x0..x1, depth, m): its beams landing in the hole read the deeper floor."""
+    flat = GEOM.expected_range_flat(ANGLES)
+    pts = GEOM.points_body(ANGLES, flat)  # body x forward = world +y, body y left = world -x
+    wy, wx = y + pts[:, 0], x - pts[:, 1]
+    y0, y1, x0, x1, depth = hole
+    inside = (wy >= y0) & (wy <= y1) & (wx >= x0) & (wx <= x1)
+    r = np.where(inside, GEOM.expected_range_flat(ANGLES, depth), flat)
+    return LaserScan(t, ANGLES, np.minimum(r, GEOM.max_range_m), GEOM.max_range_m)
+
+
+def test_remembered_hole_still_holds_the_chair_after_30_s():
+    """Issue 5 regression: a 0.6 m hole passes under the scan line (the scan beyond it is flat again), the
+    chair stops 1 m (axle) short of it on the remembered drop; with the stick held forward for 30 s more
+    the memory must not expire (it used to after drop_memory_s = 5 s and the chair drove into it)."""
+    conf = from_mapping(ControllerConf, {"mode": "manual", "path": "route"})
+    ctl = ClassicalController(conf)
+    x, y, v = 0.0, 1.0, 0.0
+    ctl.reset(LINE, Pose2D(x, y, math.pi / 2), 0.0)
+    rows = []
+    for k in range(1, 451):  # 45 s of full stick ahead
+        t = round(0.1 * k, 9)
+        cmd = ctl.step(Frame(t, Odometry(t, v, 0.0, 0.1), Joystick(t, 1.0, 0.0), None, hole_scan(t, x, y)))
+        v = cmd.v_m_s
+        y += v * 0.1
+        rows.append((t, y, v, ctl.active))
+    front = conf.arbiter.front_overhang_m
+    assert max(r[1] for r in rows) + front <= 6.0  # the chair's front never reaches the hole's edge
+    late = [r for r in rows if r[0] >= 15.0]
+    # it did come up to the hole: stopped about stop_distance_m (1.0 m) short of it (the edge seen ~0.1 m
+    # into the hole, where the first beams land on its floor)
+    assert late[0][1] > 6.0 - 1.0 - 0.1
+    assert all(r[3] == "obstacle" and r[2] < 1e-3 for r in late)  # 30 s later still held
+    np.testing.assert_array_equal(hole_scan(45.0, x, y).ranges_m, FLAT)  # the hole is no longer seen
 
 
 def test_same_frames_same_commands_bit_for_bit():

@@ -1,5 +1,6 @@
 """train.train / train.callbacks: the config (shipped file, unknown keys), the dual update, seeded domain
-randomisation, and a tiny real training run with checkpoints, provenance, validation and --resume."""
+randomisation through SidewalkEnv's reset options (and those options' checks), and a tiny real
+training run with checkpoints, provenance, validation and --resume."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import dataclasses
 import json
 
 import numpy as np
+import pybullet as p
 import pytest
 import yaml
 
@@ -14,6 +16,9 @@ from classic.config import load_yaml
 from classic.errors import ConfigError
 from train.callbacks import lagrange_update
 from train.train import DEFAULT_CONFIG, LagrangeConf, RandomisedEnv, TrainConf, load_conf
+from wheelenv.chair import WHEEL_LINKS, ChairConf
+from wheelenv.env import EnvConf, SidewalkEnv
+from wheelenv.sensors.gps import gps_preset
 
 
 def test_shipped_config_loads_and_unknown_keys_are_rejected(tmp_path):
@@ -47,8 +52,15 @@ def _draws(seed):
         for _ in range(3):
             _obs, info = env.reset()
             base = env.current.unwrapped.base
-            out.append((info["scenario"], base.conf.gps_preset, base.conf.chair.mass_kg, info["user"],
+            ec = base.episode_conf
+            assert base.conf == EnvConf(start_lateral_m=0.2, start_heading_rad=0.15)  # never rewritten
+            # the options went through the residual and shared-control wrappers into the physics
+            assert base.chair.total_mass_kg == pytest.approx(ec.chair.mass_kg)
+            assert base.gps.conf == gps_preset(ec.gps_preset)
+            out.append((info["scenario"], ec.gps_preset, ec.chair.mass_kg, info["user"],
                         info["episode_seed"]))
+        _obs, info = env.reset(options={"gps_preset": "urban"})  # the caller's options win
+        assert env.current.unwrapped.base.episode_conf.gps_preset == "urban"
     finally:
         env.close()
     return out
@@ -61,6 +73,41 @@ def test_domain_randomisation_is_seeded_and_draws_from_the_training_pool():
     for scen, gps, mass, user, _ in a + c:
         assert scen in ("thesis-line", "thesis-square") and gps in r.gps_presets
         assert r.mass_kg[0] <= mass <= r.mass_kg[1] and user.startswith("train:")
+
+
+def _drive(env, seed, options=None, steps=15):
+    env.reset(seed=seed, options=options)
+    return [tuple(env.step(np.array([0.8, 0.1], np.float32))[-1][k] for k in ("x_m", "y_m", "theta_rad"))
+            for _ in range(steps)]
+
+
+def test_reset_options_hold_for_one_episode_and_bad_ones_are_typed_errors():
+    env = SidewalkEnv("thesis-line", "cooperative")
+    try:
+        plain = _drive(env, 3)
+        # default-valued options: the same episode bit for bit (no random stream is disturbed)
+        assert _drive(env, 3, {"chair": env.conf.chair, "gps_preset": "gps18-waas"}) == plain
+        heavy = dataclasses.replace(env.conf.chair, mass_kg=137.5, wheel_friction=0.75, wheel_torque_nm=20.0)
+        other = _drive(env, 3, {"chair": heavy, "gps_preset": "rtk"})
+        assert env.chair.total_mass_kg == pytest.approx(137.5)
+        wheel = env.chair.link_ids[WHEEL_LINKS[0]]
+        assert p.getDynamicsInfo(env.chair.body_id, wheel, physicsClientId=env.client_id)[1] == 0.75
+        assert env.gps.conf == gps_preset("rtk") and env.episode_conf.chair == heavy
+        assert other != plain  # a heavier, weaker chair on a different GPS drives differently
+        assert env.conf.chair == ChairConf()  # the env's own conf is untouched ...
+        assert _drive(env, 3) == plain  # ... and the next reset without options is the default episode
+        assert env.episode_conf == env.conf and env.chair.total_mass_kg == pytest.approx(120.0)
+        env.reset(seed=3, options={"chair": {"mass_kg": 110.0}})  # a mapping overrides conf.chair's fields
+        assert env.episode_conf.chair == dataclasses.replace(env.conf.chair, mass_kg=110.0)
+        for bad, match in (({"chairs": heavy}, "unknown reset option"), ({"gps_preset": "nope"}, "nope"),
+                           ({"gps_preset": 5}, "preset name"), ({"chair": {"max_speed_m_s": 3.0}}, "limits"),
+                           ({"chair": {"mass_kg": 10.0}}, "mass_kg"), ({"chair": {"mas_kg": 1.0}}, "mas_kg"),
+                           ({"chair": 3}, "ChairConf"), (["chair"], "dict")):
+            with pytest.raises(ConfigError, match=match):
+                env.reset(seed=3, options=bad)
+            assert env.episode_conf.chair.mass_kg == 110.0  # a refused reset changed nothing
+    finally:
+        env.close()
 
 
 def test_tiny_training_run_checkpoints_provenance_validation_and_resume(tmp_path):

@@ -159,9 +159,10 @@ class RandomisedEnv(gym.Env):
     """SharedControl-v0 (residual action space) with a new scenario, GPS preset and chair every episode.
 
     One :class:`wheelenv.shared_control.SharedControlEnv` per scenario is built on first use and kept;
-    before each reset its base env's conf gets the episode's GPS preset and chair parameters (both are
-    read only at reset). The user is drawn by the env itself from ``user_pool``. ``info["cost"]`` passes
-    through; at the episode end ``info["episode_cost"]``, ``success``, ``fell``, ``collided`` are added.
+    each reset passes the episode's GPS preset and chair parameters as SidewalkEnv reset options
+    (``options={"chair": ChairConf, "gps_preset": name}``, through the wrappers). The user is drawn by
+    the env itself from ``user_pool``. ``info["cost"]`` passes through; at the episode end
+    ``info["episode_cost"]``, ``success``, ``fell``, ``collided`` are added.
     """
 
     metadata = {"render_modes": []}  # noqa: RUF012
@@ -196,24 +197,25 @@ class RandomisedEnv(gym.Env):
             self._envs[scenario] = ResidualActionWrapper(inner, rc)
         return self._envs[scenario]
 
-    def _randomise(self, env) -> None:
+    def _randomise(self, env) -> dict:
+        """This episode's reset options of the base SidewalkEnv: chair physics and GPS preset."""
         r, rng = self.rand, self.rng
-        base = env.unwrapped.base
         chair = dataclasses.replace(
-            base.conf.chair, mass_kg=float(rng.uniform(*r.mass_kg)),
+            env.unwrapped.base.conf.chair, mass_kg=float(rng.uniform(*r.mass_kg)),
             wheel_torque_nm=float(rng.uniform(*r.wheel_torque_nm)),
             wheel_friction=float(rng.uniform(*r.wheel_friction)),
             castor_friction=float(rng.uniform(*r.castor_friction)))
-        base.conf = dataclasses.replace(base.conf, chair=chair, gps_preset=_pick(rng, r.gps_presets))
+        return {"chair": chair, "gps_preset": _pick(rng, r.gps_presets)}
 
     def reset(self, *, seed: int | None = None, options=None):
+        """A new episode; ``options`` (SidewalkEnv reset options) override the randomised ones."""
         if seed is not None:
             self.rng = np.random.default_rng(seed)
         env = self._env(_pick(self.rng, self.scenarios))
-        self._randomise(env)
+        opts = {**self._randomise(env), **(options or {})}
         self.current = env
         self._cost = 0.0
-        return env.reset(seed=int(self.rng.integers(0, 2**31 - 1)), options=options)
+        return env.reset(seed=int(self.rng.integers(0, 2**31 - 1)), options=opts)
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.current.step(action)

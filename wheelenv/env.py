@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
@@ -14,7 +15,7 @@ import numpy as np
 import pybullet as p
 from gymnasium import spaces
 
-from classic.config import from_mapping
+from classic.config import from_mapping, to_mapping
 from classic.errors import ConfigError
 from classic.types import Command, Frame, GpsFix, Joystick, Odometry, Pose2D
 from wheelenv.chair import CASTOR_LINKS, WHEEL_LINKS, Chair, ChairConf
@@ -39,6 +40,11 @@ CONTACT_REACH_MARGIN_M = 0.1
 
 STREAMS = ("scenario", "start", "user_conf", "user", "goal", "gps", "odometry", "laser")
 """The episode's random sources, one Generator each, spawned in this order from the episode seed."""
+RESET_OPTIONS = ("chair", "gps_preset")
+"""Keys of ``SidewalkEnv.reset(options=...)`` (class docstring, Arguments)."""
+CHAIR_LIMITS = ("max_speed_m_s", "max_reverse_m_s", "max_accel_m_s2", "max_omega_rad_s", "max_alpha_rad_s2",
+                "control_dt_s")
+"""ChairConf fields a reset option may not change: wrappers and policies read them at construction."""
 
 
 @dataclass(frozen=True)
@@ -124,6 +130,13 @@ class SidewalkEnv(gym.Env):
     or a ScenarioConf; ``user``: a preset name, ``train``/``heldout`` (a random user per episode from
     that pool) or None (the scenario's default); ``render_mode``: None, ``rgb_array`` or ``human``;
     ``conf``: an :class:`EnvConf` (or a mapping of it).
+
+    ``reset(seed=, options=)``: ``options`` may hold ``chair`` (a :class:`ChairConf`, or a mapping of
+    fields overriding ``conf.chair``'s: this episode's mass, wheel torque and frictions, e.g. for domain
+    randomisation; the command limits of :data:`CHAIR_LIMITS` must equal ``conf.chair``'s) and
+    ``gps_preset`` (a preset name of ``wheelenv.sensors.gps``). They hold for that episode only
+    (``episode_conf``); a reset without them returns to ``conf``. Any other key, or a bad value, raises
+    ConfigError before anything is reset.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
@@ -156,6 +169,8 @@ class SidewalkEnv(gym.Env):
         self.frame: Frame | None = None
         self._viewer: HumanViewer | None = None
         self._closed = False
+        self.episode_conf: EnvConf = self.conf
+        """The EnvConf of the current episode: ``conf`` with the reset options applied."""
 
     # -- public views for wrappers ------------------------------------------------------------------
     def _current(self) -> Scenario:
@@ -192,7 +207,34 @@ class SidewalkEnv(gym.Env):
         return self._steps * self.conf.physics.control_dt_s
 
     # -- episode ------------------------------------------------------------------------------------
+    def _options_conf(self, options: dict[str, Any] | None) -> EnvConf:
+        """``conf`` with the reset options (class docstring) applied; ConfigError on a bad option."""
+        if options is None:
+            return self.conf
+        if not isinstance(options, dict):
+            raise ConfigError(f"reset options must be a dict, got {type(options).__name__}")
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ConfigError(f"unknown reset option(s) {unknown}; valid: {', '.join(RESET_OPTIONS)}")
+        c = self.conf
+        chair = options.get("chair", c.chair)
+        if isinstance(chair, dict):  # a mapping overrides fields of conf.chair
+            chair = from_mapping(ChairConf, {**to_mapping(c.chair), **chair}, where="reset option chair")
+        if not isinstance(chair, ChairConf):
+            raise ConfigError(f"reset option chair must be a ChairConf or a mapping, got {chair!r}")
+        changed = [n for n in CHAIR_LIMITS if getattr(chair, n) != getattr(c.chair, n)]
+        if changed:
+            raise ConfigError(f"reset option chair may not change the command limits {changed} (set them in "
+                              "EnvConf.chair at construction)")
+        gps = options.get("gps_preset", c.gps_preset)
+        if gps is not None:
+            if not isinstance(gps, str):
+                raise ConfigError(f"reset option gps_preset must be a preset name, got {gps!r}")
+            gps_preset(gps)
+        return dataclasses.replace(c, chair=chair, gps_preset=gps)
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        self.episode_conf = self._options_conf(options)
         super().reset(seed=seed)
         self.episode_seed = int(self.np_random.integers(0, 2**63 - 1))
         rng = dict(zip(STREAMS, (np.random.default_rng(s) for s in
@@ -200,7 +242,7 @@ class SidewalkEnv(gym.Env):
         scen = self._fixed or load_scenario(self.scenario_conf, rng["scenario"])
         self.scenario = scen
         self._build_world(scen)
-        c = self.conf
+        c = self.episode_conf
         path = scen.user_path_xy
         heading = math.atan2(path[1, 1] - path[0, 1], path[1, 0] - path[0, 0])
         d_lat = float(rng["start"].uniform(-1.0, 1.0)) * c.start_lateral_m
@@ -251,7 +293,7 @@ class SidewalkEnv(gym.Env):
         p.resetSimulation(physicsClientId=cid)
         configure(cid, self.conf.physics)
         self.world = World(cid, scen.layout, visuals=self.render_mode is not None)
-        self.chair = Chair(cid, self.conf.chair)
+        self.chair = Chair(cid, self.episode_conf.chair)
         names = WHEEL_LINKS + CASTOR_LINKS
         self._link_ids = [self.chair.link_ids[n] for n in names]
         self._link_radii = [self.chair.wheel_radius_m] * len(WHEEL_LINKS) + \

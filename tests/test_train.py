@@ -1,11 +1,13 @@
 """train.train / train.callbacks: the config (shipped file, unknown keys), the dual update, seeded domain
-randomisation through SidewalkEnv's reset options (and those options' checks), and a tiny real
-training run with checkpoints, provenance, validation and --resume."""
+randomisation through SidewalkEnv's reset options (and those options' checks), validation episodes run to
+the env's own time limit, and a tiny real training run with checkpoints, provenance, validation and
+--resume."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pybullet as p
@@ -108,6 +110,39 @@ def test_reset_options_hold_for_one_episode_and_bad_ones_are_typed_errors():
             assert env.episode_conf.chair.mass_kg == 110.0  # a refused reset changed nothing
     finally:
         env.close()
+
+
+def test_validation_runs_each_episode_to_the_env_time_limit(tmp_path):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from train.callbacks import ValidationCallback, episode_step_cap
+    from train.train import build_model, make_env
+
+    base = load_conf()
+    assert base.validation.max_steps is None  # the shipped config: no fixed cap
+    conf = dataclasses.replace(
+        base, n_envs=1, env={"env": {"time_limit_s": 3.0}},
+        randomisation=dataclasses.replace(base.randomisation, scenarios={"thesis-line": 1.0}),
+        validation=dataclasses.replace(base.validation, episodes=2, scenarios=("thesis-line",)))
+    vec = DummyVecEnv([make_env(conf, 0)])
+    try:
+        cb = ValidationCallback(conf, tmp_path, 1)
+        cb.init_callback(build_model(conf, vec, None))
+        res = cb.run()  # the zero-initialised residual = the classical stack; 3 s is too short for the goal
+        assert res["episode_s"] == pytest.approx(3.0) and res["timeout"] == 1.0 and res["success"] == 0.0
+        cb.vconf = dataclasses.replace(conf.validation, max_steps=5)  # an explicit cap still caps
+        res = cb.run()
+        assert res["episode_s"] == pytest.approx(0.5) and res["timeout"] == 0.0
+        cb._on_training_end()
+    finally:
+        vec.close()
+    city = SidewalkEnv("city", "cooperative")
+    try:
+        city.reset(seed=0)
+        limit = city.scenario.time_limit_s
+        assert episode_step_cap(city) == math.ceil(limit / 0.1) + 1 > 1200  # the old cap cut city episodes
+    finally:
+        city.close()
 
 
 def test_tiny_training_run_checkpoints_provenance_validation_and_resume(tmp_path):

@@ -6,8 +6,9 @@
   in ``lagrange.json`` for ``--resume``.
 * :class:`StatsCallback`: env steps/s and the rolling success / fall / collision / cost of the episodes.
 * :class:`ValidationCallback`: every N steps, deterministic episodes on users *not* trained on (the
-  ``heldout`` pool) and fixed seeds; the best by mean raw return is saved as ``best_model.zip``; each
-  round is a row of ``validation.csv``.
+  ``heldout`` pool) and fixed seeds, each run to its end (goal, fall, collision or the env's own time
+  limit: truncation); the best by mean raw return is saved as ``best_model.zip``; each round is a row of
+  ``validation.csv``.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from __future__ import annotations
 import csv
 import json
 import logging
+import math
 import time
 from pathlib import Path
 
@@ -87,6 +89,16 @@ class StatsCallback(BaseCallback):
                 self.logger.record(f"rollout/{key}", float(np.mean(vals)))
 
 
+def episode_step_cap(base) -> int:
+    """Steps of a reset SidewalkEnv ``base``'s episode up to its own time limit (where it truncates), + 1.
+
+    The limit is the env's (``EnvConf.time_limit_s``, else the scenario's): a city episode's grows with
+    its route, so no fixed cap fits (1200 steps = 120 s cut every city episode short of its goal).
+    """
+    limit = base.episode_conf.time_limit_s or base.scenario.time_limit_s
+    return math.ceil(limit / base.conf.physics.control_dt_s) + 1
+
+
 class ValidationCallback(BaseCallback):
     """Deterministic episodes on held-out users every ``every_calls`` steps of the vec env."""
 
@@ -111,13 +123,17 @@ class ValidationCallback(BaseCallback):
             self._env = self._make_env()
         v, env = self.vconf, self._env
         rets, costs, succ, bad = [], [], [], []
+        lengths, timeouts = [], []
         for i in range(v.episodes):
             obs, _ = env.reset(seed=v.seed + i)
+            base = env.current.unwrapped.base
             ret = cost = 0.0
             info: dict = {}
-            for _ in range(v.max_steps):
+            steps, trunc = 0, False
+            for _ in range(v.max_steps or episode_step_cap(base)):
                 action, _ = self.model.predict(obs, deterministic=True)
                 obs, r, term, trunc, info = env.step(action)
+                steps += 1
                 ret += r
                 cost += float(info["cost"])
                 if term or trunc:
@@ -126,8 +142,11 @@ class ValidationCallback(BaseCallback):
             costs.append(cost)
             succ.append(float(info.get("reached_goal", False)))
             bad.append(float(info.get("fall", False) or info.get("collision", False)))
+            lengths.append(steps * base.conf.physics.control_dt_s)
+            timeouts.append(float(trunc))
         return {"return": float(np.mean(rets)), "cost": float(np.mean(costs)),
-                "success": float(np.mean(succ)), "fall_or_collision": float(np.mean(bad))}
+                "success": float(np.mean(succ)), "fall_or_collision": float(np.mean(bad)),
+                "episode_s": float(np.mean(lengths)), "timeout": float(np.mean(timeouts))}
 
     def _on_step(self) -> bool:
         if self.n_calls % self.every != 0:

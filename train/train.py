@@ -111,7 +111,9 @@ class ValidationConf:
     episodes: int = 4
     scenarios: tuple[str, ...] = ("city", "thesis-square")
     users: str = "heldout"
-    max_steps: int = 1200
+    max_steps: int | None = None
+    """Cap on a validation episode's steps; None (default): run it to the env's own end (its time limit
+    truncates it; a fixed 1200 steps = 120 s cut every city episode short of its goal)."""
     seed: int = 10_000
 
 

@@ -42,7 +42,7 @@ validation:
   episodes: 4
   scenarios: [city, thesis-square]
   users: heldout
-  max_steps: 1200
+  max_steps: null   # null: each episode runs to its end (the env's time limit truncates it)
   seed: 10000
 checkpoint_every_steps: 40000
 progress_bar: true

@@ -16,7 +16,8 @@ from wheelnav.cli import main
 
 KEYS = ("success", "success_ci", "falls_per_km", "collisions_per_km", "cross_track_rms_m", "final_error_m",
         "agreement", "jerk_rms", "min_clearance_m", "margin_violation_s", "overridden", "time_to_goal_s",
-        "interventions_per_km", "fall_or_collision_rate")
+        "interventions_per_km", "fall_or_collision_rate", "falls_collisions_per_km",
+        "falls_collisions_per_km_ci")
 
 
 def test_tiny_run_same_numbers_with_one_and_two_workers_and_json_keys(capsys):
@@ -74,6 +75,28 @@ def test_rates_per_km_are_ratios_of_sums():
     assert m["success"] == 0.5 and m["fall_or_collision_rate"] == 0.5 and m["time_to_goal_s"] == 10.0
     lo, hi = m["falls_per_km_ci"]
     assert lo <= m["falls_per_km"] <= hi
+
+
+def test_falls_collisions_per_km_against_hand_computation():
+    eps = [_ep(1, 400.0, False), _ep(0, 600.0, collisions=1, collided=True), _ep(0, 500.0),
+           _ep(1, 500.0, False, collisions=1, collided=True)]  # a fall and a collision on the same step
+    m = aggregate(eps, seed=3, n_boot=500)
+    # (1 + 1 + 0 + 2) events over 2.0 km
+    assert m["falls_collisions_per_km"] == pytest.approx(4 / 2.0)
+    assert m["falls_collisions_per_km"] == pytest.approx(m["falls_per_km"] + m["collisions_per_km"])
+    lo, hi = m["falls_collisions_per_km_ci"]
+    assert lo <= 2.0 <= hi
+    # the other figures' intervals are those without it (it draws last from the generator)
+    old = {k: v for k, v in m.items() if not k.startswith("falls_collisions")}
+    assert aggregate(eps, seed=3, n_boot=500)["falls_per_km_ci"] == old["falls_per_km_ci"]
+    # hand-computed intervals: every episode at 2 events/km -> every resample is 2/km
+    same = aggregate([_ep(1, 500.0, False), _ep(0, 1000.0, collisions=2, collided=True)], seed=1)
+    assert same["falls_collisions_per_km_ci"] == [pytest.approx(2.0), pytest.approx(2.0)]
+    # two 1 km episodes with 1 and 0 events: resamples give 0 (p 1/4), 0.5 (1/2) or 1 /km (1/4), so the
+    # 2.5 % and 97.5 % quantiles are exactly 0 and 1
+    two = aggregate([_ep(0, 1000.0, collisions=1, collided=True), _ep(0, 1000.0)], seed=2, n_boot=2000)
+    assert two["falls_collisions_per_km"] == 0.5 and two["falls_collisions_per_km_ci"] == [0.0, 1.0]
+    assert "falls_collisions_per_km" in KEYS
 
 
 def test_episode_meter_against_hand_computation():

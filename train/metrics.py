@@ -22,7 +22,9 @@
 * ``interventions`` — onsets of a safety reflex overriding the driver (policy ``step_info()["shield"]``).
 
 :func:`aggregate` turns a list of them into per-controller figures with 95 % percentile-bootstrap
-intervals (seeded; rates per km are ratio estimators resampled by episode).
+intervals (seeded; rates per km are ratio estimators resampled by episode). ``falls_collisions_per_km``
+(issue 6's safety target) counts both kinds of event: (falls + collisions) / km, = falls_per_km +
+collisions_per_km, with its own interval (drawn after every other one, so theirs do not change).
 """
 
 from __future__ import annotations
@@ -169,6 +171,10 @@ def aggregate(episodes: Sequence[dict], seed: int = 0, n_boot: int = 2000) -> di
     out["time_to_goal_s_ci"] = list(bootstrap_ci(times, _mean, rng, n_boot))
     clear = [e["min_clearance_m"] for e in episodes if e["min_clearance_m"] is not None]
     out["min_clearance_worst_m"] = min(clear) if clear else None
+    events = np.array([e["falls"] + e["collisions"] for e in episodes], dtype=float)
+    rows = np.stack([events, dist], axis=1)
+    out["falls_collisions_per_km"] = _per_km(rows)
+    out["falls_collisions_per_km_ci"] = list(bootstrap_ci(rows, _per_km, rng, n_boot))
     out["distance_km"] = float(dist.sum() / 1000.0)
     out["errors"] = int(sum(1 for e in episodes if e.get("error")))
     out["falls"] = int(sum(e["falls"] for e in episodes))

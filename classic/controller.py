@@ -6,7 +6,8 @@ Each :meth:`ClassicalController.step`:
    ``update_gps`` with the frame's fix when it is a new one (not the one of the last tick);
 2. perception (App. C.2, §C.4.6): :class:`classic.curbs.CurbDetector` on a new laser scan, then
    :class:`classic.curb_margins.CurbTracker`; negative obstacles are also remembered in the world frame
-   (a drop that has passed under the scan line still bounds the speed, :meth:`drop_hazards`) until the
+   (a drop that has passed under the scan line still bounds the speed: :meth:`drop_hazards`,
+   :attr:`remembered_drops`) until the
    chair has travelled ``drop_memory_travel_m`` (odometry) since it was seen, or it is both behind the
    axle and farther than ``drop_memory_m``: never by time alone (a chair standing at a hole keeps it). The
    :class:`classic.curb_margins.FrontalDropDetector` follows the ground fit against the odometry: a drop
@@ -128,6 +129,21 @@ class ControllerConf:
             raise ConfigError(f"ControllerConf.history_len must be >= 0, got {self.history_len}")
 
 
+class ControllerStatus(NamedTuple):
+    """:attr:`ClassicalController.status`: the last tick's decision and trouble."""
+
+    active: str | None
+    """The arbiter priority that decided (classic.arbiter.Decision.active), None before the first tick."""
+    nav_index: int
+    blocked: str | None
+    """Why PlanAlgo found no way past an obstacle (the navigator stops), None when it did not."""
+    plan_fault: str | None
+    """Why the detour planning failed this tick (the route was kept), None when it did not."""
+    plan_faults: int
+    remembered_drops: int
+    frontal_drop: bool
+
+
 class Tick(NamedTuple):
     """One entry of :attr:`ClassicalController.history`."""
 
@@ -217,6 +233,20 @@ class ClassicalController:
     def pose(self) -> Pose2D:
         return self.estimate.pose
 
+    @property
+    def remembered_drops(self) -> np.ndarray:
+        """(N, 2) ENU m: the drop points remembered in the world frame (a copy; module docstring)."""
+        return self._drop_xy.copy()
+
+    @property
+    def status(self) -> ControllerStatus:
+        """What the last tick decided and any trouble (for logs and the operator display)."""
+        if not self._ready:
+            raise ControllerError("status before reset()")
+        blocked = None if self.blocked is None else self.blocked.reason
+        return ControllerStatus(self.active, self.nav_index, blocked, self.plan_fault, self.plan_faults,
+                                len(self._drop_xy), bool(self.frontal.active))
+
     # ------------------------------------------------------------------ the tick
     def step(self, frame: Frame) -> Command:
         """One 10 Hz tick: Frame in, Command out (module docstring for the order of the stages)."""
@@ -243,7 +273,7 @@ class ClassicalController:
         self._joystick_events(frame, pose)
         self.autonomy_command = self._autonomy(frame.t_s, pose)
         self.decision = arbitrate(c.mode, frame.joystick, self.autonomy_command, self.curb, c.arbiter, c.curb,
-                                  c.scanner, estop=frame.estop, extra_hazards=self._drop_hazards(pose),
+                                  c.scanner, estop=frame.estop, extra_hazards=self.drop_hazards(pose),
                                   laser_ok=laser_ok)
         cmd = self.decision.command
         self.history.append(Tick(frame.t_s, pose.x_m, pose.y_m, pose.theta_rad, cmd.v_m_s, cmd.omega_rad_s,
@@ -297,9 +327,12 @@ class ClassicalController:
         """Upper bound (m) of the distance ahead to the frontal drop, less the travel since its scan."""
         return max(self.frontal.distance_m - self._scan_travel_m, 1e-3)
 
-    def _drop_hazards(self, pose: Pose2D) -> tuple[Hazard, ...]:
-        """Remembered drop points as body-frame hazards (near ones only), and a frontal drop across the
-        corridor (lateral extent: the chair's half-width plus the arbiter's corridor margin)."""
+    def drop_hazards(self, pose: Pose2D | None = None) -> tuple[Hazard, ...]:
+        """The drop hazards step() gives the arbiter beside the current scan's (``extra_hazards``), seen
+        from ``pose`` (default: the current estimate): a frontal drop across the corridor (lateral extent:
+        the chair's half-width plus the arbiter's corridor margin, first), then each remembered drop
+        point ahead of the axle within ``drop_memory_m`` as a point hazard (body frame, m; edge=True)."""
+        pose = self.pose if pose is None else pose
         out = []
         if self.frontal.active and self.curb is not None:
             half = self.conf.scanner.half_width_m + self.conf.arbiter.corridor_margin_m
@@ -399,4 +432,4 @@ class ClassicalController:
         return wall_command(fit, c.wall, v_nominal_m_s=max(nav_cmd.v_m_s, 0.0))
 
 
-__all__ = ["ClassicalController", "ControllerConf", "ControllerError", "Tick"]
+__all__ = ["ClassicalController", "ControllerConf", "ControllerError", "ControllerStatus", "Tick"]

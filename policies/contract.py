@@ -138,9 +138,8 @@ def shield(ctl: ClassicalController, frame: Frame, command: Command, drops=None)
     """
     c = ctl.conf
     laser_ok = ctl.decision is None or ctl.decision.active != "no_laser"
-    # ClassicalController keeps its remembered drops private; this is the same call its step() makes.
-    if drops is None:
-        drops = ctl._drop_hazards(ctl.pose)
+    if drops is None:  # the same hazards the controller's step() gives its own arbitration
+        drops = ctl.drop_hazards(ctl.pose)
     return arbitrate("semi_autonomous", None, command, ctl.curb, c.arbiter, c.curb, c.scanner,
                      estop=frame.estop, extra_hazards=drops, laser_ok=laser_ok)
 
@@ -286,7 +285,7 @@ class ObservationBuilder:
         out = np.ones(2 * SECTORS)
         if ctl.curb is None:
             return out
-        drops = ctl._drop_hazards(ctl.pose) if drops is None else drops
+        drops = ctl.drop_hazards(ctl.pose) if drops is None else drops
         hazards = (*hazards_of(ctl.curb), *drops)
         for h in hazards:
             if h.edge:
@@ -340,7 +339,7 @@ class SharedAutonomy:
         self.frame = frame
         self.classical = self.ctl.step(frame)
         self.user = user_command(frame.joystick, self.conf.contract)
-        self._drops = self.ctl._drop_hazards(self.ctl.pose)  # once per tick, for the shield and the obs
+        self._drops = self.ctl.drop_hazards(self.ctl.pose)  # once per tick, for the shield and the obs
         return self.builder.build(frame, self.ctl, self.classical, self.prev_action, self._drops)
 
     def command(self, action) -> Command:

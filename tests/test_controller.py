@@ -284,6 +284,62 @@ def test_remembered_hole_still_holds_the_chair_after_30_s():
     np.testing.assert_array_equal(hole_scan(45.0, x, y).ranges_m, FLAT)  # the hole is no longer seen
 
 
+def test_drop_memory_expires_by_travel_and_drop_hazards_is_its_body_frame_view(monkeypatch):
+    """The hole is seen once from a standing chair, then flat scans: kept for 60 s standing still; the
+    chair then circles (radius 0.4 m, the hole stays within 3.2 m): kept until the odometry has travelled
+    drop_memory_travel_m (4 m), forgotten after. drop_hazards(pose) is the body-frame view of
+    remembered_drops (rotation oracle) and exactly what step() gives the arbiter."""
+    import classic.controller as controller
+
+    given = []
+
+    def spy(*args, **kwargs):
+        given.append(kwargs["extra_hazards"])
+        return arbitrate(*args, **kwargs)
+
+    arbitrate = controller.arbitrate
+    monkeypatch.setattr(controller, "arbitrate", spy)
+    conf = from_mapping(ControllerConf, {"mode": "manual", "path": "route"})
+    ctl = ClassicalController(conf)
+    ctl.reset(LINE, Pose2D(0.0, 4.0, math.pi / 2), 0.0)
+    def tick(t, v, w, scan):
+        ctl.step(Frame(t, Odometry(t, v, w, 0.1), Joystick(t, 0.0, 0.0), None, scan))
+
+    tick(0.1, 0.0, 0.0, hole_scan(0.1, 0.0, 4.0))
+    seen = ctl.remembered_drops
+    assert len(seen) >= 3 and ctl.status.remembered_drops == len(seen)
+    in_hole = (seen[:, 1] >= 6.0 - 1e-9) & (seen[:, 1] <= 6.6 + 0.05) & (np.abs(seen[:, 0]) <= 0.3 + 1e-9)
+    assert np.all(in_hole)
+    for k in range(2, 602):  # 60 s standing, flat scans (the hole no longer seen)
+        t = round(0.1 * k, 9)
+        tick(t, 0.0, 0.0, LaserScan(t, ANGLES, FLAT.copy(), GEOM.max_range_m))
+    np.testing.assert_array_equal(ctl.remembered_drops, seen)
+    pose = ctl.pose
+    hz = ctl.drop_hazards(pose)
+    c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+    d = seen - (pose.x_m, pose.y_m)
+    body = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+    body = body[(body[:, 0] > 0) & (np.hypot(*body.T) <= conf.drop_memory_m)]
+    np.testing.assert_allclose([(h.x_m, h.y_m) for h in hz], body, atol=1e-9)
+    assert all(h.kind == "negative" and h.lateral_min_m == h.lateral_max_m == h.y_m for h in hz)
+    assert given[-1] == hz and ctl.drop_hazards() == hz and ctl.active == "obstacle"
+    travelled, k = 0.0, 602
+    while travelled < 4.4:  # circle at 0.5 m/s, radius 0.4 m
+        t = round(0.1 * k, 9)
+        tick(t, 0.5, 1.25, LaserScan(t, ANGLES, FLAT.copy(), GEOM.max_range_m))
+        travelled += 0.05
+        k += 1
+        dist = np.hypot(*(seen - (ctl.pose.x_m, ctl.pose.y_m)).T)
+        assert dist.max() < 3.3
+        if travelled <= 3.9:
+            assert len(ctl.remembered_drops) == len(seen), travelled
+    assert len(ctl.remembered_drops) == 0 and ctl.drop_hazards() == ()
+    with pytest.raises(ConfigError):
+        ControllerConf(drop_cell_m=0.0)
+    with pytest.raises(ConfigError):
+        from_mapping(ControllerConf, {"drop_memory_s": 5.0})  # replaced by drop_memory_travel_m
+
+
 def test_same_frames_same_commands_bit_for_bit():
     conf = from_mapping(ControllerConf, {"mode": "semi_autonomous"})
 

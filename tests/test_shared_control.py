@@ -134,3 +134,52 @@ def test_pickle_and_shield_flag():
         clone.close()
     finally:
         env.close()
+
+
+def _hole_scan(t, y):
+    """The tilted laser of a chair at (0, y) heading +y over flat ground with a hole at world y 6.0-6.6 m,
+    x -0.3-0.3 m, 0.10 m deep (as tests/test_controller.py's hole_scan)."""
+    from classic.scanner import ScannerGeometry
+    from classic.types import LaserScan
+
+    geom = ScannerGeometry()
+    ang = geom.angles_rad
+    flat = geom.expected_range_flat(ang)
+    pts = geom.points_body(ang, flat)
+    wy, wx = y + pts[:, 0], -pts[:, 1]
+    inside = (wy >= 6.0) & (wy <= 6.6) & (np.abs(wx) <= 0.3)
+    r = np.where(inside, geom.expected_range_flat(ang, 0.10), flat)
+    return LaserScan(t, ang, np.minimum(r, geom.max_range_m), geom.max_range_m)
+
+
+def test_shield_holds_the_user_at_a_remembered_hole_for_30_s(monkeypatch):
+    """Issue 5 through the contract: a user at α = 0 holding full stick toward a 0.6 m hole that has
+    passed under the scan line; the shield (the controller's public drop_hazards, once per tick) stops the
+    chair's front short of the edge and still holds it 30 s later."""
+    import math
+
+    from classic.controller import ClassicalController, ControllerConf
+    from classic.route import Route
+    from classic.types import Frame, Joystick, Odometry, Pose2D
+    from policies.contract import SharedAutonomy, SharedConf
+
+    calls = []
+    public = ClassicalController.drop_hazards
+    monkeypatch.setattr(ClassicalController, "drop_hazards", lambda self, pose=None: calls.append(1)
+                        or public(self, pose))
+    line = Route.from_local(np.array([[0.0, 0.0], [0.0, 30.0]]), 45.5, -73.6, "line")
+    core = SharedAutonomy(SharedConf(controller=ControllerConf(mode="semi_autonomous", path="route")))
+    y, v = 1.0, 0.0
+    core.reset(line, Pose2D(0.0, y, math.pi / 2), 0.0)
+    rows = []
+    for k in range(1, 451):  # 45 s
+        t = round(0.1 * k, 9)
+        core.observe(Frame(t, Odometry(t, v, 0.0, 0.1), Joystick(t, 1.0, 0.0), None, _hole_scan(t, y)))
+        cmd = core.command([-1.0, 0.0, 0.0])  # α = 0: the user drives
+        v = cmd.v_m_s
+        y += v * 0.1
+        rows.append((t, y, v, cmd.source))
+    assert len(calls) == 2 * len(rows)  # the controller's own step() and the contract's, once each a tick
+    assert max(r[1] for r in rows) + 0.85 <= 6.0  # the chair's front never reaches the hole
+    late = [r for r in rows if r[0] >= 15.0]
+    assert late[0][1] > 4.9 and all(r[2] < 1e-3 and r[3] == "obstacle" for r in late)

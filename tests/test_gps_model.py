@@ -162,6 +162,44 @@ def test_5hz_epochs_whatever_the_caller_rate():
         assert results[10.0][k][0] == err
 
 
+def test_one_epoch_path_equals_the_block_path_bit_for_bit():
+    # sample() steps one epoch with Python floats; error_series() runs the same epochs with arrays. With
+    # frequent jumps and dropouts, over block boundaries (2048 epochs), the two agree exactly.
+    c = conf(jump_rate_hz=1.0 / 5.0, jump_min_s=0.2, jump_max_s=3.0, dropout_rate_hz=1.0 / 4.0,
+             dropout_min_s=0.2, dropout_max_s=2.0, shadow_noise_gain=3.0, shadow_wander_gain=2.0)
+    n, shadow = 5000, 0.4
+    ref = sim(c, seed=12).error_series(n, shadow=shadow)
+    g = sim(c, seed=12)
+    got = {name: [] for name in ("bias", "wander", "jump", "noise", "fix")}
+    for k in range(n):
+        assert g.sample(k / 5.0, 0.0, 0.0, shadow=shadow) is not None
+        p = g.last_parts
+        for name in got:
+            got[name].append(getattr(p, name))
+        assert p.jumping == bool(np.any(ref.jump[k] != 0.0))
+    for name, values in got.items():
+        assert np.array_equal(np.array(values), getattr(ref, name)), name
+    assert len(runs(np.any(ref.jump != 0.0, axis=1), ref.jump)) > 300 and np.count_nonzero(~ref.fix) > 200
+    # a caller that skips epochs at random mixes both paths and stays on the same sequence
+    g, rng, k = sim(c, seed=12), np.random.default_rng(0), 0
+    while k < n - 10:
+        k += int(rng.integers(1, 4))
+        g.sample(k / 5.0, 0.0, 0.0, shadow=shadow)
+        p = g.last_parts
+        assert p.fix == ref.fix[k] and p.total == tuple(ref.total[k].tolist()), k
+
+
+def test_utc_date_rolls_over_at_midnight_and_year_end():
+    g = sim(conf(utc_start_s=86400.0 - 0.6, date="2010-12-31"))
+    fixes = [g.sample(0.2 * k, 0.0, 0.0) for k in range(6)]
+    assert [f.date for f in fixes] == ["2010-12-31"] * 3 + ["2011-01-01"] * 3
+    assert [f.utc_s for f in fixes] == pytest.approx([86399.4, 86399.6, 86399.8, 0.0, 0.2, 0.4], abs=1e-9)
+    assert b",311210," in g.nmea(fixes[2]) and b",010111," in g.nmea(fixes[3])  # RMC ddmmyy
+    g = sim(conf(utc_start_s=0.0, date="2012-02-28"))
+    days = {g.sample(0.2 * k, 0.0, 0.0).date for k in range(0, 2 * 86400 * 5 + 1, 86400 * 5)}
+    assert days == {"2012-02-28", "2012-02-29", "2012-03-01"}  # leap day
+
+
 def test_fix_position_is_truth_plus_error():
     g = sim(seed=5)
     for k in range(20):

@@ -146,7 +146,27 @@ def test_deterministic_per_seed():
     assert ra == rb and encoders(12).radius_error != c.radius_error
 
 
-@pytest.mark.parametrize("args", [(0.1, 1.0, 0.0, 0.0), (0.1, float("nan"), 0.0, 0.1), (0.1, 1.0, 0.0, -0.1)])
+NAN, INF = float("nan"), float("inf")
+BAD = [(0.1, 1.0, 0.0, 0.0), (0.1, NAN, 0.0, 0.1), (0.1, 1.0, 0.0, -0.1), (NAN, 0.0, 0.0, 0.1),
+       (0.1, INF, 0.0, 0.1), (0.1, INF, -INF, 0.1), (0.1, 0.0, 0.0, NAN), (0.1, 0.0, 0.0, INF)]
+
+
+@pytest.mark.parametrize("args", BAD)
 def test_bad_input(args):
     with pytest.raises(SensorError):
         encoders().measure(*args)
+    with pytest.raises(SensorError):
+        encoders().from_wheel_angles(*args)
+
+
+def test_injected_sigmas_follow_the_period():
+    # sigma(dt)^2 = sigma_ref^2 ref_dt / dt minus the quantisation variance q^2 / (12 dt^2) (V) and
+    # q^2 / (3 L^2 dt^2) (Omega); asked in any order (the value per period is cached), same answers
+    enc = encoders(3)
+    q = 2.0 * math.pi * 0.5 * (enc.r_hat_m[0] + enc.r_hat_m[1]) / 4096
+    for dt in (0.1, 0.05, 0.1, 0.02, 0.05):
+        sv, sw = enc.injected_sigmas(dt)
+        assert sv**2 == pytest.approx(0.0022**2 * 0.1 / dt - q**2 / (12.0 * dt**2), rel=1e-12)
+        qw2 = q**2 / (3.0 * enc.track_hat_m**2 * dt**2)
+        assert sw**2 == pytest.approx(0.0135**2 * 0.1 / dt - qw2, rel=1e-12)
+        assert (sv, sw) == encoders(3).injected_sigmas(dt)

@@ -108,6 +108,11 @@ class GpsSimulator:
     ``t_s``; then a :class:`GpsFix` for the latest due epoch (earlier skipped epochs still advance the
     error state). In a dropout the receiver keeps talking: the fix has ``lat_deg = lon_deg = None``
     and ``quality = 0`` (``has_fix`` False), as a real receiver's empty sentences decode.
+
+    Random numbers are drawn in blocks of ``_BLOCK`` epochs (numpy); an epoch reached one at a time
+    (the usual caller) is then computed with Python floats on the block's rows (:meth:`_step`), several
+    at once with arrays (:meth:`_run`). Both consume the same rows with the same scalar arithmetic, so
+    the two paths give the same numbers bit for bit.
     """
 
     def __init__(self, conf: GpsErrorConf, frame, rng: np.random.Generator):
@@ -122,43 +127,77 @@ class GpsSimulator:
         sig = np.array([c.bias_sigma_m] * 3 + [c.wander_sigma_m] * 2)
         self._gm_s = sig * np.sqrt(1.0 - self._gm_a**2)
         self._gm = sig * rng.standard_normal(5)  # stationary state before epoch 0: bias x, y, z, wander x, y
-        self._buf: list[np.ndarray] = [np.empty((0, 5)), np.empty((0, _N_NORMAL)), np.empty((0, _N_UNIFORM))]
+        # buffered rows (Gauss-Markov states, normals, uniforms); rows before _pos are used
+        self._buf: tuple[np.ndarray, ...] = (np.empty((0, 5)), np.empty((0, _N_NORMAL)),
+                                             np.empty((0, _N_UNIFORM)))
+        self._pos = 0
+        self._rows: tuple[list, list, list] | None = None  # _buf[:, _rows_at:] as lists, for _step
+        self._rows_at = 0
         self._k = -1  # last epoch advanced
         self._jump_until = 0  # the current jump covers epochs < _jump_until
-        self._jump = np.zeros(2)
+        self._jump = (0.0, 0.0)
         self._drop_until = -1  # no fix for epochs < _drop_until; next dropout from _drop_until + 1
         self._last_row: tuple[float, ...] = ()
         self._last_true: tuple[float, float, float] | None = None  # (t_s, x, y) of the last fix
         self._last_t_s = -math.inf
+        self._day: float | None = None  # day index of the cached UTC date string _date
+        self._date = c.date
+        self._bw2 = c.bias_sigma_m**2 + c.wander_sigma_m**2
+        self._bw = max(math.hypot(c.bias_sigma_m, c.wander_sigma_m), 1e-9)
+        self._pe_dec = 1 if c.uere_m >= 0.5 else 3  # decimals of HPE / VPE / EPE
         self.last_error_m: tuple[float, float] | None = None
         """True ENU error (ex, ey) in m of the last returned fix; None after a no-fix epoch."""
         self.last_parts: GpsErrorParts | None = None
         """Error components of the last returned epoch (for tests and benchmarks)."""
 
     # ---- the error process ------------------------------------------------------------------------
+    def _fill(self, n: int) -> None:
+        """Make at least ``n`` unused epochs buffered, drawing whole blocks from the generator."""
+        have = len(self._buf[1]) - self._pos
+        if have >= n:
+            return
+        parts = [[b[self._pos:]] for b in self._buf]
+        for _ in range(-(-(n - have) // _BLOCK)):
+            normals = self._rng.standard_normal((_BLOCK, _N_NORMAL))
+            uniforms = self._rng.random((_BLOCK, _N_UNIFORM))
+            # x_k = a x_{k-1} + s n_k per state, continued from the last state (Gauss-Markov recursion)
+            gm = np.empty((_BLOCK, 5))
+            for j in range(5):
+                gm[:, j] = lfilter([self._gm_s[j]], [1.0, -self._gm_a[j]], normals[:, j],
+                                   zi=[self._gm_a[j] * self._gm[j]])[0]
+            self._gm = gm[-1].copy()
+            for lst, new in zip(parts, (gm, normals, uniforms), strict=True):
+                lst.append(new)
+        self._buf = tuple(np.concatenate(lst) for lst in parts)
+        self._pos = 0
+        self._rows = None
+
     def _take(self, n: int) -> list[np.ndarray]:
         """The next ``n`` epochs of (Gauss-Markov states, normals, uniforms), drawing blocks as needed."""
-        have = len(self._buf[1])
-        if have < n:
-            parts = [[b] for b in self._buf]
-            for _ in range(-(-(n - have) // _BLOCK)):
-                normals = self._rng.standard_normal((_BLOCK, _N_NORMAL))
-                uniforms = self._rng.random((_BLOCK, _N_UNIFORM))
-                # x_k = a x_{k-1} + s n_k per state, continued from the last state (Gauss-Markov recursion)
-                gm = np.empty((_BLOCK, 5))
-                for j in range(5):
-                    gm[:, j] = lfilter([self._gm_s[j]], [1.0, -self._gm_a[j]], normals[:, j],
-                                       zi=[self._gm_a[j] * self._gm[j]])[0]
-                self._gm = gm[-1].copy()
-                for lst, new in zip(parts, (gm, normals, uniforms), strict=True):
-                    lst.append(new)
-            self._buf = [np.concatenate(lst) for lst in parts]
-        out = [b[:n] for b in self._buf]
-        self._buf = [b[n:] for b in self._buf]
-        return out
+        self._fill(n)
+        i = self._pos
+        self._pos = i + n
+        return [b[i : i + n] for b in self._buf]
+
+    def _start_jump(self, k: int, u: list[float]) -> int:
+        """A jump starts at epoch ``k`` from the epoch's uniforms ``u`` (Python floats); its length."""
+        c = self.conf
+        amp = _log_uniform(u[1], c.jump_min_m, c.jump_max_m)
+        ang = 2.0 * math.pi * u[2]
+        self._jump = (amp * math.cos(ang), amp * math.sin(ang))
+        length = max(1, round(_log_uniform(u[3], c.jump_min_s, c.jump_max_s) / self._dt))
+        self._jump_until = k + length
+        return length
+
+    def _start_dropout(self, k: int, u: list[float]) -> int:
+        """A dropout starts at epoch ``k`` from the epoch's uniforms ``u``; its length in epochs."""
+        c = self.conf
+        length = max(1, round(_log_uniform(u[5], c.dropout_min_s, c.dropout_max_s) / self._dt))
+        self._drop_until = k + length
+        return length
 
     def _run(self, n: int, shadow: float) -> GpsErrorSeries:
-        """Advance ``n`` epochs at a constant ``shadow`` and return their error components."""
+        """Advance ``n`` epochs at a constant ``shadow`` and return their error components (arrays)."""
         c, dt = self.conf, self._dt
         gm, normals, u = self._take(n)
         k0 = self._k + 1
@@ -171,11 +210,7 @@ class GpsSimulator:
         for i in np.flatnonzero(u[:, 0] < p_jump).tolist():
             if k0 + i < self._jump_until:
                 continue
-            amp = _log_uniform(u[i, 1], c.jump_min_m, c.jump_max_m)
-            ang = 2.0 * math.pi * u[i, 2]
-            self._jump = np.array([amp * math.cos(ang), amp * math.sin(ang)])
-            length = max(1, round(_log_uniform(u[i, 3], c.jump_min_s, c.jump_max_s) / dt))
-            self._jump_until = k0 + i + length
+            length = self._start_jump(k0 + i, u[i].tolist())
             jump[i : i + length] = self._jump
         # dropouts (uniforms 4-5): at least one fix between two of them
         fix = ks >= self._drop_until
@@ -183,8 +218,7 @@ class GpsSimulator:
         for i in np.flatnonzero(u[:, 4] < p_drop).tolist():
             if k0 + i <= self._drop_until:
                 continue
-            length = max(1, round(_log_uniform(u[i, 5], c.dropout_min_s, c.dropout_max_s) / dt))
-            self._drop_until = k0 + i + length
+            length = self._start_dropout(k0 + i, u[i].tolist())
             fix[i : i + length] = False
         self._k = k0 + n - 1
         sig = c.noise_sigma_m * (1.0 + c.shadow_noise_gain * shadow)
@@ -192,6 +226,31 @@ class GpsSimulator:
         wander = (1.0 + c.shadow_wander_gain * shadow) * gm[:, 3:5]
         return GpsErrorSeries(t_s=ks * dt, bias=gm[:, 0:2], wander=wander, jump=jump,
                               noise=sig * normals[:, 5:7], fix=fix)
+
+    def _step(self, shadow: float, dropout: bool) -> GpsErrorParts:
+        """Advance one epoch: :meth:`_run` for ``n = 1`` with Python floats (same rows, same arithmetic)."""
+        self._fill(1)
+        if self._rows is None:
+            self._rows_at = self._pos
+            self._rows = tuple(b[self._pos :].tolist() for b in self._buf)
+        i = self._pos - self._rows_at
+        self._pos += 1
+        g, nr, u = self._rows[0][i], self._rows[1][i], self._rows[2][i]
+        c, dt = self.conf, self._dt
+        k = self._k = self._k + 1
+        if u[0] < c.jump_rate_hz * (1.0 + c.shadow_jump_gain * shadow) * dt and k >= self._jump_until:
+            self._start_jump(k, u)
+        fix = k >= self._drop_until
+        if u[4] < (c.dropout_rate_hz + c.dropout_shadow_rate_hz * shadow) * dt and k > self._drop_until:
+            self._start_dropout(k, u)
+            fix = False
+        sig = c.noise_sigma_m * (1.0 + c.shadow_noise_gain * shadow)
+        self._last_row = (*g, *nr)
+        wf = 1.0 + c.shadow_wander_gain * shadow
+        jumping = self._jump_until > k
+        return GpsErrorParts(bias=(g[0], g[1]), wander=(wf * g[3], wf * g[4]),
+                             jump=self._jump if jumping else (0.0, 0.0), noise=(sig * nr[5], sig * nr[6]),
+                             fix=fix and not dropout, jumping=jumping)
 
     def error_series(self, n_epochs: int, shadow: float = 0.0) -> GpsErrorSeries:
         """Advance ``n_epochs`` epochs at a constant ``shadow`` and return their error components.
@@ -210,7 +269,8 @@ class GpsSimulator:
         Skipped epochs advance at this ``shadow``. ``fix.t_s`` is ``t_s`` (receive time); ``utc_s`` is the
         epoch's. lat/lon are exact (truth + error); :meth:`nmea` rounds them to ``minute_decimals``.
         """
-        _check_shadow(shadow)
+        if not 0.0 <= shadow <= 1.0:
+            _check_shadow(shadow)
         if not (math.isfinite(t_s) and math.isfinite(x_m) and math.isfinite(y_m)):
             raise SensorError("GpsSimulator.sample: non-finite time or position")
         k = math.floor(t_s * self.conf.rate_hz + 1e-9)
@@ -219,46 +279,57 @@ class GpsSimulator:
         self._last_t_s = t_s
         if k <= self._k:
             return None
-        r = self._run(k - self._k, shadow)
-        parts = GpsErrorParts(bias=tuple(r.bias[-1].tolist()), wander=tuple(r.wander[-1].tolist()),
-                              jump=tuple(r.jump[-1].tolist()), noise=tuple(r.noise[-1].tolist()),
-                              fix=bool(r.fix[-1]) and not dropout, jumping=self._jump_until > k)
+        if k == self._k + 1:
+            parts = self._step(shadow, dropout)
+        else:
+            r = self._run(k - self._k, shadow)
+            parts = GpsErrorParts(bias=tuple(r.bias[-1].tolist()), wander=tuple(r.wander[-1].tolist()),
+                                  jump=tuple(r.jump[-1].tolist()), noise=tuple(r.noise[-1].tolist()),
+                                  fix=bool(r.fix[-1]) and not dropout, jumping=self._jump_until > k)
         self.last_parts = parts
         return self._make_fix(t_s, k, x_m, y_m, shadow, parts)
+
+    def _date_of(self, day: float) -> str:
+        """ISO UTC date ``day`` days after ``conf.date`` (formatted once per day)."""
+        if day != self._day:
+            self._date = (_dt.date.fromisoformat(self.conf.date) + _dt.timedelta(days=int(day))).isoformat()
+            self._day = day
+        return self._date
 
     def _make_fix(self, t_s: float, k: int, x_m: float, y_m: float, shadow: float,
                   parts: GpsErrorParts) -> GpsFix:
         c = self.conf
         utc = c.utc_start_s + k * self._dt
         day, utc_s = divmod(utc, 86400.0)
-        date = (_dt.date.fromisoformat(c.date) + _dt.timedelta(days=int(day))).isoformat()
+        date = self._date_of(day)
         utc_s = round(utc_s, 2)
         if not parts.fix:
             self.last_error_m = None
             self._last_true = None
             return GpsFix(t_s=t_s, utc_s=utc_s, date=date, quality=0, fix_mode=1, num_sats=0)
-        n = self._last_row[5:]  # this epoch's normals
+        row = self._last_row  # this epoch's Gauss-Markov states (0-4), then its normals (5-15)
         sig = c.noise_sigma_m * (1.0 + c.shadow_noise_gain * shadow)
-        ez = self._last_row[2] * c.vdop_ratio + sig * c.vdop_ratio * n[7]
-        n_hdop, n_vx, n_vy = n[8], n[9], n[10]
+        ez = row[2] * c.vdop_ratio + sig * c.vdop_ratio * row[12]
         sats = max(4, min(12, round(c.num_sats - 3.0 * shadow) - (1 if parts.jumping else 0)))
-        hdop = c.hdop * (1.0 + c.hdop_shadow_gain * shadow) * math.exp(c.hdop_jitter * n_hdop)
+        hdop = c.hdop * (1.0 + c.hdop_shadow_gain * shadow) * math.exp(c.hdop_jitter * row[13])
         hdop *= math.sqrt(c.num_sats / sats)
         hdop = max(0.5, round(hdop, 1))
         vdop = round(hdop * c.vdop_ratio, 1)
         pdop = round(math.hypot(hdop, vdop), 1)
-        level = math.sqrt(c.bias_sigma_m**2 + c.wander_sigma_m**2 + sig**2) / max(
-            math.hypot(c.bias_sigma_m, c.wander_sigma_m), 1e-9)
-        hpe = round(c.uere_m * hdop * level, 1 if c.uere_m >= 0.5 else 3)
-        vpe = round(hpe * c.vdop_ratio, 1 if c.uere_m >= 0.5 else 3)
-        epe = round(math.hypot(hpe, vpe), 1 if c.uere_m >= 0.5 else 3)
-        ex, ey = parts.total
+        level = math.sqrt(self._bw2 + sig**2) / self._bw
+        dec = self._pe_dec
+        hpe = round(c.uere_m * hdop * level, dec)
+        vpe = round(hpe * c.vdop_ratio, dec)
+        epe = round(math.hypot(hpe, vpe), dec)
+        b, w, j, n = parts.bias, parts.wander, parts.jump, parts.noise
+        ex, ey = b[0] + w[0] + j[0] + n[0], b[1] + w[1] + j[1] + n[1]  # GpsErrorParts.total
         lat, lon = self.frame.to_geodetic(x_m + ex, y_m + ey)
         speed, course = None, None
-        if self._last_true is not None and t_s > self._last_true[0]:
-            t0, x0, y0 = self._last_true
-            vx = (x_m - x0) / (t_s - t0) + c.speed_sigma_m_s * n_vx
-            vy = (y_m - y0) / (t_s - t0) + c.speed_sigma_m_s * n_vy
+        last = self._last_true
+        if last is not None and t_s > last[0]:
+            t0, x0, y0 = last
+            vx = (x_m - x0) / (t_s - t0) + c.speed_sigma_m_s * row[14]
+            vy = (y_m - y0) / (t_s - t0) + c.speed_sigma_m_s * row[15]
             speed = round(math.hypot(vx, vy) / KNOT_M_S, 2) * KNOT_M_S
             course = round(math.degrees(math.atan2(vx, vy)) % 360.0, 1) % 360.0
         self._last_true = (t_s, x_m, y_m)

@@ -104,9 +104,13 @@ class WheelEncoders:
         self.left_ticks = 0
         self.right_ticks = 0
         self._true_angles: tuple[float, float] = (0.0, 0.0)
+        self._sigmas: tuple[float, float, float] = (math.nan, 0.0, 0.0)  # (dt_s, sv, sw) last computed
 
     def injected_sigmas(self, dt_s: float) -> tuple[float, float]:
         """Std (m/s, rad/s) of the injected noise at period ``dt_s``: sigma(dt)^2 minus quantisation."""
+        cached = self._sigmas
+        if cached[0] == dt_s:
+            return cached[1], cached[2]
         c = self.conf
         scale = math.sqrt(c.ref_dt_s / dt_s)
         q = TWO_PI * 0.5 * (self.r_hat_m[0] + self.r_hat_m[1]) / c.ticks_per_rev
@@ -114,18 +118,20 @@ class WheelEncoders:
         qw2 = q * q / (3.0 * self.track_hat_m**2 * dt_s * dt_s)
         sv = math.sqrt(max((c.sigma_v_m_s * scale) ** 2 - qv2, 0.0))
         sw = math.sqrt(max((c.sigma_omega_rad_s * scale) ** 2 - qw2, 0.0))
+        self._sigmas = (dt_s, sv, sw)
         return sv, sw
 
     def measure(self, t_s: float, v_true: float, omega_true: float, dt_s: float) -> Odometry:
         """Odometry over the last ``dt_s`` for the chair's true speeds (m/s, rad/s) over that period."""
-        _check(t_s, dt_s, v_true, omega_true)
+        if not (dt_s > 0.0 and math.isfinite(t_s + dt_s + v_true + omega_true)):
+            _check(t_s, dt_s, v_true, omega_true)
         c = self.conf
-        n = self._rng.standard_normal(3)
+        n = self._rng.standard_normal(3).tolist()
         moving = abs(v_true) > c.rest_speed_m_s or abs(omega_true) * c.track_width_m > c.rest_speed_m_s
         diff = omega_true * c.track_width_m / 2.0  # true differential wheel speed, m/s
         if moving:
             diff = diff * (1.0 + c.turn_slip_gain_s_rad * abs(omega_true))
-            diff += c.turn_slip_noise * abs(omega_true) * float(n[2]) * c.track_width_m / 2.0
+            diff += c.turn_slip_noise * abs(omega_true) * n[2] * c.track_width_m / 2.0
         r = c.wheel_radius_m
         dphi_l = (v_true - diff) * dt_s / r
         dphi_r = (v_true + diff) * dt_s / r
@@ -137,8 +143,9 @@ class WheelEncoders:
 
     def from_wheel_angles(self, t_s: float, left_rad: float, right_rad: float, dt_s: float) -> Odometry:
         """Odometry from the true cumulative wheel rotation angles (rad, + = rolling forward)."""
-        _check(t_s, dt_s, left_rad, right_rad)
-        n = self._rng.standard_normal(3)
+        if not (dt_s > 0.0 and math.isfinite(t_s + dt_s + left_rad + right_rad)):
+            _check(t_s, dt_s, left_rad, right_rad)
+        n = self._rng.standard_normal(3).tolist()
         dphi_l = left_rad - self._true_angles[0]
         dphi_r = right_rad - self._true_angles[1]
         self._true_angles = (float(left_rad), float(right_rad))
@@ -147,12 +154,12 @@ class WheelEncoders:
         return self._integrate(t_s, dphi_l, dphi_r, dt_s, moving, n)
 
     def _integrate(self, t_s: float, dphi_l: float, dphi_r: float, dt_s: float, moving: bool,
-                   n: np.ndarray) -> Odometry:
+                   n: list[float]) -> Odometry:
         """Shared path: add noise to the wheel travel, quantise to counts, convert with r_hat, L_hat."""
         c = self.conf
         if moving:
             sv, sw = self.injected_sigmas(dt_s)
-            wv, ww = sv * float(n[0]), sw * float(n[1])
+            wv, ww = sv * n[0], sw * n[1]
             dphi_l += (wv - ww * self.track_hat_m / 2.0) * dt_s / self.r_hat_m[0]
             dphi_r += (wv + ww * self.track_hat_m / 2.0) * dt_s / self.r_hat_m[1]
         self._angle[0] += dphi_l
@@ -169,6 +176,8 @@ class WheelEncoders:
 
 
 def _check(t_s: float, dt_s: float, a: float, b: float) -> None:
+    """Raise for a non-finite input or ``dt_s <= 0``; callers test the cheap sum first (a sum that
+    overflowed with finite inputs lands here and passes)."""
     if not (math.isfinite(t_s) and math.isfinite(a) and math.isfinite(b)):
         raise SensorError("odometry: non-finite time, speed or angle")
     if not (math.isfinite(dt_s) and dt_s > 0.0):

@@ -7,9 +7,9 @@ Each :meth:`ClassicalController.step`:
 2. perception (App. C.2, §C.4.6): :class:`classic.curbs.CurbDetector` on a new laser scan, then
    :class:`classic.curb_margins.CurbTracker`; negative obstacles are also remembered in the world frame
    (a drop that has passed under the scan line still bounds the speed: :meth:`drop_hazards`,
-   :attr:`remembered_drops`) until the
-   chair has travelled ``drop_memory_travel_m`` (odometry) since it was seen, or it is both behind the
-   axle and farther than ``drop_memory_m``: never by time alone (a chair standing at a hole keeps it). The
+   :attr:`remembered_drops`) until the chair has travelled ``drop_memory_travel_m`` (odometry) since it
+   was last seen, or it is both behind the axle and farther than ``drop_memory_m``: never by time alone
+   (a chair standing at a hole keeps it). The
    :class:`classic.curb_margins.FrontalDropDetector` follows the ground fit against the odometry: a drop
    ahead spanning the scan (an outer corner's curb) becomes a hazard across the corridor
    (:attr:`frontal`) and the scan is read as :func:`classic.curb_margins.frontal_view`. A missing or

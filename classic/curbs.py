@@ -81,6 +81,10 @@ class CurbConf:
     """Weight of the attitude prior in the ground fit: at the pitch or roll bound a line pays this
     fraction of the cost of a scan all off the ground."""
     fit_min_points: int = 8
+    fit_stride: int = 3
+    """Ground-fit candidate search: two-point lines on every ``fit_stride``-th ROI beam, then all pairs
+    within ``fit_stride - 1`` beams of the best ``fit_refine_pairs`` of them (1 = all pairs, exhaustive)."""
+    fit_refine_pairs: int = 3
     edge_resume_m: float = 1.0
     """A run is an obstacle, not an edge, if sidewalk-level ground resumes within this lateral distance."""
     resume_beams: int = 3
@@ -114,6 +118,8 @@ class CurbConf:
             raise ValueError("need carry_tau_s > 0, width_hold_s >= 0, fit_min_points >= 2")
         if not self.frontal_window_m > 0.0:
             raise ValueError("need frontal_window_m > 0")
+        if self.fit_stride < 1 or self.fit_refine_pairs < 1:
+            raise ValueError("need fit_stride >= 1 and fit_refine_pairs >= 1")
 
 
 @dataclass(frozen=True)
@@ -192,6 +198,23 @@ class CurbObservation:
     """Known-clear lateral extent (right, left), positive magnitudes: no edge estimate lies beyond."""
 
 
+def _attitude(cpsi, spsi, dist, geom: ScannerGeometry):
+    """(pitch, roll, H) of ground line(s) given as (cos ψ, sin ψ, D): see :func:`_ground_from_line`."""
+    ca, sa = math.cos(geom.tilt_rad), math.sin(geom.tilt_rad)
+    h, f = geom.height_m, geom.forward_m
+    H = np.full(np.shape(dist), h)
+    for _ in range(4):
+        k = np.clip(H / dist, -1.0, 1.0)
+        b = np.sqrt(1.0 - k * k)
+        cu, sv = -k * cpsi, -k * spsi
+        nx = cu * ca + b * sa
+        nz = b * ca - cu * sa
+        # cos / sin of pitch = -atan2(nx, nz) and roll = atan2(sv, nz), without the trigonometry
+        rp, rr = np.hypot(nx, nz), np.hypot(sv, nz)
+        H = h * (nz / rp) * (nz / rr) + f * (nx / rp)
+    return -np.arctan2(nx, nz), np.arctan2(sv, nz), H
+
+
 def _ground_from_line(psi, dist, geom: ScannerGeometry):
     """Chair (pitch, roll) relative to the ground (REP-103: + nose down, + left side down) and the mount's
     height above it, implied by ground line(s) (ψ, D) for a chair pivoting about its axle on the ground.
@@ -199,28 +222,118 @@ def _ground_from_line(psi, dist, geom: ScannerGeometry):
     The line fixes the ground plane up to a rotation about it; the mount height closes it:
     H = h cos(pitch) cos(roll) - forward sin(pitch), solved by fixed-point iteration. Arrays allowed.
     """
-    a = geom.tilt_rad
     dist = np.asarray(dist, dtype=float)
-    H = np.full(dist.shape, geom.height_m)
+    return _attitude(np.cos(psi), np.sin(psi), dist, geom)
+
+
+def _ground_scalar(psi: float, dist: float, geom: ScannerGeometry) -> tuple[float, float, float]:
+    """:func:`_ground_from_line` for one line, in plain floats (the refinement's per-iteration call)."""
+    ca, sa = math.cos(geom.tilt_rad), math.sin(geom.tilt_rad)
+    h, f = geom.height_m, geom.forward_m
+    cpsi, spsi = math.cos(psi), math.sin(psi)
+    H = h
+    nx = nz = sv = 0.0
     for _ in range(4):
-        k = np.clip(H / dist, -1.0, 1.0)
-        b = np.sqrt(1.0 - k * k)
-        cu, sv = -k * np.cos(psi), -k * np.sin(psi)
-        nx = cu * math.cos(a) + b * math.sin(a)
-        nz = -cu * math.sin(a) + b * math.cos(a)
-        pitch, roll = -np.arctan2(nx, nz), np.arctan2(sv, nz)
-        H = geom.height_m * np.cos(pitch) * np.cos(roll) - geom.forward_m * np.sin(pitch)
-    return pitch, roll, H
+        k = min(max(H / dist, -1.0), 1.0)
+        b = math.sqrt(1.0 - k * k)
+        cu, sv = -k * cpsi, -k * spsi
+        nx = cu * ca + b * sa
+        nz = b * ca - cu * sa
+        rp, rr = math.hypot(nx, nz), math.hypot(sv, nz)
+        H = h * (nz / rp) * (nz / rr) + f * (nx / rp)
+    return -math.atan2(nx, nz), math.atan2(sv, nz), H
 
 
 def _tls_line(P: np.ndarray) -> tuple[float, float]:
+    """Total-least-squares line (ψ, D >= 0) of points (N, 2): closed-form 2x2 principal axes."""
     c = P.mean(axis=0)
-    _, _, vt = np.linalg.svd(P - c, full_matrices=False)
-    n = vt[-1]
-    d = float(n @ c)
+    X = P - c
+    sxx, syy, sxy = float(X[:, 0] @ X[:, 0]), float(X[:, 1] @ X[:, 1]), float(X[:, 0] @ X[:, 1])
+    theta = 0.5 * math.atan2(2.0 * sxy, sxx - syy)  # direction of the largest spread
+    n0, n1 = -math.sin(theta), math.cos(theta)
+    d = n0 * float(c[0]) + n1 * float(c[1])
     if d < 0.0:
-        n, d = -n, -d
-    return math.atan2(n[1], n[0]), d
+        n0, n1, d = -n0, -n1, -d
+    return math.atan2(n1, n0), d
+
+
+@dataclass(frozen=True)
+class _FitData:
+    """Per-scan arrays of the candidate search (the ROI's valid beams)."""
+
+    P: np.ndarray
+    Pc: np.ndarray
+    """Corridor beams only."""
+    w: np.ndarray
+    prior_scale: float
+
+
+def _score_pairs(data: _FitData, i: np.ndarray, j: np.ndarray, geom: ScannerGeometry, conf: CurbConf):
+    """MSAC cost of the lines through point pairs (i, j) within the attitude bounds.
+
+    Returns (psi, dist, cost, dev, i, j) of the admissible pairs only.
+    """
+    P = data.P
+    du, dv = P[j, 0] - P[i, 0], P[j, 1] - P[i, 1]
+    norm = np.hypot(du, dv) + 1e-12
+    nx, ny = dv / norm, -du / norm
+    dist = nx * P[i, 0] + ny * P[i, 1]
+    flip = np.where(dist < 0.0, -1.0, 1.0)
+    nx, ny, dist = nx * flip, ny * flip, np.abs(dist)
+    pitch, roll, H = _attitude(nx, ny, dist, geom)
+    ok = np.flatnonzero((dist > H) & (np.abs(pitch) <= conf.max_pitch_rad)
+                        & (np.abs(roll) <= conf.max_roll_rad))
+    nx, ny, dist, H, pitch, roll = nx[ok], ny[ok], dist[ok], H[ok], pitch[ok], roll[ok]
+    # z_k(beam) = H (1 - (u cos ψ + v sin ψ) / D), as one matrix product
+    A = np.stack([nx, ny], axis=1) * (H / dist)[:, None]
+    tau2 = conf.ground_tolerance_m**2
+    z = H[:, None] - A @ data.P.T
+    prior = (pitch / conf.max_pitch_rad) ** 2 + (roll / conf.max_roll_rad) ** 2
+    cost = np.minimum(z * z, tau2) @ data.w + data.prior_scale * prior
+    zc = H[:, None] - A @ data.Pc.T
+    support = (np.abs(zc) <= conf.ground_tolerance_m).sum(axis=1)
+    cost[support < conf.resume_beams] = np.inf
+    psi = np.arctan2(ny, nx)
+    dev = np.abs(dist / geom.reference_range_m - 1.0) + np.abs(psi)
+    return psi, dist, cost, dev, i[ok], j[ok]
+
+
+def _pairs(pos: np.ndarray, gap: int) -> tuple[np.ndarray, np.ndarray]:
+    """All (i, j) of ``pos`` (sorted beam positions) with pos[j] - pos[i] >= gap, as positions."""
+    a, b = np.triu_indices(len(pos), k=1)
+    keep = pos[b] - pos[a] >= gap
+    return pos[a[keep]], pos[b[keep]]
+
+
+def _candidate_search(data: _FitData, geom: ScannerGeometry, conf: CurbConf):
+    """Best two-point line (ψ, D) or None: coarse pairs on every ``fit_stride``-th beam, then all pairs
+    around the best few coarse ones (the TLS refinement follows); ``fit_stride`` 1 is exhaustive."""
+    n = len(data.P)
+    gap = max(2, n // 8)
+    s = conf.fit_stride
+    if s <= 1:
+        i, j = np.triu_indices(n, k=gap)
+        res = _score_pairs(data, i, j, geom, conf)
+    else:
+        pos = np.unique(np.append(np.arange(0, n, s), n - 1))
+        res = _score_pairs(data, *_pairs(pos, gap), geom, conf)
+        cost = res[2]
+        top = np.argsort(cost, kind="stable")[: conf.fit_refine_pairs]
+        top = top[np.isfinite(cost[top])]
+        if len(top):
+            r = np.arange(-(s - 1), s)
+            di, dj = (a.ravel() for a in np.meshgrid(r, r, indexing="ij"))
+            fi = (res[4][top][:, None] + di[None, :]).ravel()
+            fj = (res[5][top][:, None] + dj[None, :]).ravel()
+            keep = (fi >= 0) & (fj < n) & (fj - fi >= gap)
+            code = np.unique(fi[keep] * n + fj[keep])
+            fine = _score_pairs(data, code // n, code % n, geom, conf)
+            res = tuple(np.concatenate([a, b]) for a, b in zip(res, fine, strict=True))
+    psi, dist, cost, dev = res[:4]
+    if not len(cost):
+        return None
+    k = int(np.lexsort((dev, cost))[0])
+    return (float(psi[k]), float(dist[k])) if np.isfinite(cost[k]) else None
 
 
 def fit_ground(u, v, valid, fit_mask, geom: ScannerGeometry, conf: CurbConf) -> GroundFit:
@@ -232,99 +345,95 @@ def fit_ground(u, v, valid, fit_mask, geom: ScannerGeometry, conf: CurbConf) -> 
     best = None
     if len(sel) >= conf.fit_min_points:
         P = P_all[sel]
-        i, j = np.triu_indices(len(sel), k=max(2, len(sel) // 8))
-        dv = P[j] - P[i]
-        n = np.stack([dv[:, 1], -dv[:, 0]], axis=1)
-        n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
-        dist = np.einsum("kd,kd->k", n, P[i])
-        n[dist < 0] *= -1
-        dist = np.abs(dist)
-        psi = np.arctan2(n[:, 1], n[:, 0])
-        pitch, roll, H = _ground_from_line(psi, dist, geom)
-        ok = (dist > H) & (np.abs(pitch) <= conf.max_pitch_rad) & (np.abs(roll) <= conf.max_roll_rad)
-        if ok.any():
-            z = H[ok, None] * (1.0 - (P @ n[ok].T).T / dist[ok, None])
-            # MSAC: truncated quadratic cost; a line bridging a step or a shallow dip pays for the
-            # residuals its tilt leaves across the sidewalk, the true ground only for the off-level beams
-            # plus a prior on the attitude (a chair is seldom pitched or rolled much on its ground),
-            # which decides between a near level ground and a far one of similar support
-            # Beams are weighted by how near ahead they meet flat ground (the chair stands on the
-            # surface around its own heading, whatever the tilt makes the ROI span laterally).
-            tau2 = conf.ground_tolerance_m**2
-            w = np.exp(-0.5 * (P[:, 1] / conf.fit_sigma_m) ** 2)
-            prior = (pitch[ok] / conf.max_pitch_rad) ** 2 + (roll[ok] / conf.max_roll_rad) ** 2
-            cost = np.minimum(z * z, tau2) @ w + conf.attitude_prior * w.sum() * tau2 * prior
-            dev = np.abs(dist[ok] / d0 - 1.0) + np.abs(psi[ok])
-            # the chair's ground must show in its own corridor ahead; if nothing does (a bin or a box
-            # right ahead), keep the nominal ground rather than adopt a far one seen beside it
-            corridor = np.abs(P[:, 1]) <= geom.half_width_m + conf.corridor_margin_m
-            support = (np.abs(z) <= conf.ground_tolerance_m)[:, corridor].sum(axis=1)
-            cost[support < conf.resume_beams] = np.inf
-            k = int(np.lexsort((dev, cost))[0])
-            if np.isfinite(cost[k]):
-                best = (float(psi[ok][k]), float(dist[ok][k]))
+        # MSAC: truncated quadratic cost; a line bridging a step or a shallow dip pays for the
+        # residuals its tilt leaves across the sidewalk, the true ground only for the off-level beams
+        # plus a prior on the attitude (a chair is seldom pitched or rolled much on its ground),
+        # which decides between a near level ground and a far one of similar support
+        # Beams are weighted by how near ahead they meet flat ground (the chair stands on the
+        # surface around its own heading, whatever the tilt makes the ROI span laterally).
+        # The chair's ground must show in its own corridor ahead; if nothing does (a bin or a box
+        # right ahead), keep the nominal ground rather than adopt a far one seen beside it.
+        w = np.exp(-0.5 * (P[:, 1] / conf.fit_sigma_m) ** 2)
+        corridor = np.abs(P[:, 1]) <= geom.half_width_m + conf.corridor_margin_m
+        data = _FitData(P, P[corridor], w, conf.attitude_prior * float(w.sum()) * conf.ground_tolerance_m**2)
+        best = _candidate_search(data, geom, conf)
     if best is None:
         log.debug("curbs: ground fit failed, nominal ground")
         return GroundFit(0.0, d0, 0.0, 0.0, h, 0.0, 0, conf.ground_tolerance_m, "nominal")
     psi, dist = best
     inl = np.zeros(len(u), dtype=bool)
     tol = conf.ground_tolerance_m
+    state = None
+    att = _ground_scalar(psi, dist, geom)  # (pitch, roll, H) of the current line
     for _ in range(4):
-        H = float(_ground_from_line(psi, dist, geom)[2])
-        z = H * (1.0 - (u * math.cos(psi) + v * math.sin(psi)) / dist)
+        if state == (psi, dist, tol):
+            break  # a fixed point: the next iteration would repeat this one exactly
+        state = (psi, dist, tol)
+        z = att[2] * (1.0 - (u * math.cos(psi) + v * math.sin(psi)) / dist)
         inl = _main_run(valid & (np.abs(z) <= tol))
         # tighten the band to the observed noise (4 robust sigmas, >= 3 mm) so low obstacles
         # (a pole's foot, a shallow ramp) do not bias the refit
-        if inl.any():
-            mad = float(np.median(np.abs(z[inl] - np.median(z[inl]))))
-            tol = float(np.clip(4.0 * 1.4826 * mad, 0.003, conf.ground_tolerance_m))
-        if inl.sum() < conf.fit_min_points:
+        n_inl = int(np.count_nonzero(inl))
+        if n_inl:
+            zi = z[inl]
+            mad = _median(np.abs(zi - _median(zi)))
+            tol = min(max(4.0 * 1.4826 * mad, 0.003), conf.ground_tolerance_m)
+        if n_inl < conf.fit_min_points:
             break
         p2, d2 = _tls_line(P_all[inl])
-        pt, rl, H2 = _ground_from_line(p2, d2, geom)
-        if d2 <= H2 or abs(pt) > conf.max_pitch_rad or abs(rl) > conf.max_roll_rad:
+        att2 = _ground_scalar(p2, d2, geom)
+        if d2 <= att2[2] or abs(att2[0]) > conf.max_pitch_rad or abs(att2[1]) > conf.max_roll_rad:
             break
-        psi, dist = p2, d2
-    pitch, roll, H = _ground_from_line(psi, dist, geom)
+        psi, dist, att = p2, d2, att2
+    pitch, roll, H = att
     return GroundFit(psi, dist, float(pitch), float(roll), float(H), -h * (dist / d0 - 1.0), int(inl.sum()),
                      tol, "fit")
-
-
-def _longest_run(mask: np.ndarray) -> np.ndarray:
-    """Per row, the longest run of True after closing gaps of <= 2 beams (a line crossing a step is
-    inlier on both sides of it but not at it, so the ground the chair is on wins by contiguity)."""
-    pad = np.pad(mask, ((0, 0), (1, 1)))
-    dil = pad[:, :-2] | pad[:, 1:-1] | pad[:, 2:]
-    pad = np.pad(dil, ((0, 0), (1, 1)), constant_values=True)
-    closed = pad[:, :-2] & pad[:, 1:-1] & pad[:, 2:]
-    idx = np.arange(mask.shape[1])
-    last_off = np.maximum.accumulate(np.where(closed, -1, idx), axis=1)
-    return (idx - last_off).max(axis=1)
 
 
 def _main_run(mask: np.ndarray) -> np.ndarray:
     """The True beams of the longest gap-closed run only: far beams that cross the line by chance
     would otherwise dominate the refit by their leverage."""
     keep = np.zeros_like(mask)
-    runs = _runs(mask)
-    if not runs:
+    s, e = _run_bounds(mask)
+    if not len(s):
         return keep
-    merged = [list(runs[0])]
-    for a, b in runs[1:]:
-        if a - merged[-1][1] <= 3:
-            merged[-1][1] = b
-        else:
-            merged.append([a, b])
-    a, b = max(merged, key=lambda ab: mask[ab[0] : ab[1] + 1].sum())
+    group = np.concatenate(([0], np.cumsum(s[1:] - e[:-1] > 3)))  # runs <= 3 beams apart merge
+    g = int(np.argmax(np.bincount(group, weights=e - s + 1)))  # the first of the most supported
+    members = np.flatnonzero(group == g)
+    a, b = s[members[0]], e[members[-1]]
     keep[a : b + 1] = mask[a : b + 1]
     return keep
 
 
+def _run_bounds(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First and last indices (arrays) of the True runs of a 1-D boolean array."""
+    m = np.zeros(len(mask) + 2, dtype=bool)
+    m[1:-1] = mask
+    edges = np.flatnonzero(m[1:] != m[:-1])
+    return edges[::2], edges[1::2] - 1
+
+
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """(first, last) index pairs of the True runs of a 1-D boolean array."""
-    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
-    d = np.diff(m)
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1, strict=True))
+    s, e = _run_bounds(mask)
+    return list(zip(s.tolist(), e.tolist(), strict=True))
+
+
+def _has_run(mask: np.ndarray, length: int) -> bool:
+    """Whether a 1-D boolean array holds a run of at least ``length`` True values."""
+    if length <= 1:
+        return bool(mask.any())
+    if len(mask) < length:
+        return False
+    cs = np.concatenate(([0], np.cumsum(mask)))
+    return bool(np.any(cs[length:] - cs[:-length] == length))
+
+
+def _median(x: np.ndarray) -> float:
+    """np.median of a small non-empty 1-D array, without its generic machinery."""
+    s = np.sort(x)
+    m = len(s) // 2
+    return float(s[m]) if len(s) % 2 else 0.5 * float(s[m - 1] + s[m])
 
 
 def margins(den1_y: float | None, den2_y: float | None, geom: ScannerGeometry):
@@ -335,34 +444,53 @@ def margins(den1_y: float | None, den2_y: float | None, geom: ScannerGeometry):
 
 
 class CurbDetector:
-    """Stateless per-scan analysis: ``detect(scan) -> CurbObservation``."""
+    """Per-scan analysis: ``detect(scan) -> CurbObservation``. Its only state is a cache of the beam
+    angles' constants (directions, ROI), which does not change the result."""
 
     def __init__(self, geometry: ScannerGeometry | None = None, conf: CurbConf | None = None):
         self.geom = geometry or ScannerGeometry()
         self.conf = conf or CurbConf()
+        self._beams: tuple | None = None
+        self._mount = np.array([self.geom.forward_m, 0.0, self.geom.height_m])
+        self._y_default = tuple(abs(float(self.geom.ground_lateral_m(math.radians(d))))
+                                for d in (self.conf.den1_default_deg, self.conf.den2_default_deg))
+
+    def _beam_table(self, ang: np.ndarray) -> tuple:
+        """(cos β, sin β, degrees, ROI mask, body directions (N, 3), index of 90°) of these angles, cached."""
+        cached = self._beams
+        if cached is not None and len(cached[0]) == len(ang) and np.array_equal(cached[0], ang):
+            return cached[1:]
+        if np.any(np.diff(ang) <= 0.0):
+            raise CurbError("laser scan needs >= 3 beams with strictly increasing angles")
+        beta = ang - math.pi / 2
+        deg = np.degrees(ang)
+        roi = (deg >= self.conf.roi_deg[0]) & (deg <= self.conf.roi_deg[1])
+        table = (np.cos(beta), np.sin(beta), deg, roi, self.geom.directions_body(ang),
+                 int(np.argmin(np.abs(ang - math.pi / 2))))
+        self._beams = (ang.copy(), *table)
+        return table
 
     def detect(self, scan: LaserScan) -> CurbObservation:
         geom, conf = self.geom, self.conf
         ang = np.asarray(scan.angles_rad, dtype=float)
         r = np.asarray(scan.ranges_m, dtype=float)
-        if ang.ndim != 1 or len(ang) < 3 or np.any(np.diff(ang) <= 0.0):
-            raise CurbError("laser scan needs >= 3 beams with strictly increasing angles")
+        if ang.ndim != 1 or len(ang) < 3 or r.shape != ang.shape:
+            raise CurbError("laser scan needs >= 3 beams with strictly increasing angles, one range each")
+        cosb0, sinb0, deg, roi, dirs, i90 = self._beam_table(ang)
         if np.any(r < 0.0):
             raise CurbError("laser scan has negative ranges")
         max_r = min(scan.max_range_m, geom.max_range_m)
         valid = np.isfinite(r) & (r < max_r * (1.0 - 1e-6)) & (r > 0.0)
         rv = np.where(valid, r, 0.0)
-        beta = ang - math.pi / 2
-        u, v = rv * np.cos(beta), rv * np.sin(beta)
-        deg = np.degrees(ang)
-        roi = (deg >= conf.roi_deg[0]) & (deg <= conf.roi_deg[1])
+        u, v = rv * cosb0, rv * sinb0
         g = fit_ground(u, v, valid, roi, geom, conf)
-        cosb = np.cos(beta - g.psi_rad)
-        with np.errstate(divide="ignore"):
-            expected = np.where(cosb > 1e-9, g.dist_m / np.maximum(cosb, 1e-9), np.inf)
+        cosb = cosb0 * math.cos(g.psi_rad) + sinb0 * math.sin(g.psi_rad)  # cos(β - ψ)
+        expected = np.full(len(r), np.inf)
+        np.divide(g.dist_m, cosb, out=expected, where=cosb > 1e-9)
         heights = np.where(valid, g.mount_height_m * (1.0 - rv / expected), np.nan)
         cls = np.zeros(len(r), dtype=np.int8)  # 0 ground, -1 below, +1 above, 2 unknown
-        cls[valid & (heights <= -conf.drop_threshold_m)] = -1
+        below = valid & (heights <= -conf.drop_threshold_m)
+        cls[below] = -1
         cls[valid & (heights >= conf.rise_threshold_m)] = 1
         cls[valid & (cls == 0) & (np.abs(heights) > g.band_m)] = 2  # between the ground band and a threshold
         noret = ~valid
@@ -371,68 +499,66 @@ class CurbDetector:
         for a, b in _runs(deep):
             if b - a + 1 >= conf.noreturn_min_beams:
                 cls[a : b + 1] = -1
-        cls[valid & (heights <= -conf.drop_threshold_m)] = -1  # a deep run next to real drops joins them
+        cls[below] = -1  # a deep run next to real drops joins them
         # hazard points: the ground's end for negative beams, the hit surface for positive ones
         land_t = np.where(np.isfinite(expected), expected, max_r)
-        land = geom.points_body(ang, land_t)
-        hit = geom.points_body(ang, np.where(valid, r, land_t))
-        haz = np.where((cls == -1)[:, None], land, hit)
+        land = dirs * land_t[:, None] + self._mount
+        hit = dirs * np.where(valid, r, land_t)[:, None] + self._mount
+        neg = cls == -1
+        haz = np.where(neg[:, None], land, hit)
         obstacles = self._obstacles(cls, heights, r, expected, valid, haz)
-        i90 = int(np.argmin(np.abs(ang - math.pi / 2)))
         right = self._side(np.arange(i90, -1, -1), cls, heights, haz, land, hit, valid, obstacles)
         left = self._side(np.arange(i90, len(ang)), cls, heights, haz, land, hit, valid, obstacles)
-        obstacles = [dataclasses.replace(o, edge=(o.first_beam, o.last_beam) in right[2] | left[2])
+        edges = right[2] | left[2]
+        obstacles = [dataclasses.replace(o, edge=True) if (o.first_beam, o.last_beam) in edges else o
                      for o in obstacles]
         den1, den2, bounds = self._scenario(deg, right, left)
         scenario = {(True, True): 1, (True, False): 2, (False, True): 3, (False, False): 4}[
             (den1.source == "measured", den2.source == "measured")]
         corridor = geom.half_width_m + conf.corridor_margin_m
-        ahead = [o for o in range(len(r)) if cls[o] in (-1, 1) and abs(haz[o, 1]) <= corridor]
+        ahead = (neg | (cls == 1)) & (np.abs(haz[:, 1]) <= corridor)
         mrdd, mrdg = margins(den1.y_m, den2.y_m, geom)
         return CurbObservation(
             t_s=scan.t_s, den1=den1, den2=den2, mrdd_m=mrdd, mrdg_m=mrdg, scenario=scenario,
             negative=tuple(o for o in obstacles if o.kind == "negative"),
             positive=tuple(o for o in obstacles if o.kind == "positive"),
-            nearest_ahead_m=float(haz[ahead, 0].min()) if ahead else None,
+            nearest_ahead_m=float(haz[ahead, 0].min()) if ahead.any() else None,
             ground=g, heights_m=heights, bounds_m=bounds)
 
     def _obstacles(self, cls, heights, r, expected, valid, haz) -> list[Obstacle]:
         out = []
         for sign, kind in ((-1, "negative"), (1, "positive")):
             for a, b in _runs(cls == sign):
-                idx = np.arange(a, b + 1)
-                near = idx[np.argmin(np.abs(haz[idx, 1]))]
-                hv = heights[idx][valid[idx]]
+                idx = slice(a, b + 1)
+                ay = haz[idx, 1]
+                near = a + int(np.argmin(np.abs(ay)))
+                ok = valid[idx]
+                hv = heights[idx][ok]
                 ext = (float(hv.min()) if sign < 0 else float(hv.max())) if len(hv) else -math.inf
-                jumps = np.abs(r[idx] - expected[idx])[valid[idx]]
-                out.append(Obstacle(kind, int(a), int(b), float(haz[near, 0]), float(haz[near, 1]),
+                jumps = np.abs(r[idx] - expected[idx])[ok]
+                out.append(Obstacle(kind, a, b, float(haz[near, 0]), float(haz[near, 1]),
                                     float(r[near]), ext, float(jumps.max()) if len(jumps) else math.inf,
-                                    float(haz[idx, 1].min()), float(haz[idx, 1].max()), False))
+                                    float(ay.min()), float(ay.max()), False))
         return sorted(out, key=lambda o: o.first_beam)
 
     def _side(self, order, cls, heights, haz, land, hit, valid, obstacles):
-        """Walk outward from 90°: (edge (beam, |y|, kind, depth) or None, last ground |y|, edge runs)."""
+        """Walk outward from 90°: (edge (beam, |y|, kind, depth) or None, last ground |y|, edge runs).
+
+        Each run of off-level beams (``order`` positions k..m-1) is an edge unless sidewalk-level ground
+        resumes beyond it within ``edge_resume_m``; the first edge ends the walk."""
         conf = self.conf
-        run_of = {}
-        for o in obstacles:
-            for k in range(o.first_beam, o.last_beam + 1):
-                run_of[k] = (o.first_beam, o.last_beam)
         c = cls[order]
-        kg = -1  # position in ``order`` of the last sidewalk-level beam
-        k = 0
-        while k < len(order):
-            if c[k] in (0, 2):
-                kg = k if c[k] == 0 else kg
-                k += 1
+        ay_land = np.abs(land[order, 1])
+        ay_haz = np.abs(haz[order, 1])
+        ground = c == 0
+        gpos = np.flatnonzero(ground)
+        for k, last in _runs((c == -1) | (c == 1)):
+            m = last + 1
+            ok = ground[m:] & (ay_land[m:] <= ay_haz[k:m].max() + conf.edge_resume_m)
+            if _has_run(ok, conf.resume_beams):
                 continue
-            m = k
-            while m < len(order) and c[m] in (-1, 1):
-                m += 1
-            y_end = np.abs(haz[order[k:m], 1]).max()
-            ok = (c[m:] == 0) & (np.abs(land[order[m:], 1]) <= y_end + conf.edge_resume_m)
-            if any(b - a + 1 >= conf.resume_beams for a, b in _runs(ok)):
-                k = m
-                continue
+            j = int(np.searchsorted(gpos, k)) - 1
+            kg = int(gpos[j]) if j >= 0 else -1  # position of the last sidewalk-level beam before the run
             # the edge lies between where the last ground beam and the next one meet the ground;
             # a beam that hit the curb face or the wall inside that bracket gives it directly
             a = order[max(kg, 0)]
@@ -442,13 +568,15 @@ class CurbDetector:
             y_hit = np.abs(hit[mid, 1])
             face = valid[mid] & (y_hit >= lo) & (y_hit <= hi)
             y = float(y_hit[face].min()) if face.any() else 0.5 * (lo + hi)
-            runs = {run_of[int(i)] for i in order[k:m] if int(i) in run_of}
+            b_lo, b_hi = sorted((int(order[k]), int(order[last])))
+            runs = {(o.first_beam, o.last_beam) for o in obstacles
+                    if o.first_beam <= b_hi and o.last_beam >= b_lo}
             hv = heights[order[k:m]]
             hv = hv[np.isfinite(hv)]
-            depth = float(-np.median(hv)) if c[k] == -1 and len(hv) else None
+            depth = -_median(hv) if c[k] == -1 and len(hv) else None
             return (int(order[k]), y, "drop" if c[k] == -1 else "wall", depth), \
-                (abs(land[order[kg], 1]) if kg >= 0 else 0.0), runs
-        return None, (abs(land[order[kg], 1]) if kg >= 0 else 0.0), set()
+                (float(ay_land[kg]) if kg >= 0 else 0.0), runs
+        return None, (float(ay_land[gpos[-1]]) if len(gpos) else 0.0), set()
 
     def _scenario(self, deg, right, left):
         """§C.4.6 search windows and §B.4 defaults: (den1, den2, known-clear bounds)."""
@@ -465,8 +593,7 @@ class CurbDetector:
         den2 = None
         if e2 and e2[2] == "drop" and deg[e2[0]] <= limit2:
             den2 = EdgeEstimate(e2[1], "measured", e2[0], e2[3], bool(deg[e2[0]] <= conf.roi_deg[1]))
-        y_def1 = abs(float(self.geom.ground_lateral_m(math.radians(conf.den1_default_deg))))
-        y_def2 = abs(float(self.geom.ground_lateral_m(math.radians(conf.den2_default_deg))))
+        y_def1, y_def2 = self._y_default
         if den1 is None:
             den1 = EdgeEstimate(-min(y_def1, bound1), "provisional" if den2 else "estimated")
         if den2 is None:

@@ -9,6 +9,7 @@ and the edge's vertical plane meet, expressed in the chair's body frame.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -27,6 +28,12 @@ from classic.curbs import (
     CurbDetector,
     CurbError,
     GroundFit,
+    _ground_from_line,
+    _has_run,
+    _main_run,
+    _median,
+    _runs,
+    _tls_line,
 )
 from classic.errors import ConfigError
 from classic.scanner import ScannerGeometry
@@ -484,3 +491,124 @@ def test_config_and_bad_input():
         det.detect(LaserScan(0.0, GEOM.angles_rad[::-1].copy(), np.ones(181), 8.0))
     with pytest.raises(CurbError):
         det.detect(LaserScan(0.0, GEOM.angles_rad, -np.ones(181), 8.0))
+    with pytest.raises(ConfigError):
+        from_mapping(CurbConf, {"fit_stride": 0})
+
+
+# --- the fast paths against their reference forms ---------------------------------------------------
+
+def _scene(rng):
+    """A random sidewalk with holes, poles, walls, flush sides, noise and tilt (the bench's variety)."""
+    sw, pose = _random_sidewalk(rng)
+    x_line = GEOM.forward_m + GEOM.reference_range_m * math.cos(GEOM.tilt_rad)
+    if rng.random() < 0.5:
+        y0 = rng.uniform(-0.5, 0.1)
+        sw.holes = ((x_line - 0.3, x_line + 0.5, y0, y0 + rng.uniform(0.2, 0.4), rng.uniform(0.05, 0.15)),)
+    if rng.random() < 0.5:
+        sw.poles = ((x_line - rng.uniform(0.1, 0.6), rng.uniform(-0.5, 0.5), 0.08),)
+    if rng.random() < 0.3:
+        sw.right = str(rng.choice(["flush", "wall"]))
+    if rng.random() < 0.3:
+        sw.left = str(rng.choice(["flush", "wall"]))
+    return scan_of(cast(sw, **pose), rng, rng.uniform(0.0, 0.02))
+
+
+def _decisions(obs):
+    return (obs.scenario, obs.den1.source, obs.den2.source, obs.den1.beam, obs.den2.beam,
+            [(o.kind, o.first_beam, o.last_beam, o.edge) for o in obs.negative + obs.positive])
+
+
+def test_coarse_to_fine_ground_search_finds_the_exhaustive_optimum():
+    # fit_stride 1 scores every candidate pair (the oracle); the default scores ~1/6 of them
+    rng = np.random.default_rng(11)
+    full, fast = CurbDetector(GEOM, CurbConf(fit_stride=1)), CurbDetector(GEOM)
+    assert fast.conf.fit_stride > 1
+    for _ in range(60):
+        scan = _scene(rng)
+        a, b = full.detect(scan), fast.detect(scan)
+        assert a.ground.source == b.ground.source == "fit"
+        assert b.ground.psi_rad == pytest.approx(a.ground.psi_rad, abs=1e-6)
+        assert b.ground.dist_m == pytest.approx(a.ground.dist_m, abs=1e-6)
+        assert _decisions(b) == _decisions(a)
+        np.testing.assert_allclose(b.heights_m, a.heights_m, atol=1e-6)
+
+
+def test_ground_from_line_is_the_trigonometric_fixed_point():
+    geom = ScannerGeometry(height_m=0.5, tilt_rad=math.radians(12.0), forward_m=0.3)
+    rng = np.random.default_rng(5)
+    psi = rng.uniform(-0.15, 0.15, 50)
+    dist = geom.reference_range_m * rng.uniform(0.85, 1.15, 50)
+    a = geom.tilt_rad
+    H = np.full(50, geom.height_m)
+    for _ in range(4):  # the map H <- h cos(pitch) cos(roll) - forward sin(pitch), as written
+        k = np.clip(H / dist, -1.0, 1.0)
+        b = np.sqrt(1.0 - k * k)
+        cu, sv = -k * np.cos(psi), -k * np.sin(psi)
+        nx, nz = cu * math.cos(a) + b * math.sin(a), -cu * math.sin(a) + b * math.cos(a)
+        pitch, roll = -np.arctan2(nx, nz), np.arctan2(sv, nz)
+        H = geom.height_m * np.cos(pitch) * np.cos(roll) - geom.forward_m * np.sin(pitch)
+    got = _ground_from_line(psi, dist, geom)
+    for g, want in zip(got, (pitch, roll, H), strict=True):
+        np.testing.assert_allclose(g, want, rtol=0, atol=1e-12)
+
+
+def test_tls_line_matches_the_svd_solution():
+    rng = np.random.default_rng(6)
+    for _ in range(50):
+        psi, d = rng.uniform(-0.5, 0.5), rng.uniform(0.5, 3.0)
+        t = rng.uniform(-2, 2, 30)
+        P = np.stack([d * math.cos(psi) - t * math.sin(psi), d * math.sin(psi) + t * math.cos(psi)], 1)
+        P += rng.normal(0.0, 0.01, P.shape)
+        c = P.mean(axis=0)
+        n = np.linalg.svd(P - c)[2][-1]
+        n = n if n @ c >= 0 else -n
+        got = _tls_line(P)
+        assert got[0] == pytest.approx(math.atan2(n[1], n[0]), abs=1e-9)
+        assert got[1] == pytest.approx(float(n @ c), abs=1e-9)
+        assert got[0] == pytest.approx(psi, abs=0.02) and got[1] == pytest.approx(d, abs=0.02)
+
+
+def test_run_helpers_match_plain_python():
+    rng = np.random.default_rng(8)
+    for _ in range(300):
+        mask = rng.random(int(rng.integers(0, 40))) < rng.uniform(0.2, 0.9)
+        runs, pos = [], 0
+        for val, grp in itertools.groupby(mask.tolist()):
+            n = len(list(grp))
+            if val:
+                runs.append((pos, pos + n - 1))
+            pos += n
+        assert _runs(mask) == runs
+        longest = max((b - a + 1 for a, b in runs), default=0)
+        for length in (1, 2, 3, 5):
+            assert _has_run(mask, length) == (longest >= length)
+        # _main_run: runs <= 3 apart merge; the first merged group with the most True beams is kept
+        keep = np.zeros_like(mask)
+        if runs:
+            groups = [list(runs[0])]
+            for a, b in runs[1:]:
+                if a - groups[-1][1] <= 3:
+                    groups[-1][1] = b
+                else:
+                    groups.append([a, b])
+            a, b = max(groups, key=lambda ab: mask[ab[0] : ab[1] + 1].sum())
+            keep[a : b + 1] = mask[a : b + 1]
+        np.testing.assert_array_equal(_main_run(mask), keep)
+        if len(mask):
+            x = rng.normal(size=len(mask))
+            assert _median(x) == np.median(x)
+
+
+def test_beam_cache_follows_the_scan_angles():
+    fine = ScannerGeometry(resolution_rad=math.radians(0.5), num_beams=361)
+    sw = Sidewalk(right_y=-0.7, left_y=0.9, poles=((2.0, 0.2, 0.08),))
+    scans = [scan_of(cast(sw, geom=GEOM)), LaserScan(0.0, fine.angles_rad, np.minimum(
+        cast(sw, geom=fine), fine.max_range_m), fine.max_range_m)]
+    shared = CurbDetector(GEOM)
+    for scan in scans + scans[::-1]:
+        got, want = shared.detect(scan), CurbDetector(GEOM).detect(scan)
+        assert _decisions(got) == _decisions(want) and len(got.heights_m) == len(scan.angles_rad)
+        np.testing.assert_array_equal(got.heights_m, want.heights_m)
+    assert shared.detect(scans[1]).den1.beam > 90  # the 0.5° scan's indices, not the 1° ones
+    with pytest.raises(CurbError):  # a cached valid scan does not excuse a bad one of the same length
+        shared.detect(LaserScan(0.0, GEOM.angles_rad[::-1].copy(), np.ones(181), 8.0))

@@ -198,50 +198,9 @@ class CurbObservation:
     """Known-clear lateral extent (right, left), positive magnitudes: no edge estimate lies beyond."""
 
 
-def _attitude(cpsi, spsi, dist, geom: ScannerGeometry):
-    """(pitch, roll, H) of ground line(s) given as (cos ψ, sin ψ, D): see :func:`_ground_from_line`."""
-    ca, sa = math.cos(geom.tilt_rad), math.sin(geom.tilt_rad)
-    h, f = geom.height_m, geom.forward_m
-    H = np.full(np.shape(dist), h)
-    for _ in range(4):
-        k = np.clip(H / dist, -1.0, 1.0)
-        b = np.sqrt(1.0 - k * k)
-        cu, sv = -k * cpsi, -k * spsi
-        nx = cu * ca + b * sa
-        nz = b * ca - cu * sa
-        # cos / sin of pitch = -atan2(nx, nz) and roll = atan2(sv, nz), without the trigonometry
-        rp, rr = np.hypot(nx, nz), np.hypot(sv, nz)
-        H = h * (nz / rp) * (nz / rr) + f * (nx / rp)
-    return -np.arctan2(nx, nz), np.arctan2(sv, nz), H
-
-
 def _ground_from_line(psi, dist, geom: ScannerGeometry):
-    """Chair (pitch, roll) relative to the ground (REP-103: + nose down, + left side down) and the mount's
-    height above it, implied by ground line(s) (ψ, D) for a chair pivoting about its axle on the ground.
-
-    The line fixes the ground plane up to a rotation about it; the mount height closes it:
-    H = h cos(pitch) cos(roll) - forward sin(pitch), solved by fixed-point iteration. Arrays allowed.
-    """
-    dist = np.asarray(dist, dtype=float)
-    return _attitude(np.cos(psi), np.sin(psi), dist, geom)
-
-
-def _ground_scalar(psi: float, dist: float, geom: ScannerGeometry) -> tuple[float, float, float]:
-    """:func:`_ground_from_line` for one line, in plain floats (the refinement's per-iteration call)."""
-    ca, sa = math.cos(geom.tilt_rad), math.sin(geom.tilt_rad)
-    h, f = geom.height_m, geom.forward_m
-    cpsi, spsi = math.cos(psi), math.sin(psi)
-    H = h
-    nx = nz = sv = 0.0
-    for _ in range(4):
-        k = min(max(H / dist, -1.0), 1.0)
-        b = math.sqrt(1.0 - k * k)
-        cu, sv = -k * cpsi, -k * spsi
-        nx = cu * ca + b * sa
-        nz = b * ca - cu * sa
-        rp, rr = math.hypot(nx, nz), math.hypot(sv, nz)
-        H = h * (nz / rp) * (nz / rr) + f * (nx / rp)
-    return -math.atan2(nx, nz), math.atan2(sv, nz), H
+    """(pitch, roll, H) of ground line(s) (ψ, D): :meth:`ScannerGeometry.line_attitude`. Arrays allowed."""
+    return geom.line_attitude(np.cos(psi), np.sin(psi), np.asarray(dist, dtype=float))
 
 
 def _tls_line(P: np.ndarray) -> tuple[float, float]:
@@ -280,7 +239,7 @@ def _score_pairs(data: _FitData, i: np.ndarray, j: np.ndarray, geom: ScannerGeom
     dist = nx * P[i, 0] + ny * P[i, 1]
     flip = np.where(dist < 0.0, -1.0, 1.0)
     nx, ny, dist = nx * flip, ny * flip, np.abs(dist)
-    pitch, roll, H = _attitude(nx, ny, dist, geom)
+    pitch, roll, H = geom.line_attitude(nx, ny, dist)
     ok = np.flatnonzero((dist > H) & (np.abs(pitch) <= conf.max_pitch_rad)
                         & (np.abs(roll) <= conf.max_roll_rad))
     nx, ny, dist, H, pitch, roll = nx[ok], ny[ok], dist[ok], H[ok], pitch[ok], roll[ok]
@@ -364,7 +323,7 @@ def fit_ground(u, v, valid, fit_mask, geom: ScannerGeometry, conf: CurbConf) -> 
     inl = np.zeros(len(u), dtype=bool)
     tol = conf.ground_tolerance_m
     state = None
-    att = _ground_scalar(psi, dist, geom)  # (pitch, roll, H) of the current line
+    att = geom.line_attitude_float(psi, dist)  # (pitch, roll, H) of the current line
     for _ in range(4):
         if state == (psi, dist, tol):
             break  # a fixed point: the next iteration would repeat this one exactly
@@ -381,7 +340,7 @@ def fit_ground(u, v, valid, fit_mask, geom: ScannerGeometry, conf: CurbConf) -> 
         if n_inl < conf.fit_min_points:
             break
         p2, d2 = _tls_line(P_all[inl])
-        att2 = _ground_scalar(p2, d2, geom)
+        att2 = geom.line_attitude_float(p2, d2)
         if d2 <= att2[2] or abs(att2[0]) > conf.max_pitch_rad or abs(att2[1]) > conf.max_roll_rad:
             break
         psi, dist, att = p2, d2, att2

@@ -73,3 +73,42 @@ class ScannerGeometry:
         """Lateral position y (m) where each beam meets flat ground: h tan β / sin α."""
         beta = np.asarray(angles_rad, dtype=float) - math.pi / 2
         return self.reference_range_m * np.tan(beta)
+
+    def line_attitude(self, cos_psi, sin_psi, dist_m):
+        """Chair (pitch, roll) relative to the ground (rad, REP-103: + nose down, + left side down) and the
+        mount's height H (m) above it, implied by ground line(s) ``u cos ψ + v sin ψ = D`` in the scan
+        plane (given as cos ψ, sin ψ, D) for a chair pivoting about its axle on the ground. Arrays allowed.
+
+        The line fixes the ground plane up to a rotation about it; the mount height closes it:
+        H = h cos(pitch) cos(roll) - forward sin(pitch), four fixed-point iterations from H = h.
+        """
+        ca, sa = math.cos(self.tilt_rad), math.sin(self.tilt_rad)
+        h, f = self.height_m, self.forward_m
+        H = np.full(np.shape(dist_m), h)
+        for _ in range(4):
+            k = np.clip(H / dist_m, -1.0, 1.0)
+            b = np.sqrt(1.0 - k * k)
+            cu, sv = -k * cos_psi, -k * sin_psi  # the ground normal in (scan-plane u, v, normal) axes
+            nx = cu * ca + b * sa  # ... rotated into the body frame
+            nz = b * ca - cu * sa
+            # cos / sin of pitch = -atan2(nx, nz) and of roll = atan2(sv, nz), without the trigonometry
+            rp, rr = np.hypot(nx, nz), np.hypot(sv, nz)
+            H = h * (nz / rp) * (nz / rr) + f * (nx / rp)
+        return -np.arctan2(nx, nz), np.arctan2(sv, nz), H
+
+    def line_attitude_float(self, psi_rad: float, dist_m: float) -> tuple[float, float, float]:
+        """:meth:`line_attitude` of one line (ψ, D), in plain floats (cheap for a single line)."""
+        ca, sa = math.cos(self.tilt_rad), math.sin(self.tilt_rad)
+        h, f = self.height_m, self.forward_m
+        cpsi, spsi = math.cos(psi_rad), math.sin(psi_rad)
+        H = h
+        nx = nz = sv = 0.0
+        for _ in range(4):
+            k = min(max(H / dist_m, -1.0), 1.0)
+            b = math.sqrt(1.0 - k * k)
+            cu, sv = -k * cpsi, -k * spsi
+            nx = cu * ca + b * sa
+            nz = b * ca - cu * sa
+            rp, rr = math.hypot(nx, nz), math.hypot(sv, nz)
+            H = h * (nz / rp) * (nz / rr) + f * (nx / rp)
+        return -math.atan2(nx, nz), math.atan2(sv, nz), H

@@ -550,6 +550,8 @@ def test_ground_from_line_is_the_trigonometric_fixed_point():
     got = _ground_from_line(psi, dist, geom)
     for g, want in zip(got, (pitch, roll, H), strict=True):
         np.testing.assert_allclose(g, want, rtol=0, atol=1e-12)
+    one = np.array([geom.line_attitude_float(float(p), float(d)) for p, d in zip(psi, dist, strict=True)])
+    np.testing.assert_allclose(one, np.stack(got, axis=1), rtol=0, atol=1e-12)
 
 
 def test_tls_line_matches_the_svd_solution():

@@ -131,7 +131,9 @@ class GpsSimulator:
         self._buf: tuple[np.ndarray, ...] = (np.empty((0, 5)), np.empty((0, _N_NORMAL)),
                                              np.empty((0, _N_UNIFORM)))
         self._pos = 0
-        self._rows: tuple[list, list, list] | None = None  # _buf[:, _rows_at:] as lists, for _step
+        # _buf[k][_rows_at:] as flat lists of floats for _step (flat: 3 lists per block, not one per row,
+        # so the cyclic garbage collector has nothing new to track)
+        self._rows: tuple[list[float], list[float], list[float]] | None = None
         self._rows_at = 0
         self._k = -1  # last epoch advanced
         self._jump_until = 0  # the current jump covers epochs < _jump_until
@@ -232,10 +234,12 @@ class GpsSimulator:
         self._fill(1)
         if self._rows is None:
             self._rows_at = self._pos
-            self._rows = tuple(b[self._pos :].tolist() for b in self._buf)
+            self._rows = tuple(b[self._pos :].ravel().tolist() for b in self._buf)
         i = self._pos - self._rows_at
         self._pos += 1
-        g, nr, u = self._rows[0][i], self._rows[1][i], self._rows[2][i]
+        rg, rn, ru = self._rows
+        g, nr = rg[5 * i : 5 * i + 5], rn[_N_NORMAL * i : _N_NORMAL * (i + 1)]
+        u = ru[_N_UNIFORM * i : _N_UNIFORM * (i + 1)]
         c, dt = self.conf, self._dt
         k = self._k = self._k + 1
         if u[0] < c.jump_rate_hz * (1.0 + c.shadow_jump_gain * shadow) * dt and k >= self._jump_until:

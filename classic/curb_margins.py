@@ -139,10 +139,31 @@ class FrontalDropDetector:
     nose-up at the foot of an up-ramp (the flat top beyond then reads lower), nose-up at the bottom of a
     down-ramp; noise (below the threshold).
 
+    A fall that passes the window test must also be *abrupt*: some earlier scan (within ``history_m`` of
+    scan-line travel) lies more than ``drop_threshold_m`` above the new offset, and the offset fell from
+    it faster than a slope of ``ramp_slope_max`` makes it fall per metre of scan-line travel,
+    ``m tan α / (tan α − m)`` (the scan line slides down a slope: 1:12 reads 0.123 /m, 1:8 0.242 /m). A
+    down-ramp's offset falls steadily from its top, then the fit can jump to the street once most beams
+    see it (the scan line crossing a city curb cut, whose sides are cut to the street: -0.070 -> -0.096 m
+    in one scan, measured); over the 0.35 m window that passed the threshold and a 1:12.5 cut held the
+    chair ~58 s (city seed 1) before this rule, while from every scan 4 cm above it the fall is < 0.19 /m.
+    A curb's step falls within one or two scans (a 5 cm step at 0.8 m/s: >= 0.29 /m).
+
     While active the edge lies between the previous and the current scan line, at most the look-ahead
     ahead at detection, less every metre driven since (a conservative bound: ``distance_m``). It ends
-    when the fitted ground is back at the chair's level (the chair turned away from the edge).
+    when the fitted ground is back at the chair's level (the chair turned away from the edge or backed
+    off), or when the ground is seen to be continuous: the chair's wheels have reached a level change
+    the scan line saw before (``pitch_window_m`` about the look-ahead, as for detection) and the offset
+    has risen back by half the threshold or more — the chair pitches onto the slope it was held before
+    (a steep ramp); short of a real curb its wheels never reach the edge while held. A scan without a
+    ground fit (``GroundFit.source`` "nominal") is ignored: it neither raises nor ends a hold.
     """
+
+    ramp_slope_max: float = 1.0 / 8.0
+    """Steepest slope (rise / run) whose steady fall is never read as a step (1:8; city ramps are 1:8-1:15,
+    wheelchair ramps <= 1:12)."""
+    history_m: float = 3.0
+    """Scan-line travel (m) of past offsets a fall is measured from."""
 
     pitch_window_m: float = 0.6
     """Half-width (m of odometry) of the stretch where a level change seen by the scan line is reached by
@@ -163,9 +184,16 @@ class FrontalDropDetector:
         self._odo = 0.0  # odometry travel (m)
         self._recent: collections.deque[tuple[float, float]] = collections.deque(maxlen=64)
         self._seen: collections.deque[tuple[float, float]] = collections.deque(maxlen=400)  # (odo, offset)
+        self._profile: collections.deque[tuple[float, float]] = collections.deque(maxlen=400)  # (s, offset)
         self._active = False
         self._drop = 0.0
         self._distance = math.inf
+
+    @property
+    def step_rate_per_m(self) -> float:
+        """Offset fall per metre of scan-line travel on a ``ramp_slope_max`` slope: faster is a step."""
+        t, m = math.tan(self.geom.tilt_rad), self.ramp_slope_max
+        return m * t / (t - m) if m < t else math.inf
 
     @property
     def state(self) -> FrontalDrop:
@@ -181,19 +209,31 @@ class FrontalDropDetector:
         self._s += abs(travel_m) + self.look_ahead_m * abs(turn_rad)
         self._odo += abs(travel_m)
         z = float(ground.offset_m)
+        if ground.source != "fit":  # no ground line in this scan: it tells nothing (a hold stays)
+            if self._active:
+                self._distance = max(0.0, self._distance - abs(travel_m))
+            return self.state
+        while self._profile and self._s - self._profile[0][0] > self.history_m:
+            self._profile.popleft()
         if self._active:
             self._distance = max(0.0, self._distance - abs(travel_m))
             if z >= -thr:  # the scan line sees the chair's level again
                 log.info("frontal drop cleared (ground offset %.3f m)", z)
                 self._active = False
                 self._recent.clear()
+            elif z >= -self._drop + 0.5 * thr and self._pitch_explained():
+                log.info("frontal drop cleared: continuous ground (offset %.3f m, back up from %.3f m while "
+                         "the wheels reach the level change seen)", z, -self._drop)
+                self._active = False
+                self._recent.clear()
             else:
                 self._drop = max(self._drop, -z)
+            self._seen.append((self._odo, z))
         if not self._active:
             while self._recent and self._s - self._recent[0][0] > conf.frontal_window_m:
                 self._recent.popleft()
             before = max([0.0 if not self._recent else -math.inf, *(o for _, o in self._recent)])
-            if z < -thr and before - z > thr and not self._pitch_explained():
+            if z < -thr and before - z > thr and not self._pitch_explained() and self._abrupt(z):
                 self._active, self._drop, self._distance = True, -z, self.look_ahead_m
                 log.info("frontal drop: ground offset %.3f -> %.3f m within %.2f m of scan-line travel",
                          before, z, conf.frontal_window_m)
@@ -201,7 +241,21 @@ class FrontalDropDetector:
             else:
                 self._recent.append((self._s, z))
                 self._seen.append((self._odo, z))
+        self._profile.append((self._s, z))
         return self.state
+
+    def _abrupt(self, z: float) -> bool:
+        """Some past offset lies more than the threshold above ``z`` and the ground fell from it faster
+        than a ``ramp_slope_max`` slope can make it (see the class docstring); True without a history."""
+        if not self._profile:
+            return True
+        thr, rate_max = self.conf.drop_threshold_m, self.step_rate_per_m
+        for s_j, z_j in self._profile:
+            run = self._s - s_j
+            if z_j - z > thr and (run <= 0.0 or (z_j - z) / run > rate_max):
+                return True
+        log.debug("gradual fall to %.3f m (no faster than %.3f /m): a slope, not a step", z, rate_max)
+        return False
 
     def _pitch_explained(self) -> bool:
         """True when the scan line saw a level change (> half the threshold) where the wheels are now."""

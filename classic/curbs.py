@@ -34,6 +34,7 @@ offset falling abruptly (per metre of scan-line travel) below the chair's level.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 from dataclasses import dataclass
@@ -230,7 +231,7 @@ class _FitData:
 def _score_pairs(data: _FitData, i: np.ndarray, j: np.ndarray, geom: ScannerGeometry, conf: CurbConf):
     """MSAC cost of the lines through point pairs (i, j) within the attitude bounds.
 
-    Returns (psi, dist, cost, dev, i, j) of the admissible pairs only.
+    Returns (cos ψ, sin ψ, D, cost, i, j) of the admissible pairs only.
     """
     P = data.P
     du, dv = P[j, 0] - P[i, 0], P[j, 1] - P[i, 1]
@@ -252,16 +253,23 @@ def _score_pairs(data: _FitData, i: np.ndarray, j: np.ndarray, geom: ScannerGeom
     zc = H[:, None] - A @ data.Pc.T
     support = (np.abs(zc) <= conf.ground_tolerance_m).sum(axis=1)
     cost[support < conf.resume_beams] = np.inf
-    psi = np.arctan2(ny, nx)
-    dev = np.abs(dist / geom.reference_range_m - 1.0) + np.abs(psi)
-    return psi, dist, cost, dev, i[ok], j[ok]
+    return nx, ny, dist, cost, i[ok], j[ok]
 
 
-def _pairs(pos: np.ndarray, gap: int) -> tuple[np.ndarray, np.ndarray]:
-    """All (i, j) of ``pos`` (sorted beam positions) with pos[j] - pos[i] >= gap, as positions."""
+@functools.lru_cache(maxsize=256)
+def _pair_grid(n: int, stride: int, gap: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Candidate pairs (i, j) of ``n`` points on every ``stride``-th one (and the last), j - i >= gap, and
+    the fine search's offsets (di, dj) within ``stride - 1``; read-only arrays, cached per scan size."""
+    pos = np.arange(0, n, stride)
+    if pos[-1] != n - 1:
+        pos = np.append(pos, n - 1)
     a, b = np.triu_indices(len(pos), k=1)
     keep = pos[b] - pos[a] >= gap
-    return pos[a[keep]], pos[b[keep]]
+    r = np.arange(-(stride - 1), stride)
+    out = (pos[a[keep]], pos[b[keep]], *(x.ravel() for x in np.meshgrid(r, r, indexing="ij")))
+    for x in out:
+        x.flags.writeable = False
+    return out
 
 
 def _candidate_search(data: _FitData, geom: ScannerGeometry, conf: CurbConf):
@@ -274,25 +282,29 @@ def _candidate_search(data: _FitData, geom: ScannerGeometry, conf: CurbConf):
         i, j = np.triu_indices(n, k=gap)
         res = _score_pairs(data, i, j, geom, conf)
     else:
-        pos = np.unique(np.append(np.arange(0, n, s), n - 1))
-        res = _score_pairs(data, *_pairs(pos, gap), geom, conf)
-        cost = res[2]
+        ci, cj, di, dj = _pair_grid(n, s, gap)
+        res = _score_pairs(data, ci, cj, geom, conf)
+        cost = res[3]
         top = np.argsort(cost, kind="stable")[: conf.fit_refine_pairs]
         top = top[np.isfinite(cost[top])]
         if len(top):
-            r = np.arange(-(s - 1), s)
-            di, dj = (a.ravel() for a in np.meshgrid(r, r, indexing="ij"))
             fi = (res[4][top][:, None] + di[None, :]).ravel()
             fj = (res[5][top][:, None] + dj[None, :]).ravel()
             keep = (fi >= 0) & (fj < n) & (fj - fi >= gap)
             code = np.unique(fi[keep] * n + fj[keep])
             fine = _score_pairs(data, code // n, code % n, geom, conf)
             res = tuple(np.concatenate([a, b]) for a, b in zip(res, fine, strict=True))
-    psi, dist, cost, dev = res[:4]
+    nx, ny, dist, cost = res[:4]
     if not len(cost):
         return None
-    k = int(np.lexsort((dev, cost))[0])
-    return (float(psi[k]), float(dist[k])) if np.isfinite(cost[k]) else None
+    k = int(np.argmin(cost))
+    if not np.isfinite(cost[k]):
+        return None
+    ties = np.flatnonzero(cost == cost[k])
+    if len(ties) > 1:  # equal cost: the line nearest the nominal ground
+        dev = np.abs(dist[ties] / geom.reference_range_m - 1.0) + np.abs(np.arctan2(ny[ties], nx[ties]))
+        k = int(ties[np.argmin(dev)])
+    return math.atan2(ny[k], nx[k]), float(dist[k])
 
 
 def fit_ground(u, v, valid, fit_mask, geom: ScannerGeometry, conf: CurbConf) -> GroundFit:

@@ -10,6 +10,10 @@
 * ``cpu_steps_per_s``, ``physics_only_cpu_steps_per_s``, ``overhead_ratio_cpu``: the same per second
   of the measuring process's CPU time (``time.process_time``): steps per core-second, less sensitive
   than wall time to other processes sharing the cores.
+* ``gps_us_per_fix``, ``odometry_us_per_sample``: the two simulated sensors alone, in the measuring
+  process: a fresh ``GpsSimulator`` with the env's preset and frame sampled at the 10 Hz control rate
+  along a 0.8 m/s line (µs per 5 Hz fix returned), and ``WheelEncoders.from_wheel_angles`` at 10 Hz
+  (µs per sample); the best of ``--repeats``.
 * ``rss_mb``: resident memory of the measuring process after the run (one env); ``vec_worker_rss_mb``:
   the largest of the two worker processes.
 * ``vec2_steps_per_s``: total steps/s of 2 envs stepping at once in 2 processes (multiprocessing, no
@@ -208,6 +212,29 @@ def _vec_run(scenario: str, user: str, steps: int, seed: int) -> tuple[float, fl
     return 2 * steps / max(o[0] for o in out), max(o[1] for o in out), sum(steps / o[2] for o in out)
 
 
+def _sensor_costs(env, steps: int, seed: int) -> tuple[float, float]:
+    """(µs per GPS fix, µs per odometry sample) of fresh sensors like the env's, at the 10 Hz control rate."""
+    from wheelenv.observation import AnchoredFrame
+    from wheelenv.sensors.gps import GpsSimulator
+    from wheelenv.sensors.odometry import WheelEncoders
+
+    dt = env.conf.physics.control_dt_s
+    rng_gps, rng_odo = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+    gps = GpsSimulator(env.gps.conf, AnchoredFrame(env.scenario.route.frame), rng_gps)
+    x0, y0 = env.start_pose.x_m, env.start_pose.y_m
+    fixes = 0
+    t0 = time.perf_counter()
+    for k in range(steps):
+        t = k * dt
+        fixes += gps.sample(t, x0 + 0.8 * t, y0, 0.1) is not None
+    gps_us = 1e6 * (time.perf_counter() - t0) / max(fixes, 1)
+    enc = WheelEncoders(env.encoders.conf, rng_odo)
+    t0 = time.perf_counter()
+    for k in range(1, steps + 1):
+        enc.from_wheel_angles(k * dt, 0.47 * k * dt, 0.5 * k * dt, dt)
+    return gps_us, 1e6 * (time.perf_counter() - t0) / steps
+
+
 def _single(scenario: str, user: str, steps: int, repeats: int, seed: int, results) -> None:
     """One process, one env: ``repeats`` x (env run, physics-only replay); reports the rates and RSS."""
     from wheelenv.env import SidewalkEnv
@@ -218,10 +245,11 @@ def _single(scenario: str, user: str, steps: int, repeats: int, seed: int, resul
         for k in range(repeats):
             rate, cpu_rate, rms, commands, resets = _env_run(env, steps, seed + k)
             runs.append((rate, cpu_rate, rms, *_physics_run(env, seed + k, commands, resets)))
+        sensors = [_sensor_costs(env, steps, seed + k) for k in range(repeats)]
         rss = _rss_mb()
     finally:
         env.close()
-    results.put((runs, rss))
+    results.put((runs, rss, [min(col) for col in zip(*sensors, strict=True)]))
 
 
 def measure(args: argparse.Namespace) -> dict:
@@ -237,7 +265,7 @@ def measure(args: argparse.Namespace) -> dict:
                                              results))
     with _one_thread_children():
         proc.start()
-    [(runs, rss)] = _collect([proc], results)
+    [(runs, rss, (gps_us, odo_us))] = _collect([proc], results)
     env_rates, env_cpu, reset_ms, phys_rates, phys_cpu = (list(col) for col in zip(*runs, strict=True))
     out = {
         "scenario": args.scenario, "user": args.user, "steps": args.steps, "repeats": args.repeats,
@@ -252,6 +280,7 @@ def measure(args: argparse.Namespace) -> dict:
         "overhead_ratio_cpu": max(phys_cpu) / max(env_cpu),
         "overhead_ratio_cpu_median": statistics.median(p / e for p, e in zip(phys_cpu, env_cpu, strict=True)),
         "reset_ms": statistics.median(reset_ms),
+        "gps_us_per_fix": gps_us, "odometry_us_per_sample": odo_us,
         "rss_mb": rss,
     }
     if not args.no_vec:
@@ -283,6 +312,9 @@ def format_table(result: dict) -> str:
         if key in result:
             lines.append(f"{label:28s} {fmt.format(result[key])} / {fmt.format(result[key + '_median'])}")
     lines.append(f"{'reset (median)':28s} {result['reset_ms']:.1f} ms")
+    if "gps_us_per_fix" in result:
+        lines.append(f"{'GPS sample per fix (best)':28s} {result['gps_us_per_fix']:.1f} us")
+        lines.append(f"{'odometry per sample (best)':28s} {result['odometry_us_per_sample']:.1f} us")
     lines.append(f"{'RSS (1 env process)':28s} {result['rss_mb']:.0f} MB")
     if "vec2_steps_per_s" in result:
         lines.append(f"{'scaling to 2 processes':28s} {result['scaling_2proc']:.2f}x "

@@ -84,7 +84,8 @@ class CurbConf:
     fit_min_points: int = 8
     fit_stride: int = 3
     """Ground-fit candidate search: two-point lines on every ``fit_stride``-th ROI beam, then all pairs
-    within ``fit_stride - 1`` beams of the best ``fit_refine_pairs`` of them (1 = all pairs, exhaustive)."""
+    within ``fit_stride - 1`` beams of the best ``fit_refine_pairs`` of them (0: none). ``fit_stride`` 1
+    scores every pair (the exhaustive search; ~6x the cost)."""
     fit_refine_pairs: int = 3
     edge_resume_m: float = 1.0
     """A run is an obstacle, not an edge, if sidewalk-level ground resumes within this lateral distance."""
@@ -119,8 +120,8 @@ class CurbConf:
             raise ValueError("need carry_tau_s > 0, width_hold_s >= 0, fit_min_points >= 2")
         if not self.frontal_window_m > 0.0:
             raise ValueError("need frontal_window_m > 0")
-        if self.fit_stride < 1 or self.fit_refine_pairs < 1:
-            raise ValueError("need fit_stride >= 1 and fit_refine_pairs >= 1")
+        if self.fit_stride < 1 or self.fit_refine_pairs < 0:
+            raise ValueError("need fit_stride >= 1 and fit_refine_pairs >= 0")
 
 
 @dataclass(frozen=True)

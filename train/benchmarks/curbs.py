@@ -176,14 +176,16 @@ def run_world(rng: np.random.Generator, n_scans: int, curb_conf: CurbConf) -> di
         flat = geom.expected_range_flat(laser.angles_rad)
         x_s = lconf.forward_m + lconf.height_m / math.tan(lconf.tilt_rad)
         out = {"events": [], "false_alarms": 0, "edge_err": [], "edge_gt": 0, "edge_found": 0,
-               "scans": 0, "detect_s": 0.0}
+               "scans": 0, "detect_s": 0.0, "detect_times_s": []}
         for k, (x, y, yaw) in enumerate(_stations(layout, rng, n_scans, geom.half_width_m)):
             mount = (x + lconf.forward_m * math.cos(yaw), y + lconf.forward_m * math.sin(yaw),
                      layout.curb_top_z_m + lconf.height_m)
             scan = laser.scan(0.1 * k, mount, yaw)
             t0 = time.perf_counter()
             obs = detector.detect(scan)
-            out["detect_s"] += time.perf_counter() - t0
+            dt = time.perf_counter() - t0
+            out["detect_s"] += dt
+            out["detect_times_s"].append(dt)
             r_true = truth.true_ranges(mount, yaw)
             wdir = truth.world_directions(yaw)
             hits = np.asarray(mount) + r_true[:, None] * wdir
@@ -218,7 +220,7 @@ def measure(args: argparse.Namespace) -> dict:
     rng = np.random.default_rng(args.seed)
     conf = CurbConf()
     total = {"events": [], "false_alarms": 0, "edge_err": [], "edge_gt": 0, "edge_found": 0, "scans": 0,
-             "detect_s": 0.0}
+             "detect_s": 0.0, "detect_times_s": []}
     worlds = 0
     t0 = time.perf_counter()
     while total["scans"] < args.scans:
@@ -247,6 +249,7 @@ def measure(args: argparse.Namespace) -> dict:
         "edge_found_rate": total["edge_found"] / total["edge_gt"] if total["edge_gt"] else None,
         "worlds": worlds,
         "detect_ms_per_scan": 1e3 * total["detect_s"] / total["scans"],
+        "detect_ms_median": 1e3 * float(np.median(total["detect_times_s"])),
         "wall_s": time.perf_counter() - t0,
         "scan_source": "pybullet (wheelenv.world + wheelenv.sensors.laser.TiltedLaser)",
     }
@@ -264,5 +267,6 @@ def format_table(result: dict) -> str:
         f"  Den1/Den2 error median     {fmt(e['median'], '.4f')} m",
         f"  Den1/Den2 error p95        {fmt(e['p95'], '.4f')} m  ({result['edges_scored']} edges, "
         f"found {fmt(result['edge_found_rate'], '.3f')})",
-        f"  detector time              {result['detect_ms_per_scan']:.2f} ms/scan",
+        f"  detector time              {result['detect_ms_per_scan']:.2f} ms/scan "
+        f"(median {result['detect_ms_median']:.2f} ms)",
     ])

@@ -369,6 +369,8 @@ def _main_run(mask: np.ndarray) -> np.ndarray:
     s, e = _run_bounds(mask)
     if not len(s):
         return keep
+    if len(s) == 1:
+        return mask.copy()
     group = np.concatenate(([0], np.cumsum(s[1:] - e[:-1] > 3)))  # runs <= 3 beams apart merge
     g = int(np.argmax(np.bincount(group, weights=e - s + 1)))  # the first of the most supported
     members = np.flatnonzero(group == g)
@@ -468,7 +470,7 @@ class CurbDetector:
         noret = ~valid
         deep = noret & (expected < 0.95 * max_r)
         cls[noret] = 2
-        for a, b in _runs(deep):
+        for a, b in _runs(deep) if deep.any() else ():
             if b - a + 1 >= conf.noreturn_min_beams:
                 cls[a : b + 1] = -1
         cls[below] = -1  # a deep run next to real drops joins them

@@ -45,3 +45,17 @@ def test_classical_drives_the_thesis_square_without_a_fall(env, seed):
     half_free = 0.5 * 1.8 - env.conf.reward.chair_half_width_m
     assert max(lateral) <= half_free, max(lateral)
     assert frontal_onsets >= 3  # the street beyond (at least three of) the four outer corners was seen
+
+
+def test_classical_comes_back_to_the_start_of_the_thesis_line():
+    """Test 4 (§3.8.4): out 45.14 m and back; the thesis' chair stopped 0.5 m from its final point.
+
+    The line's world is open ground past both ends (the campus parking lot, ``end_apron_m``): before it
+    existed the sidewalk ended in a 10 cm drop at the start and the frontal-drop reflex stopped the chair
+    0.95 m short of the route's final point."""
+    from train.evaluate import Job, run_episode
+
+    out = run_episode(Job(0, "classical", "thesis-line", "cooperative", 0))
+    assert out["error"] is None and out["success"], out
+    assert out["falls"] == 0 and out["collisions"] == 0
+    assert out["rest_to_route_end_m"] <= 0.6, out["rest_to_route_end_m"]

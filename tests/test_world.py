@@ -115,6 +115,23 @@ def test_tree_shadow_is_the_canopy_cone():
         assert layout.shadow_at(10.0 + d, 0.5) == pytest.approx(want)
 
 
+def test_end_apron_continues_level_ground_past_both_ends_of_an_open_path(client):
+    """thesis-line (§3.8.4) was driven on a parking lot: no curb drop where the route starts and ends."""
+    xy = np.array([[0.0, 0.0], [10.0, 0.0]])
+    sw = dict(width_m=2.0, curb_drop_m=0.10, left_edge="flush", right_edge="drop", verge_width_m=1.0)
+    plain = World(client, Layout(xy, WorldConf(sidewalk=SidewalkConf(**sw))), visuals=False)
+    assert plain.ground_height(-0.5, 0.0) == pytest.approx(0.0, abs=1e-6)  # the street past the start
+    layout = Layout(xy, WorldConf(sidewalk=SidewalkConf(**sw, end_apron_m=3.0)))
+    world = World(client, layout, visuals=False)
+    for x in (-2.9, -0.5, 10.5, 12.9):  # past the start and the end, on the path's line
+        assert world.ground_height(x, 0.0) == pytest.approx(0.10, abs=1e-6)
+    assert world.ground_height(-0.5, 1.9) == pytest.approx(0.10, abs=1e-6)  # beside: the flush verge's width
+    assert world.ground_height(12.0, -1.1) == pytest.approx(0.0, abs=1e-6)  # the right side has a drop
+    assert world.ground_height(-3.1, 0.0) == pytest.approx(0.0, abs=1e-6)
+    with pytest.raises(ConfigError):
+        SidewalkConf(end_apron_m=-1.0)
+
+
 def test_hole_is_a_negative_obstacle_of_its_depth(client):
     hole = HoleConf(s_m=8.0, lateral_m=0.2, length_m=0.6, width_m=0.4, depth_m=0.06)
     layout = Layout(np.array([[0.0, 0.0], [20.0, 0.0]]), WorldConf(holes=(hole,)))

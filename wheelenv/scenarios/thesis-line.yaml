@@ -10,7 +10,8 @@ route:
   out_and_back: true
 side: center
 world:
-  sidewalk: {width_m: 3.0, curb_drop_m: 0.10, left_edge: flush, right_edge: flush, verge_width_m: 5.0}
+  sidewalk: {width_m: 3.0, curb_drop_m: 0.10, left_edge: flush, right_edge: flush, verge_width_m: 5.0,
+             end_apron_m: 5.0}   # open ground past both ends: the lot goes on beyond the start point
 gps_preset: gps18-waas
 user: cooperative
 goal: end

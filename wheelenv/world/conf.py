@@ -47,6 +47,9 @@ class SidewalkConf:
     """Flush strip between the sidewalk edge and a building wall."""
     wall_thickness_m: float = 0.3
     wall_height_m: float = 6.0
+    end_apron_m: float = 0.0
+    """Level ground at the sidewalk's height continuing this far past an open path's two ends (a parking
+    lot, a plaza; 0: the sidewalk ends in a curb drop to the street)."""
 
     def __post_init__(self) -> None:
         if not 1.2 <= self.width_m <= 3.0:
@@ -60,6 +63,8 @@ class SidewalkConf:
                   wall_height_m=self.wall_height_m)
         if self.wall_gap_m < 0.0:
             raise ConfigError(f"SidewalkConf.wall_gap_m must be >= 0, got {self.wall_gap_m}")
+        if not 0.0 <= self.end_apron_m <= 50.0:
+            raise ConfigError(f"SidewalkConf.end_apron_m must be in [0, 50], got {self.end_apron_m}")
 
 
 @dataclass(frozen=True)

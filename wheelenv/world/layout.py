@@ -121,6 +121,8 @@ class Layout:
                 wall = self._strip(inner, inner + sw.wall_thickness_m, sign)
                 self.walls.append(self._clean(wall.difference(cut)))
                 sides.append(self._strip(half, inner + sw.wall_thickness_m, sign))
+        if sw.end_apron_m > 0.0 and not self.closed:
+            sides.extend(self._end_aprons(half, sw))
         self.verges = self._clean(shapely.union_all(sides).difference(cut)) if sides else Polygon()
         self.sidewalk = self._clean(self.sidewalk_full.difference(cut).difference(hole_union))
         """The walkable sidewalk top at the curb height (ramps and holes excluded)."""
@@ -136,6 +138,20 @@ class Layout:
         geom = shapely.make_valid(geom)
         polys = [g for g in getattr(geom, "geoms", [geom]) if isinstance(g, Polygon) and g.area > 1e-9]
         return shapely.union_all(polys) if polys else Polygon()
+
+    def _end_aprons(self, half: float, sw) -> list[Polygon]:
+        """Level ground ``sw.end_apron_m`` long past both ends of an open path, as wide as the sidewalk
+        plus its flush verges."""
+        wl = half + (sw.verge_width_m if sw.left_edge == "flush" else 0.0)
+        wr = half + (sw.verge_width_m if sw.right_edge == "flush" else 0.0)
+        out = []
+        for end, inner, sign in ((self.path_xy[0], self.path_xy[1], -1.0),
+                                 (self.path_xy[-1], self.path_xy[-2], 1.0)):
+            d = (end - inner) / max(float(np.linalg.norm(end - inner)), 1e-12)  # outward
+            left = sign * np.array([-d[1], d[0]])  # the path's left (travel runs against d at the start)
+            far = end + d * sw.end_apron_m
+            out.append(Polygon([end + left * wl, far + left * wl, far - left * wr, end - left * wr]))
+        return out
 
     def _buffer(self, d: float) -> BaseGeometry:
         geom = shapely.LinearRing(self.path_xy) if self.closed else self.line

@@ -5,9 +5,10 @@ ahead, 180° left) with β = φ - 90° has the body direction (cos β cos α, si
 scan plane, with in-plane coordinates u = r cos β (forward-down) and v = r sin β (= body y), flat
 ground is the line ``u cos ψ + v sin ψ = D``: nominally ψ = 0 and D = h / sin α (the reference ray R of
 §C.2.6, 1.80 m). The chair's pitch changes D, its roll turns ψ (tan ψ = tan γ / sin α). The ground line
-is fitted robustly to the ROI beams: every two-point line within the pitch/roll bounds is scored by a
-truncated-quadratic (MSAC) cost weighted towards the beams straight ahead plus an attitude prior, must
-be seen in the chair's own corridor, and is refined by total least squares on its contiguous inliers.
+is fitted robustly to the ROI beams: two-point lines within the pitch/roll bounds (coarse-to-fine: pairs
+of every third beam, then all pairs near the best few) are scored by a truncated-quadratic (MSAC) cost
+weighted towards the beams straight ahead plus an attitude prior, must be seen in the chair's own
+corridor, and the best is refined by total least squares on its contiguous inliers.
 Each beam's height above that ground is then exact geometry (H = the mount's height above it):
 
     z_i = H (1 - r_i / R_i),   R_i = D / cos(β_i - ψ)  the beam's expected ground range.

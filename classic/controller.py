@@ -8,8 +8,11 @@ Each :meth:`ClassicalController.step`:
    :class:`classic.curb_margins.CurbTracker`; negative obstacles are also remembered in the world frame
    (a drop that has passed under the scan line still bounds the speed: :meth:`drop_hazards`,
    :attr:`remembered_drops`) until the chair has travelled ``drop_memory_travel_m`` (odometry) since it
-   was last seen, or it is both behind the axle and farther than ``drop_memory_m``: never by time alone
-   (a chair standing at a hole keeps it). The
+   was last seen, or it is both behind the axle and farther than ``drop_memory_m``: a hole is never
+   forgotten by time alone (a chair standing at a hole keeps it). Sidewalk-edge drops (``edge``: no
+   ground beyond, the curb lines seen on every scan) are also forgotten after ``edge_memory_s``: kept
+   for ever they hold a chair standing beside a curb in the obstacle reflex (city evaluation, issue 5).
+   The
    :class:`classic.curb_margins.FrontalDropDetector` follows the ground fit against the odometry: a drop
    ahead spanning the scan (an outer corner's curb) becomes a hazard across the corridor
    (:attr:`frontal`) and the scan is read as :func:`classic.curb_margins.frontal_view`. A missing or
@@ -104,6 +107,8 @@ class ControllerConf:
     last seen (the estimate's drift grows with travel; the former 5 s at the 0.8 m/s cruise)."""
     drop_memory_m: float = 4.0
     """Remembered drops farther than this from the chair (m) bound no speed; forgotten once also behind."""
+    edge_memory_s: float = 5.0
+    """Sidewalk-edge drops (no ground beyond) are also forgotten this long (s) after last seen."""
     drop_cell_m: float = 0.05
     """Remembered drop points closer than this grid cell (m) are one (a re-detection refreshes it)."""
     drop_memory_max: int = 4000
@@ -117,7 +122,7 @@ class ControllerConf:
         if self.path not in ("plan", "route"):
             raise ConfigError(f"ControllerConf.path must be 'plan' or 'route', got {self.path!r}")
         for name in ("laser_max_age_s", "wait_first_fix_s", "touch_m", "drop_memory_travel_m",
-                     "drop_memory_m"):
+                     "drop_memory_m", "edge_memory_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"ControllerConf.{name} must be a finite number >= 0, got {value!r}")
@@ -204,6 +209,8 @@ class ClassicalController:
         self._last_scan_t: float | None = None
         self._drop_xy = np.empty((0, 2))  # remembered drop points (x, y) ENU m
         self._drop_seen = np.empty(0)  # odometry travel (m) when each was last seen
+        self._drop_t = np.empty(0)  # scan time (s) when each was last seen
+        self._drop_edge = np.empty(0, dtype=bool)  # a sidewalk-edge drop (no ground beyond)
         self._travel_m = 0.0  # odometry distance travelled this episode (m)
         self._stick_on = False
         self._excursion_m = 0.0
@@ -298,30 +305,34 @@ class ClassicalController:
             else:
                 obs = self.tracker.update(raw)
             self.curb, self.margins = obs, (obs.mrdd_m, obs.mrdg_m)
-            self._remember_drops(obs, pose)
+            self._remember_drops(obs, pose, scan.t_s)
         return True
 
-    def _remember_drops(self, obs: CurbObservation, pose: Pose2D) -> None:
+    def _remember_drops(self, obs: CurbObservation, pose: Pose2D, t_s: float) -> None:
         """Add the scan's drop points (world frame), merge those in one grid cell, forget the expired."""
         conf = self.conf
         c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        new = [(pose.x_m + c * o.x_m - s * y, pose.y_m + s * o.x_m + c * y)
+        new = [(pose.x_m + c * o.x_m - s * y, pose.y_m + s * o.x_m + c * y, o.edge)
                for o in obs.negative for y in (o.lateral_min_m, o.y_m, o.lateral_max_m)]
-        xy = np.vstack([self._drop_xy, np.asarray(new, dtype=float).reshape(-1, 2)])
+        add = np.asarray(new, dtype=float).reshape(-1, 3)
+        xy = np.vstack([self._drop_xy, add[:, :2]])
         seen = np.concatenate([self._drop_seen, np.full(len(new), self._travel_m)])
-        if new:  # one point per cell: the latest (a re-detection refreshes its travel stamp)
+        t = np.concatenate([self._drop_t, np.full(len(new), float(t_s))])
+        edge = np.concatenate([self._drop_edge, add[:, 2] > 0.5])
+        if new:  # one point per cell: the latest (a re-detection refreshes its stamps)
             cells = np.floor(xy / conf.drop_cell_m).astype(np.int64)
             _, last = np.unique(cells[::-1], axis=0, return_index=True)
             idx = np.sort(len(xy) - 1 - last)
-            xy, seen = xy[idx], seen[idx]
+            xy, seen, t, edge = xy[idx], seen[idx], t[idx], edge[idx]
         dx, dy = xy[:, 0] - pose.x_m, xy[:, 1] - pose.y_m
         dist, ahead = np.hypot(dx, dy), c * dx + s * dy > 0.0
         keep = (self._travel_m - seen <= conf.drop_memory_travel_m) & ((dist <= conf.drop_memory_m) | ahead)
-        xy, seen, dist = xy[keep], seen[keep], dist[keep]
+        keep &= ~edge | (t_s - t <= conf.edge_memory_s)
+        xy, seen, t, edge, dist = xy[keep], seen[keep], t[keep], edge[keep], dist[keep]
         if len(xy) > conf.drop_memory_max:  # the nearest are the ones that matter
             near = np.sort(np.argsort(dist, kind="stable")[: conf.drop_memory_max])
-            xy, seen = xy[near], seen[near]
-        self._drop_xy, self._drop_seen = xy, seen
+            xy, seen, t, edge = xy[near], seen[near], t[near], edge[near]
+        self._drop_xy, self._drop_seen, self._drop_t, self._drop_edge = xy, seen, t, edge
 
     def _frontal_x(self) -> float:
         """Upper bound (m) of the distance ahead to the frontal drop, less the travel since its scan."""

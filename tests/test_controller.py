@@ -340,6 +340,32 @@ def test_drop_memory_expires_by_travel_and_drop_hazards_is_its_body_frame_view(m
         from_mapping(ControllerConf, {"drop_memory_s": 5.0})  # replaced by drop_memory_travel_m
 
 
+def test_sidewalk_edge_drops_are_forgotten_after_edge_memory_s_holes_are_not():
+    """A curb line (ground does not resume: edge=True, seen on every scan while in view) is remembered
+    only edge_memory_s (5 s) after last seen, even standing still (kept for ever, such points held a chair
+    beside a curb in the obstacle reflex for minutes in the city evaluation); a hole seen in the same
+    scan is kept."""
+    ctl = ClassicalController(from_mapping(ControllerConf, {"mode": "manual", "path": "route"}))
+    ctl.reset(LINE, Pose2D(0.0, 4.0, math.pi / 2), 0.0)
+    curb = hole_scan(0.1, 0.0, 4.0, hole=(-100.0, 100.0, 0.6, 100.0, 0.12)).ranges_m  # street on the right
+    hole = hole_scan(0.1, 0.0, 4.0).ranges_m
+    both = np.where(np.abs(hole - FLAT) > 1e-9, hole, curb)
+    first = LaserScan(0.1, ANGLES, both, GEOM.max_range_m)
+    ctl.step(Frame(0.1, Odometry(0.1, 0.0, 0.0, 0.1), None, None, first))
+    kinds = {o.edge for o in ctl.curb.negative}
+    assert kinds == {True, False}
+    seen = ctl.remembered_drops
+    on_curb = seen[:, 0] > 0.55  # world +x = the chair's right
+    assert on_curb.any() and (~on_curb).any()
+    for k in range(2, 53):  # 5.1 s more, standing, flat scans
+        t = round(0.1 * k, 9)
+        scan = LaserScan(t, ANGLES, FLAT.copy(), GEOM.max_range_m)
+        ctl.step(Frame(t, Odometry(t, 0.0, 0.0, 0.1), None, None, scan))
+        if t <= 5.1 - 1e-9:
+            assert len(ctl.remembered_drops) == len(seen), t
+    np.testing.assert_array_equal(ctl.remembered_drops, seen[~on_curb])
+
+
 def test_same_frames_same_commands_bit_for_bit():
     conf = from_mapping(ControllerConf, {"mode": "semi_autonomous"})
 

@@ -38,14 +38,25 @@ chains them. Body frame: x forward, y left (m); ω + = left (rad/s).
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
+import operator
 from dataclasses import dataclass
 from typing import Literal
+
+import numpy as np
 
 from classic.curb_margins import margin_command
 from classic.curbs import CurbConf, CurbObservation
 from classic.errors import ConfigError
+from classic.footprint import (
+    Box,
+    arc_poses_complex,
+    box_signed_distance,
+    points_in_poses_complex,
+    reach_radius_m,
+)
 from classic.scanner import ScannerGeometry
 from classic.types import Command, Joystick
 
@@ -94,6 +105,27 @@ class ArbiterConf:
     """Speed cap while a near obstacle is in the corridor (on top of the stopping-distance cap)."""
     curb_speed_m_s: float = 0.5
     """Speed cap while a curb margin is violated (§C.4.6 keeps v fixed: set it to v_max_m_s)."""
+    # the swept-footprint guard (project addition, see swept_guard); defaults from wheelenv's URDF
+    swept_guard: bool = True
+    """Check every moving command's swept footprint against the hazards (False: the thesis' reflexes only)."""
+    rear_overhang_m: float = 0.25
+    """How far the chair extends behind its axle (URDF chassis box: x from -0.25 to 0.85)."""
+    front_half_width_m: float = 0.22
+    """Half-width of the chassis' front part, the ``front_overhang_m`` box (URDF chassis box 0.44 m)."""
+    half_width_m: float = 0.35
+    """Half-width of the wide part: seat / armrests 0.70 m, drive wheels to 0.315 m, castors to 0.30 m."""
+    wide_front_m: float = 0.68
+    """How far ahead of the axle the full half-width reaches (the castors: 0.60 + 0.08 m radius). Drops
+    are checked against this wide box only (the wheels and castors fall, the chassis front overhangs)."""
+    sweep_clearance_m: float = 0.05
+    """Gap the swept footprint keeps from every hazard point."""
+    sweep_min_s: float = 0.5
+    """Shortest horizon of the sweep (s): at least the angle a turn in place sweeps in this time."""
+    sweep_step_m: float = 0.05
+    """Largest motion of a footprint point between two checked poses, and the spacing of the points
+    sampled along an obstacle's lateral extent (m)."""
+    sweep_max_poses: int = 64
+    """Cap on the poses checked per candidate command."""
 
     def __post_init__(self) -> None:
         positive = ("v_full_m_s", "omega_full_rad_s", "v_max_m_s", "omega_max_rad_s", "decel_m_s2",
@@ -103,11 +135,18 @@ class ArbiterConf:
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"ArbiterConf.{name} must be a positive number, got {value!r}")
         non_negative = ("deadband", "v_reverse_max_m_s", "front_overhang_m", "stop_clearance_m",
-                        "latency_s", "corridor_margin_m", "near_speed_m_s", "curb_speed_m_s")
+                        "latency_s", "corridor_margin_m", "near_speed_m_s", "curb_speed_m_s",
+                        "rear_overhang_m", "front_half_width_m", "half_width_m", "wide_front_m",
+                        "sweep_clearance_m", "sweep_min_s")
         for name in non_negative:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"ArbiterConf.{name} must be a finite number >= 0, got {value!r}")
+        if not (math.isfinite(self.sweep_step_m) and self.sweep_step_m > 0.0):
+            raise ConfigError(f"ArbiterConf.sweep_step_m must be > 0, got {self.sweep_step_m!r}")
+        poses = self.sweep_max_poses
+        if isinstance(poses, bool) or not isinstance(poses, int) or poses < 2:
+            raise ConfigError(f"ArbiterConf.sweep_max_poses must be an integer >= 2, got {poses!r}")
         if self.deadband >= 1.0:
             raise ConfigError(f"ArbiterConf.deadband must be below 1, got {self.deadband}")
         for name in ("stop_distance_m", "near_distance_m"):
@@ -274,11 +313,119 @@ def clip_command(cmd: Command, conf: ArbiterConf) -> Command:
     return Command(float(v), float(w), cmd.source)
 
 
+# ---------------------------------------------------------------------------------- swept guard
+def footprint_boxes(conf: ArbiterConf) -> tuple[tuple[Box, ...], tuple[Box, ...]]:
+    """(body, ground) footprints as unions of boxes (classic.footprint.Box): the body (chassis front
+    box plus the wide seat / wheel / castor box) for positive obstacles, the ground contacts' box (wheels
+    and castors) for drops."""
+    wide = (-conf.rear_overhang_m, conf.wide_front_m, conf.half_width_m)
+    front = (-conf.rear_overhang_m, conf.front_overhang_m, conf.front_half_width_m)
+    return (front, wide), (wide,)
+
+
+def sweep_duration_s(v_m_s: float, conf: ArbiterConf) -> float:
+    """Horizon (s) of the sweep of a command from speed ``v_m_s``: the reaction time, then braking at
+    ``decel_m_s2`` with v and ω scaled together (same arc; the braked half counts half its time:
+    distance = v·(t_l + v/2b), the braking_distance_m model), and at least ``sweep_min_s``."""
+    return max(conf.latency_s + abs(v_m_s) / (2.0 * conf.decel_m_s2), conf.sweep_min_s)
+
+
+_EXTENT = operator.attrgetter("x_m", "lateral_min_m", "lateral_max_m")
+_KIND = operator.attrgetter("kind")
+
+
+def hazard_points(hazards: tuple, reach_m: float, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(points (M, 2) m, negative (M,) bool): body-frame points of the hazards within ``reach_m`` of the
+    axle, each hazard's lateral extent at its x as evenly spaced points at most ``spacing_m`` apart."""
+    m = len(hazards)
+    if not m:
+        return np.empty((0, 2)), np.empty(0, dtype=bool)
+    a = np.fromiter(itertools.chain.from_iterable(map(_EXTENT, hazards)), float, 3 * m).reshape(m, 3)
+    neg = np.fromiter(map(operator.eq, map(_KIND, hazards), itertools.repeat("negative")), bool, m)
+    keep = (np.abs(a[:, 0]) <= reach_m) & (a[:, 1] <= reach_m) & (a[:, 2] >= -reach_m)  # also drops NaN
+    a, neg = a[keep], neg[keep]
+    x, lo, hi = a[:, 0], np.maximum(a[:, 1], -reach_m), np.minimum(a[:, 2], reach_m)
+    counts = np.ceil((hi - lo) / spacing_m).astype(np.int64) + 1
+    if len(counts) and counts.max() > 1:  # segments: expand (remembered drops are single points)
+        idx = np.repeat(np.arange(len(x)), counts)
+        k = np.arange(len(idx)) - np.repeat(np.cumsum(counts) - counts, counts)  # index within its hazard
+        lo = lo[idx] + (hi - lo)[idx] * (k / np.maximum(counts[idx] - 1, 1))
+        x, neg = x[idx], neg[idx]
+    near = x * x + lo * lo <= reach_m * reach_m
+    return np.column_stack([x[near], lo[near]]), neg[near]
+
+
+def _unsafe(cands: np.ndarray, points: np.ndarray, negative: np.ndarray,
+            conf: ArbiterConf) -> tuple[np.ndarray, np.ndarray]:
+    """(unsafe (C,), closest approach (C,) m) of candidate commands (C, 2) against hazard points (M, 2):
+    a candidate is unsafe when its swept footprint brings a point that is outside the footprint at t = 0
+    within the clearance or closer than it was (points already under the footprint are ignored: noise,
+    a drop straddled). Drops are checked against the ground box, other points against the body."""
+    (front, wide), _ = footprint_boxes(conf)
+    v, w = cands[:, 0], cands[:, 1]
+    durations = np.maximum(conf.latency_s + np.abs(v) / (2.0 * conf.decel_m_s2), conf.sweep_min_s)
+    length = float(np.max((np.abs(v) + np.abs(w) * reach_radius_m((front, wide))) * durations))
+    n = int(min(max(math.ceil(length / conf.sweep_step_m) + 1, 2), conf.sweep_max_poses))
+    p, th = arc_poses_complex(v, w, durations, n)
+    z = points_in_poses_complex(points[:, 0] + 1j * points[:, 1], p, th)  # (C, n, M)
+    px, py, c = z.real, z.imag, conf.sweep_clearance_m
+    # conservative pre-screen: only points inside the footprint's bounding box inflated by the clearance
+    # at some pose can come within the clearance
+    near = ((px > -conf.rear_overhang_m - c) & (px < max(front[1], wide[1]) + c)
+            & (np.abs(py) < max(front[2], wide[2]) + c)).any(axis=(0, 1))
+    unsafe, closest = np.zeros(len(cands), dtype=bool), np.full(len(cands), math.inf)
+    if not near.any():
+        return unsafe, closest
+    px, py, neg = px[..., near], py[..., near], negative[near]
+    d = box_signed_distance(px, py, wide)
+    d = np.where(neg, d, np.minimum(d, box_signed_distance(px, py, front)))
+    d0, dmin = d[0, 0], d.min(axis=1)
+    bad = (d0 >= 0.0) & (dmin < np.minimum(d0 - 1e-9, c))
+    return bad.any(axis=1), np.where(bad, dmin, math.inf).min(axis=1)
+
+
+def _fallbacks(v: float, w: float) -> list[tuple[float, float, str]]:
+    """Candidate replacements, preferred first: v and ω scaled together, then ω alone, then v alone."""
+    out = [(v * f, w * f, f"{f:.0%} of the command") for f in (0.75, 0.5, 0.35, 0.25)]
+    if v != 0.0 and w != 0.0:
+        out += [(0.0, w * f, f"the turn alone at {f:.0%}") for f in (1.0, 0.5, 0.25)]
+        out += [(v * f, 0.0, f"the speed alone at {f:.0%}") for f in (1.0, 0.5, 0.25)]
+    out.append((v * 0.1, w * 0.1, "10% of the command"))
+    return out
+
+
+def swept_guard(cmd: Command, hazards, conf: ArbiterConf) -> tuple[Command, str] | None:
+    """The project's swept-footprint guard (beyond the thesis' straight corridor of §C.4.4): None when
+    the command's footprint, swept along its arc over the braking horizon (:func:`sweep_duration_s`),
+    keeps ``sweep_clearance_m`` from every hazard point (and brings none closer that is already within
+    it); otherwise the largest safe fraction of it (:func:`_fallbacks`, else a stop) and why."""
+    v, w = float(cmd.v_m_s), float(cmd.omega_rad_s)
+    if v == 0.0 and w == 0.0:
+        return None
+    body, _ = footprint_boxes(conf)
+    reach = (reach_radius_m(body) + abs(v) * sweep_duration_s(v, conf) + conf.sweep_clearance_m
+             + conf.sweep_step_m)
+    pts, neg = hazard_points(tuple(hazards), reach, conf.sweep_step_m)
+    if not len(pts):
+        return None
+    unsafe, closest = _unsafe(np.array([[v, w]]), pts, neg, conf)
+    if not unsafe[0]:
+        return None
+    options = _fallbacks(v, w)
+    ok, _ = _unsafe(np.array([(a, b) for a, b, _ in options]), pts, neg, conf)
+    why = f"swept footprint would come {closest[0]:.2f} m from a hazard"
+    for (a, b, label), bad in zip(options, ok, strict=True):
+        if not bad:
+            return Command(float(a), float(b), "obstacle"), f"{why}: kept {label}"
+    return Command(0.0, 0.0, "obstacle"), f"{why}: stop"
+
+
 # ---------------------------------------------------------------------------------- arbitration
 def arbitrate(mode: Mode, joystick: Joystick | None, nav: Command | None, obs: CurbObservation | None,
               conf: ArbiterConf, curb_conf: CurbConf, geom: ScannerGeometry, estop: bool = False,
               extra_hazards=(), laser_ok: bool = True) -> Decision:
-    """One Joymanuel tick: the highest active priority decides (module docstring).
+    """One Joymanuel tick: the highest active priority decides (module docstring), then the swept
+    guard (:func:`swept_guard`, unless ``conf.swept_guard`` is False) checks the moving command.
 
     ``nav`` is the navigator's command (None: no route / navigation paused); ``obs`` the curb
     observation of the current scan; ``extra_hazards`` hazards remembered from earlier scans (body
@@ -290,6 +437,20 @@ def arbitrate(mode: Mode, joystick: Joystick | None, nav: Command | None, obs: C
         return Decision(Command.stop("estop"), "estop", ("emergency stop input",))
     if not laser_ok:
         return Decision(Command.stop("no_laser"), "no_laser", ("no fresh laser scan: no curb detection",))
+    hazards = (*hazards_of(obs), *extra_hazards)
+    d = _reflexes(mode, joystick, nav, obs, conf, curb_conf, geom, hazards)
+    if not conf.swept_guard:
+        return d
+    out = swept_guard(d.command, hazards, conf)
+    if out is None:
+        return d
+    cmd, why = out
+    return Decision(clip_command(cmd, conf), "obstacle", (*d.reasons, why))
+
+
+def _reflexes(mode: Mode, joystick: Joystick | None, nav: Command | None, obs: CurbObservation | None,
+              conf: ArbiterConf, curb_conf: CurbConf, geom: ScannerGeometry, hazards) -> Decision:
+    """The priorities 2-5 of the module docstring (estop and no_laser already handled)."""
     reasons: list[str] = []
     stick = joystick_command(joystick, conf)
     if mode == "manual":
@@ -306,7 +467,8 @@ def arbitrate(mode: Mode, joystick: Joystick | None, nav: Command | None, obs: C
     base = clip_command(Command(base.v_m_s, base.omega_rad_s, base_name), conf)
     right_bad, left_bad, w_margin = violated_sides(obs, curb_conf)
     if base.v_m_s < 0.0:
-        # reversing: the tilted laser does not look behind; only the turn envelope of the curbs applies
+        # reversing: the tilted laser does not look behind; the turn envelope of the curbs applies here,
+        # the swept guard (remembered drops, the obstacles beside) after
         cmd = base
         if right_bad or left_bad:
             w = max(cmd.omega_rad_s, 0.0) if right_bad and not left_bad else cmd.omega_rad_s
@@ -314,7 +476,7 @@ def arbitrate(mode: Mode, joystick: Joystick | None, nav: Command | None, obs: C
             cmd = Command(cmd.v_m_s, w, "curb")
             return Decision(clip_command(cmd, conf), "curb", (*reasons, "reversing near an edge"))
         return Decision(base, base_name, tuple(reasons))
-    hazard = nearest_in_corridor((*hazards_of(obs), *extra_hazards), geom, conf)
+    hazard = nearest_in_corridor(hazards, geom, conf)
     if hazard is not None:
         out = obstacle_reflex(hazard, base, right_bad, left_bad, conf, geom)
         if out is not None:
@@ -329,7 +491,7 @@ def arbitrate(mode: Mode, joystick: Joystick | None, nav: Command | None, obs: C
 
 __all__ = [
     "MODES", "ArbiterConf", "Decision", "Hazard", "Mode", "approach_speed_m_s", "arbitrate",
-    "braking_distance_m", "clip_command", "curb_reflex", "hazards_of", "in_corridor", "joystick_command",
-    "near_distance_m", "nearest_in_corridor", "obstacle_reflex", "spans_corridor", "stop_distance_m",
-    "violated_sides",
+    "braking_distance_m", "clip_command", "curb_reflex", "footprint_boxes", "hazard_points", "hazards_of",
+    "in_corridor", "joystick_command", "near_distance_m", "nearest_in_corridor", "obstacle_reflex",
+    "spans_corridor", "stop_distance_m", "sweep_duration_s", "swept_guard", "violated_sides",
 ]

@@ -249,3 +249,208 @@ def test_conf_from_mapping_and_validation():
         from_mapping(ArbiterConf, {"deadband": 1.5})
     with pytest.raises(ConfigError):
         from_mapping(ArbiterConf, {"v_max_m_s": -1.0})
+
+
+# ---------------------------------------------------------------------------------- swept-footprint guard
+# Oracle: shapely polygons of the footprint and an independent pose formula (the ICR circle, with its
+# straight-line branch), checked at 20x finer time steps than the guard's.
+import shapely  # noqa: E402
+
+from classic.arbiter import footprint_boxes, sweep_duration_s, swept_guard  # noqa: E402
+from classic.footprint import arc_poses, box_signed_distance  # noqa: E402
+
+OFF = ArbiterConf(swept_guard=False)  # the arbiter before the guard (the thesis' reflexes only)
+CLEAR, STEP = CONF.sweep_clearance_m, CONF.sweep_step_m
+
+
+def _polygon(boxes):
+    return shapely.union_all([shapely.box(x0, -h, x1, h) for x0, x1, h in boxes])
+
+
+BODY, GROUND = (_polygon(b) for b in footprint_boxes(CONF))
+
+
+def _oracle_poses(v, w, duration, n=600):
+    t = np.linspace(0.0, duration, n)
+    if abs(w) < 1e-6:  # second order in ωt
+        return v * t, 0.5 * v * w * t * t, w * t
+    r = v / w  # the ICR is at (0, r)
+    return r * np.sin(w * t), r * (1.0 - np.cos(w * t)), w * t
+
+
+def _oracle_distances(point, kind, v, w):
+    """(distance at t = 0, smallest distance over the sweep) of a world-fixed point to the footprint,
+    signed (< 0 inside: minus the distance to the boundary)."""
+    poly = BODY if kind == "positive" else GROUND
+    x, y, th = _oracle_poses(v, w, sweep_duration_s(v, CONF))
+    dx, dy = point[0] - x, point[1] - y
+    bx, by = np.cos(th) * dx + np.sin(th) * dy, -np.sin(th) * dx + np.cos(th) * dy
+    pts = shapely.points(bx, by)
+    inside = shapely.contains(poly, pts)
+    d = np.where(inside, -shapely.distance(poly.exterior, pts), shapely.distance(poly, pts))
+    return float(d[0]), float(d.min())
+
+
+def _points(h):
+    n = max(math.ceil((h.lateral_max_m - h.lateral_min_m) / STEP) + 1, 1)
+    return [(h.x_m, y) for y in np.linspace(h.lateral_min_m, h.lateral_max_m, n)]
+
+
+def _assert_sweep_is_clear(cmd, hazards):
+    """No hazard point outside the footprint gets within (clearance - step/2) of it over the sweep of
+    ``cmd``, none within the clearance gets closer by more than step/2 (the pose-sampling bound)."""
+    for h in hazards:
+        for p in _points(h):
+            d0, dmin = _oracle_distances(p, h.kind, cmd.v_m_s, cmd.omega_rad_s)
+            if d0 < 0.0:
+                continue
+            assert dmin >= min(d0, CLEAR) - 0.5 * STEP - 1e-9, (h, p, d0, dmin, cmd)
+
+
+def _hits(cmd, hazards):
+    return any(_oracle_distances(p, h.kind, cmd.v_m_s, cmd.omega_rad_s)[1] <= 0.0
+               for h in hazards for p in _points(h))
+
+
+def test_box_signed_distance_and_arc_poses_match_the_oracles():
+    rng = np.random.default_rng(8)
+    pts = rng.uniform(-1.5, 1.5, (400, 2))
+    for boxes, poly in zip(footprint_boxes(CONF), (BODY, GROUND), strict=True):
+        sd = np.min([box_signed_distance(pts[:, 0], pts[:, 1], b) for b in boxes], axis=0)
+        g = shapely.points(pts[:, 0], pts[:, 1])
+        inside = shapely.contains(poly, g)
+        # exact outside; inside only the sign matters (the guard ignores such points) and the union's
+        # depth is at least the deepest box's
+        np.testing.assert_allclose(sd[~inside], shapely.distance(poly, g[~inside]), atol=1e-12)
+        assert np.all(sd[inside] <= 0.0)
+        assert np.all(-sd[inside] <= shapely.distance(poly.exterior, g[inside]) + 1e-12)
+    for v, w in ((0.8, 0.0), (0.5, 0.7), (-0.3, -1.0), (0.0, 0.6), (1.0, 1e-9)):
+        x, y, th = arc_poses(np.array([v]), np.array([w]), np.array([1.3]), 27)
+        rx, ry, rth = _oracle_poses(v, w, 1.3, 27)
+        np.testing.assert_allclose(np.vstack([x[0], y[0], th[0]]), np.vstack([rx, ry, rth]), atol=1e-12)
+
+
+def test_sweep_horizon_is_reaction_plus_braking_and_at_least_the_turn_time():
+    for v in (0.0, 0.3, -0.3, 1.0):
+        t = sweep_duration_s(v, CONF)
+        # the distance swept is the braking model's: v t = v t_l + v²/2b
+        assert t == pytest.approx(max(CONF.latency_s + abs(v) / (2 * CONF.decel_m_s2), CONF.sweep_min_s))
+        assert abs(v) * t >= braking_distance_m(abs(v), CONF) - 1e-12
+
+
+def test_obstacle_beside_the_front_left_corner_refuses_a_left_turn_in_place_allows_right():
+    """Seeds 0/3/27/35: a bin beside the chassis' front-left corner (outside the straight corridor, so
+    no reflex): a left turn in place swings the corner (0.85, 0.22), 0.88 m from the axle, into it."""
+    bin_ = Hazard("positive", 0.72, 0.47, 0.47, 0.60)
+    left, right = (0.0, 1.0), (0.0, -1.0)
+    before = arbitrate("manual", Joystick(0.0, *left), None, None, OFF, CURB, GEOM, extra_hazards=(bin_,))
+    assert before.active == "joystick" and _hits(before.command, (bin_,))  # the old arbiter let it hit
+    d = arbitrate("manual", Joystick(0.0, *left), None, None, CONF, CURB, GEOM, extra_hazards=(bin_,))
+    assert d.active == "obstacle" and "swept footprint" in d.reasons[-1]
+    assert 0.0 <= d.command.omega_rad_s < 1.0 and d.command.v_m_s == 0.0
+    _assert_sweep_is_clear(d.command, (bin_,))
+    d = arbitrate("manual", Joystick(0.0, *right), None, None, CONF, CURB, GEOM, extra_hazards=(bin_,))
+    assert d.active == "joystick" and (d.command.v_m_s, d.command.omega_rad_s) == (0.0, -1.0)
+
+
+def test_held_at_a_pole_reverse_turning_into_it_is_refused_turning_away_allowed():
+    """The reflex holds the chair at a pole beside its front-left corner; reversing bypasses the reflex,
+    so before the guard a reverse-left (the stick's drift) swung the chassis side into the pole."""
+    pole = obstacle("positive", 0.80, 0.25, 0.32)
+    obs = observation(obstacles=[pole])
+    before = arbitrate("manual", Joystick(0.0, -0.2, 1.0), None, obs, OFF, CURB, GEOM)
+    assert (before.command.v_m_s, before.command.omega_rad_s) == (-0.2, 1.0)
+    assert _oracle_distances((0.80, 0.25), "positive", -0.2, 1.0)[1] < 0.0  # it would hit
+    d = arbitrate("manual", Joystick(0.0, -0.2, 1.0), None, obs, CONF, CURB, GEOM)
+    assert d.active == "obstacle" and d.command.omega_rad_s == 0.0  # the turn is refused
+    assert d.command.v_m_s == pytest.approx(-0.2)  # backing straight out moves away from it: kept
+    _assert_sweep_is_clear(d.command, hazards_of_obs(obs))
+    d = arbitrate("manual", Joystick(0.0, -0.2, -1.0), None, obs, CONF, CURB, GEOM)
+    assert d.active == "joystick" and (d.command.v_m_s, d.command.omega_rad_s) == (-0.2, -1.0)
+    # forward, the reflex turns away (right) in place, and the guard lets it
+    d = arbitrate("manual", Joystick(0.0, 1.0, 1.0), None, obs, CONF, CURB, GEOM)
+    assert d.active == "obstacle" and d.command.v_m_s == 0.0 and d.command.omega_rad_s < 0.0
+
+
+def hazards_of_obs(obs):
+    return tuple(Hazard(o.kind, o.x_m, o.y_m, o.lateral_min_m, o.lateral_max_m, o.edge)
+                 for o in (*obs.negative, *obs.positive))
+
+
+def test_reverse_into_a_remembered_drop_behind_is_refused():
+    for x, expect_stop in ((-0.35, False), (-0.28, True)):  # 0.10 m and 0.03 m behind the rear (-0.25 m)
+        drop = Hazard("negative", x, 0.1, 0.1, 0.1, True)
+        back = Joystick(0.0, -1.0, 0.0)
+        before = arbitrate("manual", back, None, None, OFF, CURB, GEOM, extra_hazards=(drop,))
+        assert before.command.v_m_s == -CONF.v_reverse_max_m_s  # unchecked before
+        d = arbitrate("manual", back, None, None, CONF, CURB, GEOM, extra_hazards=(drop,))
+        assert d.active == "obstacle"
+        assert -CONF.v_reverse_max_m_s < d.command.v_m_s <= 0.0
+        assert (d.command.v_m_s == 0.0) == expect_stop
+        _assert_sweep_is_clear(d.command, (drop,))
+        fwd = arbitrate("manual", Joystick(0.0, 0.5, 0.0), None, None, CONF, CURB, GEOM,
+                        extra_hazards=(drop,))
+        assert fwd.active == "joystick" and fwd.command.v_m_s == 0.5  # driving away from it is free
+
+
+def test_hole_beside_the_drive_wheel_slows_a_full_stick_turn_toward_it():
+    """Seed 16: a hole beside the front, outside the corridor, so the reflex releases; full stick forward
+    and left would put the left drive wheel / castor into it."""
+    hole = tuple(Hazard("negative", x, 0.5, 0.5, 0.5, True) for x in (0.45, 0.5, 0.55))
+    before = arbitrate("manual", Joystick(0.0, 1.0, 1.0), None, None, OFF, CURB, GEOM, extra_hazards=hole)
+    assert before.active == "joystick" and _hits(before.command, hole)
+    d = arbitrate("manual", Joystick(0.0, 1.0, 1.0), None, None, CONF, CURB, GEOM, extra_hazards=hole)
+    assert d.active == "obstacle"
+    assert d.command.v_m_s < 1.0 and d.command.omega_rad_s < 1.0
+    _assert_sweep_is_clear(d.command, hole)
+    straight = arbitrate("manual", Joystick(0.0, 1.0, 0.0), None, None, CONF, CURB, GEOM, extra_hazards=hole)
+    assert straight.active == "joystick" and straight.command.v_m_s == 1.0  # passing beside it is fine
+
+
+def test_points_already_under_the_footprint_do_not_freeze_the_chair():
+    """A remembered drop under the chair (straddled) or a noise return inside the body is ignored."""
+    under = (Hazard("negative", 0.3, 0.0, 0.0, 0.0, True), Hazard("positive", 0.5, 0.1, 0.1, 0.1))
+    for stick in ((0.8, 0.0), (0.0, 1.0), (-0.5, -0.5), (0.6, -0.4)):
+        d = arbitrate("manual", Joystick(0.0, *stick), None, None, CONF, CURB, GEOM, extra_hazards=under)
+        ref = arbitrate("manual", Joystick(0.0, *stick), None, None, OFF, CURB, GEOM, extra_hazards=under)
+        assert d == ref
+
+
+def test_the_guard_is_deterministic_and_a_stop_is_always_allowed():
+    hz = (Hazard("positive", 0.9, 0.2, -0.3, 0.4), Hazard("negative", -0.3, 0.0, -0.2, 0.2, True))
+    assert swept_guard(Command(0.0, 0.0), hz, CONF) is None
+    a = swept_guard(Command(0.4, 0.8), hz, CONF)
+    assert a is not None and a == swept_guard(Command(0.4, 0.8), hz, CONF)
+
+
+@st.composite
+def guard_situations(draw):
+    hazards = []
+    for _ in range(draw(st.integers(1, 4))):
+        x, y = draw(st.floats(-1.2, 1.8)), draw(st.floats(-1.2, 1.2))
+        hazards.append(Hazard(draw(st.sampled_from(["negative", "positive"])), x, y, y,
+                              y + draw(st.sampled_from([0.0, 0.0, 0.1, 0.4])), True))
+    stick = (draw(st.floats(-1.0, 1.0)), draw(st.floats(-1.0, 1.0)))
+    return stick, tuple(hazards)
+
+
+@settings(max_examples=120, deadline=None)
+@given(guard_situations())
+def test_the_returned_command_never_sweeps_into_a_hazard(s):
+    stick, hazards = s
+    d = arbitrate("manual", Joystick(0.0, *stick), None, None, CONF, CURB, GEOM, extra_hazards=hazards)
+    _assert_sweep_is_clear(d.command, hazards)
+    ref = arbitrate("manual", Joystick(0.0, *stick), None, None, OFF, CURB, GEOM, extra_hazards=hazards)
+    if d != ref:  # the guard only keeps a fraction of what the reflexes asked, never adds motion
+        v0, w0 = ref.command.v_m_s, ref.command.omega_rad_s
+        v, w = d.command.v_m_s, d.command.omega_rad_s
+        assert d.active == "obstacle" and "swept footprint" in d.reasons[-1]
+        assert v * v0 >= 0.0 and abs(v) <= abs(v0) and w * w0 >= 0.0 and abs(w) <= abs(w0)
+
+
+def test_swept_guard_conf_validation():
+    for bad in ({"sweep_step_m": 0.0}, {"sweep_max_poses": 1}, {"rear_overhang_m": -0.1},
+                {"sweep_clearance_m": math.nan}):
+        with pytest.raises(ConfigError):
+            from_mapping(ArbiterConf, bad)
+    assert from_mapping(ArbiterConf, {"swept_guard": False}).swept_guard is False

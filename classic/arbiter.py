@@ -126,6 +126,11 @@ class ArbiterConf:
     sampled along an obstacle's lateral extent (m)."""
     sweep_max_poses: int = 64
     """Cap on the poses checked per candidate command."""
+    round_depth_m: float = 0.3
+    """A positive non-edge obstacle (a bin, a tree, a pole) is only known by its lateral extent and the x
+    of its point nearest the chair's axis; the guard takes it as the near half of an ellipse across that
+    extent, at most this deep toward the chair (a round bin of radius 0.3 m reaches 0.2-0.3 m nearer than
+    its reported x: city seeds 27, 35). 0: a flat face at x."""
 
     def __post_init__(self) -> None:
         positive = ("v_full_m_s", "omega_full_rad_s", "v_max_m_s", "omega_max_rad_s", "decel_m_s2",
@@ -137,7 +142,7 @@ class ArbiterConf:
         non_negative = ("deadband", "v_reverse_max_m_s", "front_overhang_m", "stop_clearance_m",
                         "latency_s", "corridor_margin_m", "near_speed_m_s", "curb_speed_m_s",
                         "rear_overhang_m", "front_half_width_m", "half_width_m", "wide_front_m",
-                        "sweep_clearance_m", "sweep_min_s")
+                        "sweep_clearance_m", "sweep_min_s", "round_depth_m")
         for name in non_negative:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
@@ -332,32 +337,46 @@ def sweep_duration_s(v_m_s: float, conf: ArbiterConf) -> float:
 
 _EXTENT = operator.attrgetter("x_m", "lateral_min_m", "lateral_max_m")
 _KIND = operator.attrgetter("kind")
+_EDGE = operator.attrgetter("edge")
 
 
-def hazard_points(hazards: tuple, reach_m: float, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+def hazard_points(hazards: tuple, reach_m: float, spacing_m: float,
+                  round_depth_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """(points (M, 2) m, negative (M,) bool): body-frame points of the hazards within ``reach_m`` of the
-    axle, each hazard's lateral extent at its x as evenly spaced points at most ``spacing_m`` apart."""
+    axle, each hazard's lateral extent as evenly spaced points at most ``spacing_m`` apart: at its x, or
+    for a positive non-edge hazard on the near half of an ellipse across the extent, min(half-width,
+    ``round_depth_m``) deep toward the chair (ArbiterConf.round_depth_m)."""
     m = len(hazards)
     if not m:
         return np.empty((0, 2)), np.empty(0, dtype=bool)
     a = np.fromiter(itertools.chain.from_iterable(map(_EXTENT, hazards)), float, 3 * m).reshape(m, 3)
     neg = np.fromiter(map(operator.eq, map(_KIND, hazards), itertools.repeat("negative")), bool, m)
+    solid = ~neg & ~np.fromiter(map(bool, map(_EDGE, hazards)), bool, m)
     keep = (np.abs(a[:, 0]) <= reach_m) & (a[:, 1] <= reach_m) & (a[:, 2] >= -reach_m)  # also drops NaN
-    a, neg = a[keep], neg[keep]
-    x, lo, hi = a[:, 0], np.maximum(a[:, 1], -reach_m), np.minimum(a[:, 2], reach_m)
+    a, neg, solid = a[keep], neg[keep], solid[keep]
+    x, lo0, hi0 = a[:, 0], a[:, 1], a[:, 2]
+    lo, hi = np.maximum(lo0, -reach_m), np.minimum(hi0, reach_m)
     counts = np.ceil((hi - lo) / spacing_m).astype(np.int64) + 1
     if len(counts) and counts.max() > 1:  # segments: expand (remembered drops are single points)
         idx = np.repeat(np.arange(len(x)), counts)
         k = np.arange(len(idx)) - np.repeat(np.cumsum(counts) - counts, counts)  # index within its hazard
-        lo = lo[idx] + (hi - lo)[idx] * (k / np.maximum(counts[idx] - 1, 1))
-        x, neg = x[idx], neg[idx]
+        y = lo[idx] + (hi - lo)[idx] * (k / np.maximum(counts[idx] - 1, 1))
+        x, neg, solid, lo0, hi0 = x[idx], neg[idx], solid[idx], lo0[idx], hi0[idx]
+        lo = y
+        if round_depth_m > 0.0 and solid.any():
+            half = 0.5 * (hi0 - lo0)
+            u = np.where(half > 0.0, (y - 0.5 * (lo0 + hi0)) / np.where(half > 0.0, half, 1.0), 1.0)
+            depth = np.where(solid, np.minimum(half, round_depth_m), 0.0)
+            x = x - depth * np.sqrt(np.maximum(1.0 - u * u, 0.0))
     near = x * x + lo * lo <= reach_m * reach_m
     return np.column_stack([x[near], lo[near]]), neg[near]
 
 
 def _unsafe(cands: np.ndarray, points: np.ndarray, negative: np.ndarray,
-            conf: ArbiterConf) -> tuple[np.ndarray, np.ndarray]:
-    """(unsafe (C,), closest approach (C,) m) of candidate commands (C, 2) against hazard points (M, 2):
+            conf: ArbiterConf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(unsafe (C,), closest approach (C,) m, screened (M,)) of candidate commands (C, 2) against hazard
+    points (M, 2); ``screened`` False: the point stays out of the footprint's bounding box, inflated by
+    the clearance plus one pose step, all along every candidate's arc (so also along any prefix of it):
     a candidate is unsafe when its swept footprint brings a point that is outside the footprint at t = 0
     within the clearance or closer than it was (points already under the footprint are ignored: noise,
     a drop straddled). Drops are checked against the ground box, other points against the body."""
@@ -370,28 +389,30 @@ def _unsafe(cands: np.ndarray, points: np.ndarray, negative: np.ndarray,
     z = points_in_poses_complex(points[:, 0] + 1j * points[:, 1], p, th)  # (C, n, M)
     px, py, c = z.real, z.imag, conf.sweep_clearance_m
     # conservative pre-screen: only points inside the footprint's bounding box inflated by the clearance
-    # at some pose can come within the clearance
-    near = ((px > -conf.rear_overhang_m - c) & (px < max(front[1], wide[1]) + c)
-            & (np.abs(py) < max(front[2], wide[2]) + c)).any(axis=(0, 1))
+    # (plus one step: the poses are samples) at some pose can come within the clearance
+    m = c + conf.sweep_step_m
+    near = ((px > -conf.rear_overhang_m - m) & (px < max(front[1], wide[1]) + m)
+            & (np.abs(py) < max(front[2], wide[2]) + m)).any(axis=(0, 1))
     unsafe, closest = np.zeros(len(cands), dtype=bool), np.full(len(cands), math.inf)
     if not near.any():
-        return unsafe, closest
+        return unsafe, closest, near
     px, py, neg = px[..., near], py[..., near], negative[near]
     d = box_signed_distance(px, py, wide)
     d = np.where(neg, d, np.minimum(d, box_signed_distance(px, py, front)))
     d0, dmin = d[0, 0], d.min(axis=1)
     bad = (d0 >= 0.0) & (dmin < np.minimum(d0 - 1e-9, c))
-    return bad.any(axis=1), np.where(bad, dmin, math.inf).min(axis=1)
+    return bad.any(axis=1), np.where(bad, dmin, math.inf).min(axis=1), near
 
 
-def _fallbacks(v: float, w: float) -> list[tuple[float, float, str]]:
-    """Candidate replacements, preferred first: v and ω scaled together, then ω alone, then v alone."""
-    out = [(v * f, w * f, f"{f:.0%} of the command") for f in (0.75, 0.5, 0.35, 0.25)]
+def _fallbacks(v: float, w: float) -> tuple[list[tuple[float, float, str]], list[tuple[float, float, str]]]:
+    """Candidate replacements, preferred first: (fractions of the command: the same arc, shorter; ω alone
+    then v alone). The last fraction (10 %) is preferred after the other two families."""
+    same = [(v * f, w * f, f"{f:.0%} of the command") for f in (0.75, 0.5, 0.35, 0.25, 0.1)]
+    other = []
     if v != 0.0 and w != 0.0:
-        out += [(0.0, w * f, f"the turn alone at {f:.0%}") for f in (1.0, 0.5, 0.25)]
-        out += [(v * f, 0.0, f"the speed alone at {f:.0%}") for f in (1.0, 0.5, 0.25)]
-    out.append((v * 0.1, w * 0.1, "10% of the command"))
-    return out
+        other += [(0.0, w * f, f"the turn alone at {f:.0%}") for f in (1.0, 0.5, 0.25)]
+        other += [(v * f, 0.0, f"the speed alone at {f:.0%}") for f in (1.0, 0.5, 0.25)]
+    return same, other
 
 
 def swept_guard(cmd: Command, hazards, conf: ArbiterConf) -> tuple[Command, str] | None:
@@ -404,19 +425,28 @@ def swept_guard(cmd: Command, hazards, conf: ArbiterConf) -> tuple[Command, str]
         return None
     body, _ = footprint_boxes(conf)
     reach = (reach_radius_m(body) + abs(v) * sweep_duration_s(v, conf) + conf.sweep_clearance_m
-             + conf.sweep_step_m)
-    pts, neg = hazard_points(tuple(hazards), reach, conf.sweep_step_m)
+             + 2.0 * conf.sweep_step_m)
+    pts, neg = hazard_points(tuple(hazards), reach, conf.sweep_step_m, conf.round_depth_m)
     if not len(pts):
         return None
-    unsafe, closest = _unsafe(np.array([[v, w]]), pts, neg, conf)
+    unsafe, closest, near = _unsafe(np.array([[v, w]]), pts, neg, conf)
     if not unsafe[0]:
         return None
-    options = _fallbacks(v, w)
-    ok, _ = _unsafe(np.array([(a, b) for a, b, _ in options]), pts, neg, conf)
     why = f"swept footprint would come {closest[0]:.2f} m from a hazard"
-    for (a, b, label), bad in zip(options, ok, strict=True):
+    same, other = _fallbacks(v, w)
+    # the fractions sweep prefixes of the command's arc: only the points its pre-screen kept matter
+    bad_same, _, _ = _unsafe(np.array([(a, b) for a, b, _ in same]), pts[near], neg[near], conf)
+    for (a, b, label), bad in zip(same[:-1], bad_same[:-1], strict=True):
         if not bad:
             return Command(float(a), float(b), "obstacle"), f"{why}: kept {label}"
+    if other:
+        bad_other, _, _ = _unsafe(np.array([(a, b) for a, b, _ in other]), pts, neg, conf)
+        for (a, b, label), bad in zip(other, bad_other, strict=True):
+            if not bad:
+                return Command(float(a), float(b), "obstacle"), f"{why}: kept {label}"
+    if not bad_same[-1]:
+        a, b, label = same[-1]
+        return Command(float(a), float(b), "obstacle"), f"{why}: kept {label}"
     return Command(0.0, 0.0, "obstacle"), f"{why}: stop"
 
 

@@ -454,3 +454,23 @@ def test_swept_guard_conf_validation():
         with pytest.raises(ConfigError):
             from_mapping(ArbiterConf, bad)
     assert from_mapping(ArbiterConf, {"swept_guard": False}).swept_guard is False
+
+
+def test_a_round_bin_nearer_than_its_reported_x_is_not_crept_into():
+    """City seeds 27/35: a bin (radius 0.3 m) is reported at the x of its point nearest the chair's axis
+    (1.05 m), its real surface reaches 0.77 m. With the obstacle as a flat face at x the reflex's creep
+    (v to stop short of 1.05 m, turn away) grazes it; the guard's ellipse model keeps the distance."""
+    centre, r = (1.07, -0.42), 0.3
+    surface = [(centre[0] - r * math.cos(a), centre[1] + r * math.sin(a)) for a in np.linspace(-1.2, 1.2, 25)]
+    obs = observation(obstacles=[obstacle("positive", 1.05, -0.57, -0.14)])
+
+    def closest(conf):
+        cmd = arbitrate("manual", Joystick(0.0, 1.0, 0.0), None, obs, conf, CURB, GEOM).command
+        return min(_oracle_distances(p, "positive", cmd.v_m_s, cmd.omega_rad_s)[1] for p in surface), cmd
+
+    d0 = min(_oracle_distances(p, "positive", 0.0, 0.0)[0] for p in surface)
+    for conf in (OFF, ArbiterConf(round_depth_m=0.0)):
+        dmin, cmd = closest(conf)
+        assert cmd.v_m_s > 0.0 and dmin < d0 - 0.004  # creeps toward the real surface
+    dmin, cmd = closest(CONF)
+    assert cmd.v_m_s == 0.0 and dmin >= d0 - 1e-9

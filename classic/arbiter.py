@@ -23,6 +23,14 @@ les plus proches"; the thesis' diagram has no emergency stop, the project adds i
 4. ``joystick`` — the user's stick (``v = forward * v_full``, ``ω = turn * ω_full``).
 5. ``navigator`` — NavPointToPoint.
 
+Then the swept-footprint guard (the project's, not the thesis': :func:`classic.footprint.swept_guard`)
+checks every moving command the priorities 2-5 return, reverse and turns in place included: the chair's
+footprint (body boxes from the URDF for obstacles, the wheels' and castors' box for drops) swept along the
+(v, ω) arc over the reaction time plus braking (>= ``sweep_min_s``) must keep ``sweep_clearance_m`` from
+every hazard point (the scan's obstacles and the remembered drops), and bring none closer that is already
+within it; points already under the footprint are ignored. Otherwise the largest safe fraction of the
+command is kept (v and ω scaled together, then ω alone, then v alone, else a stop), ``active`` = obstacle.
+
 The mixed command (§C.3): when a reflex (2 or 3) is active, the linear speed still comes from the
 source that would drive otherwise (navigator or joystick), capped by the reflex, while the angular
 speed comes from the reflex.
@@ -38,25 +46,15 @@ chains them. Body frame: x forward, y left (m); ω + = left (rad/s).
 
 from __future__ import annotations
 
-import itertools
 import logging
 import math
-import operator
 from dataclasses import dataclass
 from typing import Literal
-
-import numpy as np
 
 from classic.curb_margins import margin_command
 from classic.curbs import CurbConf, CurbObservation
 from classic.errors import ConfigError
-from classic.footprint import (
-    Box,
-    arc_poses_complex,
-    box_signed_distance,
-    points_in_poses_complex,
-    reach_radius_m,
-)
+from classic.footprint import footprint_boxes, hazard_points, sweep_duration_s, swept_guard
 from classic.scanner import ScannerGeometry
 from classic.types import Command, Joystick
 
@@ -316,138 +314,6 @@ def clip_command(cmd: Command, conf: ArbiterConf) -> Command:
     v = min(max(v, -conf.v_reverse_max_m_s), conf.v_max_m_s)
     w = min(max(w, -conf.omega_max_rad_s), conf.omega_max_rad_s)
     return Command(float(v), float(w), cmd.source)
-
-
-# ---------------------------------------------------------------------------------- swept guard
-def footprint_boxes(conf: ArbiterConf) -> tuple[tuple[Box, ...], tuple[Box, ...]]:
-    """(body, ground) footprints as unions of boxes (classic.footprint.Box): the body (chassis front
-    box plus the wide seat / wheel / castor box) for positive obstacles, the ground contacts' box (wheels
-    and castors) for drops."""
-    wide = (-conf.rear_overhang_m, conf.wide_front_m, conf.half_width_m)
-    front = (-conf.rear_overhang_m, conf.front_overhang_m, conf.front_half_width_m)
-    return (front, wide), (wide,)
-
-
-def sweep_duration_s(v_m_s: float, conf: ArbiterConf) -> float:
-    """Horizon (s) of the sweep of a command from speed ``v_m_s``: the reaction time, then braking at
-    ``decel_m_s2`` with v and ω scaled together (same arc; the braked half counts half its time:
-    distance = v·(t_l + v/2b), the braking_distance_m model), and at least ``sweep_min_s``."""
-    return max(conf.latency_s + abs(v_m_s) / (2.0 * conf.decel_m_s2), conf.sweep_min_s)
-
-
-_EXTENT = operator.attrgetter("x_m", "lateral_min_m", "lateral_max_m")
-_KIND = operator.attrgetter("kind")
-_EDGE = operator.attrgetter("edge")
-
-
-def hazard_points(hazards: tuple, reach_m: float, spacing_m: float,
-                  round_depth_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """(points (M, 2) m, negative (M,) bool): body-frame points of the hazards within ``reach_m`` of the
-    axle, each hazard's lateral extent as evenly spaced points at most ``spacing_m`` apart: at its x, or
-    for a positive non-edge hazard on the near half of an ellipse across the extent, min(half-width,
-    ``round_depth_m``) deep toward the chair (ArbiterConf.round_depth_m)."""
-    m = len(hazards)
-    if not m:
-        return np.empty((0, 2)), np.empty(0, dtype=bool)
-    a = np.fromiter(itertools.chain.from_iterable(map(_EXTENT, hazards)), float, 3 * m).reshape(m, 3)
-    neg = np.fromiter(map(operator.eq, map(_KIND, hazards), itertools.repeat("negative")), bool, m)
-    solid = ~neg & ~np.fromiter(map(bool, map(_EDGE, hazards)), bool, m)
-    keep = (np.abs(a[:, 0]) <= reach_m) & (a[:, 1] <= reach_m) & (a[:, 2] >= -reach_m)  # also drops NaN
-    a, neg, solid = a[keep], neg[keep], solid[keep]
-    x, lo0, hi0 = a[:, 0], a[:, 1], a[:, 2]
-    lo, hi = np.maximum(lo0, -reach_m), np.minimum(hi0, reach_m)
-    counts = np.ceil((hi - lo) / spacing_m).astype(np.int64) + 1
-    if len(counts) and counts.max() > 1:  # segments: expand (remembered drops are single points)
-        idx = np.repeat(np.arange(len(x)), counts)
-        k = np.arange(len(idx)) - np.repeat(np.cumsum(counts) - counts, counts)  # index within its hazard
-        y = lo[idx] + (hi - lo)[idx] * (k / np.maximum(counts[idx] - 1, 1))
-        x, neg, solid, lo0, hi0 = x[idx], neg[idx], solid[idx], lo0[idx], hi0[idx]
-        lo = y
-        if round_depth_m > 0.0 and solid.any():
-            half = 0.5 * (hi0 - lo0)
-            u = np.where(half > 0.0, (y - 0.5 * (lo0 + hi0)) / np.where(half > 0.0, half, 1.0), 1.0)
-            depth = np.where(solid, np.minimum(half, round_depth_m), 0.0)
-            x = x - depth * np.sqrt(np.maximum(1.0 - u * u, 0.0))
-    near = x * x + lo * lo <= reach_m * reach_m
-    return np.column_stack([x[near], lo[near]]), neg[near]
-
-
-def _unsafe(cands: np.ndarray, points: np.ndarray, negative: np.ndarray,
-            conf: ArbiterConf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(unsafe (C,), closest approach (C,) m, screened (M,)) of candidate commands (C, 2) against hazard
-    points (M, 2); ``screened`` False: the point stays out of the footprint's bounding box, inflated by
-    the clearance plus one pose step, all along every candidate's arc (so also along any prefix of it):
-    a candidate is unsafe when its swept footprint brings a point that is outside the footprint at t = 0
-    within the clearance or closer than it was (points already under the footprint are ignored: noise,
-    a drop straddled). Drops are checked against the ground box, other points against the body."""
-    (front, wide), _ = footprint_boxes(conf)
-    v, w = cands[:, 0], cands[:, 1]
-    durations = np.maximum(conf.latency_s + np.abs(v) / (2.0 * conf.decel_m_s2), conf.sweep_min_s)
-    length = float(np.max((np.abs(v) + np.abs(w) * reach_radius_m((front, wide))) * durations))
-    n = int(min(max(math.ceil(length / conf.sweep_step_m) + 1, 2), conf.sweep_max_poses))
-    p, th = arc_poses_complex(v, w, durations, n)
-    z = points_in_poses_complex(points[:, 0] + 1j * points[:, 1], p, th)  # (C, n, M)
-    px, py, c = z.real, z.imag, conf.sweep_clearance_m
-    # conservative pre-screen: only points inside the footprint's bounding box inflated by the clearance
-    # (plus one step: the poses are samples) at some pose can come within the clearance
-    m = c + conf.sweep_step_m
-    near = ((px > -conf.rear_overhang_m - m) & (px < max(front[1], wide[1]) + m)
-            & (np.abs(py) < max(front[2], wide[2]) + m)).any(axis=(0, 1))
-    unsafe, closest = np.zeros(len(cands), dtype=bool), np.full(len(cands), math.inf)
-    if not near.any():
-        return unsafe, closest, near
-    px, py, neg = px[..., near], py[..., near], negative[near]
-    d = box_signed_distance(px, py, wide)
-    d = np.where(neg, d, np.minimum(d, box_signed_distance(px, py, front)))
-    d0, dmin = d[0, 0], d.min(axis=1)
-    bad = (d0 >= 0.0) & (dmin < np.minimum(d0 - 1e-9, c))
-    return bad.any(axis=1), np.where(bad, dmin, math.inf).min(axis=1), near
-
-
-def _fallbacks(v: float, w: float) -> tuple[list[tuple[float, float, str]], list[tuple[float, float, str]]]:
-    """Candidate replacements, preferred first: (fractions of the command: the same arc, shorter; ω alone
-    then v alone). The last fraction (10 %) is preferred after the other two families."""
-    same = [(v * f, w * f, f"{f:.0%} of the command") for f in (0.75, 0.5, 0.35, 0.25, 0.1)]
-    other = []
-    if v != 0.0 and w != 0.0:
-        other += [(0.0, w * f, f"the turn alone at {f:.0%}") for f in (1.0, 0.5, 0.25)]
-        other += [(v * f, 0.0, f"the speed alone at {f:.0%}") for f in (1.0, 0.5, 0.25)]
-    return same, other
-
-
-def swept_guard(cmd: Command, hazards, conf: ArbiterConf) -> tuple[Command, str] | None:
-    """The project's swept-footprint guard (beyond the thesis' straight corridor of §C.4.4): None when
-    the command's footprint, swept along its arc over the braking horizon (:func:`sweep_duration_s`),
-    keeps ``sweep_clearance_m`` from every hazard point (and brings none closer that is already within
-    it); otherwise the largest safe fraction of it (:func:`_fallbacks`, else a stop) and why."""
-    v, w = float(cmd.v_m_s), float(cmd.omega_rad_s)
-    if v == 0.0 and w == 0.0:
-        return None
-    body, _ = footprint_boxes(conf)
-    reach = (reach_radius_m(body) + abs(v) * sweep_duration_s(v, conf) + conf.sweep_clearance_m
-             + 2.0 * conf.sweep_step_m)
-    pts, neg = hazard_points(tuple(hazards), reach, conf.sweep_step_m, conf.round_depth_m)
-    if not len(pts):
-        return None
-    unsafe, closest, near = _unsafe(np.array([[v, w]]), pts, neg, conf)
-    if not unsafe[0]:
-        return None
-    why = f"swept footprint would come {closest[0]:.2f} m from a hazard"
-    same, other = _fallbacks(v, w)
-    # the fractions sweep prefixes of the command's arc: only the points its pre-screen kept matter
-    bad_same, _, _ = _unsafe(np.array([(a, b) for a, b, _ in same]), pts[near], neg[near], conf)
-    for (a, b, label), bad in zip(same[:-1], bad_same[:-1], strict=True):
-        if not bad:
-            return Command(float(a), float(b), "obstacle"), f"{why}: kept {label}"
-    if other:
-        bad_other, _, _ = _unsafe(np.array([(a, b) for a, b, _ in other]), pts, neg, conf)
-        for (a, b, label), bad in zip(other, bad_other, strict=True):
-            if not bad:
-                return Command(float(a), float(b), "obstacle"), f"{why}: kept {label}"
-    if not bad_same[-1]:
-        a, b, label = same[-1]
-        return Command(float(a), float(b), "obstacle"), f"{why}: kept {label}"
-    return Command(0.0, 0.0, "obstacle"), f"{why}: stop"
 
 
 # ---------------------------------------------------------------------------------- arbitration

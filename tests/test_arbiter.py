@@ -292,8 +292,15 @@ def _oracle_distances(point, kind, v, w):
 
 
 def _points(h):
+    """The hazard's points as the guard models them: its lateral extent at x, or for a positive non-edge
+    hazard the near half of the ellipse with semi-axes (half-width, min(half-width, round_depth_m))."""
     n = max(math.ceil((h.lateral_max_m - h.lateral_min_m) / STEP) + 1, 1)
-    return [(h.x_m, y) for y in np.linspace(h.lateral_min_m, h.lateral_max_m, n)]
+    ys = np.linspace(h.lateral_min_m, h.lateral_max_m, n)
+    half, mid = 0.5 * (h.lateral_max_m - h.lateral_min_m), 0.5 * (h.lateral_max_m + h.lateral_min_m)
+    if h.kind == "negative" or h.edge or half == 0.0:
+        return [(h.x_m, y) for y in ys]
+    depth = min(half, CONF.round_depth_m)
+    return [(h.x_m - depth * math.sqrt(max(1.0 - ((y - mid) / half) ** 2, 0.0)), y) for y in ys]
 
 
 def _assert_sweep_is_clear(cmd, hazards):
@@ -429,7 +436,7 @@ def guard_situations(draw):
     for _ in range(draw(st.integers(1, 4))):
         x, y = draw(st.floats(-1.2, 1.8)), draw(st.floats(-1.2, 1.2))
         hazards.append(Hazard(draw(st.sampled_from(["negative", "positive"])), x, y, y,
-                              y + draw(st.sampled_from([0.0, 0.0, 0.1, 0.4])), True))
+                              y + draw(st.sampled_from([0.0, 0.0, 0.1, 0.4, 0.7])), draw(st.booleans())))
     stick = (draw(st.floats(-1.0, 1.0)), draw(st.floats(-1.0, 1.0)))
     return stick, tuple(hazards)
 

@@ -124,11 +124,12 @@ class ArbiterConf:
     sampled along an obstacle's lateral extent (m)."""
     sweep_max_poses: int = 64
     """Cap on the poses checked per candidate command."""
-    round_depth_m: float = 0.3
-    """A positive non-edge obstacle (a bin, a tree, a pole) is only known by its lateral extent and the x
-    of its point nearest the chair's axis; the guard takes it as the near half of an ellipse across that
-    extent, at most this deep toward the chair (a round bin of radius 0.3 m reaches 0.2-0.3 m nearer than
-    its reported x: city seeds 27, 35). 0: a flat face at x."""
+    round_depth_m: float = 0.0
+    """A positive non-edge obstacle (a bin, a tree) is only known by its lateral extent and the x of its
+    point nearest the chair's axis; > 0: the guard takes it as the near half of an ellipse across that
+    extent, at most this deep toward the chair (a bin of radius 0.3 m reaches 0.2 m nearer than its
+    reported x). Default 0 (a flat face at x): 0.3 did not prevent the city seed 27/35 bin contacts (the
+    bin is also 5-10 cm nearer than the scan reads) and held seed 0 at a wall until the time limit."""
 
     def __post_init__(self) -> None:
         positive = ("v_full_m_s", "omega_full_rad_s", "v_max_m_s", "omega_max_rad_s", "decel_m_s2",

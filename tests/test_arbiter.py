@@ -260,6 +260,7 @@ from classic.arbiter import footprint_boxes, sweep_duration_s, swept_guard  # no
 from classic.footprint import arc_poses, box_signed_distance  # noqa: E402
 
 OFF = ArbiterConf(swept_guard=False)  # the arbiter before the guard (the thesis' reflexes only)
+ROUND = ArbiterConf(round_depth_m=0.3)  # positive non-edge obstacles as half-ellipses
 CLEAR, STEP = CONF.sweep_clearance_m, CONF.sweep_step_m
 
 
@@ -291,23 +292,30 @@ def _oracle_distances(point, kind, v, w):
     return float(d[0]), float(d.min())
 
 
+def _flat_points(h):
+    """The hazard's points as the default guard models them: its lateral extent at its x."""
+    n = max(math.ceil((h.lateral_max_m - h.lateral_min_m) / STEP) + 1, 1)
+    return [(h.x_m, y) for y in np.linspace(h.lateral_min_m, h.lateral_max_m, n)]
+
+
 def _points(h):
-    """The hazard's points as the guard models them: its lateral extent at x, or for a positive non-edge
-    hazard the near half of the ellipse with semi-axes (half-width, min(half-width, round_depth_m))."""
+    """The hazard's points as the guard with round_depth_m = 0.3 models them: its lateral extent at x,
+    or for a positive non-edge hazard the near half of the ellipse with semi-axes (half-width,
+    min(half-width, round_depth_m))."""
     n = max(math.ceil((h.lateral_max_m - h.lateral_min_m) / STEP) + 1, 1)
     ys = np.linspace(h.lateral_min_m, h.lateral_max_m, n)
     half, mid = 0.5 * (h.lateral_max_m - h.lateral_min_m), 0.5 * (h.lateral_max_m + h.lateral_min_m)
     if h.kind == "negative" or h.edge or half == 0.0:
         return [(h.x_m, y) for y in ys]
-    depth = min(half, CONF.round_depth_m)
+    depth = min(half, ROUND.round_depth_m)
     return [(h.x_m - depth * math.sqrt(max(1.0 - ((y - mid) / half) ** 2, 0.0)), y) for y in ys]
 
 
-def _assert_sweep_is_clear(cmd, hazards):
+def _assert_sweep_is_clear(cmd, hazards, points=None):
     """No hazard point outside the footprint gets within (clearance - step/2) of it over the sweep of
     ``cmd``, none within the clearance gets closer by more than step/2 (the pose-sampling bound)."""
     for h in hazards:
-        for p in _points(h):
+        for p in (points or _flat_points)(h):
             d0, dmin = _oracle_distances(p, h.kind, cmd.v_m_s, cmd.omega_rad_s)
             if d0 < 0.0:
                 continue
@@ -316,7 +324,7 @@ def _assert_sweep_is_clear(cmd, hazards):
 
 def _hits(cmd, hazards):
     return any(_oracle_distances(p, h.kind, cmd.v_m_s, cmd.omega_rad_s)[1] <= 0.0
-               for h in hazards for p in _points(h))
+               for h in hazards for p in _flat_points(h))
 
 
 def test_box_signed_distance_and_arc_poses_match_the_oracles():
@@ -445,6 +453,8 @@ def guard_situations(draw):
 @given(guard_situations())
 def test_the_returned_command_never_sweeps_into_a_hazard(s):
     stick, hazards = s
+    d = arbitrate("manual", Joystick(0.0, *stick), None, None, ROUND, CURB, GEOM, extra_hazards=hazards)
+    _assert_sweep_is_clear(d.command, hazards, _points)
     d = arbitrate("manual", Joystick(0.0, *stick), None, None, CONF, CURB, GEOM, extra_hazards=hazards)
     _assert_sweep_is_clear(d.command, hazards)
     ref = arbitrate("manual", Joystick(0.0, *stick), None, None, OFF, CURB, GEOM, extra_hazards=hazards)
@@ -465,8 +475,8 @@ def test_swept_guard_conf_validation():
 
 def test_a_round_bin_nearer_than_its_reported_x_is_not_crept_into():
     """City seeds 27/35: a bin (radius 0.3 m) is reported at the x of its point nearest the chair's axis
-    (1.05 m), its real surface reaches 0.77 m. With the obstacle as a flat face at x the reflex's creep
-    (v to stop short of 1.05 m, turn away) grazes it; the guard's ellipse model keeps the distance."""
+    (1.05 m), its real surface reaches 0.77 m. With the obstacle as a flat face at x (the default) the
+    reflex's creep (v to stop short of 1.05 m, turn away) grazes it; round_depth_m = 0.3 keeps clear."""
     centre, r = (1.07, -0.42), 0.3
     surface = [(centre[0] - r * math.cos(a), centre[1] + r * math.sin(a)) for a in np.linspace(-1.2, 1.2, 25)]
     obs = observation(obstacles=[obstacle("positive", 1.05, -0.57, -0.14)])
@@ -476,8 +486,8 @@ def test_a_round_bin_nearer_than_its_reported_x_is_not_crept_into():
         return min(_oracle_distances(p, "positive", cmd.v_m_s, cmd.omega_rad_s)[1] for p in surface), cmd
 
     d0 = min(_oracle_distances(p, "positive", 0.0, 0.0)[0] for p in surface)
-    for conf in (OFF, ArbiterConf(round_depth_m=0.0)):
+    for conf in (OFF, CONF):  # the default guard takes it as a flat face
         dmin, cmd = closest(conf)
         assert cmd.v_m_s > 0.0 and dmin < d0 - 0.004  # creeps toward the real surface
-    dmin, cmd = closest(CONF)
+    dmin, cmd = closest(ROUND)
     assert cmd.v_m_s == 0.0 and dmin >= d0 - 1e-9

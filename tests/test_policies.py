@@ -106,7 +106,7 @@ def _drive_at_the_hole(shield: bool) -> tuple[float, list[str]]:
     x, y, v = 0.0, 1.0, 0.0
     core.reset(LINE, Pose2D(x, y, math.pi / 2), 0.0)
     sources = []
-    for k in range(1, 80):  # 8 s (see the note in test_shield_stops...)
+    for k in range(1, 300):  # 30 s of full stick
         t = round(0.1 * k, 9)
         frame = Frame(t, Odometry(t, v, 0.0, 0.1), Joystick(t, 1.0, 0.0), None, _scan(t, x, y))
         core.observe(frame)
@@ -120,11 +120,8 @@ def _drive_at_the_hole(shield: bool) -> tuple[float, list[str]]:
 
 
 def test_shield_stops_the_user_before_a_drop_and_is_off_when_disabled():
-    """A user holding full stick at a hole: the shield stops the chair 1.0 m (axle) short of its edge.
-
-    Note: the controller forgets a remembered drop after ``drop_memory_s`` (5 s) even while standing at
-    it, so a user who keeps pushing for longer creeps on; the drive is kept to 8 s (reported upstream).
-    """
+    """A user holding full stick at a hole for 30 s: the shield stops the chair 1.0 m (axle) short of its
+    edge and keeps it there (a remembered hole expires by travel, never by time while standing)."""
     y_on, src_on = _drive_at_the_hole(True)
     y_off, src_off = _drive_at_the_hole(False)
     assert y_on + 0.85 <= HOLE[0]  # stopped with the chair's front (0.85 m ahead of the axle) short of it

@@ -5,10 +5,13 @@ Each :meth:`ClassicalController.step`:
 1. localisation (§3, App. A): ``predict`` with the frame's odometry (once per new odometry sample),
    ``update_gps`` with the frame's fix when it is a new one (not the one of the last tick);
 2. perception (App. C.2, §C.4.6): :class:`classic.curbs.CurbDetector` on a new laser scan, then
-   :class:`classic.curb_margins.CurbTracker`; negative obstacles are also remembered in the world frame
-   (a drop that has passed under the scan line still bounds the speed: :meth:`drop_hazards`,
-   :attr:`remembered_drops`) until the chair has travelled ``drop_memory_travel_m`` (odometry) since it
-   was last seen, or it is both behind the axle and farther than ``drop_memory_m``: a hole is never
+   :class:`classic.curb_margins.CurbTracker`; negative obstacles are also remembered in the odometry
+   frame (:attr:`odometry_pose`: the localizer's prediction steps alone, its calibrated wheel odometry,
+   chained from the start pose: it does not jump when a GPS fix corrects the estimate, so a remembered
+   hole stays where the real one is relative to the chair; a drop that has passed under the scan line
+   still bounds the speed: :meth:`drop_hazards`, :attr:`remembered_drops`) until the chair has
+   travelled ``drop_memory_travel_m`` (odometry) since it was last seen, or it is both behind the axle
+   and farther than ``drop_memory_m``: a hole is never
    forgotten by time alone (a chair standing at a hole keeps it). Sidewalk-edge drops (``edge``: no
    ground beyond, the curb lines seen on every scan) are also forgotten after ``edge_memory_s``: kept
    for ever they hold a chair standing beside a curb in the obstacle reflex (city evaluation, issue 5).
@@ -68,7 +71,7 @@ from classic.navigator import NavConf, NavPointToPoint
 from classic.planner import Blocked, PlanConf, avoid_far_obstacle, plan_route
 from classic.route import Route
 from classic.scanner import ScannerGeometry
-from classic.types import Command, Estimate, Frame, GpsFix, Pose2D
+from classic.types import Command, Estimate, Frame, GpsFix, Pose2D, wrap_angle
 from classic.wall import WallConf, WallError, fit_wall, wall_command
 
 log = logging.getLogger(__name__)
@@ -164,6 +167,17 @@ class Tick(NamedTuple):
     mrdg_m: float | None
 
 
+def _compose(odo: tuple[float, float, float], before: Pose2D, after: Pose2D) -> tuple[float, float, float]:
+    """``odo`` moved by the body-frame motion from ``before`` to ``after`` (one prediction step of the
+    localizer: its calibrated odometry model, no GPS correction)."""
+    c, s = math.cos(before.theta_rad), math.sin(before.theta_rad)
+    dx, dy = after.x_m - before.x_m, after.y_m - before.y_m
+    fx, fy = c * dx + s * dy, -s * dx + c * dy  # the step in the body frame of ``before``
+    x, y, th = odo
+    co, so = math.cos(th), math.sin(th)
+    return (x + co * fx - so * fy, y + so * fx + co * fy, wrap_angle(th + after.theta_rad - before.theta_rad))
+
+
 def _fix_key(fix: GpsFix | None):
     return None if fix is None else (fix.t_s, fix.utc_s, fix.lat_deg, fix.lon_deg)
 
@@ -207,7 +221,8 @@ class ClassicalController:
         self._last_fix = None
         self._fixes = 0
         self._last_scan_t: float | None = None
-        self._drop_xy = np.empty((0, 2))  # remembered drop points (x, y) ENU m
+        self._odo = (float(start.x_m), float(start.y_m), float(start.theta_rad))  # dead-reckoned pose
+        self._drop_xy = np.empty((0, 2))  # remembered drop points (x, y) m, odometry frame
         self._drop_seen = np.empty(0)  # odometry travel (m) when each was last seen
         self._drop_t = np.empty(0)  # scan time (s) when each was last seen
         self._drop_edge = np.empty(0, dtype=bool)  # a sidewalk-edge drop (no ground beyond)
@@ -241,9 +256,19 @@ class ClassicalController:
         return self.estimate.pose
 
     @property
+    def odometry_pose(self) -> Pose2D:
+        """The localizer's prediction steps alone chained from the start pose (m, rad; the frame of the
+        remembered drops: no GPS correction moves it)."""
+        return Pose2D(*self._odo)
+
+    @property
     def remembered_drops(self) -> np.ndarray:
-        """(N, 2) ENU m: the drop points remembered in the world frame (a copy; module docstring)."""
-        return self._drop_xy.copy()
+        """(N, 2) ENU m: the remembered drop points (kept in the odometry frame) seen in the world frame of
+        the current estimate (a new array; module docstring)."""
+        bx, by = self._drops_body(None)
+        p = self.pose
+        c, s = math.cos(p.theta_rad), math.sin(p.theta_rad)
+        return np.column_stack([p.x_m + c * bx - s * by, p.y_m + s * bx + c * by])
 
     @property
     def status(self) -> ControllerStatus:
@@ -262,8 +287,10 @@ class ClassicalController:
         c = self.conf
         odo = frame.odometry
         if odo is not None and (self._last_odo_t is None or odo.t_s > self._last_odo_t):
+            before = self.localizer.estimate().pose
             self.localizer.predict(odo)
             self._last_odo_t = odo.t_s
+            self._odo = _compose(self._odo, before, self.localizer.estimate().pose)
             self._scan_travel_m += abs(odo.v_m_s) * odo.dt_s
             self._travel_m += abs(odo.v_m_s) * odo.dt_s
             self._scan_turn_rad += odo.omega_rad_s * odo.dt_s
@@ -280,7 +307,8 @@ class ClassicalController:
         self._joystick_events(frame, pose)
         self.autonomy_command = self._autonomy(frame.t_s, pose)
         self.decision = arbitrate(c.mode, frame.joystick, self.autonomy_command, self.curb, c.arbiter, c.curb,
-                                  c.scanner, estop=frame.estop, extra_hazards=self.drop_hazards(pose),
+                                  c.scanner, estop=frame.estop,
+                                  extra_hazards=self.drop_hazards(pose),
                                   laser_ok=laser_ok)
         cmd = self.decision.command
         self.history.append(Tick(frame.t_s, pose.x_m, pose.y_m, pose.theta_rad, cmd.v_m_s, cmd.omega_rad_s,
@@ -305,11 +333,12 @@ class ClassicalController:
             else:
                 obs = self.tracker.update(raw)
             self.curb, self.margins = obs, (obs.mrdd_m, obs.mrdg_m)
-            self._remember_drops(obs, pose, scan.t_s)
+            self._remember_drops(obs, Pose2D(*self._odo), scan.t_s)
         return True
 
     def _remember_drops(self, obs: CurbObservation, pose: Pose2D, t_s: float) -> None:
-        """Add the scan's drop points (world frame), merge those in one grid cell, forget the expired."""
+        """Add the scan's drop points (odometry frame: ``pose`` is :attr:`odometry_pose`), merge those in one
+        grid cell, forget the expired."""
         conf = self.conf
         c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
         new = [(pose.x_m + c * o.x_m - s * y, pose.y_m + s * o.x_m + c * y, o.edge)
@@ -338,22 +367,39 @@ class ClassicalController:
         """Upper bound (m) of the distance ahead to the frontal drop, less the travel since its scan."""
         return max(self.frontal.distance_m - self._scan_travel_m, 1e-3)
 
-    def drop_hazards(self, pose: Pose2D | None = None) -> tuple[Hazard, ...]:
-        """The drop hazards step() gives the arbiter beside the current scan's (``extra_hazards``), seen
-        from ``pose`` (default: the current estimate): a frontal drop across the corridor (lateral extent:
-        the chair's half-width plus the arbiter's corridor margin, first), then each remembered drop
-        point ahead of the axle within ``drop_memory_m`` as a point hazard (body frame, m; edge=True)."""
-        pose = self.pose if pose is None else pose
+    def _drops_body(self, pose: Pose2D | None) -> tuple[np.ndarray, np.ndarray]:
+        """Body-frame (m) coordinates of the remembered drops seen from ``pose`` (estimate frame; None or
+        the current estimate: the chair now, i.e. from the odometry pose, the frame they are kept in)."""
+        odo = Pose2D(*self._odo)
+        xy = self._drop_xy
+        if pose is not None and pose != self.pose:  # odometry frame -> estimate world frame first
+            p = self.pose
+            c0, s0 = math.cos(odo.theta_rad), math.sin(odo.theta_rad)
+            dx, dy = xy[:, 0] - odo.x_m, xy[:, 1] - odo.y_m
+            ox, oy = c0 * dx + s0 * dy, -s0 * dx + c0 * dy
+            c1, s1 = math.cos(p.theta_rad), math.sin(p.theta_rad)
+            xy = np.column_stack([p.x_m + c1 * ox - s1 * oy, p.y_m + s1 * ox + c1 * oy])
+            odo = pose
+        c, s = math.cos(odo.theta_rad), math.sin(odo.theta_rad)
+        dx, dy = xy[:, 0] - odo.x_m, xy[:, 1] - odo.y_m
+        return c * dx + s * dy, -s * dx + c * dy
+
+    def drop_hazards(self, pose: Pose2D | None = None, ahead_only: bool = True) -> tuple[Hazard, ...]:
+        """The drop hazards beside the current scan's, seen from ``pose`` (estimate frame; default: the chair
+        now): a frontal drop across the corridor (lateral extent: the chair's half-width plus the arbiter's
+        corridor margin, first), then each remembered drop point within ``drop_memory_m`` as a point hazard
+        (body frame, m; edge=True): only those ahead of the axle with ``ahead_only`` (the default: what
+        step() gives the arbiter and the observation's meaning), every one without it."""
         out = []
         if self.frontal.active and self.curb is not None:
             half = self.conf.scanner.half_width_m + self.conf.arbiter.corridor_margin_m
             out.append(Hazard("negative", self._frontal_x(), 0.0, -half, half, True))
         if not len(self._drop_xy):
             return tuple(out)
-        c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        dx, dy = self._drop_xy[:, 0] - pose.x_m, self._drop_xy[:, 1] - pose.y_m
-        bx, by = c * dx + s * dy, -s * dx + c * dy
-        near = (bx > 0.0) & (np.hypot(bx, by) <= self.conf.drop_memory_m)
+        bx, by = self._drops_body(pose)
+        near = np.hypot(bx, by) <= self.conf.drop_memory_m
+        if ahead_only:
+            near &= bx > 0.0
         out.extend(Hazard("negative", float(x), float(y), float(y), float(y), True)
                    for x, y in zip(bx[near], by[near], strict=True))
         return tuple(out)

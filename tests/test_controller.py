@@ -13,11 +13,12 @@ import pytest
 
 from classic.config import from_mapping
 from classic.controller import ClassicalController, ControllerConf, ControllerError
+from classic.curbs import CurbDetector
 from classic.errors import ConfigError
 from classic.navigator import path_arclength
 from classic.route import Route, load_gpx
 from classic.scanner import ScannerGeometry
-from classic.types import Frame, Joystick, LaserScan, Odometry, Pose2D
+from classic.types import Estimate, Frame, GpsFix, Joystick, LaserScan, Odometry, Pose2D
 from wheelenv.sensors.gps import GpsSimulator, gps_preset
 from wheelenv.sensors.odometry import OdometryConf, WheelEncoders
 
@@ -323,6 +324,7 @@ def test_drop_memory_expires_by_travel_and_drop_hazards_is_its_body_frame_view(m
     np.testing.assert_allclose([(h.x_m, h.y_m) for h in hz], body, atol=1e-9)
     assert all(h.kind == "negative" and h.lateral_min_m == h.lateral_max_m == h.y_m for h in hz)
     assert given[-1] == hz and ctl.drop_hazards() == hz and ctl.active == "obstacle"
+    assert ctl.drop_hazards(ahead_only=False) == hz  # every point is ahead here
     travelled, k = 0.0, 602
     while travelled < 4.4:  # circle at 0.5 m/s, radius 0.4 m
         t = round(0.1 * k, 9)
@@ -397,3 +399,91 @@ def test_gps_fix_is_fused_once_and_errors():
         from_mapping(ControllerConf, {"mode": "auto"})
     with pytest.raises(ConfigError):
         from_mapping(ControllerConf, {"arbiter": {"deadbnd": 0.1}})
+
+
+class _JumpyLocalizer:
+    """A localizer double: exact unicycle prediction; each GPS fix pulls the estimate 0.1 m east (a GPS
+    correction), the way the EKF's pose moved ~0.3 m in 3 s on city seed 16."""
+
+    def __init__(self, pose):
+        self.pose = pose
+
+    def predict(self, odo):
+        p, dth = self.pose, odo.omega_rad_s * odo.dt_s
+        mid = p.theta_rad + 0.5 * dth
+        d = odo.v_m_s * odo.dt_s
+        self.pose = Pose2D(p.x_m + d * math.cos(mid), p.y_m + d * math.sin(mid), p.theta_rad + dth)
+
+    def update_gps(self, fix):
+        self.pose = Pose2D(self.pose.x_m + 0.1, self.pose.y_m, self.pose.theta_rad + 0.01)
+        return True
+
+    def estimate(self):
+        return Estimate(0.0, self.pose, np.eye(3) * 0.01)
+
+
+def test_a_gps_correction_does_not_move_a_remembered_hole_relative_to_the_chair():
+    """City seed 16 regression: the hole is seen, then the chair creeps forward while GPS corrections pull
+    the estimate 0.6 m east (and 0.06 rad) in 6 fixes; the hole's body-frame view (drop_hazards) must move
+    only by the chair's own motion (it moved by the estimate's jumps when the drops were kept in the
+    estimate's world frame), and remembered_drops (the estimate's world frame) is that view placed at the
+    current estimate (rigid-motion oracle)."""
+    conf = from_mapping(ControllerConf, {"mode": "manual", "path": "route"})
+    ctl = ClassicalController(conf)
+    ctl.reset(LINE, Pose2D(0.0, 4.0, math.pi / 2), 0.0)
+    ctl.localizer = _JumpyLocalizer(Pose2D(0.0, 4.0, math.pi / 2))
+    hole = hole_scan(0.1, 0.0, 4.0)
+    ctl.step(Frame(0.1, Odometry(0.1, 0.0, 0.0, 0.1), Joystick(0.1, 0.0, 0.0), None, hole))
+    before = np.array([(h.x_m, h.y_m) for h in ctl.drop_hazards()])
+    assert len(before) >= 3
+    fixes = 0
+    for k in range(2, 62):  # 6 s creeping at 0.1 m/s (0.6 m), a fix every second
+        t = round(0.1 * k, 9)
+        fix = GpsFix(t, utc_s=t, lat_deg=45.5, lon_deg=-73.6, quality=2) if k % 10 == 0 else None
+        fixes += fix is not None
+        ctl.step(Frame(t, Odometry(t, 0.1, 0.0, 0.1), Joystick(t, 0.0, 0.0), fix,
+                       LaserScan(t, ANGLES, FLAT.copy(), GEOM.max_range_m)))
+    assert fixes == 6
+    pose = ctl.pose
+    assert pose.x_m > 0.55 and abs(pose.theta_rad - (math.pi / 2 + 0.06)) < 1e-9  # the estimate jumped
+    after = np.array([(h.x_m, h.y_m) for h in ctl.drop_hazards()])
+    np.testing.assert_allclose(after, before - (0.6, 0.0), atol=1e-9)  # only the chair's 0.6 m forward
+    c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+    world = np.column_stack([pose.x_m + c * after[:, 0] - s * after[:, 1],
+                             pose.y_m + s * after[:, 0] + c * after[:, 1]])
+    np.testing.assert_allclose(ctl.remembered_drops, world, atol=1e-9)
+    odo = ctl.odometry_pose  # the prediction steps alone: 0.6 m along +y from the start
+    np.testing.assert_allclose((odo.x_m, odo.y_m, odo.theta_rad), (0.0, 4.6, math.pi / 2), atol=1e-9)
+
+
+def _bin_scan(t, cx, cy, r, height=1.0):
+    """The tilted laser over flat ground with a vertical cylinder (a bin: centre (cx, cy) body m, radius
+    r m): ray-cylinder intersection per beam (the nearer of the ground and the bin's side)."""
+    flat = GEOM.expected_range_flat(ANGLES)
+    p0 = GEOM.points_body(ANGLES, np.zeros_like(ANGLES))
+    d = GEOM.points_body(ANGLES, np.ones_like(ANGLES)) - p0
+    ox, oy = p0[:, 0] - cx, p0[:, 1] - cy
+    a = d[:, 0] ** 2 + d[:, 1] ** 2
+    b = 2.0 * (ox * d[:, 0] + oy * d[:, 1])
+    c = ox ** 2 + oy ** 2 - r * r
+    disc = b * b - 4.0 * a * c
+    hit = np.where(disc >= 0.0, (-b - np.sqrt(np.maximum(disc, 0.0))) / (2.0 * a), np.inf)
+    z = p0[:, 2] + np.where(np.isfinite(hit), hit, 0.0) * d[:, 2]
+    ok = np.isfinite(hit) & (hit > 0.0) & (z >= 0.0) & (z <= height) & (hit < flat)
+    return LaserScan(t, ANGLES, np.minimum(np.where(ok, hit, flat), GEOM.max_range_m), GEOM.max_range_m)
+
+
+def test_a_round_bin_obstacle_carries_its_per_beam_surface_points():
+    """City seeds 27/35 (a 0.3 m bin): the scan's obstacle puts its lateral extent at the x of its point
+    nearest the chair's axis, here ~0.3 m farther than the bin's front; Obstacle.points_m keeps each beam's
+    hit point, on the cylinder (oracle: ray-cylinder intersection, |p - c| = r), one per beam."""
+    cx, cy, r = 1.8, 0.6, 0.3
+    obs = CurbDetector(GEOM).detect(_bin_scan(0.1, cx, cy, r))
+    bins = [o for o in obs.positive if not o.edge]
+    assert len(bins) == 1
+    o = bins[0]
+    pts = np.asarray(o.points_m)
+    assert pts.shape == (o.last_beam - o.first_beam + 1, 2)
+    np.testing.assert_allclose(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy), r, atol=1e-6)
+    assert pts[:, 0].min() < o.x_m - 0.25  # the bin's front is well nearer than the reported x
+    assert (o.x_m, o.y_m) in o.points_m and pts[:, 1].min() == o.lateral_min_m

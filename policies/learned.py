@@ -6,7 +6,9 @@
   how ``wheelnav evaluate``'s spawned workers are pointed at a candidate checkpoint);
 * ``spec`` a path: that ``.zip`` (stable-baselines3, needs torch) or ``.onnx`` (onnxruntime) file;
 * ``spec`` a deploy ``ControllerChoice`` (the deploy runtime's ``CONTROLLERS["learned"]`` factory,
-  ``factory(choice)``): the model in ``choice.policy`` (the shipped one when empty), the classical stack
+  ``factory(choice)``): the model in ``choice.policy`` (when empty: the shipped model's ONNX export, so a
+  chair needs no torch and the 10 Hz tick no torch latency spikes - per call median 0.14 ms, p99 4.6 ms
+  with torch vs 0.013 / 0.034 ms with onnxruntime, same actions to 1e-7), the classical stack
   of ``choice.classical`` in the semi-autonomous mode, and ``choice.params`` (only ``shield``: bool,
   default True) - unknown keys are rejected.
 
@@ -74,8 +76,16 @@ def _from_choice(choice) -> tuple[Path | None, SharedConf, bool | None]:
     if shield is not None and not isinstance(shield, bool):
         raise ConfigError(f"controller.params.shield must be true or false, got {shield!r}")
     ctl = dataclasses.replace(choice.classical, mode="semi_autonomous")
-    path = Path(choice.policy) if getattr(choice, "policy", None) else None
+    path = Path(choice.policy) if getattr(choice, "policy", None) else deploy_model_path()
     return path, SharedConf(controller=ctl), shield
+
+
+def deploy_model_path() -> Path:
+    """The model a chair runs when its config names none: ``$WHEELNAV_LEARNED_MODEL`` if set, else the
+    shipped ONNX export (else the shipped zip)."""
+    if os.environ.get(ENV_VAR):
+        return Path(os.environ[ENV_VAR])
+    return DEFAULT_ONNX if DEFAULT_ONNX.is_file() else DEFAULT_MODEL
 
 
 def make_policy(spec=None, conf: SharedConf | None = None, shield: bool | None = None) -> ResidualPolicy:

@@ -209,3 +209,21 @@ def test_learned_factory_reads_a_deploy_choice(tmp_path):
         make_policy(Choice(policy=str(tmp_path / "missing.zip")))
     with pytest.raises(ConfigError):
         make_policy(42)
+
+
+def test_a_deploy_choice_without_a_model_runs_the_shipped_onnx_export(monkeypatch):
+    from policies.learned import DEFAULT_ONNX, ENV_VAR, make_policy
+
+    if not DEFAULT_ONNX.is_file():
+        pytest.skip("no shipped ONNX export")
+    monkeypatch.delenv(ENV_VAR, raising=False)
+
+    @dataclasses.dataclass(frozen=True)
+    class Choice:
+        name: str = "learned"
+        policy: str | None = None
+        classical: ControllerConf = dataclasses.field(default_factory=ControllerConf)
+        params: dict = dataclasses.field(default_factory=dict)
+
+    p = make_policy(Choice())
+    assert p.model.backend == "onnx" and p.model.path == DEFAULT_ONNX.resolve()

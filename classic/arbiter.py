@@ -362,6 +362,10 @@ def _reflexes(mode: Mode, joystick: Joystick | None, nav: Command | None, obs: C
         base = Command.stop("idle")
         reasons.append("stick released" if mode == "manual" else "no navigation command")
     base = clip_command(Command(base.v_m_s, base.omega_rad_s, base_name), conf)
+    if base.v_m_s == 0.0 and base.omega_rad_s == 0.0:
+        # nobody asks to move (stick released, navigator at rest): the reflexes never start a motion of
+        # their own - a released stick stops the chair (§B.4's reflexes act on a moving robot)
+        return Decision(base, base_name, tuple(reasons))
     right_bad, left_bad, w_margin = violated_sides(obs, curb_conf)
     if base.v_m_s < 0.0:
         # reversing: the tilted laser does not look behind; the turn envelope of the curbs applies here,

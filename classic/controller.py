@@ -308,7 +308,7 @@ class ClassicalController:
         self.autonomy_command = self._autonomy(frame.t_s, pose)
         self.decision = arbitrate(c.mode, frame.joystick, self.autonomy_command, self.curb, c.arbiter, c.curb,
                                   c.scanner, estop=frame.estop,
-                                  extra_hazards=self.drop_hazards(pose),
+                                  extra_hazards=self.drop_hazards(pose, ahead_only=False),
                                   laser_ok=laser_ok)
         cmd = self.decision.command
         self.history.append(Tick(frame.t_s, pose.x_m, pose.y_m, pose.theta_rad, cmd.v_m_s, cmd.omega_rad_s,
@@ -388,8 +388,9 @@ class ClassicalController:
         """The drop hazards beside the current scan's, seen from ``pose`` (estimate frame; default: the chair
         now): a frontal drop across the corridor (lateral extent: the chair's half-width plus the arbiter's
         corridor margin, first), then each remembered drop point within ``drop_memory_m`` as a point hazard
-        (body frame, m; edge=True): only those ahead of the axle with ``ahead_only`` (the default: what
-        step() gives the arbiter and the observation's meaning), every one without it."""
+        (body frame, m; edge=True): only those ahead of the axle with ``ahead_only`` (the default, the
+        observation's meaning), every one without it (what step() gives the arbiter: its swept guard also
+        needs the drops beside and behind the chair, for a drive wheel and for reversing)."""
         out = []
         if self.frontal.active and self.curb is not None:
             half = self.conf.scanner.half_width_m + self.conf.arbiter.corridor_margin_m

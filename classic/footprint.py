@@ -139,7 +139,10 @@ def hazard_points(hazards: tuple, reach_m: float, spacing_m: float,
     a = np.fromiter(itertools.chain.from_iterable(map(_EXTENT, hazards)), float, 3 * m).reshape(m, 3)
     neg = np.fromiter(map(operator.eq, map(_KIND, hazards), itertools.repeat("negative")), bool, m)
     solid = ~neg & ~np.fromiter(map(bool, map(_EDGE, hazards)), bool, m)
-    keep = (np.abs(a[:, 0]) <= reach_m) & (a[:, 1] <= reach_m) & (a[:, 2] >= -reach_m)  # also drops NaN
+    # (a solid hazard's ellipse comes up to round_depth_m nearer than its x: screen with that margin)
+    depth_margin = np.where(solid, max(round_depth_m, 0.0), 0.0)
+    keep = ((np.abs(a[:, 0]) - depth_margin <= reach_m) & (a[:, 1] <= reach_m)
+            & (a[:, 2] >= -reach_m))  # also drops NaN
     a, neg, solid = a[keep], neg[keep], solid[keep]
     x, lo0, hi0 = a[:, 0], a[:, 1], a[:, 2]
     lo, hi = np.maximum(lo0, -reach_m), np.minimum(hi0, reach_m)

@@ -139,7 +139,7 @@ def shield(ctl: ClassicalController, frame: Frame, command: Command, drops=None)
     c = ctl.conf
     laser_ok = ctl.decision is None or ctl.decision.active != "no_laser"
     if drops is None:  # the same hazards the controller's step() gives its own arbitration
-        drops = ctl.drop_hazards(ctl.pose)
+        drops = ctl.drop_hazards(ctl.pose, ahead_only=False)
     return arbitrate("semi_autonomous", None, command, ctl.curb, c.arbiter, c.curb, c.scanner,
                      estop=frame.estop, extra_hazards=drops, laser_ok=laser_ok)
 
@@ -339,7 +339,9 @@ class SharedAutonomy:
         self.frame = frame
         self.classical = self.ctl.step(frame)
         self.user = user_command(frame.joystick, self.conf.contract)
-        self._drops = self.ctl.drop_hazards(self.ctl.pose)  # once per tick, for the shield and the obs
+        # once per tick, for the shield (all remembered drops: its swept guard needs those beside and
+        # behind the chair too) and the obs (its sectors skip edge hazards, which every remembered drop is)
+        self._drops = self.ctl.drop_hazards(self.ctl.pose, ahead_only=False)
         return self.builder.build(frame, self.ctl, self.classical, self.prev_action, self._drops)
 
     def command(self, action) -> Command:

@@ -232,6 +232,8 @@ def test_commands_never_exceed_the_limits(s):
         x = min(h.x_m for h in ahead)
         if x <= near_distance_m(CONF, GEOM):
             assert v <= approach_speed_m_s(x, CONF) + 1e-12
+    if d.active in ("idle", "joystick", "navigator") and (v, w) == (0.0, 0.0):
+        return  # nobody asked to move: the reflexes start no motion of their own (a released stick stops)
     lim = allowed_margin_m(obs, CURB)
     if v >= 0.0 and d.active != "obstacle":
         if obs.mrdd_m < lim and obs.mrdg_m >= lim:
@@ -429,6 +431,26 @@ def test_points_already_under_the_footprint_do_not_freeze_the_chair():
         d = arbitrate("manual", Joystick(0.0, *stick), None, None, CONF, CURB, GEOM, extra_hazards=under)
         ref = arbitrate("manual", Joystick(0.0, *stick), None, None, OFF, CURB, GEOM, extra_hazards=under)
         assert d == ref
+
+
+def test_a_released_stick_stops_the_chair_even_beside_an_obstacle_or_over_a_margin():
+    """The reflexes act on a motion somebody asked for; they never start one (the hypothesis example that
+    found it: stick released, a bin 1.1 m ahead, and the obstacle reflex turned the chair in place)."""
+    bin_ahead = observation(obstacles=[obstacle("positive", 1.125, 0.0, 0.7)])
+    for mode in ("manual", "semi_autonomous", "autonomous"):
+        for obs in (bin_ahead, observation(0.02, 0.8), observation(0.8, 0.02)):
+            d = decide(mode, stick=(0.0, 0.0), nav=None, obs=obs)
+            assert (d.command.v_m_s, d.command.omega_rad_s) == (0.0, 0.0), (mode, d)
+    d = decide("autonomous", nav=Command(0.0, 0.0, "navigator"), obs=bin_ahead)
+    assert (d.command.v_m_s, d.command.omega_rad_s) == (0.0, 0.0)
+
+
+def test_the_guard_screens_a_round_obstacle_by_its_near_surface_not_its_reported_x():
+    """round_depth_m: a bin reported at x = 1.125 m whose near surface is 0.3 m nearer must not be dropped
+    by the reach screen (hypothesis found a turn in place sweeping into it)."""
+    hz = (Hazard("positive", 1.125, 0.0, 0.0, 0.7),)
+    assert swept_guard(Command(0.0, 0.5), hz, ROUND) is not None
+    assert swept_guard(Command(0.0, 0.5), hz, CONF) is None  # flat face at 1.125 m: out of reach
 
 
 def test_the_guard_is_deterministic_and_a_stop_is_always_allowed():

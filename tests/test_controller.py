@@ -323,8 +323,8 @@ def test_drop_memory_expires_by_travel_and_drop_hazards_is_its_body_frame_view(m
     body = body[(body[:, 0] > 0) & (np.hypot(*body.T) <= conf.drop_memory_m)]
     np.testing.assert_allclose([(h.x_m, h.y_m) for h in hz], body, atol=1e-9)
     assert all(h.kind == "negative" and h.lateral_min_m == h.lateral_max_m == h.y_m for h in hz)
-    assert given[-1] == hz and ctl.drop_hazards() == hz and ctl.active == "obstacle"
-    assert ctl.drop_hazards(ahead_only=False) == hz  # every point is ahead here
+    assert ctl.drop_hazards() == hz and ctl.active == "idle"  # stick released: stop, no reflex motion
+    assert given[-1] == ctl.drop_hazards(ahead_only=False) == hz  # every point is ahead here
     travelled, k = 0.0, 602
     while travelled < 4.4:  # circle at 0.5 m/s, radius 0.4 m
         t = round(0.1 * k, 9)
@@ -454,6 +454,56 @@ def test_a_gps_correction_does_not_move_a_remembered_hole_relative_to_the_chair(
     np.testing.assert_allclose(ctl.remembered_drops, world, atol=1e-9)
     odo = ctl.odometry_pose  # the prediction steps alone: 0.6 m along +y from the start
     np.testing.assert_allclose((odo.x_m, odo.y_m, odo.theta_rad), (0.0, 4.6, math.pi / 2), atol=1e-9)
+
+
+def test_reversing_into_a_remembered_hole_behind_is_refused_and_the_default_view_is_ahead_only(
+        monkeypatch):
+    """The hole is seen ahead, the chair turns in place (odometry 180°) and reverses toward it with full
+    stick: the remembered points now behind the axle reach the arbiter (drop_hazards(ahead_only=False)),
+    whose swept guard stops the chair before its rear reaches the hole; drop_hazards() (the observation's
+    view, the default) still lists only the points ahead (none here)."""
+    import classic.controller as controller
+
+    given = []
+    arbitrate = controller.arbitrate
+
+    def spy(*args, **kwargs):
+        given.append(kwargs["extra_hazards"])
+        return arbitrate(*args, **kwargs)
+
+    monkeypatch.setattr(controller, "arbitrate", spy)
+    conf = from_mapping(ControllerConf, {"mode": "manual", "path": "route"})
+    ctl = ClassicalController(conf)
+    x, y, th = 0.0, 4.0, math.pi / 2
+    ctl.reset(LINE, Pose2D(x, y, th), 0.0)
+
+    def flat(t):
+        return LaserScan(t, ANGLES, FLAT.copy(), GEOM.max_range_m)
+
+    ctl.step(Frame(0.1, Odometry(0.1, 0.0, 0.0, 0.1), Joystick(0.1, 0.0, 0.0), None, hole_scan(0.1, x, y)))
+    n, edge_y = len(ctl.remembered_drops), float(ctl.remembered_drops[:, 1].min())
+    assert 6.0 <= edge_y <= 6.25  # the scan line lands inside the hole (its near edge at 6.0)
+    for k in range(2, 12):  # 10 ticks at π rad/s: the odometry turns the chair to face -y
+        t = round(0.1 * k, 9)
+        ctl.step(Frame(t, Odometry(t, 0.0, math.pi, 0.1), Joystick(t, 0.0, 0.0), None, flat(t)))
+    th = ctl.odometry_pose.theta_rad
+    assert abs(math.cos(th)) < 1e-9 and math.sin(th) < 0.0
+    assert ctl.drop_hazards() == ()  # the default (observation) view: ahead only
+    behind = ctl.drop_hazards(ahead_only=False)
+    assert len(behind) == n and all(h.x_m < -1.3 for h in behind)
+    v, rows = 0.0, []
+    for k in range(12, 312):  # 30 s of full reverse stick toward the hole (world +y)
+        t = round(0.1 * k, 9)
+        cmd = ctl.step(Frame(t, Odometry(t, v, 0.0, 0.1), Joystick(t, -1.0, 0.0), None, flat(t)))
+        assert given[-1] == ctl.drop_hazards(ahead_only=False)
+        v = cmd.v_m_s
+        y -= v * 0.1  # heading -y: reversing moves +y
+        rows.append((y, v))
+    rear = conf.arbiter.rear_overhang_m
+    far = max(r[0] for r in rows)
+    assert far + rear <= edge_y  # the rear never reaches the remembered edge
+    assert rows[0][1] < 0.0 and far + rear > edge_y - 0.5  # it did reverse up to the hole
+    assert abs(rows[-1][1]) < 1e-9  # and is held there
 
 
 def _bin_scan(t, cx, cy, r, height=1.0):

@@ -37,15 +37,6 @@ def box_signed_distance(px: np.ndarray, py: np.ndarray, box: Box) -> np.ndarray:
     return np.sqrt(ox * ox + oy * oy) + np.minimum(np.maximum(qx, qy), 0.0)  # (np.hypot is ~10x slower)
 
 
-def footprint_distance(px: np.ndarray, py: np.ndarray, boxes: tuple[Box, ...]) -> np.ndarray:
-    """Signed distance (m) of body-frame points to the union of ``boxes`` (min over the boxes): exact
-    outside; inside, negative with a magnitude at most the union's depth (the sign is what counts)."""
-    out = box_signed_distance(px, py, boxes[0])
-    for box in boxes[1:]:
-        out = np.minimum(out, box_signed_distance(px, py, box))
-    return out
-
-
 def reach_radius_m(boxes: tuple[Box, ...]) -> float:
     """Largest distance (m) of a footprint point from the axle midpoint."""
     return max(math.hypot(max(abs(x0), abs(x1)), h) for x0, x1, h in boxes)
@@ -65,44 +56,10 @@ def arc_poses_complex(v_m_s: np.ndarray, omega_rad_s: np.ndarray, duration_s: np
     return (np.asarray(v_m_s, dtype=float)[:, None] * t * sinc) * np.exp(1j * half), th
 
 
-def arc_poses(v_m_s: np.ndarray, omega_rad_s: np.ndarray, duration_s: np.ndarray,
-              n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Poses (x_m, y_m, theta_rad), each (C, n), of :func:`arc_poses_complex`."""
-    p, th = arc_poses_complex(v_m_s, omega_rad_s, duration_s, n)
-    return p.real, p.imag, th
-
-
 def points_in_poses_complex(points: np.ndarray, p: np.ndarray, th: np.ndarray) -> np.ndarray:
     """World-fixed points (M,) as x + iy in the body frame at t = 0, seen from each pose (C, n):
     body-frame x + iy at that pose, (C, n, M)."""
     return (points[None, None, :] - p[..., None]) * np.exp(-1j * th)[..., None]
-
-
-def points_in_poses(points_xy: np.ndarray, x: np.ndarray, y: np.ndarray,
-                    th: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World-fixed points (M, 2), given in the body frame at t = 0, seen from each pose (C, n):
-    body-frame coordinates at that pose, each (C, n, M)."""
-    z = points_in_poses_complex(points_xy[:, 0] + 1j * points_xy[:, 1], x + 1j * y, th)
-    return z.real, z.imag
-
-
-def swept_min_distance(points_xy: np.ndarray, boxes: tuple[Box, ...], v_m_s: np.ndarray,
-                       omega_rad_s: np.ndarray, duration_s: np.ndarray,
-                       n: int) -> tuple[np.ndarray, np.ndarray]:
-    """(d0 (M,), dmin (C, M)): each point's signed distance (m) to the footprint at t = 0, and its
-    smallest signed distance over the n poses of each candidate arc (t = 0 included)."""
-    x, y, th = arc_poses(v_m_s, omega_rad_s, duration_s, n)
-    px, py = points_in_poses(points_xy, x, y, th)
-    d = footprint_distance(px, py, boxes)
-    return d[0, 0], d.min(axis=1)
-
-
-def poses_needed(v_m_s: float, omega_rad_s: float, duration_s: float, reach_m: float, step_m: float,
-                 max_poses: int) -> int:
-    """Number of poses (>= 2) so that no footprint point moves more than ``step_m`` between two
-    of them: the path of the farthest point is at most (|v| + |ω| reach) · duration long."""
-    length = (abs(v_m_s) + abs(omega_rad_s) * reach_m) * duration_s
-    return int(min(max(math.ceil(length / step_m) + 1, 2), max_poses))
 
 
 # ---------------------------------------------------------------------------------- swept guard
@@ -115,11 +72,11 @@ def footprint_boxes(conf: ArbiterConf) -> tuple[tuple[Box, ...], tuple[Box, ...]
     return (front, wide), (wide,)
 
 
-def sweep_duration_s(v_m_s: float, conf: ArbiterConf) -> float:
-    """Horizon (s) of the sweep of a command from speed ``v_m_s``: the reaction time, then braking at
-    ``decel_m_s2`` with v and ω scaled together (same arc; the braked half counts half its time:
-    distance = v·(t_l + v/2b), the braking_distance_m model), and at least ``sweep_min_s``."""
-    return max(conf.latency_s + abs(v_m_s) / (2.0 * conf.decel_m_s2), conf.sweep_min_s)
+def sweep_duration_s(v_m_s, conf: ArbiterConf):
+    """Horizon (s) of the sweep of a command from speed ``v_m_s`` (float or array): the reaction time,
+    then braking at ``decel_m_s2`` with v and ω scaled together (same arc; the braked half counts half
+    its time: distance = v·(t_l + v/2b), the braking_distance_m model), and at least ``sweep_min_s``."""
+    return np.maximum(conf.latency_s + np.abs(v_m_s) / (2.0 * conf.decel_m_s2), conf.sweep_min_s)
 
 
 _EXTENT = operator.attrgetter("x_m", "lateral_min_m", "lateral_max_m")
@@ -172,7 +129,7 @@ def _unsafe(cands: np.ndarray, points: np.ndarray, negative: np.ndarray,
     a drop straddled). Drops are checked against the ground box, other points against the body."""
     (front, wide), _ = footprint_boxes(conf)
     v, w = cands[:, 0], cands[:, 1]
-    durations = np.maximum(conf.latency_s + np.abs(v) / (2.0 * conf.decel_m_s2), conf.sweep_min_s)
+    durations = sweep_duration_s(v, conf)
     length = float(np.max((np.abs(v) + np.abs(w) * reach_radius_m((front, wide))) * durations))
     n = int(min(max(math.ceil(length / conf.sweep_step_m) + 1, 2), conf.sweep_max_poses))
     p, th = arc_poses_complex(v, w, durations, n)
@@ -240,6 +197,5 @@ def swept_guard(cmd: Command, hazards, conf: ArbiterConf) -> tuple[Command, str]
     return Command(0.0, 0.0, "obstacle"), f"{why}: stop"
 
 
-__all__ = ["Box", "arc_poses", "arc_poses_complex", "box_signed_distance", "footprint_boxes",
-           "footprint_distance", "hazard_points", "points_in_poses", "points_in_poses_complex",
-           "poses_needed", "reach_radius_m", "sweep_duration_s", "swept_guard", "swept_min_distance"]
+__all__ = ["Box", "arc_poses_complex", "box_signed_distance", "footprint_boxes", "hazard_points",
+           "points_in_poses_complex", "reach_radius_m", "sweep_duration_s", "swept_guard"]

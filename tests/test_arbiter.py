@@ -259,7 +259,7 @@ def test_conf_from_mapping_and_validation():
 import shapely  # noqa: E402
 
 from classic.arbiter import footprint_boxes, sweep_duration_s, swept_guard  # noqa: E402
-from classic.footprint import arc_poses, box_signed_distance  # noqa: E402
+from classic.footprint import arc_poses_complex, box_signed_distance  # noqa: E402
 
 OFF = ArbiterConf(swept_guard=False)  # the arbiter before the guard (the thesis' reflexes only)
 ROUND = ArbiterConf(round_depth_m=0.3)  # positive non-edge obstacles as half-ellipses
@@ -342,7 +342,8 @@ def test_box_signed_distance_and_arc_poses_match_the_oracles():
         assert np.all(sd[inside] <= 0.0)
         assert np.all(-sd[inside] <= shapely.distance(poly.exterior, g[inside]) + 1e-12)
     for v, w in ((0.8, 0.0), (0.5, 0.7), (-0.3, -1.0), (0.0, 0.6), (1.0, 1e-9)):
-        x, y, th = arc_poses(np.array([v]), np.array([w]), np.array([1.3]), 27)
+        p, th = arc_poses_complex(np.array([v]), np.array([w]), np.array([1.3]), 27)
+        x, y = p.real, p.imag
         rx, ry, rth = _oracle_poses(v, w, 1.3, 27)
         np.testing.assert_allclose(np.vstack([x[0], y[0], th[0]]), np.vstack([rx, ry, rth]), atol=1e-12)
 

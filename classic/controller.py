@@ -265,7 +265,7 @@ class ClassicalController:
     def remembered_drops(self) -> np.ndarray:
         """(N, 2) ENU m: the remembered drop points (kept in the odometry frame) seen in the world frame of
         the current estimate (a new array; module docstring)."""
-        bx, by = self._drops_body(None)
+        bx, by = self._drops_body()
         p = self.pose
         c, s = math.cos(p.theta_rad), math.sin(p.theta_rad)
         return np.column_stack([p.x_m + c * bx - s * by, p.y_m + s * bx + c * by])
@@ -308,7 +308,7 @@ class ClassicalController:
         self.autonomy_command = self._autonomy(frame.t_s, pose)
         self.decision = arbitrate(c.mode, frame.joystick, self.autonomy_command, self.curb, c.arbiter, c.curb,
                                   c.scanner, estop=frame.estop,
-                                  extra_hazards=self.drop_hazards(pose, ahead_only=False),
+                                  extra_hazards=self.drop_hazards(ahead_only=False),
                                   laser_ok=laser_ok)
         cmd = self.decision.command
         self.history.append(Tick(frame.t_s, pose.x_m, pose.y_m, pose.theta_rad, cmd.v_m_s, cmd.omega_rad_s,
@@ -367,37 +367,28 @@ class ClassicalController:
         """Upper bound (m) of the distance ahead to the frontal drop, less the travel since its scan."""
         return max(self.frontal.distance_m - self._scan_travel_m, 1e-3)
 
-    def _drops_body(self, pose: Pose2D | None) -> tuple[np.ndarray, np.ndarray]:
-        """Body-frame (m) coordinates of the remembered drops seen from ``pose`` (estimate frame; None or
-        the current estimate: the chair now, i.e. from the odometry pose, the frame they are kept in)."""
-        odo = Pose2D(*self._odo)
-        xy = self._drop_xy
-        if pose is not None and pose != self.pose:  # odometry frame -> estimate world frame first
-            p = self.pose
-            c0, s0 = math.cos(odo.theta_rad), math.sin(odo.theta_rad)
-            dx, dy = xy[:, 0] - odo.x_m, xy[:, 1] - odo.y_m
-            ox, oy = c0 * dx + s0 * dy, -s0 * dx + c0 * dy
-            c1, s1 = math.cos(p.theta_rad), math.sin(p.theta_rad)
-            xy = np.column_stack([p.x_m + c1 * ox - s1 * oy, p.y_m + s1 * ox + c1 * oy])
-            odo = pose
-        c, s = math.cos(odo.theta_rad), math.sin(odo.theta_rad)
-        dx, dy = xy[:, 0] - odo.x_m, xy[:, 1] - odo.y_m
+    def _drops_body(self) -> tuple[np.ndarray, np.ndarray]:
+        """Body-frame (m) coordinates of the remembered drops seen from the chair now (from the odometry
+        pose: the frame they are kept in)."""
+        x, y, th = self._odo
+        c, s = math.cos(th), math.sin(th)
+        dx, dy = self._drop_xy[:, 0] - x, self._drop_xy[:, 1] - y
         return c * dx + s * dy, -s * dx + c * dy
 
-    def drop_hazards(self, pose: Pose2D | None = None, ahead_only: bool = True) -> tuple[Hazard, ...]:
-        """The drop hazards beside the current scan's, seen from ``pose`` (estimate frame; default: the chair
-        now): a frontal drop across the corridor (lateral extent: the chair's half-width plus the arbiter's
-        corridor margin, first), then each remembered drop point within ``drop_memory_m`` as a point hazard
-        (body frame, m; edge=True): only those ahead of the axle with ``ahead_only`` (the default, the
-        observation's meaning), every one without it (what step() gives the arbiter: its swept guard also
-        needs the drops beside and behind the chair, for a drive wheel and for reversing)."""
+    def drop_hazards(self, ahead_only: bool = True) -> tuple[Hazard, ...]:
+        """The drop hazards beside the current scan's, seen from the chair now: a frontal drop across the
+        corridor (lateral extent: the chair's half-width plus the arbiter's corridor margin, first), then
+        each remembered drop point within ``drop_memory_m`` as a point hazard (body frame, m; edge=True):
+        only those ahead of the axle with ``ahead_only`` (the default, the observation's meaning), every
+        one without it (what step() gives the arbiter: its swept guard also needs the drops beside and
+        behind the chair, for a drive wheel and for reversing)."""
         out = []
         if self.frontal.active and self.curb is not None:
             half = self.conf.scanner.half_width_m + self.conf.arbiter.corridor_margin_m
             out.append(Hazard("negative", self._frontal_x(), 0.0, -half, half, True))
         if not len(self._drop_xy):
             return tuple(out)
-        bx, by = self._drops_body(pose)
+        bx, by = self._drops_body()
         near = np.hypot(bx, by) <= self.conf.drop_memory_m
         if ahead_only:
             near &= bx > 0.0

@@ -138,9 +138,6 @@ class Obstacle:
     lateral_max_m: float
     edge: bool
     """True if ground does not resume beyond it: a sidewalk edge rather than a hole or pole."""
-    points_m: tuple[tuple[float, float], ...] = ()
-    """Body-frame (x, y) m hazard point of each beam of the run, first to last (the ground's end of a
-    negative beam, the hit surface of a positive one): a round obstacle's sides are nearer than ``x_m``."""
 
 
 @dataclass(frozen=True)
@@ -297,8 +294,7 @@ class CurbDetector:
                 jumps = np.abs(r[idx] - expected[idx])[ok]
                 out.append(Obstacle(kind, a, b, float(haz[near, 0]), float(haz[near, 1]),
                                     float(r[near]), ext, float(jumps.max()) if len(jumps) else math.inf,
-                                    float(ay.min()), float(ay.max()), False,
-                                    tuple(map(tuple, haz[idx, :2].tolist()))))
+                                    float(ay.min()), float(ay.max()), False))
         return sorted(out, key=lambda o: o.first_beam)
 
     def _side(self, order, cls, heights, haz, land, hit, valid, obstacles):

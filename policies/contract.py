@@ -139,7 +139,7 @@ def shield(ctl: ClassicalController, frame: Frame, command: Command, drops=None)
     c = ctl.conf
     laser_ok = ctl.decision is None or ctl.decision.active != "no_laser"
     if drops is None:  # the same hazards the controller's step() gives its own arbitration
-        drops = ctl.drop_hazards(ctl.pose, ahead_only=False)
+        drops = ctl.drop_hazards(ahead_only=False)
     return arbitrate("semi_autonomous", None, command, ctl.curb, c.arbiter, c.curb, c.scanner,
                      estop=frame.estop, extra_hazards=drops, laser_ok=laser_ok)
 
@@ -285,7 +285,7 @@ class ObservationBuilder:
         out = np.ones(2 * SECTORS)
         if ctl.curb is None:
             return out
-        drops = ctl.drop_hazards(ctl.pose) if drops is None else drops
+        drops = ctl.drop_hazards() if drops is None else drops
         hazards = (*hazards_of(ctl.curb), *drops)
         for h in hazards:
             if h.edge:
@@ -341,7 +341,7 @@ class SharedAutonomy:
         self.user = user_command(frame.joystick, self.conf.contract)
         # once per tick, for the shield (all remembered drops: its swept guard needs those beside and
         # behind the chair too) and the obs (its sectors skip edge hazards, which every remembered drop is)
-        self._drops = self.ctl.drop_hazards(self.ctl.pose, ahead_only=False)
+        self._drops = self.ctl.drop_hazards(ahead_only=False)
         return self.builder.build(frame, self.ctl, self.classical, self.prev_action, self._drops)
 
     def command(self, action) -> Command:

@@ -13,7 +13,6 @@ import pytest
 
 from classic.config import from_mapping
 from classic.controller import ClassicalController, ControllerConf, ControllerError
-from classic.curbs import CurbDetector
 from classic.errors import ConfigError
 from classic.navigator import path_arclength
 from classic.route import Route, load_gpx
@@ -288,7 +287,7 @@ def test_remembered_hole_still_holds_the_chair_after_30_s():
 def test_drop_memory_expires_by_travel_and_drop_hazards_is_its_body_frame_view(monkeypatch):
     """The hole is seen once from a standing chair, then flat scans: kept for 60 s standing still; the
     chair then circles (radius 0.4 m, the hole stays within 3.2 m): kept until the odometry has travelled
-    drop_memory_travel_m (4 m), forgotten after. drop_hazards(pose) is the body-frame view of
+    drop_memory_travel_m (4 m), forgotten after. drop_hazards() is the body-frame view of
     remembered_drops (rotation oracle) and exactly what step() gives the arbiter."""
     import classic.controller as controller
 
@@ -316,7 +315,7 @@ def test_drop_memory_expires_by_travel_and_drop_hazards_is_its_body_frame_view(m
         tick(t, 0.0, 0.0, LaserScan(t, ANGLES, FLAT.copy(), GEOM.max_range_m))
     np.testing.assert_array_equal(ctl.remembered_drops, seen)
     pose = ctl.pose
-    hz = ctl.drop_hazards(pose)
+    hz = ctl.drop_hazards()
     c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
     d = seen - (pose.x_m, pose.y_m)
     body = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
@@ -505,35 +504,3 @@ def test_reversing_into_a_remembered_hole_behind_is_refused_and_the_default_view
     assert rows[0][1] < 0.0 and far + rear > edge_y - 0.5  # it did reverse up to the hole
     assert abs(rows[-1][1]) < 1e-9  # and is held there
 
-
-def _bin_scan(t, cx, cy, r, height=1.0):
-    """The tilted laser over flat ground with a vertical cylinder (a bin: centre (cx, cy) body m, radius
-    r m): ray-cylinder intersection per beam (the nearer of the ground and the bin's side)."""
-    flat = GEOM.expected_range_flat(ANGLES)
-    p0 = GEOM.points_body(ANGLES, np.zeros_like(ANGLES))
-    d = GEOM.points_body(ANGLES, np.ones_like(ANGLES)) - p0
-    ox, oy = p0[:, 0] - cx, p0[:, 1] - cy
-    a = d[:, 0] ** 2 + d[:, 1] ** 2
-    b = 2.0 * (ox * d[:, 0] + oy * d[:, 1])
-    c = ox ** 2 + oy ** 2 - r * r
-    disc = b * b - 4.0 * a * c
-    hit = np.where(disc >= 0.0, (-b - np.sqrt(np.maximum(disc, 0.0))) / (2.0 * a), np.inf)
-    z = p0[:, 2] + np.where(np.isfinite(hit), hit, 0.0) * d[:, 2]
-    ok = np.isfinite(hit) & (hit > 0.0) & (z >= 0.0) & (z <= height) & (hit < flat)
-    return LaserScan(t, ANGLES, np.minimum(np.where(ok, hit, flat), GEOM.max_range_m), GEOM.max_range_m)
-
-
-def test_a_round_bin_obstacle_carries_its_per_beam_surface_points():
-    """City seeds 27/35 (a 0.3 m bin): the scan's obstacle puts its lateral extent at the x of its point
-    nearest the chair's axis, here ~0.3 m farther than the bin's front; Obstacle.points_m keeps each beam's
-    hit point, on the cylinder (oracle: ray-cylinder intersection, |p - c| = r), one per beam."""
-    cx, cy, r = 1.8, 0.6, 0.3
-    obs = CurbDetector(GEOM).detect(_bin_scan(0.1, cx, cy, r))
-    bins = [o for o in obs.positive if not o.edge]
-    assert len(bins) == 1
-    o = bins[0]
-    pts = np.asarray(o.points_m)
-    assert pts.shape == (o.last_beam - o.first_beam + 1, 2)
-    np.testing.assert_allclose(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy), r, atol=1e-6)
-    assert pts[:, 0].min() < o.x_m - 0.25  # the bin's front is well nearer than the reported x
-    assert (o.x_m, o.y_m) in o.points_m and pts[:, 1].min() == o.lateral_min_m

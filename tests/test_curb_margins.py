@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from heightfield import cast_field
 
 from classic.curb_margins import FrontalDropDetector
 from classic.curbs import CurbConf, CurbDetector, GroundFit
@@ -20,29 +21,12 @@ GEOM = ScannerGeometry()
 EDGE_X = 5.0  # where the ramp or the step begins (m along the path)
 
 
-def _pitch_rot(yaw: float, pitch: float) -> np.ndarray:
-    cz, sz, cy, sy = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
-    return np.array([[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]]) @ np.array(
-        [[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
-
-
 def cast(zf, x: float, pitch: float = 0.0, yaw: float = 0.0, step: float = 0.01) -> np.ndarray:
-    """Ranges (m) of the first hits of every beam on the height field zf(X, Y): march, then bisect."""
-    rot = _pitch_rot(yaw, pitch)
+    """Ranges (m) of the first hits of every beam on the height field zf(X, Y), axle at (x, 0) on it; no
+    hit reads the max range."""
     z0 = float(zf(np.array(x), np.array(0.0)))
-    o = np.array([x, 0.0, z0]) + rot @ np.array([GEOM.forward_m, 0.0, GEOM.height_m])
-    d = GEOM.directions_body(GEOM.angles_rad) @ rot.T
-    t = np.arange(step, GEOM.max_range_m, step)
-    p = o + t[None, :, None] * d[:, None, :]
-    below = p[..., 2] < zf(p[..., 0], p[..., 1])
-    k = np.argmax(below, axis=1)
-    lo, hi = np.where(k > 0, t[np.maximum(k - 1, 0)], 0.0), t[k]
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        q = o + mid[:, None] * d
-        inside = q[:, 2] < zf(q[:, 0], q[:, 1])
-        lo, hi = np.where(inside, lo, mid), np.where(inside, mid, hi)
-    return np.where(below.any(axis=1), np.minimum(hi, GEOM.max_range_m), GEOM.max_range_m)
+    r = cast_field(zf, x, yaw=yaw, pitch=pitch, z0=z0, geom=GEOM, step=step)
+    return np.where(np.isfinite(r), np.minimum(r, GEOM.max_range_m), GEOM.max_range_m)
 
 
 def drive(zf, xs, pitch_of=lambda x: 0.0, fd: FrontalDropDetector | None = None, noise: float = 0.003,

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from heightfield import cast_field, rotation
 
 from classic.config import from_mapping
 from classic.curb_margins import (
@@ -53,17 +54,8 @@ class Sidewalk:
     poles: tuple = ()  # (x, y, radius)
 
 
-def _rot(yaw, pitch, roll):
-    cz, sz, cy, sy, cx, sx = (math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch),
-                              math.cos(roll), math.sin(roll))
-    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
-    return rz @ ry @ rx
-
-
 def _pose(lateral, yaw, pitch, roll, geom=GEOM):
-    R = _rot(yaw, pitch, roll)
+    R = rotation(yaw, pitch, roll)
     origin = np.array([0.0, lateral, 0.0])
     mount = origin + R @ np.array([geom.forward_m, 0.0, geom.height_m])
     return R, origin, mount
@@ -364,23 +356,6 @@ def test_tracker_carries_width_and_decays_to_the_default():
 
 
 # --- frontal drops (FrontalDropDetector) ------------------------------------------------------------
-
-def cast_field(zf, x, y=0.0, yaw=0.0, pitch=0.0, z0=0.0, geom=GEOM, step=0.004):
-    """First hits on a height field zf(X, Y) (vertical faces at its steps): march, then bisect."""
-    R = _rot(yaw, pitch, 0.0)
-    o = np.array([x, y, z0]) + R @ np.array([geom.forward_m, 0.0, geom.height_m])
-    d = geom.directions_body(geom.angles_rad) @ R.T
-    t = np.arange(step, geom.max_range_m, step)
-    p = o + t[None, :, None] * d[:, None, :]
-    below = p[..., 2] < zf(p[..., 0], p[..., 1])
-    k = np.argmax(below, axis=1)
-    lo, hi = np.where(k > 0, t[np.maximum(k - 1, 0)], 0.0), t[k]
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        q = o + mid[:, None] * d
-        inside = q[:, 2] < zf(q[:, 0], q[:, 1])
-        lo, hi = np.where(inside, lo, mid), np.where(inside, mid, hi)
-    return np.where(below.any(axis=1), hi, np.inf)
 
 
 def drive_frontal(zf, xs, pitch_of=lambda x: 0.0, yaws=None, noise=0.0, seed=0):

@@ -7,8 +7,8 @@
 * :class:`StatsCallback`: env steps/s and the rolling success / fall / collision / cost of the episodes.
 * :class:`ValidationCallback`: every N steps, deterministic episodes on users *not* trained on (the
   ``heldout`` pool) and fixed seeds, each run to its end (goal, fall, collision or the env's own time
-  limit: truncation); the best by mean raw return is saved as ``best_model.zip``; each round is a row of
-  ``validation.csv``.
+  limit: truncation); the best (``validation.select_by``: mean raw return, or fewest falls + collisions
+  then success) is saved as ``best_model.zip``; each round is a row of ``validation.csv``.
 """
 
 from __future__ import annotations
@@ -99,6 +99,14 @@ def episode_step_cap(base) -> int:
     return math.ceil(limit / base.conf.physics.control_dt_s) + 1
 
 
+def selection_score(res: dict, select_by: str) -> tuple:
+    """The validation round's rank (higher is better): its return, or (fewest falls + collisions, then
+    success, then return) for ``safety``."""
+    if select_by == "safety":
+        return (-res["fall_or_collision"], res["success"], res["return"])
+    return (res["return"],)
+
+
 class ValidationCallback(BaseCallback):
     """Deterministic episodes on held-out users every ``every_calls`` steps of the vec env."""
 
@@ -108,7 +116,7 @@ class ValidationCallback(BaseCallback):
         self.vconf = conf.validation
         self.out_dir = Path(out_dir)
         self.every = every_calls
-        self.best = -np.inf
+        self.best: tuple = (-np.inf,)
         self._env = None
 
     def _make_env(self):
@@ -164,8 +172,9 @@ class ValidationCallback(BaseCallback):
             if new:
                 w.writeheader()
             w.writerow(res)
-        if res["return"] > self.best:
-            self.best = res["return"]
+        score = selection_score(res, self.vconf.select_by)
+        if score > self.best:
+            self.best = score
             self.model.save(str(self.out_dir / "best_model.zip"))
         log.info("validation at %d steps: %s", self.num_timesteps, res)
         return True

@@ -115,6 +115,13 @@ class ValidationConf:
     """Cap on a validation episode's steps; None (default): run it to the env's own end (its time limit
     truncates it; a fixed 1200 steps = 120 s cut every city episode short of its goal)."""
     seed: int = 10_000
+    select_by: str = "return"
+    """Which validation round's model is ``best_model.zip``: ``return`` (highest mean raw return) or
+    ``safety`` (fewest falls + collisions, then highest success, then return)."""
+
+    def __post_init__(self) -> None:
+        if self.select_by not in ("return", "safety"):
+            raise ConfigError(f"ValidationConf.select_by must be return or safety, got {self.select_by!r}")
 
 
 @dataclass(frozen=True)

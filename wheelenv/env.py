@@ -395,19 +395,34 @@ class SidewalkEnv(gym.Env):
         world box holding the chair's (``_box_*`` turned by the attitude just read) lists every body
         that could be touching it.
         """
+        near = self._bodies_near(0.0)
+        if self._contact_bodies.isdisjoint(near):
+            return []
+        return detect_collisions(self.chair, self.world)
+
+    def _bodies_near(self, grow_m: float) -> set[int]:
+        """Bodies whose bounding boxes overlap the chair's reach box (``_box_*`` turned by the attitude
+        just read) grown by ``grow_m`` (m) on every side."""
         m, (px, py, pz) = self._m, self._pos3
         (cx, cy, cz), (hx, hy, hz) = self._box_centre, self._box_half
         lo, hi = [], []
         for i, o in enumerate((px, py, pz)):
             a, b, c = m[3 * i], m[3 * i + 1], m[3 * i + 2]
             mid = o + a * cx + b * cy + c * cz
-            ext = abs(a) * hx + abs(b) * hy + abs(c) * hz
+            ext = abs(a) * hx + abs(b) * hy + abs(c) * hz + grow_m
             lo.append(mid - ext)
             hi.append(mid + ext)
         near = p.getOverlappingObjects(lo, hi, physicsClientId=self.client_id)
-        if near is None or self._contact_bodies.isdisjoint(b for b, _link in near):
-            return []
-        return detect_collisions(self.chair, self.world)
+        return {b for b, _link in near} if near is not None else set()
+
+    def obstacle_clearance_m(self, within_m: float) -> float:
+        """True distance (m) between the chair's collision shapes and the nearest obstacle or wall, or
+        ``within_m`` when none is that close (privileged: for rewards and metrics, not for policies)."""
+        best = within_m
+        for body in self._contact_bodies.intersection(self._bodies_near(within_m)):
+            for pt in p.getClosestPoints(self.chair.body_id, body, within_m, physicsClientId=self.client_id):
+                best = min(best, max(float(pt[8]), 0.0))
+        return best
 
     def _update_goal(self) -> bool:
         """Has the user reached the final goal? Out-and-back: at the far end, turn round for the return."""

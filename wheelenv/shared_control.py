@@ -28,7 +28,7 @@ from wheelenv.scenarios import ScenarioConf
 
 log = logging.getLogger(__name__)
 
-SHARED_TERMS = ("stick", "override", "residual", "intervention")
+SHARED_TERMS = ("stick", "override", "residual", "intervention", "near_miss")
 """The shared-control reward terms added to Sidewalk-v0's (wheelenv.reward.TERMS)."""
 
 
@@ -40,18 +40,26 @@ class SharedRewardConf:
       command, normalised by the full stick scale (the base env's ``follow`` compares with the intent);
     * ``override``: ``-w_override`` x α while the stick is deflected (authority taken from an active user);
     * ``residual``: ``-w_residual`` x ((Δv / Δv_max)² + (Δω / Δω_max)²);
-    * ``intervention``: ``-w_intervention`` on a step where the safety shield changed the command.
+    * ``intervention``: ``-w_intervention`` on a step where the safety shield changed the command;
+    * ``near_miss``: ``-w_near_miss`` x (1 - d / ``near_miss_m``) while the true clearance d between the
+      chair and an obstacle or wall is below ``near_miss_m`` (a dense signal before the rare collision;
+      ground truth, for training only; 0 by default: the term is then 0 and costs nothing).
     """
 
     w_stick: float = 0.05
     w_override: float = 0.05
     w_residual: float = 0.02
     w_intervention: float = 0.1
+    w_near_miss: float = 0.0
+    near_miss_m: float = 0.15
+    """Clearance (m) below which the near-miss term acts."""
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
             if not value >= 0.0:
                 raise ConfigError(f"SharedRewardConf.{name} must be >= 0, got {value!r}")
+        if not self.near_miss_m > 0.0:
+            raise ConfigError(f"SharedRewardConf.near_miss_m must be > 0, got {self.near_miss_m!r}")
 
 
 @dataclass(frozen=True)
@@ -273,6 +281,10 @@ class SharedControlEnv(gym.Env):
         terms["override"] = -rc.w_override * blend.alpha if stick_on else 0.0
         terms["residual"] = -rc.w_residual * (rv * rv + rw * rw)
         terms["intervention"] = -rc.w_intervention if core.shield_active else 0.0
+        terms["near_miss"] = 0.0
+        if rc.w_near_miss > 0.0:
+            clear = self.base.obstacle_clearance_m(rc.near_miss_m)
+            terms["near_miss"] = -rc.w_near_miss * (1.0 - clear / rc.near_miss_m)
         info["reward_terms"] = terms
         info["executed_v_m_s"], info["executed_omega_rad_s"] = cmd.v_m_s, cmd.omega_rad_s
         info.update(self._shared_info())

@@ -82,6 +82,11 @@ class CurbConf:
     within ``fit_stride - 1`` beams of the best ``fit_refine_pairs`` of them (0: none). ``fit_stride`` 1
     scores every pair (the exhaustive search; ~6x the cost)."""
     fit_refine_pairs: int = 3
+    step_window: int = 4
+    """Local step test (§C.2.3 R2 > R at an edge): beams fitted by a line z(y) on each side of a fall
+    between neighbours. A fall of >= ``drop_threshold_m`` from sidewalk-level ground, measured between the
+    two lines at the edge's lateral position (so a fitted ground tilted along a ramp does not shrink it),
+    makes the surface beyond a negative obstacle up to the next rise, whatever the fitted line says there."""
     edge_resume_m: float = 1.0
     """A run is an obstacle, not an edge, if sidewalk-level ground resumes within this lateral distance."""
     resume_beams: int = 3
@@ -117,6 +122,8 @@ class CurbConf:
             raise ValueError("need frontal_window_m > 0")
         if self.fit_stride < 1 or self.fit_refine_pairs < 0:
             raise ValueError("need fit_stride >= 1 and fit_refine_pairs >= 0")
+        if self.step_window < 2:
+            raise ValueError("need step_window >= 2")
 
 
 @dataclass(frozen=True)
@@ -192,6 +199,87 @@ def _has_run(mask: np.ndarray, length: int) -> bool:
     return bool(np.any(cs[length:] - cs[:-length] == length))
 
 
+def _window_lines(y: np.ndarray, z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares lines z = a + b (y - ȳ) over every ``k`` consecutive points: (a, b, ȳ) arrays of
+    length n - k + 1 (sliding sums; b = 0 where the window has no lateral spread)."""
+    def wsum(x):
+        c = np.concatenate(([0.0], np.cumsum(x)))
+        return c[k:] - c[:-k]
+    ym = wsum(y) / k
+    a = wsum(z) / k
+    syy = wsum(y * y) / k - ym * ym
+    syz = wsum(y * z) / k - ym * a
+    b = np.divide(syz, syy, out=np.zeros_like(syz), where=syy > 1e-12)
+    return a, b, ym
+
+
+def _step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.ndarray, i90: int,
+                conf: CurbConf):
+    """Local step test: (beams beyond a drop step, their depth below the ground the step starts from (< 0)).
+
+    ``z`` are the heights above the fitted ground, ``z_chair`` above the plane the chair stands on (the
+    level chair's nominal ground), ``y`` the beams' lateral positions (m). Walking outward from 90° on
+    each side over the returned beams, a step is a fall between neighbours A (near) and B (far) with the
+    ``step_window`` beams up to A on sidewalk-level ground (all within the ground tolerance of the fitted
+    ground, or all of the chair's own level) and the fall between the line fitted to them and the one
+    fitted to the ``step_window`` beams from B, both taken at A's lateral y, >= ``drop_threshold_m``
+    (§C.2.3 R2 > R; the lateral comparison keeps a ground line fitted along a ramp, tilted against the
+    lower surface, from shrinking the fall). The beams from B outward up to the next rise of
+    ``rise_threshold_m`` between neighbours or missing return are the lower surface: all marked."""
+    k = conf.step_window
+    idx = np.flatnonzero(valid)
+    marked = np.zeros(len(z), dtype=bool)
+    level = np.zeros(len(z))
+    n = len(idx)
+    if n < 2 * k:
+        return marked, level, False
+    zc, yc = z[idx], y[idx]
+    a, b, ym = _window_lines(yc, zc, k)
+    tol = conf.ground_tolerance_m
+    win = np.lib.stride_tricks.sliding_window_view
+    on_fit = win(np.abs(zc), k).max(axis=1) <= tol
+    on_chair = win(np.abs(z_chair[idx]), k).max(axis=1) <= tol
+    ground = on_fit | on_chair
+    below_chair = False
+    br = np.arange(k - 1, n - k)  # breaks between compact beams br and br + 1
+    thr = conf.drop_threshold_m
+    rise = np.diff(zc)
+    gap = np.diff(idx) > 1
+    for outward in (1, -1):
+        if outward == 1:  # left side: near window ends at br, far window starts at br + 1
+            jn, jf, at = br - k + 1, br + 1, br
+            side = idx[br] >= i90
+        else:  # right side: near window starts at br + 1, far window ends at br
+            jn, jf, at = br + 1, br - k + 1, br + 1
+            side = idx[br + 1] <= i90
+        ya = yc[at]
+        near = a[jn] + b[jn] * (ya - ym[jn])
+        far = a[jf] + b[jf] * (ya - ym[jf])
+        fall = outward * (zc[br] - zc[br + 1])
+        # the fall at the edge, the first neighbours' fall and the windows' mean levels (noise guards)
+        hit = np.flatnonzero(side & ground[jn] & (near - far >= thr) & (fall >= 0.5 * thr)
+                             & (a[jn] - a[jf] >= 0.5 * thr))
+        # the lower surface ends at a missing return or a rise (between neighbours, or between the lines)
+        up = gap | (outward * rise >= conf.rise_threshold_m)
+        up[br] |= far - near >= conf.rise_threshold_m
+        stops = np.flatnonzero(up)  # between compact s and s + 1
+        below_chair |= bool(np.any(on_chair[jn[hit]] & ~on_fit[jn[hit]] & (np.abs(far[hit]) <= tol)))
+        for h in hit:
+            first = int(br[h] + (1 if outward == 1 else 0))  # B, compact
+            if outward == 1:
+                s = stops[stops >= first]
+                last = int(s[0]) if len(s) else n - 1
+                seg = idx[first : last + 1]
+            else:
+                s = stops[stops < first]
+                last = int(s[-1]) + 1 if len(s) else 0
+                seg = idx[last : first + 1]
+            new = seg[~marked[seg]]
+            marked[new] = True
+            level[new] = far[h] - near[h]
+    return marked, level, below_chair
+
+
 def margins(den1_y: float | None, den2_y: float | None, geom: ScannerGeometry):
     """(MRDD, MRDG) in metres from the chair's sides to Den1 (right, y < 0) and Den2 (left)."""
     mrdd = None if den1_y is None else -den1_y - geom.half_width_m
@@ -256,15 +344,27 @@ class CurbDetector:
             if b - a + 1 >= conf.noreturn_min_beams:
                 cls[a : b + 1] = -1
         cls[below] = -1  # a deep run next to real drops joins them
+        z_chair = np.where(valid, geom.height_m - u * math.sin(geom.tilt_rad), np.nan)
+        stepped, level, below_chair = _step_drops(heights, z_chair, v, valid, i90, conf)
+        if below_chair and g.offset_m <= -conf.drop_threshold_m:
+            # the chair's own level steps down onto the fitted ground: that ground is a lower level (a
+            # frontal curb absorbed as pitch), so all of it below the chair's level is a drop
+            low = valid & ~stepped & (np.abs(heights) <= conf.ground_tolerance_m) \
+                & (z_chair <= -conf.drop_threshold_m)
+            stepped = stepped | low
+            level = np.where(low, z_chair, level)
+        cls[stepped] = -1
+        # depth of the stepped beams: measured at the step (the fitted line may tilt against that surface)
+        eff = np.where(stepped, np.fmin(heights, level), heights)
         # hazard points: the ground's end for negative beams, the hit surface for positive ones
         land_t = np.where(np.isfinite(expected), expected, max_r)
         land = dirs * land_t[:, None] + self._mount
         hit = dirs * np.where(valid, r, land_t)[:, None] + self._mount
         neg = cls == -1
-        haz = np.where(neg[:, None], land, hit)
-        obstacles = self._obstacles(cls, heights, r, expected, valid, haz)
-        right = self._side(np.arange(i90, -1, -1), cls, heights, haz, land, hit, valid, obstacles)
-        left = self._side(np.arange(i90, len(ang)), cls, heights, haz, land, hit, valid, obstacles)
+        haz = np.where((neg & ~(stepped & (r < land_t)))[:, None], land, hit)
+        obstacles = self._obstacles(cls, eff, r, expected, valid, haz)
+        right = self._side(np.arange(i90, -1, -1), cls, eff, haz, land, hit, valid, obstacles)
+        left = self._side(np.arange(i90, len(ang)), cls, eff, haz, land, hit, valid, obstacles)
         edges = right[2] | left[2]
         obstacles = [dataclasses.replace(o, edge=True) if (o.first_beam, o.last_beam) in edges else o
                      for o in obstacles]

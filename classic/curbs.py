@@ -213,6 +213,32 @@ def _window_lines(y: np.ndarray, z: np.ndarray, k: int) -> tuple[np.ndarray, np.
     return a, b, ym
 
 
+def _ahead_windows(zc: np.ndarray, zc_chair: np.ndarray, idx: np.ndarray, i90: int, conf: CurbConf):
+    """Step-window starts (compact) on the surface straight ahead, the third reference level of the step
+    test: the smooth run of returned beams (no gap, neighbours within ``drop_threshold_m / 2``) through
+    the 90° beam, where it lies neither above the chair's own level nor below the fitted ground (a ramp
+    the chair heads down, neither of the other two levels). A 4 cm fall from it is a lip, as from them:
+    no pitch or roll of a chair standing on its wheels bends a surface by that between two neighbours."""
+    k, tol = conf.step_window, conf.ground_tolerance_m
+    n = len(idx)
+    out = np.zeros(n - k + 1, dtype=bool)
+    c = int(np.searchsorted(idx, i90))
+    c = min(range(max(c - 1, 0), min(c + 1, n - 1) + 1), key=lambda j: abs(int(idx[j]) - i90))
+    if abs(int(idx[c]) - i90) > 2:
+        return out
+    smooth = (np.abs(np.diff(zc)) < 0.5 * conf.drop_threshold_m) & (np.diff(idx) == 1)
+    brk = np.flatnonzero(~smooth)  # the run breaks between compact b and b + 1
+    lo = int(brk[brk < c][-1]) + 1 if np.any(brk < c) else 0
+    hi = int(brk[brk >= c][0]) if np.any(brk >= c) else n - 1
+    if hi - lo + 1 < k:
+        return out
+    j = np.arange(lo, hi - k + 2)
+    win = np.lib.stride_tricks.sliding_window_view
+    ok = (win(zc_chair, k).max(axis=1)[j] <= tol) & (win(zc, k).min(axis=1)[j] >= -tol)
+    out[j] = ok
+    return out
+
+
 def _step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.ndarray, i90: int,
                 conf: CurbConf):
     """Local step test: (beams beyond a drop step, their depth below the ground the step starts from (< 0)).
@@ -239,7 +265,7 @@ def _step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.nda
     win = np.lib.stride_tricks.sliding_window_view
     on_fit = win(np.abs(zc), k).max(axis=1) <= tol
     on_chair = win(np.abs(z_chair[idx]), k).max(axis=1) <= tol
-    ground = on_fit | on_chair
+    ground = on_fit | on_chair | _ahead_windows(zc, z_chair[idx], idx, i90, conf)
     below_chair = False
     br = np.arange(k - 1, n - k)  # breaks between compact beams br and br + 1
     thr = conf.drop_threshold_m
@@ -278,6 +304,13 @@ def _step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.nda
             marked[new] = True
             level[new] = far[h] - near[h]
     return marked, level, below_chair
+
+
+def _ahead_on_fit(heights: np.ndarray, valid: np.ndarray, i90: int, conf: CurbConf) -> bool:
+    """Whether the surface straight ahead (the returned beams within 2 of 90°) is on the fitted ground."""
+    sl = slice(max(i90 - 2, 0), i90 + 3)
+    h = heights[sl][valid[sl]]
+    return bool(len(h) >= 3 and np.median(np.abs(h)) <= conf.ground_tolerance_m)
 
 
 def margins(den1_y: float | None, den2_y: float | None, geom: ScannerGeometry):
@@ -346,9 +379,13 @@ class CurbDetector:
         cls[below] = -1  # a deep run next to real drops joins them
         z_chair = np.where(valid, geom.height_m - u * math.sin(geom.tilt_rad), np.nan)
         stepped, level, below_chair = _step_drops(heights, z_chair, v, valid, i90, conf)
-        if below_chair and g.offset_m <= -conf.drop_threshold_m:
+        ahead_low = _ahead_on_fit(heights, valid, i90, conf)
+        if below_chair and g.offset_m <= -conf.drop_threshold_m and not ahead_low:
             # the chair's own level steps down onto the fitted ground: that ground is a lower level (a
-            # frontal curb absorbed as pitch), so all of it below the chair's level is a drop
+            # frontal curb absorbed as pitch), so all of it below the chair's level is a drop. Not when that
+            # lower ground is straight ahead: the chair is heading onto it, a curb cut (vertical sides in a
+            # sidewalk whose sides drop to the street) as well as a frontal curb, which one scan cannot tell
+            # (FrontalDropDetector decides across scans); a step outward from the chair's level stays marked
             low = valid & ~stepped & (np.abs(heights) <= conf.ground_tolerance_m) \
                 & (z_chair <= -conf.drop_threshold_m)
             stepped = stepped | low

@@ -112,3 +112,100 @@ def test_plain_curb_of_5_to_15_cm_is_found(drop, pitch_deg):
         neg[o.first_beam : o.last_beam + 1] = True
     assert neg[beyond].all()
 
+
+
+def _negative_mask(obs):
+    neg = np.zeros(GEOM.num_beams, dtype=bool)
+    for o in obs.negative:
+        neg[o.first_beam : o.last_beam + 1] = True
+    return neg
+
+
+def frontal_curb_beside_a_box(drop_m=0.10):
+    """A frontal curb 2.2 m ahead (the street ``drop_m`` below beyond it), a sidewalk strip continuing at
+    the chair's level at 0.8 < Y < 1.2, a 25 cm box just before the curb at -0.1 < Y < 0.45: the scan
+    line meets the street right of the box, the box, the strip, the street again."""
+    def zf(X, Y):
+        z = np.where(X < 2.2, 0.0, -drop_m)
+        z = np.where((Y > 0.8) & (Y < 1.2) & (X < 4.0), 0.0, z)
+        return np.where((Y > -0.1) & (Y < 0.45) & (X > 1.7) & (X < 2.2), 0.25, z)
+    return zf
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_chair_level_stepping_down_onto_the_fitted_ground_makes_that_ground_a_drop(seed):
+    obs = observe(frontal_curb_beside_a_box(), np.random.default_rng(seed), noise=0.01)
+    # the fit takes the street for the ground (the curb ahead absorbed as a nose-up pitch) ...
+    assert obs.ground.offset_m == pytest.approx(-0.10, abs=0.01)
+    assert obs.ground.pitch_rad < -math.radians(1.5)
+    # ... so the street right of the box is level with the fit and no step leads to it from the
+    # chair's level (the box's top is not ground): only the second rule marks it, with its depth
+    r = cast_field(frontal_curb_beside_a_box(), 0.0, geom=GEOM)
+    y = GEOM.points_body(GEOM.angles_rad, r)[:, 1]
+    street_right = np.flatnonzero(np.isfinite(r) & (r < 0.9 * GEOM.max_range_m) & (y < -0.15))
+    assert len(street_right) > 40
+    assert _negative_mask(obs)[street_right].all()
+    right = [o for o in obs.negative if o.lateral_max_m < 0.0]
+    assert len(right) == 1 and right[0].height_m == pytest.approx(-0.10, abs=0.015)
+    # the strip at the chair's level is not a drop
+    strip = np.flatnonzero(np.isfinite(r) & (y > 0.85) & (y < 1.15))
+    assert len(strip) >= 3 and not _negative_mask(obs)[strip].any()
+
+
+def narrow_curb_cut(drop_m=0.15):
+    """A 2 m wide sidewalk (|Y| < 1, the street ``drop_m`` below on both sides and beyond X = 2.6) with a
+    1.2 m wide curb cut (|Y| < 0.6, vertical sides) ramping 1:12 from X = 0.8 down to the street."""
+    def zf(X, Y):
+        z = np.where(X < 2.6, 0.0, -drop_m)
+        ramp = -drop_m * np.clip((X - 0.8) / 1.8, 0.0, 1.0)
+        z = np.where(np.abs(Y) < 0.6, ramp, z)
+        return np.where(np.abs(Y) > 1.0, -drop_m, z)
+    return zf
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_narrow_curb_cut_ahead_is_not_a_drop_but_the_street_beside_the_sidewalk_is(seed):
+    """The chair at the top of the cut heading to the street: the fit takes the cut's surface (~14 cm
+    below the chair, the widest level) and the chair's level (the sidewalk's sides) steps down outward
+    onto the street, also on the fitted level. The second rule would mark the cut too; it does not
+    apply when the fitted ground is straight ahead (curb cut or frontal curb, FrontalDropDetector's case)."""
+    obs = observe(narrow_curb_cut(), np.random.default_rng(seed), noise=0.01)
+    assert obs.ground.offset_m < -0.12  # the cut surface is the fitted ground
+    r = cast_field(narrow_curb_cut(), 0.0, geom=GEOM)
+    y = GEOM.points_body(GEOM.angles_rad, r)[:, 1]
+    ok = np.isfinite(r) & (r < 0.9 * GEOM.max_range_m)
+    neg = _negative_mask(obs)
+    assert not neg[ok & (np.abs(y) < 0.55)].any()
+    outside = ok & (np.abs(y) > 1.1)
+    assert outside.sum() > 40 and neg[outside].all()
+
+
+def diagonal_cut_with_a_side_lip(lip_m):
+    """Bench seed 2's missed scene: level sidewalk under the chair (X < 1.6), then no level ground in the
+    scan: a steep cut falling leftward from 5 cm below the chair at Y = -0.2 to the street (22 cm below)
+    at Y = 0.8, and right of it the street ``lip_m`` below the cut's high side (a vertical lip)."""
+    def zf(X, Y):
+        ramp = -0.05 - 0.17 * np.clip((Y + 0.2) / 1.0, 0.0, 1.0)
+        z = np.where(Y < -0.2, -0.05 - lip_m, ramp)
+        return np.where(X < 1.6, 0.0, z)
+    return zf
+
+
+@pytest.mark.parametrize("lip", [0.08, 0.12, 0.17])
+def test_lip_beside_the_surface_straight_ahead_is_a_drop(lip):
+    """The third reference level: neither the chair's level nor the fitted one (a compromise pitched
+    3-4° through the street) is seen beside the lip; the cut straight ahead is, and the lip falls from it."""
+    obs = observe(diagonal_cut_with_a_side_lip(lip), np.random.default_rng(7), noise=0.01)
+    assert obs.ground.pitch_rad < -math.radians(2.0)
+    r = cast_field(diagonal_cut_with_a_side_lip(lip), 0.0, geom=GEOM)
+    y = GEOM.points_body(GEOM.angles_rad, r)[:, 1]
+    ok = np.isfinite(r) & (r < 0.9 * GEOM.max_range_m)
+    neg = _negative_mask(obs)
+    assert neg[ok & (y < -0.3)].all()
+    assert not neg[ok & (y > -0.15) & (y < 0.5)].any()  # the cut itself is not a drop
+    right = [o for o in obs.negative if o.lateral_max_m < 0.0]
+    assert len(right) == 1 and right[0].height_m <= -conf_threshold()
+
+
+def conf_threshold():
+    return CurbConf().drop_threshold_m

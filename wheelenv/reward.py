@@ -41,6 +41,9 @@ class RewardConf:
     w_margin: float = 0.2
     safe_margin_m: float = 0.3
     """Distance between the chair's side and a drop/wall edge below which the margin term acts."""
+    margin_penalty_max: float | None = None
+    """Cap of one side's unweighted margin penalty (None: none; 1 = at the edge). A chair that left the
+    sidewalk down a curb cut and drives on in the street would otherwise pay more every metre away."""
     chair_half_width_m: float = 0.35
     """Half the chair's width (the seat box of the URDF: 0.70 m)."""
     w_collision: float = 10.0
@@ -54,6 +57,8 @@ class RewardConf:
         for name, value in self.__dict__.items():
             if isinstance(value, float) and value < 0.0:
                 raise ConfigError(f"RewardConf.{name} must be >= 0, got {value}")
+        if self.margin_penalty_max is not None and not self.margin_penalty_max > 0.0:
+            raise ConfigError("RewardConf.margin_penalty_max must be > 0 or None")
         if not self.safe_margin_m > 0.0:
             raise ConfigError("RewardConf.safe_margin_m must be > 0")
         if self.follow_target not in ("intent", "stick"):
@@ -61,10 +66,12 @@ class RewardConf:
 
 
 def margin_penalty(conf: RewardConf, margin_m: float) -> float:
-    """The unweighted margin penalty of one side: (safe - margin) / safe when margin < safe, else 0."""
+    """The unweighted margin penalty of one side: (safe - margin) / safe when margin < safe, else 0,
+    capped at ``margin_penalty_max``."""
     if margin_m >= conf.safe_margin_m:
         return 0.0
-    return (conf.safe_margin_m - margin_m) / conf.safe_margin_m
+    pen = (conf.safe_margin_m - margin_m) / conf.safe_margin_m
+    return pen if conf.margin_penalty_max is None else min(pen, conf.margin_penalty_max)
 
 
 def reward_terms(

@@ -87,6 +87,10 @@ class CurbConf:
     between neighbours. A fall of >= ``drop_threshold_m`` from sidewalk-level ground, measured between the
     two lines at the edge's lateral position (so a fitted ground tilted along a ramp does not shrink it),
     makes the surface beyond a negative obstacle up to the next rise, whatever the fitted line says there."""
+    sunk_threshold_m: float = 0.08
+    """A beam the fitted ground puts above it (a "wall") but this far below the chair's own plane (the level
+    chair's ground line from the mount's height and tilt) is lower ground, a negative obstacle (m; 8 cm
+    curbs; the nominal line errs by ~4.4 cm per degree of pitch at 2.5 m range)."""
     edge_resume_m: float = 1.0
     """A run is an obstacle, not an edge, if sidewalk-level ground resumes within this lateral distance."""
     resume_beams: int = 3
@@ -122,6 +126,8 @@ class CurbConf:
             raise ValueError("need frontal_window_m > 0")
         if self.fit_stride < 1 or self.fit_refine_pairs < 0:
             raise ValueError("need fit_stride >= 1 and fit_refine_pairs >= 0")
+        if not self.sunk_threshold_m > 0.0:
+            raise ValueError("need sunk_threshold_m > 0")
         if self.step_window < 2:
             raise ValueError("need step_window >= 2")
 
@@ -306,6 +312,18 @@ def _step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.nda
     return marked, level, below_chair
 
 
+def _sunk(z: np.ndarray, z_chair: np.ndarray, valid: np.ndarray, stepped: np.ndarray, i90: int,
+          conf: CurbConf) -> np.ndarray:
+    """Beams ``rise_threshold_m`` above the fitted ground but ``sunk_threshold_m`` below the chair's plane
+    (``z_chair``): lower ground, not a wall, as nothing rises from below the ground under the wheels (a fit
+    rolled along a cut reads the street beyond it as rising). Not beams the step test marked (their depth
+    is the step's), nor a run through 90° ± 2 beams (the surface the chair heads onto)."""
+    sunk = valid & ~stepped & (z >= conf.rise_threshold_m) & (z_chair <= -conf.sunk_threshold_m)
+    for a, b in _runs(sunk) if sunk.any() else ():
+        sunk[a : b + 1] &= not (a <= i90 + 2 and b >= i90 - 2)
+    return sunk
+
+
 def _ahead_on_fit(heights: np.ndarray, valid: np.ndarray, i90: int, conf: CurbConf) -> bool:
     """Whether the surface straight ahead (the returned beams within 2 of 90°) is on the fitted ground."""
     sl = slice(max(i90 - 2, 0), i90 + 3)
@@ -390,6 +408,8 @@ class CurbDetector:
                 & (z_chair <= -conf.drop_threshold_m)
             stepped = stepped | low
             level = np.where(low, z_chair, level)
+        sunk = _sunk(heights, z_chair, valid, stepped, i90, conf)
+        stepped, level = stepped | sunk, np.where(sunk, z_chair, level)
         cls[stepped] = -1
         # depth of the stepped beams: measured at the step (the fitted line may tilt against that surface)
         eff = np.where(stepped, np.fmin(heights, level), heights)

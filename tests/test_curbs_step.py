@@ -80,9 +80,15 @@ def test_sideways_cut_ending_in_a_lip_is_a_drop_at_the_lip(seed):
 
 @pytest.mark.parametrize("seed", range(4))
 def test_smooth_1_in_12_sideways_ramp_without_lip_is_not_a_drop(seed):
-    zf, _ = sideways_cut(0.15, 1.8, 0.0, y0=-0.5)
+    """The ramp (down to Y = 1.3) is not a drop. The street beyond it, 15 cm below the chair, the fit
+    (rolled along the ramp) reads as rising: not a wall (no obstacle rises from below the chair's
+    plane) but a negative obstacle of the street's depth."""
+    zf, y_low = sideways_cut(0.15, 1.8, 0.0, y0=-0.5)
     obs = observe(zf, np.random.default_rng(seed), noise=0.01)
-    assert obs.negative == ()
+    assert not [o for o in obs.negative if o.lateral_min_m < y_low + 0.1]
+    assert not [o for o in obs.positive if o.lateral_max_m > 0.0]
+    street = [o for o in obs.negative if o.lateral_min_m > y_low]
+    assert len(street) == 1 and street[0].height_m == pytest.approx(-0.15, abs=0.02)
 
 
 @pytest.mark.parametrize("lip", [0.05, 0.10, 0.15])
@@ -209,3 +215,45 @@ def test_lip_beside_the_surface_straight_ahead_is_a_drop(lip):
 
 def conf_threshold():
     return CurbConf().drop_threshold_m
+
+
+# bench seed 5's laser: 0.45 m high, tilted 13.39° (1.94 m reference ray)
+GEOM5 = ScannerGeometry(tilt_rad=math.radians(13.39))
+
+
+def cut_falling_into_the_street(street_m=0.24, y_low=-2.0, y_high=0.5):
+    """Bench seed 5's missed scene: level sidewalk under the chair (X < 1.2), then a curb cut falling
+    rightward from the chair's level at Y = ``y_high`` to the street (``street_m`` below) at ``y_low``
+    with no lip, the street beyond it; left of the cut a vertical lip down to the street."""
+    slope = street_m / (y_high - y_low)
+
+    def zf(X, Y):
+        z = np.where(y_low > Y, -street_m, np.where(y_high > Y, -slope * (y_high - Y), -street_m))
+        return np.where(X < 1.2, 0.0, z)
+    return zf
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_street_below_the_chair_beyond_a_rolled_fit_is_a_drop_not_a_wall(seed):
+    """The fit follows the cut (rolled ~-5°: the widest level in the scan), from which the street beyond
+    the cut's low side reads as rising ground, a "wall". It lies far below the chair's own plane: no
+    obstacle rises from below the ground the chair stands on, so it is a negative obstacle."""
+    zf = cut_falling_into_the_street()
+    obs = observe(zf, np.random.default_rng(seed), noise=0.01, geom=GEOM5)
+    assert obs.ground.roll_rad < -math.radians(3.0)  # the fit through the cut: the case the line misses
+    r = cast_field(zf, 0.0, geom=GEOM5)
+    pts = GEOM5.points_body(GEOM5.angles_rad, r)
+    ok = np.isfinite(r) & (r < 0.9 * GEOM5.max_range_m)
+    # the street where it lies >= 4 cm above the cut's line extended (Y < -2.42; 0.1 m spare)
+    street_right = np.flatnonzero(ok & (pts[:, 1] < -2.52))
+    assert len(street_right) > 15
+    neg = _negative_mask(obs)  # same beam count as GEOM's
+    assert neg[street_right].all()
+    assert not [o for o in obs.positive if o.lateral_max_m < -2.0]
+    right = [o for o in obs.negative if o.lateral_max_m < -2.0]
+    # its depth is the street's below the chair's plane
+    assert len(right) == 1 and right[0].height_m == pytest.approx(-0.24, abs=0.03)
+    assert right[0].lateral_max_m > -2.6  # its near end is the street's, near the cut's low end
+    # the cut itself (above the street, within 4 cm of the chair's level near the centre) is not a drop
+    cut = np.flatnonzero(ok & (pts[:, 1] > -0.3) & (pts[:, 1] < 0.4))
+    assert len(cut) > 10 and not neg[cut].any()

@@ -14,6 +14,8 @@ A height threshold Δz thus is the per-beam range jump ΔR_i = Δz R_i / h, nomi
 Edges. Walking outward from 90°, a run of off-level beams after which sidewalk-level ground does not
 resume within ``edge_resume_m`` is an edge; otherwise it is an obstacle (hole, pole). A drop edge is
 a dénivellation (Den1 right, Den2 left); a rising edge (a wall) is not, but bounds the estimate.
+Beams beyond a local step of ``drop_threshold_m``, or ``sunk_threshold_m`` below the chair's own plane,
+are negative whatever the fitted line says (:mod:`classic.curb_steps`).
 Den1 is searched in the ROI 60-90°, then 0-89° (scenario 3's scan); Den2 in the ROI 90-120°, then up to
 30° past the mirror of Den1's angle (scenario 2). Missing edges take the §B.4 defaults (Den1 ~65°,
 Den2 ~120°, as the lateral point where those beams meet the ground), never beyond an observed
@@ -35,6 +37,7 @@ from typing import Literal
 
 import numpy as np
 
+from classic.curb_steps import _ahead_on_fit, _step_drops, _sunk
 from classic.errors import WheelnavError
 from classic.ground_fit import GroundFit, _median, _run_bounds, fit_ground
 from classic.ground_fit import _ground_from_line as _ground_from_line  # re-exports for tests
@@ -203,132 +206,6 @@ def _has_run(mask: np.ndarray, length: int) -> bool:
         return False
     cs = np.concatenate(([0], np.cumsum(mask)))
     return bool(np.any(cs[length:] - cs[:-length] == length))
-
-
-def _window_lines(y: np.ndarray, z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Least-squares lines z = a + b (y - ȳ) over every ``k`` consecutive points: (a, b, ȳ) arrays of
-    length n - k + 1 (sliding sums; b = 0 where the window has no lateral spread)."""
-    def wsum(x):
-        c = np.concatenate(([0.0], np.cumsum(x)))
-        return c[k:] - c[:-k]
-    ym = wsum(y) / k
-    a = wsum(z) / k
-    syy = wsum(y * y) / k - ym * ym
-    syz = wsum(y * z) / k - ym * a
-    b = np.divide(syz, syy, out=np.zeros_like(syz), where=syy > 1e-12)
-    return a, b, ym
-
-
-def _ahead_windows(zc: np.ndarray, zc_chair: np.ndarray, idx: np.ndarray, i90: int, conf: CurbConf):
-    """Step-window starts (compact) on the surface straight ahead, the third reference level of the step
-    test: the smooth run of returned beams (no gap, neighbours within ``drop_threshold_m / 2``) through
-    the 90° beam, where it lies neither above the chair's own level nor below the fitted ground (a ramp
-    the chair heads down, neither of the other two levels). A 4 cm fall from it is a lip, as from them:
-    no pitch or roll of a chair standing on its wheels bends a surface by that between two neighbours."""
-    k, tol = conf.step_window, conf.ground_tolerance_m
-    n = len(idx)
-    out = np.zeros(n - k + 1, dtype=bool)
-    c = int(np.searchsorted(idx, i90))
-    c = min(range(max(c - 1, 0), min(c + 1, n - 1) + 1), key=lambda j: abs(int(idx[j]) - i90))
-    if abs(int(idx[c]) - i90) > 2:
-        return out
-    smooth = (np.abs(np.diff(zc)) < 0.5 * conf.drop_threshold_m) & (np.diff(idx) == 1)
-    brk = np.flatnonzero(~smooth)  # the run breaks between compact b and b + 1
-    lo = int(brk[brk < c][-1]) + 1 if np.any(brk < c) else 0
-    hi = int(brk[brk >= c][0]) if np.any(brk >= c) else n - 1
-    if hi - lo + 1 < k:
-        return out
-    j = np.arange(lo, hi - k + 2)
-    win = np.lib.stride_tricks.sliding_window_view
-    ok = (win(zc_chair, k).max(axis=1)[j] <= tol) & (win(zc, k).min(axis=1)[j] >= -tol)
-    out[j] = ok
-    return out
-
-
-def _step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.ndarray, i90: int,
-                conf: CurbConf):
-    """Local step test: (beams beyond a drop step, their depth below the ground the step starts from (< 0)).
-
-    ``z`` are the heights above the fitted ground, ``z_chair`` above the plane the chair stands on (the
-    level chair's nominal ground), ``y`` the beams' lateral positions (m). Walking outward from 90° on
-    each side over the returned beams, a step is a fall between neighbours A (near) and B (far) with the
-    ``step_window`` beams up to A on sidewalk-level ground (all within the ground tolerance of the fitted
-    ground, or all of the chair's own level) and the fall between the line fitted to them and the one
-    fitted to the ``step_window`` beams from B, both taken at A's lateral y, >= ``drop_threshold_m``
-    (§C.2.3 R2 > R; the lateral comparison keeps a ground line fitted along a ramp, tilted against the
-    lower surface, from shrinking the fall). The beams from B outward up to the next rise of
-    ``rise_threshold_m`` between neighbours or missing return are the lower surface: all marked."""
-    k = conf.step_window
-    idx = np.flatnonzero(valid)
-    marked = np.zeros(len(z), dtype=bool)
-    level = np.zeros(len(z))
-    n = len(idx)
-    if n < 2 * k:
-        return marked, level, False
-    zc, yc = z[idx], y[idx]
-    a, b, ym = _window_lines(yc, zc, k)
-    tol = conf.ground_tolerance_m
-    win = np.lib.stride_tricks.sliding_window_view
-    on_fit = win(np.abs(zc), k).max(axis=1) <= tol
-    on_chair = win(np.abs(z_chair[idx]), k).max(axis=1) <= tol
-    ground = on_fit | on_chair | _ahead_windows(zc, z_chair[idx], idx, i90, conf)
-    below_chair = False
-    br = np.arange(k - 1, n - k)  # breaks between compact beams br and br + 1
-    thr = conf.drop_threshold_m
-    rise = np.diff(zc)
-    gap = np.diff(idx) > 1
-    for outward in (1, -1):
-        if outward == 1:  # left side: near window ends at br, far window starts at br + 1
-            jn, jf, at = br - k + 1, br + 1, br
-            side = idx[br] >= i90
-        else:  # right side: near window starts at br + 1, far window ends at br
-            jn, jf, at = br + 1, br - k + 1, br + 1
-            side = idx[br + 1] <= i90
-        ya = yc[at]
-        near = a[jn] + b[jn] * (ya - ym[jn])
-        far = a[jf] + b[jf] * (ya - ym[jf])
-        fall = outward * (zc[br] - zc[br + 1])
-        # the fall at the edge, the first neighbours' fall and the windows' mean levels (noise guards)
-        hit = np.flatnonzero(side & ground[jn] & (near - far >= thr) & (fall >= 0.5 * thr)
-                             & (a[jn] - a[jf] >= 0.5 * thr))
-        # the lower surface ends at a missing return or a rise (between neighbours, or between the lines)
-        up = gap | (outward * rise >= conf.rise_threshold_m)
-        up[br] |= far - near >= conf.rise_threshold_m
-        stops = np.flatnonzero(up)  # between compact s and s + 1
-        below_chair |= bool(np.any(on_chair[jn[hit]] & ~on_fit[jn[hit]] & (np.abs(far[hit]) <= tol)))
-        for h in hit:
-            first = int(br[h] + (1 if outward == 1 else 0))  # B, compact
-            if outward == 1:
-                s = stops[stops >= first]
-                last = int(s[0]) if len(s) else n - 1
-                seg = idx[first : last + 1]
-            else:
-                s = stops[stops < first]
-                last = int(s[-1]) + 1 if len(s) else 0
-                seg = idx[last : first + 1]
-            new = seg[~marked[seg]]
-            marked[new] = True
-            level[new] = far[h] - near[h]
-    return marked, level, below_chair
-
-
-def _sunk(z: np.ndarray, z_chair: np.ndarray, valid: np.ndarray, stepped: np.ndarray, i90: int,
-          conf: CurbConf) -> np.ndarray:
-    """Beams ``rise_threshold_m`` above the fitted ground but ``sunk_threshold_m`` below the chair's plane
-    (``z_chair``): lower ground, not a wall, as nothing rises from below the ground under the wheels (a fit
-    rolled along a cut reads the street beyond it as rising). Not beams the step test marked (their depth
-    is the step's), nor a run through 90° ± 2 beams (the surface the chair heads onto)."""
-    sunk = valid & ~stepped & (z >= conf.rise_threshold_m) & (z_chair <= -conf.sunk_threshold_m)
-    for a, b in _runs(sunk) if sunk.any() else ():
-        sunk[a : b + 1] &= not (a <= i90 + 2 and b >= i90 - 2)
-    return sunk
-
-
-def _ahead_on_fit(heights: np.ndarray, valid: np.ndarray, i90: int, conf: CurbConf) -> bool:
-    """Whether the surface straight ahead (the returned beams within 2 of 90°) is on the fitted ground."""
-    sl = slice(max(i90 - 2, 0), i90 + 3)
-    h = heights[sl][valid[sl]]
-    return bool(len(h) >= 3 and np.median(np.abs(h)) <= conf.ground_tolerance_m)
 
 
 def margins(den1_y: float | None, den2_y: float | None, geom: ScannerGeometry):

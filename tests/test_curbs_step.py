@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from heightfield import cast_field
 
-from classic.curbs import CurbConf, CurbDetector, _window_lines
+from classic.curb_steps import _window_lines
+from classic.curbs import CurbConf, CurbDetector
 from classic.scanner import ScannerGeometry
 from classic.types import LaserScan
 

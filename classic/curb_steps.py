@@ -4,14 +4,14 @@ Heights are in metres: ``z`` above the fitted ground (:func:`classic.ground_fit.
 above the chair's own plane (the level chair's ground line from the mount's height and tilt); ``y`` is
 the beams' lateral position (m, body y). Thresholds are those of :class:`classic.curbs.CurbConf`.
 
-- Step test (:func:`_step_drops`): a fall of >= ``drop_threshold_m`` (4 cm) between neighbouring beams,
+- Step test (:func:`step_drops`): a fall of >= ``drop_threshold_m`` (4 cm) between neighbouring beams,
   measured at the edge's lateral position between the lines fitted to ``step_window`` beams on each side
-  (:func:`_window_lines`), from sidewalk-level ground (fitted level, the chair's level, or the smooth
-  surface straight ahead, :func:`_ahead_windows`) marks the surface beyond a negative obstacle up to the
+  (:func:`window_lines`), from sidewalk-level ground (fitted level, the chair's level, or the smooth
+  surface straight ahead, :func:`ahead_windows`) marks the surface beyond a negative obstacle up to the
   next rise of ``rise_threshold_m`` (4 cm) or missing return (§C.2.3 "R2 > R" at an edge).
-- Lower ground (:func:`_sunk`): a beam >= ``rise_threshold_m`` above the fitted ground but
+- Lower ground (:func:`sunk_below_chair`): a beam >= ``rise_threshold_m`` above the fitted ground but
   >= ``sunk_threshold_m`` (8 cm) below the chair's plane is a negative obstacle, not a wall.
-- Ground ahead (:func:`_ahead_on_fit`): whether the beams within 2 of 90° lie within
+- Ground ahead (:func:`ahead_on_fit`): whether the beams within 2 of 90° lie within
   ``ground_tolerance_m`` (2 cm) of the fitted ground.
 """
 
@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from classic.curbs import CurbConf
 
 
-def _window_lines(y: np.ndarray, z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def window_lines(y: np.ndarray, z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Least-squares lines z = a + b (y - ȳ) over every ``k`` consecutive points: (a, b, ȳ) arrays of
     length n - k + 1 (sliding sums; b = 0 where the window has no lateral spread)."""
     def wsum(x):
@@ -41,7 +41,7 @@ def _window_lines(y: np.ndarray, z: np.ndarray, k: int) -> tuple[np.ndarray, np.
     return a, b, ym
 
 
-def _ahead_windows(zc: np.ndarray, zc_chair: np.ndarray, idx: np.ndarray, i90: int, conf: CurbConf):
+def ahead_windows(zc: np.ndarray, zc_chair: np.ndarray, idx: np.ndarray, i90: int, conf: CurbConf):
     """Step-window starts (compact) on the surface straight ahead, the third reference level of the step
     test: the smooth run of returned beams (no gap, neighbours within ``drop_threshold_m / 2``) through
     the 90° beam, where it lies neither above the chair's own level nor below the fitted ground (a ramp
@@ -67,7 +67,7 @@ def _ahead_windows(zc: np.ndarray, zc_chair: np.ndarray, idx: np.ndarray, i90: i
     return out
 
 
-def _step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.ndarray, i90: int,
+def step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.ndarray, i90: int,
                 conf: CurbConf):
     """Local step test: (beams beyond a drop step, their depth below the ground the step starts from (< 0)).
 
@@ -88,12 +88,12 @@ def _step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.nda
     if n < 2 * k:
         return marked, level, False
     zc, yc = z[idx], y[idx]
-    a, b, ym = _window_lines(yc, zc, k)
+    a, b, ym = window_lines(yc, zc, k)
     tol = conf.ground_tolerance_m
     win = np.lib.stride_tricks.sliding_window_view
     on_fit = win(np.abs(zc), k).max(axis=1) <= tol
     on_chair = win(np.abs(z_chair[idx]), k).max(axis=1) <= tol
-    ground = on_fit | on_chair | _ahead_windows(zc, z_chair[idx], idx, i90, conf)
+    ground = on_fit | on_chair | ahead_windows(zc, z_chair[idx], idx, i90, conf)
     below_chair = False
     br = np.arange(k - 1, n - k)  # breaks between compact beams br and br + 1
     thr = conf.drop_threshold_m
@@ -134,7 +134,7 @@ def _step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.nda
     return marked, level, below_chair
 
 
-def _sunk(z: np.ndarray, z_chair: np.ndarray, valid: np.ndarray, stepped: np.ndarray, i90: int,
+def sunk_below_chair(z: np.ndarray, z_chair: np.ndarray, valid: np.ndarray, stepped: np.ndarray, i90: int,
           conf: CurbConf) -> np.ndarray:
     """Beams ``rise_threshold_m`` above the fitted ground but ``sunk_threshold_m`` below the chair's plane
     (``z_chair``): lower ground, not a wall, as nothing rises from below the ground under the wheels (a fit
@@ -147,7 +147,7 @@ def _sunk(z: np.ndarray, z_chair: np.ndarray, valid: np.ndarray, stepped: np.nda
     return sunk
 
 
-def _ahead_on_fit(heights: np.ndarray, valid: np.ndarray, i90: int, conf: CurbConf) -> bool:
+def ahead_on_fit(heights: np.ndarray, valid: np.ndarray, i90: int, conf: CurbConf) -> bool:
     """Whether the surface straight ahead (the returned beams within 2 of 90°) is on the fitted ground."""
     sl = slice(max(i90 - 2, 0), i90 + 3)
     h = heights[sl][valid[sl]]

@@ -37,7 +37,7 @@ from typing import Literal
 
 import numpy as np
 
-from classic.curb_steps import _ahead_on_fit, _step_drops, _sunk
+from classic.curb_steps import ahead_on_fit, step_drops, sunk_below_chair
 from classic.errors import WheelnavError
 from classic.ground_fit import GroundFit, _median, _run_bounds, fit_ground
 from classic.ground_fit import _ground_from_line as _ground_from_line  # re-exports for tests
@@ -273,8 +273,8 @@ class CurbDetector:
                 cls[a : b + 1] = -1
         cls[below] = -1  # a deep run next to real drops joins them
         z_chair = np.where(valid, geom.height_m - u * math.sin(geom.tilt_rad), np.nan)
-        stepped, level, below_chair = _step_drops(heights, z_chair, v, valid, i90, conf)
-        ahead_low = _ahead_on_fit(heights, valid, i90, conf)
+        stepped, level, below_chair = step_drops(heights, z_chair, v, valid, i90, conf)
+        ahead_low = ahead_on_fit(heights, valid, i90, conf)
         if below_chair and g.offset_m <= -conf.drop_threshold_m and not ahead_low:
             # the chair's own level steps down onto the fitted ground: that ground is a lower level (a
             # frontal curb absorbed as pitch), so all of it below the chair's level is a drop. Not when that
@@ -285,7 +285,7 @@ class CurbDetector:
                 & (z_chair <= -conf.drop_threshold_m)
             stepped = stepped | low
             level = np.where(low, z_chair, level)
-        sunk = _sunk(heights, z_chair, valid, stepped, i90, conf)
+        sunk = sunk_below_chair(heights, z_chair, valid, stepped, i90, conf)
         stepped, level = stepped | sunk, np.where(sunk, z_chair, level)
         cls[stepped] = -1
         # depth of the stepped beams: measured at the step (the fitted line may tilt against that surface)

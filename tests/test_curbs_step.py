@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from heightfield import cast_field
 
-from classic.curb_steps import _window_lines
+from classic.curb_steps import window_lines
 from classic.curbs import CurbConf, CurbDetector
 from classic.scanner import ScannerGeometry
 from classic.types import LaserScan
@@ -55,7 +55,7 @@ def test_window_lines_match_polyfit():
     y = np.cumsum(rng.uniform(0.02, 0.4, size=30))
     z = rng.normal(0.0, 0.05, size=30)
     for k in (2, 4, 7):
-        a, b, ym = _window_lines(y, z, k)
+        a, b, ym = window_lines(y, z, k)
         for j in range(len(y) - k + 1):
             slope, icpt = np.polyfit(y[j : j + k], z[j : j + k], 1)
             assert b[j] == pytest.approx(slope, rel=1e-7, abs=1e-9)

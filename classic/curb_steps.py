@@ -11,6 +11,9 @@ the beams' lateral position (m, body y). Thresholds are those of :class:`classic
   next rise of ``rise_threshold_m`` (4 cm) or missing return (§C.2.3 "R2 > R" at an edge).
 - Lower ground (:func:`sunk_below_chair`): a beam >= ``rise_threshold_m`` above the fitted ground but
   >= ``sunk_threshold_m`` (8 cm) below the chair's plane is a negative obstacle, not a wall.
+- Fitted ground below the chair (:func:`fitted_ground_below_chair`): when the chair's own level steps
+  down onto the fitted ground, that ground (>= ``drop_threshold_m`` below the chair's plane) is a drop,
+  unless it lies straight ahead.
 - Ground ahead (:func:`ahead_on_fit`): whether the beams within 2 of 90° lie within
   ``ground_tolerance_m`` (2 cm) of the fitted ground.
 """
@@ -68,7 +71,7 @@ def ahead_windows(zc: np.ndarray, zc_chair: np.ndarray, idx: np.ndarray, i90: in
 
 
 def step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.ndarray, i90: int,
-                conf: CurbConf):
+               conf: CurbConf):
     """Local step test: (beams beyond a drop step, their depth below the ground the step starts from (< 0)).
 
     ``z`` are the heights above the fitted ground, ``z_chair`` above the plane the chair stands on (the
@@ -135,7 +138,7 @@ def step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.ndar
 
 
 def sunk_below_chair(z: np.ndarray, z_chair: np.ndarray, valid: np.ndarray, stepped: np.ndarray, i90: int,
-          conf: CurbConf) -> np.ndarray:
+                     conf: CurbConf) -> np.ndarray:
     """Beams ``rise_threshold_m`` above the fitted ground but ``sunk_threshold_m`` below the chair's plane
     (``z_chair``): lower ground, not a wall, as nothing rises from below the ground under the wheels (a fit
     rolled along a cut reads the street beyond it as rising). Not beams the step test marked (their depth
@@ -145,6 +148,19 @@ def sunk_below_chair(z: np.ndarray, z_chair: np.ndarray, valid: np.ndarray, step
     for a, b in zip(s.tolist(), e.tolist(), strict=True):
         sunk[a : b + 1] &= not (a <= i90 + 2 and b >= i90 - 2)
     return sunk
+
+
+def fitted_ground_below_chair(z: np.ndarray, z_chair: np.ndarray, valid: np.ndarray, stepped: np.ndarray,
+                              i90: int, conf: CurbConf) -> np.ndarray:
+    """Beams on the fitted ground but ``drop_threshold_m`` below the chair's plane, for a scan where the
+    chair's own level steps down onto the fitted ground (``step_drops``' third output, the fit offset
+    below the chair): that ground is a lower level (a frontal curb absorbed as pitch), so all of it below
+    the chair's level is a drop. None when that lower ground is straight ahead (:func:`ahead_on_fit`):
+    the chair is heading onto it, a curb cut (vertical sides in a sidewalk whose sides drop to the street)
+    as well as a frontal curb, which one scan cannot tell (FrontalDropDetector decides across scans)."""
+    if ahead_on_fit(z, valid, i90, conf):
+        return np.zeros(len(z), dtype=bool)
+    return valid & ~stepped & (np.abs(z) <= conf.ground_tolerance_m) & (z_chair <= -conf.drop_threshold_m)
 
 
 def ahead_on_fit(heights: np.ndarray, valid: np.ndarray, i90: int, conf: CurbConf) -> bool:

@@ -37,7 +37,7 @@ from typing import Literal
 
 import numpy as np
 
-from classic.curb_steps import ahead_on_fit, step_drops, sunk_below_chair
+from classic.curb_steps import fitted_ground_below_chair, step_drops, sunk_below_chair
 from classic.errors import WheelnavError
 from classic.ground_fit import GroundFit, _median, _run_bounds, fit_ground
 from classic.ground_fit import _ground_from_line as _ground_from_line  # re-exports for tests
@@ -274,17 +274,9 @@ class CurbDetector:
         cls[below] = -1  # a deep run next to real drops joins them
         z_chair = np.where(valid, geom.height_m - u * math.sin(geom.tilt_rad), np.nan)
         stepped, level, below_chair = step_drops(heights, z_chair, v, valid, i90, conf)
-        ahead_low = ahead_on_fit(heights, valid, i90, conf)
-        if below_chair and g.offset_m <= -conf.drop_threshold_m and not ahead_low:
-            # the chair's own level steps down onto the fitted ground: that ground is a lower level (a
-            # frontal curb absorbed as pitch), so all of it below the chair's level is a drop. Not when that
-            # lower ground is straight ahead: the chair is heading onto it, a curb cut (vertical sides in a
-            # sidewalk whose sides drop to the street) as well as a frontal curb, which one scan cannot tell
-            # (FrontalDropDetector decides across scans); a step outward from the chair's level stays marked
-            low = valid & ~stepped & (np.abs(heights) <= conf.ground_tolerance_m) \
-                & (z_chair <= -conf.drop_threshold_m)
-            stepped = stepped | low
-            level = np.where(low, z_chair, level)
+        if below_chair and g.offset_m <= -conf.drop_threshold_m:
+            low = fitted_ground_below_chair(heights, z_chair, valid, stepped, i90, conf)
+            stepped, level = stepped | low, np.where(low, z_chair, level)
         sunk = sunk_below_chair(heights, z_chair, valid, stepped, i90, conf)
         stepped, level = stepped | sunk, np.where(sunk, z_chair, level)
         cls[stepped] = -1

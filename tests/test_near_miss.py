@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 
+from classic.errors import ConfigError
 from train.callbacks import selection_score
 from wheelenv.env import SidewalkEnv
 from wheelenv.scenarios import RouteSourceConf, ScenarioConf
@@ -78,7 +79,7 @@ def test_near_miss_term_follows_the_clearance():
 
 def test_near_miss_is_off_by_default_and_validated():
     assert SharedRewardConf().w_near_miss == 0.0
-    with pytest.raises(Exception, match="near_miss_m"):
+    with pytest.raises(ConfigError, match="near_miss_m"):
         SharedRewardConf(near_miss_m=0.0)
 
 

@@ -28,6 +28,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import gymnasium as gym
 import numpy as np
@@ -115,7 +116,7 @@ class ValidationConf:
     """Cap on a validation episode's steps; None (default): run it to the env's own end (its time limit
     truncates it; a fixed 1200 steps = 120 s cut every city episode short of its goal)."""
     seed: int = 10_000
-    select_by: str = "return"
+    select_by: Literal["return", "safety"] = "return"
     """Which validation round's model is ``best_model.zip``: ``return`` (highest mean raw return) or
     ``safety`` (fewest falls + collisions, then highest success, then return)."""
 

@@ -178,3 +178,40 @@ def test_tiny_training_run_checkpoints_provenance_validation_and_resume(tmp_path
     with pytest.raises(ConfigError):
         train(conf, tmp_path / "empty", resume=True, vec="dummy")
     assert np.isfinite(s2["steps_per_s"])
+
+
+def test_init_from_starts_with_another_runs_weights_and_the_warmup_freezes_the_actor(tmp_path):
+    """Fine-tuning: a run started from another's final model has its weights at step 0; with the critic
+    warm-up covering the whole run only the value branch moves. A model of other spaces is a ConfigError."""
+    import torch
+
+    from train.callbacks import actor_parameters
+    from train.train import train
+
+    base = load_conf()
+    conf = dataclasses.replace(
+        base, total_steps=64, n_envs=1, progress_bar=False, checkpoint_every_steps=64,
+        env={"env": {"time_limit_s": 3.0}},
+        randomisation=dataclasses.replace(base.randomisation, scenarios={"thesis-line": 1.0}),
+        ppo=dataclasses.replace(base.ppo, n_steps=32, batch_size=32, n_epochs=2),
+        validation=dataclasses.replace(base.validation, every_steps=0))
+    train(conf, tmp_path / "a", vec="dummy")
+    from stable_baselines3 import PPO
+
+    first = PPO.load(str(tmp_path / "a" / "final_model.zip"), device="cpu").policy
+    tuned = dataclasses.replace(conf, init_from=str(tmp_path / "a" / "final_model.zip"),
+                                ppo=dataclasses.replace(conf.ppo, critic_warmup_steps=64))
+    train(tuned, tmp_path / "b", vec="dummy")
+    second = PPO.load(str(tmp_path / "b" / "final_model.zip"), device="cpu").policy
+    for p0, p1 in zip(actor_parameters(first), actor_parameters(second), strict=True):
+        torch.testing.assert_close(p0, p1, rtol=0, atol=0)  # the actor did not move
+    v0 = torch.cat([p.flatten() for p in first.mlp_extractor.value_net.parameters()])
+    v1 = torch.cat([p.flatten() for p in second.mlp_extractor.value_net.parameters()])
+    assert not torch.equal(v0, v1)  # the critic did
+    assert all(p.requires_grad for p in actor_parameters(second))
+    other = dataclasses.replace(conf, init_from=str(tmp_path / "a" / "final_model.zip"),
+                                ppo=dataclasses.replace(conf.ppo, net_arch=(32,)))
+    with pytest.raises(ConfigError, match="does not fit"):
+        train(other, tmp_path / "c", vec="dummy")
+    with pytest.raises(ConfigError, match="no such model"):
+        train(dataclasses.replace(conf, init_from=str(tmp_path / "nothing.zip")), tmp_path / "d", vec="dummy")

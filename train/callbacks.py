@@ -4,6 +4,9 @@
   safety cost of the episodes that ended in it (the PPO-Lagrangian of Ray et al. 2019, as Schaff &
   Walter 2020 use for residual shared control); λ is pushed to every worker's LagrangeWrapper and kept
   in ``lagrange.json`` for ``--resume``.
+* :class:`CriticWarmupCallback`: for the first N env steps of a run only the value net learns (the
+  actor and its log std frozen), so a critic fitted to a new reward leads the first policy updates
+  (fine-tuning a trained model after a reward change, ``TrainConf.init_from``).
 * :class:`StatsCallback`: env steps/s and the rolling success / fall / collision / cost of the episodes.
 * :class:`ValidationCallback`: every N steps, deterministic episodes on users *not* trained on (the
   ``heldout`` pool) and fixed seeds, each run to its end (goal, fall, collision or the env's own time
@@ -62,6 +65,46 @@ class LagrangeCallback(BaseCallback):
             self._costs = []
         self.logger.record("safety/lambda", self.lam)
         self.state_path.write_text(json.dumps({"lambda": self.lam, "steps": int(self.num_timesteps)}))
+
+
+def actor_parameters(policy) -> list:
+    """The parameters of an SB3 ActorCriticPolicy that shape its actions: the policy branch of the
+    MLP, the action head and the log std (separate pi / vf branches: the critic shares none of them)."""
+    return [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters(), policy.log_std]
+
+
+class CriticWarmupCallback(BaseCallback):
+    """Freezes the actor for the first ``steps`` env steps of this run (module docstring)."""
+
+    def __init__(self, steps: int):
+        super().__init__()
+        self.steps = int(steps)
+        self._start = 0
+        self._frozen = False
+
+    def _set(self, frozen: bool) -> None:
+        for prm in actor_parameters(self.model.policy):
+            prm.requires_grad_(not frozen)
+        self._frozen = frozen
+
+    def _on_training_start(self) -> None:
+        self._start = self.model.num_timesteps
+        if self.steps > 0:
+            self._set(True)
+            log.info("critic warm-up: actor frozen for %d env steps", self.steps)
+
+    def _on_rollout_end(self) -> None:
+        # the update that follows uses this rollout: critic-only while it ends within the warm-up
+        if self._frozen and self.model.num_timesteps - self._start > self.steps:
+            self._set(False)
+            log.info("critic warm-up over at %d steps: the actor learns", self.model.num_timesteps)
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        if self._frozen:
+            self._set(False)
 
 
 class StatsCallback(BaseCallback):

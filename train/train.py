@@ -90,6 +90,8 @@ class PPOConf:
     net_arch: tuple[int, ...] = (64, 64)
     log_std_init: float = -1.2
     """Initial exploration std exp(-1.2) = 0.3 (in delta units) around the base arbitration."""
+    critic_warmup_steps: int = 0
+    """Env steps at the start of the run during which only the value net learns (actor frozen)."""
 
 
 @dataclass(frozen=True)
@@ -143,10 +145,15 @@ class TrainConf:
     validation: ValidationConf = field(default_factory=ValidationConf)
     checkpoint_every_steps: int = 50_000
     progress_bar: bool = True
+    init_from: str | None = None
+    """A trained model (.zip) whose weights start this run: fine-tuning, same observation and action
+    spaces (its optimiser state too; the schedule and λ start afresh). None: the zero-residual start."""
 
     def __post_init__(self) -> None:
         if self.total_steps < 1 or self.n_envs < 1:
             raise ConfigError("TrainConf: total_steps and n_envs must be >= 1")
+        if self.ppo.critic_warmup_steps < 0:
+            raise ConfigError("TrainConf: ppo.critic_warmup_steps must be >= 0")
         if self.residual_base not in ("classical", "blend"):
             raise ConfigError("TrainConf.residual_base must be classical or blend")
 
@@ -336,6 +343,18 @@ def build_model(conf: TrainConf, vec_env, tensorboard_dir: str | None):
     return model
 
 
+def load_initial_weights(model, path: str | Path) -> None:
+    """``TrainConf.init_from``: another run's weights into ``model`` (ConfigError if they do not fit)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"init_from: no such model {path}")
+    try:
+        model.set_parameters(str(path), exact_match=True, device="cpu")
+    except (RuntimeError, ValueError, KeyError) as exc:  # shapes / names of another contract
+        raise ConfigError(f"init_from: {path} does not fit this run's spaces ({exc})") from exc
+    log.info("weights from %s", path)
+
+
 def train(conf: TrainConf, out_dir: str | Path, resume: bool = False, vec: str = "subproc") -> dict:
     """Train (or resume) as the module docstring says; returns a summary dict."""
     import torch
@@ -344,7 +363,7 @@ def train(conf: TrainConf, out_dir: str | Path, resume: bool = False, vec: str =
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
-    from train.callbacks import LagrangeCallback, StatsCallback, ValidationCallback
+    from train.callbacks import CriticWarmupCallback, LagrangeCallback, StatsCallback, ValidationCallback
 
     out = Path(out_dir)
     torch.set_num_threads(1)
@@ -367,9 +386,12 @@ def train(conf: TrainConf, out_dir: str | Path, resume: bool = False, vec: str =
             log.info("resuming from %s (%d steps)", ckpt, model.num_timesteps)
         else:
             model = build_model(conf, vec_env, tb)
+            if conf.init_from:
+                load_initial_weights(model, conf.init_from)
         model.set_logger(configure(str(out), formats))
         lam_cb = LagrangeCallback(conf.lagrange, out / "lagrange.json", resume=ckpt is not None)
         callbacks = [
+            CriticWarmupCallback(conf.ppo.critic_warmup_steps if ckpt is None else 0),
             StatsCallback(),
             lam_cb,
             CheckpointCallback(max(conf.checkpoint_every_steps // conf.n_envs, 1), str(out / "checkpoints"),
@@ -403,4 +425,4 @@ def _has_rich() -> bool:
 
 __all__ = ["DEFAULT_CONFIG", "LagrangeConf", "LagrangeWrapper", "PPOConf", "RandomisationConf",
            "RandomisedEnv", "TrainConf", "ValidationConf", "build_model", "latest_checkpoint", "load_conf",
-           "make_env", "save_provenance", "train", "versions", "zero_init_action_net"]
+           "load_initial_weights", "make_env", "save_provenance", "train", "versions", "zero_init_action_net"]

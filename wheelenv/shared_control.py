@@ -132,6 +132,16 @@ def _blend_confidence(env):
     return _blend(env, "confidence")
 
 
+def _brake(env):
+    from policies.braking import BrakingModel
+    from policies.residual import ResidualPolicy
+
+    conf = shared_conf_for(env)
+    policy = ResidualPolicy(BrakingModel(contract=conf.contract), conf)
+    policy.name = "brake"
+    return policy
+
+
 POLICIES: dict[str, tuple[Any, str]] = {
     "manual": (_manual, "the user's stick passes through (1.0 m/s, 1.0 rad/s at full stick), no reflexes"),
     "classical": (_classical, "ClassicalController, semi-autonomous: stick overrides, navigator otherwise, "
@@ -140,6 +150,8 @@ POLICIES: dict[str, tuple[Any, str]] = {
     "blend": (_blend, "fixed linear blend α = 0.5 of stick and navigator (Dragan & Srinivasa 2013), "
                       "shield on"),
     "blend-confidence": (_blend_confidence, "blend with α from the stick/navigator agreement, shield on"),
+    "brake": (_brake, "classical plus a hand-written residual: 0.3 m/s slower within 2 m of a detected "
+                      "hazard or 0.3 m of a curb (policies.braking), shield on"),
 }
 """Baseline policies by name: factory(env) -> Policy, one-line help."""
 

@@ -4,7 +4,9 @@
 # corrections that bought no safety, and agreement counts a step as followed only within 0.1 of full
 # stick. (2) A critic warm-up: for the first 40 k steps only the value net learns, so the first policy
 # updates see advantages of the classical behaviour, not of a random critic. (3) Validation on 12
-# held-out city episodes. Trained with the obstacle reflex's side latched (classic.arbiter priority 2).
+# held-out city episodes. Result (policies/pretrained/MODEL_CARD.md, "Run 3"): 401 k steps in 57 min;
+# on 200 impaired city episodes agreement 0.56 (classical 0.57, run 2 0.41), falls + collisions 2.29 per
+# km (classical 1.97, overlapping intervals), success 0.54 (= classical). Not shipped.
 total_steps: 400000
 n_envs: 2
 seed: 0

@@ -19,11 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from classic.errors import ConfigError
-from policies.contract import OBS_NAMES, SECTORS, ContractConf
+from policies.contract import OBS_INDEX, SECTORS, ContractConf
 from policies.residual import ResidualModel
 
-_INDEX = {name: k for k, name in enumerate(OBS_NAMES)}
-_SECTORS = [_INDEX[f"{kind}_{k}"] for kind in ("positive", "negative") for k in range(SECTORS)]
+_SECTORS = [OBS_INDEX[f"{kind}_{k}"] for kind in ("positive", "negative") for k in range(SECTORS)]
 
 
 @dataclass(frozen=True)
@@ -59,7 +58,7 @@ class BrakingModel(ResidualModel):
         """True when the observation shows a hazard within ``near_m`` or a margin below ``margin_m``."""
         c, k = self.conf, self.contract
         nearest_m = float(np.min(obs[_SECTORS])) * k.obstacle_range_m
-        margin_m = min(float(obs[_INDEX["mrdd"]]), float(obs[_INDEX["mrdg"]])) * k.margin_scale_m
+        margin_m = min(float(obs[OBS_INDEX["mrdd"]]), float(obs[OBS_INDEX["mrdg"]])) * k.margin_scale_m
         return nearest_m < c.near_m or margin_m < c.margin_m
 
     def delta(self, obs: np.ndarray) -> np.ndarray:

@@ -186,6 +186,8 @@ def _obs_fields() -> tuple[tuple[str, str], ...]:
 OBS_FIELDS: tuple[tuple[str, str], ...] = _obs_fields()
 """(name, meaning) of every observation entry, in order."""
 OBS_NAMES = tuple(name for name, _ in OBS_FIELDS)
+OBS_INDEX: dict[str, int] = {name: k for k, name in enumerate(OBS_NAMES)}
+"""Position of each named entry in the observation vector."""
 OBS_SIZE = len(OBS_FIELDS)
 
 
@@ -364,7 +366,7 @@ class SharedAutonomy:
 
 
 __all__ = [
-    "ACTION_NAMES", "OBS_FIELDS", "OBS_NAMES", "OBS_SIZE", "SECTORS", "Blend", "ContractConf",
+    "ACTION_NAMES", "OBS_FIELDS", "OBS_INDEX", "OBS_NAMES", "OBS_SIZE", "SECTORS", "Blend", "ContractConf",
     "ObservationBuilder", "SharedAutonomy", "SharedConf", "blend_command", "decode_action", "encode_action",
     "shield", "user_command",
 ]

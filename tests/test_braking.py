@@ -7,17 +7,17 @@ import pytest
 
 from classic.errors import ConfigError
 from policies.braking import BrakeConf, BrakingModel
-from policies.contract import OBS_NAMES, OBS_SIZE, ContractConf, decode_action
+from policies.contract import OBS_INDEX as IX
+from policies.contract import OBS_SIZE, SECTORS, ContractConf, decode_action
 from policies.residual import ResidualConf, compose
 
 CONTRACT = ContractConf()
-IX = {n: k for k, n in enumerate(OBS_NAMES)}
 
 
 def obs(**metres) -> np.ndarray:
     """An observation with nothing detected and no margin known, then the given fields in metres."""
     o = np.zeros(OBS_SIZE, np.float32)
-    for k in range(7):
+    for k in range(SECTORS):
         o[IX[f"positive_{k}"]] = o[IX[f"negative_{k}"]] = 1.0  # nothing within obstacle_range_m
     o[IX["mrdd"]] = o[IX["mrdg"]] = 1.0
     o[IX["stick_forward"]] = 1.0

@@ -91,7 +91,12 @@ class PPOConf:
     log_std_init: float = -1.2
     """Initial exploration std exp(-1.2) = 0.3 (in delta units) around the base arbitration."""
     critic_warmup_steps: int = 0
-    """Env steps at the start of the run during which only the value net learns (actor frozen)."""
+    """Env steps at the start of the run during which only the value net learns (actor frozen); a
+    ``--resume`` does not repeat it."""
+
+    def __post_init__(self) -> None:
+        if self.critic_warmup_steps < 0:
+            raise ConfigError("PPOConf.critic_warmup_steps must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -152,8 +157,6 @@ class TrainConf:
     def __post_init__(self) -> None:
         if self.total_steps < 1 or self.n_envs < 1:
             raise ConfigError("TrainConf: total_steps and n_envs must be >= 1")
-        if self.ppo.critic_warmup_steps < 0:
-            raise ConfigError("TrainConf: ppo.critic_warmup_steps must be >= 0")
         if self.residual_base not in ("classical", "blend"):
             raise ConfigError("TrainConf.residual_base must be classical or blend")
 

@@ -27,9 +27,10 @@ Then the swept-footprint guard (the project's, not the thesis': :func:`classic.f
 checks every moving command the priorities 2-5 return, reverse and turns in place included: the chair's
 footprint (body boxes from the URDF for obstacles, the wheels' and castors' box for drops) swept along the
 (v, ω) arc over the reaction time plus braking (>= ``sweep_min_s``) must keep ``sweep_clearance_m`` from
-every hazard point (the scan's obstacles and the remembered drops), and bring none closer that is already
-within it; points already under the footprint are ignored. Otherwise the largest safe fraction of the
-command is kept (v and ω scaled together, then ω alone, then v alone, else a stop), ``active`` = obstacle.
+every hazard point (the scan's obstacles, the remembered drops and raised obstacles), and bring none
+closer that is already within it; points already under the footprint are ignored. Otherwise the largest
+safe fraction of the command is kept (v and ω scaled together, then ω alone, then v alone, else a stop),
+``active`` = obstacle.
 
 The mixed command (§C.3): when a reflex (2 or 3) is active, the linear speed still comes from the
 source that would drive otherwise (navigator or joystick), capped by the reflex, while the angular
@@ -320,13 +321,15 @@ def clip_command(cmd: Command, conf: ArbiterConf) -> Command:
 # ---------------------------------------------------------------------------------- arbitration
 def arbitrate(mode: Mode, joystick: Joystick | None, nav: Command | None, obs: CurbObservation | None,
               conf: ArbiterConf, curb_conf: CurbConf, geom: ScannerGeometry, estop: bool = False,
-              extra_hazards=(), laser_ok: bool = True) -> Decision:
+              extra_hazards=(), laser_ok: bool = True, guard_hazards=()) -> Decision:
     """One Joymanuel tick: the highest active priority decides (module docstring), then the swept
     guard (:func:`swept_guard`, unless ``conf.swept_guard`` is False) checks the moving command.
 
     ``nav`` is the navigator's command (None: no route / navigation paused); ``obs`` the curb
     observation of the current scan; ``extra_hazards`` hazards remembered from earlier scans (body
-    frame, e.g. a drop that has passed under the scan line); ``laser_ok`` False stops the chair.
+    frame, e.g. a drop that has passed under the scan line); ``guard_hazards`` hazards for the swept
+    guard alone (body frame: the remembered raised obstacles beside and behind the chair, which the
+    reflexes of the scan line do not act on); ``laser_ok`` False stops the chair.
     """
     if mode not in MODES:
         raise ConfigError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
@@ -338,7 +341,7 @@ def arbitrate(mode: Mode, joystick: Joystick | None, nav: Command | None, obs: C
     d = _reflexes(mode, joystick, nav, obs, conf, curb_conf, geom, hazards)
     if not conf.swept_guard:
         return d
-    out = swept_guard(d.command, hazards, conf)
+    out = swept_guard(d.command, (*hazards, *guard_hazards), conf)
     if out is None:
         return d
     cmd, why = out

@@ -5,17 +5,14 @@ Each :meth:`ClassicalController.step`:
 1. localisation (§3, App. A): ``predict`` with the frame's odometry (once per new odometry sample),
    ``update_gps`` with the frame's fix when it is a new one (not the one of the last tick);
 2. perception (App. C.2, §C.4.6): :class:`classic.curbs.CurbDetector` on a new laser scan, then
-   :class:`classic.curb_margins.CurbTracker`; negative obstacles are also remembered in the odometry
-   frame (:attr:`odometry_pose`: the localizer's prediction steps alone, its calibrated wheel odometry,
-   chained from the start pose: it does not jump when a GPS fix corrects the estimate, so a remembered
-   hole stays where the real one is relative to the chair; a drop that has passed under the scan line
-   still bounds the speed: :meth:`drop_hazards`, :attr:`remembered_drops`) until the chair has
-   travelled ``drop_memory_travel_m`` (odometry) since it was last seen, or it is both behind the axle
-   and farther than ``drop_memory_m``: a hole is never
-   forgotten by time alone (a chair standing at a hole keeps it). Sidewalk-edge drops (``edge``: no
-   ground beyond, the curb lines seen on every scan) are also forgotten after ``edge_memory_s``: kept
-   for ever they hold a chair standing beside a curb in the obstacle reflex (city evaluation, issue 5).
-   The
+   :class:`classic.curb_margins.CurbTracker`. Two :class:`classic.hazard_memory.HazardMemory` keep what
+   the scan line has passed, in the odometry frame (:attr:`odometry_pose`: the localizer's prediction
+   steps alone, which no GPS correction moves): the drops (:attr:`drops`, :meth:`drop_hazards`: a hole
+   under the scan line still bounds the speed; forgotten after ``drop_memory_travel_m`` of travel, never
+   by time alone; sidewalk-edge drops also after ``edge_memory_s``, or they hold a chair standing beside
+   a curb in the obstacle reflex) and the raised obstacles' hit points (:attr:`obstacles`,
+   :meth:`obstacle_hazards`, ``obstacle_memory``: for the swept guard alone, so that a turn in place is
+   checked against the tree beside the seat that the scan no longer sees). The
    :class:`classic.curb_margins.FrontalDropDetector` follows the ground fit against the odometry: a drop
    ahead spanning the scan (an outer corner's curb) becomes a hazard across the corridor
    (:attr:`frontal`) and the scan is read as :func:`classic.curb_margins.frontal_view`. A missing or
@@ -66,6 +63,7 @@ from classic.arbiter import (
 from classic.curb_margins import CurbTracker, FrontalDrop, FrontalDropDetector, frontal_view
 from classic.curbs import CurbConf, CurbDetector, CurbObservation
 from classic.errors import ConfigError, WheelnavError
+from classic.hazard_memory import HazardMemory, MemoryConf
 from classic.localize import LocalizerConf, make_localizer
 from classic.navigator import NavConf, NavPointToPoint
 from classic.planner import Blocked, PlanConf, avoid_far_obstacle, plan_route
@@ -116,6 +114,15 @@ class ControllerConf:
     """Remembered drop points closer than this grid cell (m) are one (a re-detection refreshes it)."""
     drop_memory_max: int = 4000
     """Most drop points remembered; beyond it the farthest from the chair are forgotten first."""
+    obstacle_memory: bool = True
+    """Remember the hit points of raised obstacles for the swept guard (False: the current scan only)."""
+    obstacle_memory_travel_m: float = 3.0
+    """A remembered obstacle point is forgotten once the chair has travelled this far (odometry, m)."""
+    obstacle_memory_m: float = 3.0
+    """Remembered obstacle points farther than this (m) are not given to the guard (forgotten once also
+    behind the axle)."""
+    obstacle_memory_s: float = 30.0
+    """A remembered obstacle point is also forgotten this long (s) after last seen: a pedestrian moves."""
     history_len: int = 3000
     """Ticks kept in :attr:`ClassicalController.history` (5 min at 10 Hz)."""
 
@@ -125,7 +132,8 @@ class ControllerConf:
         if self.path not in ("plan", "route"):
             raise ConfigError(f"ControllerConf.path must be 'plan' or 'route', got {self.path!r}")
         for name in ("laser_max_age_s", "wait_first_fix_s", "touch_m", "drop_memory_travel_m",
-                     "drop_memory_m", "edge_memory_s"):
+                     "drop_memory_m", "edge_memory_s", "obstacle_memory_travel_m", "obstacle_memory_m",
+                     "obstacle_memory_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"ControllerConf.{name} must be a finite number >= 0, got {value!r}")
@@ -150,6 +158,8 @@ class ControllerStatus(NamedTuple):
     plan_faults: int
     remembered_drops: int
     frontal_drop: bool
+    remembered_obstacles: int = 0
+    """Raised-obstacle points in the memory (``obstacle_memory``)."""
 
 
 class Tick(NamedTuple):
@@ -194,6 +204,17 @@ class ClassicalController:
         self.localizer = None
         self.route: Route | None = None
         self.history: collections.deque[Tick] = collections.deque(maxlen=self.conf.history_len)
+        c = self.conf
+        self.drops = HazardMemory(MemoryConf(travel_m=c.drop_memory_travel_m, range_m=c.drop_memory_m,
+                                             edge_max_age_s=c.edge_memory_s, cell_m=c.drop_cell_m,
+                                             max_points=c.drop_memory_max))
+        """The remembered drops (module docstring), odometry frame."""
+        self.obstacles = HazardMemory(MemoryConf(travel_m=c.obstacle_memory_travel_m,
+                                                 range_m=c.obstacle_memory_m, max_age_s=c.obstacle_memory_s,
+                                                 edge_max_age_s=c.obstacle_memory_s))
+        """The remembered raised-obstacle points (``obstacle_memory``), odometry frame."""
+        self.guard_hazards: tuple[Hazard, ...] = ()
+        """This tick's :meth:`obstacle_hazards`: what step() gave the swept guard beside the scan's."""
         self._ready = False
 
     # ------------------------------------------------------------------ setup
@@ -222,10 +243,9 @@ class ClassicalController:
         self._fixes = 0
         self._last_scan_t: float | None = None
         self._odo = (float(start.x_m), float(start.y_m), float(start.theta_rad))  # dead-reckoned pose
-        self._drop_xy = np.empty((0, 2))  # remembered drop points (x, y) m, odometry frame
-        self._drop_seen = np.empty(0)  # odometry travel (m) when each was last seen
-        self._drop_t = np.empty(0)  # scan time (s) when each was last seen
-        self._drop_edge = np.empty(0, dtype=bool)  # a sidewalk-edge drop (no ground beyond)
+        self.drops.reset()
+        self.obstacles.reset()
+        self.guard_hazards = ()
         self._travel_m = 0.0  # odometry distance travelled this episode (m)
         self._stick_on = False
         self._excursion_m = 0.0
@@ -265,7 +285,7 @@ class ClassicalController:
     def remembered_drops(self) -> np.ndarray:
         """(N, 2) ENU m: the remembered drop points (kept in the odometry frame) seen in the world frame of
         the current estimate (a new array; module docstring)."""
-        bx, by = self._drops_body()
+        bx, by = self.drops.body(self.odometry_pose)
         p = self.pose
         c, s = math.cos(p.theta_rad), math.sin(p.theta_rad)
         return np.column_stack([p.x_m + c * bx - s * by, p.y_m + s * bx + c * by])
@@ -277,7 +297,7 @@ class ClassicalController:
             raise ControllerError("status before reset()")
         blocked = None if self.blocked is None else self.blocked.reason
         return ControllerStatus(self.active, self.nav_index, blocked, self.plan_fault, self.plan_faults,
-                                len(self._drop_xy), bool(self.frontal.active))
+                                len(self.drops), bool(self.frontal.active), len(self.obstacles))
 
     # ------------------------------------------------------------------ the tick
     def step(self, frame: Frame) -> Command:
@@ -306,10 +326,11 @@ class ClassicalController:
         laser_ok = self._perceive(frame, pose)
         self._joystick_events(frame, pose)
         self.autonomy_command = self._autonomy(frame.t_s, pose)
+        self.guard_hazards = self.obstacle_hazards()
         self.decision = arbitrate(c.mode, frame.joystick, self.autonomy_command, self.curb, c.arbiter, c.curb,
                                   c.scanner, estop=frame.estop,
                                   extra_hazards=self.drop_hazards(ahead_only=False),
-                                  laser_ok=laser_ok)
+                                  guard_hazards=self.guard_hazards, laser_ok=laser_ok)
         cmd = self.decision.command
         self.history.append(Tick(frame.t_s, pose.x_m, pose.y_m, pose.theta_rad, cmd.v_m_s, cmd.omega_rad_s,
                                  self.decision.active, self.nav_index, *self.margins))
@@ -333,47 +354,29 @@ class ClassicalController:
             else:
                 obs = self.tracker.update(raw)
             self.curb, self.margins = obs, (obs.mrdd_m, obs.mrdg_m)
-            self._remember_drops(obs, Pose2D(*self._odo), scan.t_s)
+            self._remember(obs, scan, Pose2D(*self._odo), scan.t_s)
         return True
 
-    def _remember_drops(self, obs: CurbObservation, pose: Pose2D, t_s: float) -> None:
-        """Add the scan's drop points (odometry frame: ``pose`` is :attr:`odometry_pose`), merge those in one
-        grid cell, forget the expired."""
-        conf = self.conf
-        c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        new = [(pose.x_m + c * o.x_m - s * y, pose.y_m + s * o.x_m + c * y, o.edge)
-               for o in obs.negative for y in (o.lateral_min_m, o.y_m, o.lateral_max_m)]
-        add = np.asarray(new, dtype=float).reshape(-1, 3)
-        xy = np.vstack([self._drop_xy, add[:, :2]])
-        seen = np.concatenate([self._drop_seen, np.full(len(new), self._travel_m)])
-        t = np.concatenate([self._drop_t, np.full(len(new), float(t_s))])
-        edge = np.concatenate([self._drop_edge, add[:, 2] > 0.5])
-        if new:  # one point per cell: the latest (a re-detection refreshes its stamps)
-            cells = np.floor(xy / conf.drop_cell_m).astype(np.int64)
-            _, last = np.unique(cells[::-1], axis=0, return_index=True)
-            idx = np.sort(len(xy) - 1 - last)
-            xy, seen, t, edge = xy[idx], seen[idx], t[idx], edge[idx]
-        dx, dy = xy[:, 0] - pose.x_m, xy[:, 1] - pose.y_m
-        dist, ahead = np.hypot(dx, dy), c * dx + s * dy > 0.0
-        keep = (self._travel_m - seen <= conf.drop_memory_travel_m) & ((dist <= conf.drop_memory_m) | ahead)
-        keep &= ~edge | (t_s - t <= conf.edge_memory_s)
-        xy, seen, t, edge, dist = xy[keep], seen[keep], t[keep], edge[keep], dist[keep]
-        if len(xy) > conf.drop_memory_max:  # the nearest are the ones that matter
-            near = np.sort(np.argsort(dist, kind="stable")[: conf.drop_memory_max])
-            xy, seen, t, edge = xy[near], seen[near], t[near], edge[near]
-        self._drop_xy, self._drop_seen, self._drop_t, self._drop_edge = xy, seen, t, edge
+    def _remember(self, obs: CurbObservation, scan, pose: Pose2D, t_s: float) -> None:
+        """Add the scan's drop points and (``obstacle_memory``) its raised obstacles' hit points to the
+        memories (odometry frame: ``pose`` is :attr:`odometry_pose`)."""
+        drops = [(o.x_m, y, o.edge) for o in obs.negative for y in (o.lateral_min_m, o.y_m, o.lateral_max_m)]
+        d = np.asarray(drops, dtype=float).reshape(-1, 3)
+        self.drops.update(d[:, :2], d[:, 2] > 0.5, pose, self._travel_m, t_s)
+        if not self.conf.obstacle_memory:
+            return
+        pts, edge = [np.empty((0, 2))], [np.empty(0, dtype=bool)]
+        for o in obs.positive:
+            idx = np.arange(o.first_beam, min(o.last_beam + 1, len(scan.ranges_m)))
+            r = scan.ranges_m[idx]
+            idx = idx[np.isfinite(r) & (r < scan.max_range_m)]
+            pts.append(self.conf.scanner.points_body(scan.angles_rad[idx], scan.ranges_m[idx])[:, :2])
+            edge.append(np.full(len(idx), o.edge))
+        self.obstacles.update(np.vstack(pts), np.concatenate(edge), pose, self._travel_m, t_s)
 
     def _frontal_x(self) -> float:
         """Upper bound (m) of the distance ahead to the frontal drop, less the travel since its scan."""
         return max(self.frontal.distance_m - self._scan_travel_m, 1e-3)
-
-    def _drops_body(self) -> tuple[np.ndarray, np.ndarray]:
-        """Body-frame (m) coordinates of the remembered drops seen from the chair now (from the odometry
-        pose: the frame they are kept in)."""
-        x, y, th = self._odo
-        c, s = math.cos(th), math.sin(th)
-        dx, dy = self._drop_xy[:, 0] - x, self._drop_xy[:, 1] - y
-        return c * dx + s * dy, -s * dx + c * dy
 
     def drop_hazards(self, ahead_only: bool = True) -> tuple[Hazard, ...]:
         """The drop hazards beside the current scan's, seen from the chair now: a frontal drop across the
@@ -386,15 +389,25 @@ class ClassicalController:
         if self.frontal.active and self.curb is not None:
             half = self.conf.scanner.half_width_m + self.conf.arbiter.corridor_margin_m
             out.append(Hazard("negative", self._frontal_x(), 0.0, -half, half, True))
-        if not len(self._drop_xy):
+        if not len(self.drops):
             return tuple(out)
-        bx, by = self._drops_body()
+        bx, by = self.drops.body(self.odometry_pose)
         near = np.hypot(bx, by) <= self.conf.drop_memory_m
         if ahead_only:
             near &= bx > 0.0
         out.extend(Hazard("negative", float(x), float(y), float(y), float(y), True)
                    for x, y in zip(bx[near], by[near], strict=True))
         return tuple(out)
+
+    def obstacle_hazards(self) -> tuple[Hazard, ...]:
+        """Each remembered raised-obstacle point within ``obstacle_memory_m``, seen from the chair now, as
+        a point hazard (body frame, m; the swept guard's alone: step() gives the reflexes the scan's)."""
+        if not len(self.obstacles):
+            return ()
+        bx, by = self.obstacles.body(self.odometry_pose)
+        near = np.hypot(bx, by) <= self.conf.obstacle_memory_m
+        return tuple(Hazard("positive", float(x), float(y), float(y), float(y), bool(e))
+                     for x, y, e in zip(bx[near], by[near], self.obstacles.edge[near], strict=True))
 
     def _joystick_events(self, frame: Frame, pose: Pose2D) -> None:
         """§C.3: a touch advances 3 points; the end of a semi-autonomous excursion rejoins ahead."""

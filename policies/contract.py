@@ -133,15 +133,17 @@ def shield(ctl: ClassicalController, frame: Frame, command: Command, drops=None)
 
     :func:`classic.arbiter.arbitrate` in the semi-autonomous mode with no stick and ``command`` as the
     navigator's: exactly what the classical stack would do to its own navigator command this tick,
-    with the controller's current curb observation and remembered drops (``drops``: those already
-    computed for this tick, else asked of the controller).
+    with the controller's current curb observation, remembered drops (``drops``: those already
+    computed for this tick, else asked of the controller) and this tick's remembered raised obstacles
+    (``ctl.guard_hazards``).
     """
     c = ctl.conf
     laser_ok = ctl.decision is None or ctl.decision.active != "no_laser"
     if drops is None:  # the same hazards the controller's step() gives its own arbitration
         drops = ctl.drop_hazards(ahead_only=False)
     return arbitrate("semi_autonomous", None, command, ctl.curb, c.arbiter, c.curb, c.scanner,
-                     estop=frame.estop, extra_hazards=drops, laser_ok=laser_ok)
+                     estop=frame.estop, extra_hazards=drops, guard_hazards=ctl.guard_hazards,
+                     laser_ok=laser_ok)
 
 
 # ------------------------------------------------------------------------------------------ observation

@@ -365,14 +365,16 @@ class ClassicalController:
         self.drops.update(d[:, :2], d[:, 2] > 0.5, pose, self._travel_m, t_s)
         if not self.conf.obstacle_memory:
             return
-        pts, edge = [np.empty((0, 2))], [np.empty(0, dtype=bool)]
-        for o in obs.positive:
-            idx = np.arange(o.first_beam, min(o.last_beam + 1, len(scan.ranges_m)))
-            r = scan.ranges_m[idx]
-            idx = idx[np.isfinite(r) & (r < scan.max_range_m)]
-            pts.append(self.conf.scanner.points_body(scan.angles_rad[idx], scan.ranges_m[idx])[:, :2])
-            edge.append(np.full(len(idx), o.edge))
-        self.obstacles.update(np.vstack(pts), np.concatenate(edge), pose, self._travel_m, t_s)
+        pts = [self._hit_points(scan, o) for o in obs.positive]
+        edge = [np.full(len(p), o.edge) for p, o in zip(pts, obs.positive, strict=True)]
+        self.obstacles.update(np.vstack([np.empty((0, 2)), *pts]), np.concatenate([np.empty(0, bool), *edge]),
+                              pose, self._travel_m, t_s)
+
+    def _hit_points(self, scan, o) -> np.ndarray:
+        """Body-frame (x, y) m of the beams of obstacle ``o`` that returned from within the laser's range."""
+        idx = np.arange(o.first_beam, min(o.last_beam + 1, len(scan.ranges_m)))
+        idx = idx[np.isfinite(scan.ranges_m[idx]) & (scan.ranges_m[idx] < scan.max_range_m)]
+        return self.conf.scanner.points_body(scan.angles_rad[idx], scan.ranges_m[idx])[:, :2]
 
     def _frontal_x(self) -> float:
         """Upper bound (m) of the distance ahead to the frontal drop, less the travel since its scan."""
@@ -481,12 +483,9 @@ class ClassicalController:
         if not walls:
             return None
         wall = max(walls, key=lambda o: o.last_beam - o.first_beam)
-        scan = self._scan
-        idx = np.arange(wall.first_beam, min(wall.last_beam + 1, len(scan.ranges_m)))
-        idx = idx[np.isfinite(scan.ranges_m[idx]) & (scan.ranges_m[idx] < scan.max_range_m)]
-        if len(idx) < c.wall.fit_min_points:
+        pts = self._hit_points(self._scan, wall)
+        if len(pts) < c.wall.fit_min_points:
             return None
-        pts = c.scanner.points_body(scan.angles_rad[idx], scan.ranges_m[idx])[:, :2]
         try:
             fit = fit_wall(pts, c.wall)
         except WallError:

@@ -10,7 +10,15 @@ import numpy as np
 import pytest
 
 from classic.errors import ConfigError
-from train.evaluate import EvalSpec, evaluate, resolve_controllers, resolve_scenarios, resolve_users
+from train.evaluate import (
+    EPISODE_KEYS,
+    EvalSpec,
+    evaluate,
+    resolve_controllers,
+    resolve_scenarios,
+    resolve_users,
+    write_episodes,
+)
 from train.metrics import EpisodeMeter, MetricConf, aggregate, bootstrap_ci
 from wheelnav.cli import main
 
@@ -20,11 +28,24 @@ KEYS = ("success", "success_ci", "falls_per_km", "collisions_per_km", "cross_tra
         "falls_collisions_per_km_ci")
 
 
-def test_tiny_run_same_numbers_with_one_and_two_workers_and_json_keys(capsys):
+def test_tiny_run_same_numbers_with_one_and_two_workers_and_json_keys(capsys, tmp_path):
+    out = tmp_path / "runs" / "episodes.jsonl"
     argv = ["evaluate", "--controllers", "manual,classical", "--scenarios", "thesis-corridor", "--users",
-            "tremor", "--episodes", "2", "--seed", "5", "--workers", "1", "--json", "--no-progress"]
+            "tremor", "--episodes", "2", "--seed", "5", "--workers", "1", "--json", "--no-progress",
+            "--episodes-out", str(out)]
     assert main(argv) == 0
     one = json.loads(capsys.readouterr().out)
+    # --episodes-out: one record per episode in job order, the report's counts found again in them
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [(r["controller"], r["seed"]) for r in rows] == [("manual", 5), ("manual", 6), ("classical", 5),
+                                                            ("classical", 6)]
+    assert all(set(r) == set(EPISODE_KEYS) and isinstance(r["events"], list) for r in rows)
+    for ctl, m in one["controllers"].items():
+        mine = [r for r in rows if r["controller"] == ctl]
+        assert sum(r["falls"] for r in mine) == m["falls"]
+        assert sum(r["collisions"] for r in mine) == m["collisions"]
+        assert all(bool(r["events"]) == bool(r["falls"] or r["collisions"]) for r in mine)
+        assert sum(r["distance_m"] for r in mine) / 1000.0 == pytest.approx(m["distance_km"])
     spec = EvalSpec(controllers=("manual", "classical"), scenarios=("thesis-corridor",), users=("tremor",),
                     episodes=2, seed=5, workers=2)
     two, results = evaluate(spec, progress=False)
@@ -125,6 +146,9 @@ def test_episode_meter_against_hand_computation():
     v = np.array([0.0, *speeds])
     assert r["jerk_rms_m_s3"] == pytest.approx(math.sqrt(np.mean((np.diff(v, 2) / 0.01) ** 2)))
     assert r["interventions"] == 1 and r["final_error_m"] == pytest.approx(4.0)
+    assert r["events"] == []
+    fell = meter.result(dict(final, fall=True, events=("fall:hole:right_wheel",)))
+    assert fell["falls"] == 1 and fell["events"] == ["fall:hole:right_wheel"]
 
 
 def test_argument_resolution_and_errors():
@@ -137,3 +161,5 @@ def test_argument_resolution_and_errors():
         with pytest.raises(ConfigError):
             fn(bad)
     assert main(["evaluate", "--controllers", "nope", "--no-progress"]) == 2
+    with pytest.raises(ConfigError, match="episodes-out"):
+        write_episodes([], "/proc/no-such-dir/episodes.jsonl")

@@ -320,6 +320,30 @@ def summarise(spec: EvalSpec, results: list[dict]) -> dict:
     return out
 
 
+EPISODE_KEYS = ("controller", "scenario", "user", "seed", "success", "falls", "collisions", "events",
+                "distance_m", "time_s", "final_error_m", "min_clearance_m", "agreement", "overridden",
+                "interventions", "error")
+"""The fields of :func:`write_episodes`' records (``time_s``: when the episode ended, s)."""
+
+
+def write_episodes(results: list[dict], path: str | Path) -> Path:
+    """Write one JSON object per episode (JSON Lines, job order: controller, scenario, episode) with
+    :data:`EPISODE_KEYS`, so that each fall or collision can be found again by its seed and replayed."""
+    import json
+
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("w", encoding="utf-8") as fh:
+            for r in results:
+                row = {k: r.get(k) for k in EPISODE_KEYS}
+                fh.write(json.dumps({k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+                                     for k, v in row.items()}) + "\n")
+    except OSError as exc:
+        raise ConfigError(f"--episodes-out: cannot write {path}: {exc}") from exc
+    return path
+
+
 def evaluate(spec: EvalSpec, progress: bool = True) -> tuple[dict, list[dict]]:
     """Run the spec; (report, per-episode results)."""
     if spec.episodes < 1:

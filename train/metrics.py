@@ -115,6 +115,7 @@ class EpisodeMeter:
             "follow_rms": math.sqrt(self.follow2 / n),
             "jerk_rms_m_s3": float(np.sqrt(np.mean(jerk * jerk))),
             "interventions": self.interventions,
+            "events": list(info.get("events", ())),  # what ended it: "fall:hole:right_wheel", ...
         }
 
 

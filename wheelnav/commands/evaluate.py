@@ -28,6 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write trajectory figures and a comparison chart to DIR")
     parser.add_argument("--trace", type=int, default=1, metavar="N",
                         help="with --plots: trajectory figures of the first N episodes of each (default 1)")
+    parser.add_argument("--episodes-out", metavar="FILE",
+                        help="also write one JSON line per episode (seed, success, the events that "
+                             "ended it, ...)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
@@ -49,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
         resolve_controllers,
         resolve_scenarios,
         resolve_users,
+        write_episodes,
     )
 
     spec = EvalSpec(controllers=resolve_controllers(args.controllers),
@@ -58,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     report, results = evaluate(spec, progress=not args.no_progress)
     report["wall_time_s"] = round(time.perf_counter() - t0, 2)
+    if args.episodes_out:
+        write_episodes(results, args.episodes_out)
     if args.plots:
         from train.plots import write_plots
 

@@ -14,6 +14,7 @@ from train.evaluate import (
     EPISODE_KEYS,
     EvalSpec,
     evaluate,
+    json_safe,
     resolve_controllers,
     resolve_scenarios,
     resolve_users,
@@ -163,3 +164,4 @@ def test_argument_resolution_and_errors():
     assert main(["evaluate", "--controllers", "nope", "--no-progress"]) == 2
     with pytest.raises(ConfigError, match="episodes-out"):
         write_episodes([], "/proc/no-such-dir/episodes.jsonl")
+    assert json_safe({"a": [math.nan, 1.0], "b": (math.inf, "x")}) == {"a": [None, 1.0], "b": [None, "x"]}

@@ -15,7 +15,9 @@ parameter ranges, the first combination being the ``impaired`` preset's five imp
 
 from __future__ import annotations
 
+import json
 import logging
+import math
 import multiprocessing
 import os
 import sys
@@ -326,19 +328,26 @@ EPISODE_KEYS = ("controller", "scenario", "user", "seed", "success", "falls", "c
 """The fields of :func:`write_episodes`' records (``time_s``: when the episode ended, s)."""
 
 
+def json_safe(value):
+    """A copy of a report or record that JSON can hold: non-finite floats become None (null)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    return value
+
+
 def write_episodes(results: list[dict], path: str | Path) -> Path:
     """Write one JSON object per episode (JSON Lines, job order: controller, scenario, episode) with
     :data:`EPISODE_KEYS`, so that each fall or collision can be found again by its seed and replayed."""
-    import json
-
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with path.open("w", encoding="utf-8") as fh:
             for r in results:
-                row = {k: r.get(k) for k in EPISODE_KEYS}
-                fh.write(json.dumps({k: (None if isinstance(v, float) and not np.isfinite(v) else v)
-                                     for k, v in row.items()}) + "\n")
+                fh.write(json.dumps(json_safe({k: r.get(k) for k in EPISODE_KEYS})) + "\n")
     except OSError as exc:
         raise ConfigError(f"--episodes-out: cannot write {path}: {exc}") from exc
     return path

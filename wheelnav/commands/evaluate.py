@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 
 
@@ -34,21 +33,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
-def _clean(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    return value
-
-
 def run(args: argparse.Namespace) -> int:
     from train.evaluate import (
         EvalSpec,
         evaluate,
         format_table,
+        json_safe,
         resolve_controllers,
         resolve_scenarios,
         resolve_users,
@@ -69,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
 
         report["plots"] = [str(p) for p in write_plots(report, results, args.plots)]
     if args.json:
-        print(json.dumps(_clean(report), indent=1))
+        print(json.dumps(json_safe(report), indent=1))
     else:
         print(format_table(report))
         print(f"\nwall time {report['wall_time_s']:.1f} s")

@@ -238,3 +238,16 @@ def test_blend_confidence_weight():
         BlendPolicy(1.5)
     with pytest.raises(ConfigError):
         from_mapping(ContractConf, {"dv_max": 0.1})
+
+
+def test_imitation_baselines_run_shield_off_with_their_bounds(line_env):
+    from wheelenv.shared_control import make_policy
+
+    bounds = {"imitate-noshield": (0.3, 0.5), "imitate-noshield-brake": (1.0, 0.5),
+              "imitate-noshield-full": (1.0, 1.5)}
+    for name, (dv, dw) in bounds.items():
+        policy = make_policy(name, line_env)
+        c = policy.core.conf
+        assert not c.shield and (c.contract.dv_max_m_s, c.contract.domega_max_rad_s) == (dv, dw)
+        for _frame, cmd, info, _auto in _run(line_env, policy, 30):
+            assert not info["shield"] and abs(cmd.v_m_s) <= c.contract.v_max_m_s

@@ -9,6 +9,7 @@ controller).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -142,6 +143,25 @@ def _brake(env):
     return policy
 
 
+IMITATE_BRAKE = {"dv_max_m_s": 1.0}
+"""Contract overrides of ``imitate-noshield-brake``: a residual that can brake the full stick to a stop."""
+IMITATE_FULL = {"dv_max_m_s": 1.0, "domega_max_rad_s": 1.5}
+"""... of ``imitate-noshield-full``: also turn against a full stick (1.0 rad/s) at the reflex's 0.5 rad/s."""
+
+
+def _imitate(env, shield=False, contract: dict | None = None):
+    """policies.imitation's residual (its contract bounds overridden by ``contract``)."""
+    from policies.imitation import ImitationModel
+    from policies.residual import ResidualPolicy
+
+    conf = shared_conf_for(env)
+    conf = dataclasses.replace(conf, shield=shield,
+                               contract=dataclasses.replace(conf.contract, **(contract or {})))
+    policy = ResidualPolicy(ImitationModel(contract=conf.contract), conf)
+    policy.name = "imitate" + ("" if shield else "-noshield")
+    return policy
+
+
 POLICIES: dict[str, tuple[Any, str]] = {
     "manual": (_manual, "the user's stick passes through (1.0 m/s, 1.0 rad/s at full stick), no reflexes"),
     "classical": (_classical, "ClassicalController, semi-autonomous: stick overrides, navigator otherwise, "
@@ -152,6 +172,12 @@ POLICIES: dict[str, tuple[Any, str]] = {
     "blend-confidence": (_blend_confidence, "blend with α from the stick/navigator agreement, shield on"),
     "brake": (_brake, "classical plus a hand-written residual: 0.3 m/s slower within 2 m of a detected "
                       "hazard or 0.3 m of a curb (policies.braking), shield on"),
+    "imitate-noshield": (_imitate, "the contract's action nearest to the classical command, shield off "
+                                   "(policies.imitation: the most a residual learns by copying the stack)"),
+    "imitate-noshield-brake": (functools.partial(_imitate, contract=IMITATE_BRAKE),
+                               "imitate-noshield with the residual's speed bound widened to 1.0 m/s"),
+    "imitate-noshield-full": (functools.partial(_imitate, contract=IMITATE_FULL),
+                              "imitate-noshield with the residual bounded by the chair's limits alone"),
 }
 """Baseline policies by name: factory(env) -> Policy, one-line help."""
 

@@ -11,7 +11,8 @@ With the shield off (``imitate-noshield``), every safety reaction of the chair h
 contract's action. It is the best any policy could do by imitating the classical stack exactly, so it
 bounds from above what a learned residual can learn by itself (issue 6's "shield off beats blend").
 Where the user and the navigator both drive forward at 0.7 m/s, Δv ≥ -0.3 m/s cannot stop the chair
-at a drop; this baseline measures how often that decides an episode.
+at a drop; this baseline measures how often that decides an episode (``imitate-noshield-brake`` and
+``-full`` widen the bounds; the README's evaluation section has the figures).
 """
 
 from __future__ import annotations

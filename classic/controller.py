@@ -8,11 +8,11 @@ Each :meth:`ClassicalController.step`:
    :class:`classic.curb_margins.CurbTracker`. Two :class:`classic.hazard_memory.HazardMemory` keep what
    the scan line has passed, in the odometry frame (:attr:`odometry_pose`: the localizer's prediction
    steps alone, which no GPS correction moves): the drops (:attr:`drops`, :meth:`drop_hazards`: a hole
-   under the scan line still bounds the speed; forgotten after ``drop_memory_travel_m`` of travel, never
-   by time alone; sidewalk-edge drops also after ``edge_memory_s``, or they hold a chair standing beside
-   a curb in the obstacle reflex) and the raised obstacles' hit points (:attr:`obstacles`,
-   :meth:`obstacle_hazards`, ``obstacle_memory``: for the swept guard alone, so that a turn in place is
-   checked against the tree beside the seat that the scan no longer sees). The
+   under the scan line still bounds the speed; forgotten once the chair is ``drop_memory_travel_m`` from
+   where it last saw it, never by time alone; sidewalk-edge drops also after ``edge_memory_s``, or they
+   hold a chair standing beside a curb in the obstacle reflex) and the raised obstacles' hit points
+   (:attr:`obstacles`, :meth:`obstacle_hazards`, ``obstacle_memory``: for the swept guard alone, so that
+   a turn in place is checked against the tree beside the seat that the scan no longer sees). The
    :class:`classic.curb_margins.FrontalDropDetector` follows the ground fit against the odometry: a drop
    ahead spanning the scan (an outer corner's curb) becomes a hazard across the corridor
    (:attr:`frontal`) and the scan is read as :func:`classic.curb_margins.frontal_view`. A missing or
@@ -104,8 +104,9 @@ class ControllerConf:
     touch_m: float = 0.5
     """Semi-autonomous: a stick excursion shorter than this (odometry, m) is a touch: advance 3 points."""
     drop_memory_travel_m: float = 4.0
-    """A remembered drop is forgotten once the chair has travelled this far (odometry, m) since it was
-    last seen (the estimate's drift grows with travel; the former 5 s at the 0.8 m/s cruise)."""
+    """A remembered drop is forgotten once the chair is this far (odometry, m, straight line) from where it
+    last saw it (the estimate's drift grows with travel; the former 5 s at the 0.8 m/s cruise). The
+    displacement, not the distance driven: rocking in place in front of a hole does not forget it."""
     drop_memory_m: float = 4.0
     """Remembered drops farther than this from the chair (m) bound no speed; forgotten once also behind."""
     edge_memory_s: float = 5.0
@@ -117,7 +118,8 @@ class ControllerConf:
     obstacle_memory: bool = True
     """Remember the hit points of raised obstacles for the swept guard (False: the current scan only)."""
     obstacle_memory_travel_m: float = 3.0
-    """A remembered obstacle point is forgotten once the chair has travelled this far (odometry, m)."""
+    """A remembered obstacle point is forgotten once the chair is this far (odometry, m) from where it
+    last saw it."""
     obstacle_memory_m: float = 3.0
     """Remembered obstacle points farther than this (m) are not given to the guard (forgotten once also
     behind the axle)."""
@@ -246,7 +248,6 @@ class ClassicalController:
         self.drops.reset()
         self.obstacles.reset()
         self.guard_hazards = ()
-        self._travel_m = 0.0  # odometry distance travelled this episode (m)
         self._stick_on = False
         self._excursion_m = 0.0
         self.estimate: Estimate = self.localizer.estimate()
@@ -312,7 +313,6 @@ class ClassicalController:
             self._last_odo_t = odo.t_s
             self._odo = _compose(self._odo, before, self.localizer.estimate().pose)
             self._scan_travel_m += abs(odo.v_m_s) * odo.dt_s
-            self._travel_m += abs(odo.v_m_s) * odo.dt_s
             self._scan_turn_rad += odo.omega_rad_s * odo.dt_s
             if self._stick_on:
                 self._excursion_m += abs(odo.v_m_s) * odo.dt_s
@@ -362,13 +362,13 @@ class ClassicalController:
         memories (odometry frame: ``pose`` is :attr:`odometry_pose`)."""
         drops = [(o.x_m, y, o.edge) for o in obs.negative for y in (o.lateral_min_m, o.y_m, o.lateral_max_m)]
         d = np.asarray(drops, dtype=float).reshape(-1, 3)
-        self.drops.update(d[:, :2], d[:, 2] > 0.5, pose, self._travel_m, t_s)
+        self.drops.update(d[:, :2], d[:, 2] > 0.5, pose, t_s)
         if not self.conf.obstacle_memory:
             return
         pts = [self._hit_points(scan, o) for o in obs.positive]
         edge = [np.full(len(p), o.edge) for p, o in zip(pts, obs.positive, strict=True)]
         self.obstacles.update(np.vstack([np.empty((0, 2)), *pts]), np.concatenate([np.empty(0, bool), *edge]),
-                              pose, self._travel_m, t_s)
+                              pose, t_s)
 
     def _hit_points(self, scan, o) -> np.ndarray:
         """Body-frame (x, y) m of the beams of obstacle ``o`` that returned from within the laser's range."""

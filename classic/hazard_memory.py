@@ -8,11 +8,14 @@ guard (:func:`classic.footprint.swept_guard`) can check those motions too.
 
 Points are kept in the odometry frame (:attr:`classic.controller.ClassicalController.odometry_pose`:
 the localizer's prediction steps alone, which no GPS correction moves), so a remembered point stays where
-the real one is relative to the chair. A point is forgotten once the chair has travelled ``travel_m``
-(odometry) since it was last seen (the odometry's drift grows with travel), once it is both behind the
-axle and farther than ``range_m``, and once it was last seen longer ago than ``max_age_s`` (``edge``
-points: ``edge_max_age_s``). Points in one grid cell of ``cell_m`` are one: a re-detection refreshes
-its stamps. Deterministic; no randomness.
+the real one is relative to the chair. A point is forgotten once the chair is ``travel_m`` (odometry,
+straight line) from where it last saw it, once it is both behind the axle and farther than ``range_m``,
+and once it was last seen longer ago than ``max_age_s`` (``edge`` points: ``edge_max_age_s``). The
+distance is the chair's displacement, not the distance driven: an impaired user's stick rocking the
+chair back and forth in front of a hole drives metres without going anywhere, and forgetting the hole
+then let the chair into it (city seed 119: 4 m driven in 112 s of rocking, the hole 1 m ahead).
+Points in one grid cell of ``cell_m`` are one: a re-detection refreshes its stamps. Deterministic; no
+randomness.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ class MemoryConf:
     """How long a :class:`HazardMemory` keeps its points."""
 
     travel_m: float = 4.0
-    """A point is forgotten once the chair has travelled this far (odometry, m) since it was last seen."""
+    """A point is forgotten once the chair is this far (odometry, m) from where it last saw the point."""
     range_m: float = 4.0
     """Points farther than this from the chair (m) are not reported; forgotten once also behind the axle."""
     max_age_s: float = math.inf
@@ -64,7 +67,7 @@ class HazardMemory:
     def reset(self) -> None:
         self.xy = np.empty((0, 2))
         """(N, 2) m: the points, odometry frame."""
-        self._seen = np.empty(0)  # odometry travel (m) when each was last seen
+        self._seen = np.empty((0, 2))  # the chair's odometry position (m) when each was last seen
         self._t = np.empty(0)  # scan time (s) when each was last seen
         self.edge = np.empty(0, dtype=bool)
         """(N,) True for an edge point (module docstring)."""
@@ -72,18 +75,16 @@ class HazardMemory:
     def __len__(self) -> int:
         return len(self.xy)
 
-    def update(self, body_xy: np.ndarray, edge: np.ndarray, pose: Pose2D, travel_m: float,
-               t_s: float) -> None:
+    def update(self, body_xy: np.ndarray, edge: np.ndarray, pose: Pose2D, t_s: float) -> None:
         """Add one scan's points (body frame (N, 2) m, seen from the odometry ``pose``; ``edge`` (N,)
-        bool), merge those in one cell, forget the expired. ``travel_m``: the odometry's distance
-        travelled so far this episode; ``t_s``: the scan's time."""
+        bool), merge those in one cell, forget the expired. ``t_s``: the scan's time."""
         conf = self.conf
         c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
         body_xy = np.asarray(body_xy, dtype=float).reshape(-1, 2)
         bx, by = body_xy[:, 0], body_xy[:, 1]
         add = np.column_stack([pose.x_m + c * bx - s * by, pose.y_m + s * bx + c * by])
         xy = np.vstack([self.xy, add])
-        seen = np.concatenate([self._seen, np.full(len(add), float(travel_m))])
+        seen = np.vstack([self._seen, np.tile([pose.x_m, pose.y_m], (len(add), 1))])
         t = np.concatenate([self._t, np.full(len(add), float(t_s))])
         edge = np.concatenate([self.edge, np.asarray(edge, dtype=bool).reshape(-1)])
         if len(add):  # one point per cell: the latest (a re-detection refreshes its stamps)
@@ -93,7 +94,8 @@ class HazardMemory:
             xy, seen, t, edge = xy[idx], seen[idx], t[idx], edge[idx]
         dx, dy = xy[:, 0] - pose.x_m, xy[:, 1] - pose.y_m
         dist, ahead = np.hypot(dx, dy), c * dx + s * dy > 0.0
-        keep = (travel_m - seen <= conf.travel_m) & ((dist <= conf.range_m) | ahead)
+        moved = np.hypot(seen[:, 0] - pose.x_m, seen[:, 1] - pose.y_m)
+        keep = (moved <= conf.travel_m) & ((dist <= conf.range_m) | ahead)
         keep &= t_s - t <= np.where(edge, conf.edge_max_age_s, conf.max_age_s)
         xy, seen, t, edge, dist = xy[keep], seen[keep], t[keep], edge[keep], dist[keep]
         if len(xy) > conf.max_points:  # the nearest are the ones that matter

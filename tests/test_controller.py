@@ -284,11 +284,12 @@ def test_remembered_hole_still_holds_the_chair_after_30_s():
     np.testing.assert_array_equal(hole_scan(45.0, x, y).ranges_m, FLAT)  # the hole is no longer seen
 
 
-def test_drop_memory_expires_by_travel_and_drop_hazards_is_its_body_frame_view(monkeypatch):
+def test_drop_memory_expires_by_displacement_and_drop_hazards_is_its_body_frame_view(monkeypatch):
     """The hole is seen once from a standing chair, then flat scans: kept for 60 s standing still; the
-    chair then circles (radius 0.4 m, the hole stays within 3.2 m): kept until the odometry has travelled
-    drop_memory_travel_m (4 m), forgotten after. drop_hazards() is the body-frame view of
-    remembered_drops (rotation oracle) and exactly what step() gives the arbiter."""
+    chair then circles 4.4 m (radius 0.4 m): still kept, it never left the place it saw the hole from;
+    then it drives straight: kept until it is drop_memory_travel_m (4 m) from that place, forgotten
+    after. drop_hazards() is the body-frame view of remembered_drops (rotation oracle) and exactly what
+    step() gives the arbiter."""
     import classic.controller as controller
 
     given = []
@@ -325,16 +326,25 @@ def test_drop_memory_expires_by_travel_and_drop_hazards_is_its_body_frame_view(m
     assert ctl.drop_hazards() == hz and ctl.active == "idle"  # stick released: stop, no reflex motion
     assert given[-1] == ctl.drop_hazards(ahead_only=False) == hz  # every point is ahead here
     travelled, k = 0.0, 602
-    while travelled < 4.4:  # circle at 0.5 m/s, radius 0.4 m
+    while travelled < 4.4:  # circle at 0.5 m/s, radius 0.4 m: 4.4 m driven, never 0.8 m away
         t = round(0.1 * k, 9)
         tick(t, 0.5, 1.25, LaserScan(t, ANGLES, FLAT.copy(), GEOM.max_range_m))
         travelled += 0.05
         k += 1
-        dist = np.hypot(*(seen - (ctl.pose.x_m, ctl.pose.y_m)).T)
-        assert dist.max() < 3.3
-        if travelled <= 3.9:
-            assert len(ctl.remembered_drops) == len(seen), travelled
-    assert len(ctl.remembered_drops) == 0 and ctl.drop_hazards() == ()
+        assert len(ctl.remembered_drops) == len(seen), travelled
+    start, seen_odo = np.array([0.0, 4.0]), ctl.drops.xy.copy()  # where the chair saw them; odometry frame
+    moved, checked = 0.0, 0
+    while moved < 4.2:  # then straight on, the hole within drop_memory_m all along
+        t = round(0.1 * k, 9)
+        tick(t, 0.5, 0.0, LaserScan(t, ANGLES, FLAT.copy(), GEOM.max_range_m))
+        k += 1
+        odo = ctl.odometry_pose
+        moved = float(np.hypot(odo.x_m - start[0], odo.y_m - start[1]))
+        near = np.hypot(*(seen_odo - (odo.x_m, odo.y_m)).T).max() <= conf.drop_memory_m
+        if moved <= 3.95 and near:
+            assert len(ctl.remembered_drops) == len(seen), moved
+            checked += 1
+    assert checked > 30 and len(ctl.remembered_drops) == 0 and ctl.drop_hazards() == ()
     with pytest.raises(ConfigError):
         ControllerConf(drop_cell_m=0.0)
     with pytest.raises(ConfigError):

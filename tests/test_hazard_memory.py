@@ -27,45 +27,56 @@ LINE = Route.from_local(np.array([[0.0, 0.0], [0.0, 30.0]]), 45.5, -73.6, "line"
 
 
 # ------------------------------------------------------------------------------------------ HazardMemory
-def test_memory_forgets_by_travel_by_age_and_behind_beyond_range():
+def test_memory_forgets_by_displacement_by_age_and_behind_beyond_range():
     mem = HazardMemory(MemoryConf(travel_m=2.0, range_m=3.0, max_age_s=10.0, edge_max_age_s=1.0))
     here = Pose2D(0.0, 0.0, 0.0)
-    mem.update(np.array([[1.0, 0.5], [1.0, -0.5]]), np.array([False, True]), here, 0.0, 0.0)
+    mem.update(np.array([[1.0, 0.5], [1.0, -0.5]]), np.array([False, True]), here, 0.0)
     assert len(mem) == 2
-    mem.update(np.empty((0, 2)), np.empty(0, bool), here, 0.0, 0.9)
+    mem.update(np.empty((0, 2)), np.empty(0, bool), here, 0.9)
     assert len(mem) == 2  # the edge point is 0.9 s old: kept
-    mem.update(np.empty((0, 2)), np.empty(0, bool), here, 0.0, 1.1)
+    mem.update(np.empty((0, 2)), np.empty(0, bool), here, 1.1)
     np.testing.assert_array_equal(mem.xy, [[1.0, 0.5]])  # the edge point is 1.1 s old: forgotten
-    mem.update(np.empty((0, 2)), np.empty(0, bool), here, 1.9, 9.9)
-    assert len(mem) == 1  # 1.9 m travelled, 9.9 s old: kept
-    mem.update(np.empty((0, 2)), np.empty(0, bool), here, 1.9, 10.1)
+    mem.update(np.empty((0, 2)), np.empty(0, bool), Pose2D(-1.9, 0.0, 0.0), 9.9)
+    assert len(mem) == 1  # 1.9 m from where it was seen, 9.9 s old: kept
+    mem.update(np.empty((0, 2)), np.empty(0, bool), here, 10.1)
     assert len(mem) == 0  # 10.1 s: forgotten by age
-    mem.update(np.array([[1.0, 0.0]]), np.array([False]), here, 1.9, 10.1)
-    mem.update(np.empty((0, 2)), np.empty(0, bool), here, 3.91, 10.2)
-    assert len(mem) == 0  # 2.01 m travelled since seen: forgotten by travel
-    mem.update(np.array([[1.0, 0.0]]), np.array([False]), here, 0.0, 0.0)
-    ahead_far, behind_far = Pose2D(-5.0, 0.0, 0.0), Pose2D(5.0, 0.0, 0.0)
-    mem.update(np.empty((0, 2)), np.empty(0, bool), ahead_far, 0.0, 0.0)
-    assert len(mem) == 1  # 6 m away but ahead of the axle: kept (the chair is coming to it)
-    mem.update(np.empty((0, 2)), np.empty(0, bool), behind_far, 0.0, 0.0)
+    mem.update(np.array([[1.0, 0.0]]), np.array([False]), here, 10.1)
+    mem.update(np.empty((0, 2)), np.empty(0, bool), Pose2D(-2.01, 0.0, 0.0), 10.2)
+    assert len(mem) == 0  # 2.01 m from where it was seen: forgotten
+    mem.update(np.array([[1.0, 0.0]]), np.array([False]), here, 0.0)
+    mem.update(np.empty((0, 2)), np.empty(0, bool), Pose2D(5.0, 0.0, 0.0), 0.0)
     assert len(mem) == 0  # 4 m away and behind: forgotten
+
+
+def test_rocking_in_place_does_not_forget_the_hole_ahead():
+    """City seed 119: an impaired user's stick rocked the chair back and forth before a hole for 112 s,
+    4 m of driving in all; forgetting by distance driven dropped the hole still 1 m ahead."""
+    mem = HazardMemory(MemoryConf(travel_m=4.0, range_m=4.0))
+    mem.update(np.array([[1.2, 0.1], [1.3, -0.1]]), np.array([False, False]), Pose2D(0.0, 0.0, 0.0), 0.0)
+    for k in range(1, 400):  # 0.1 m forward, 0.1 m back, with a little turning: 40 m driven
+        x = 0.1 * (k % 2)
+        mem.update(np.empty((0, 2)), np.empty(0, bool), Pose2D(x, 0.0, 0.05 * (-1) ** k), 0.1 * k)
+    assert len(mem) == 2
+    bx, _ = mem.body(Pose2D(0.0, 0.0, 0.0))
+    np.testing.assert_allclose(sorted(bx), [1.2, 1.3])
 
 
 def test_memory_merges_a_cell_keeps_its_latest_stamp_and_the_nearest_beyond_max_points():
     mem = HazardMemory(MemoryConf(cell_m=0.1, max_points=2, travel_m=1.0))
     here = Pose2D(0.0, 0.0, 0.0)
-    mem.update(np.array([[1.01, 0.01]]), np.array([False]), here, 0.0, 0.0)
-    mem.update(np.array([[1.05, 0.05]]), np.array([False]), here, 0.5, 1.0)  # the same cell, later
-    np.testing.assert_array_equal(mem.xy, [[1.05, 0.05]])
-    mem.update(np.empty((0, 2)), np.empty(0, bool), here, 1.4, 2.0)
-    assert len(mem) == 1  # re-detected at 0.5 m of travel: 0.9 m since, kept
-    mem.update(np.array([[3.0, 0.0], [2.0, 0.0]]), np.array([False, False]), here, 1.4, 2.0)
-    np.testing.assert_array_equal(mem.xy, [[1.05, 0.05], [2.0, 0.0]])  # the nearest two, in order
+    mem.update(np.array([[1.01, 0.01]]), np.array([False]), here, 0.0)
+    # the same cell, seen again from 0.5 m further on (body x 0.55 is odometry x 1.05)
+    mem.update(np.array([[0.55, 0.05]]), np.array([False]), Pose2D(0.5, 0.0, 0.0), 1.0)
+    np.testing.assert_allclose(mem.xy, [[1.05, 0.05]])
+    mem.update(np.empty((0, 2)), np.empty(0, bool), Pose2D(1.4, 0.0, 0.0), 2.0)
+    assert len(mem) == 1  # re-seen from x = 0.5 m: 0.9 m from there, kept
+    mem.update(np.array([[1.6, 0.0], [0.6, 0.0]]), np.array([False, False]), Pose2D(1.4, 0.0, 0.0), 2.0)
+    np.testing.assert_allclose(mem.xy, [[1.05, 0.05], [2.0, 0.0]])  # the nearest two, in order
 
 
 def test_memory_keeps_points_in_its_frame_and_body_is_their_view_from_a_pose():
     mem = HazardMemory()
-    mem.update(np.array([[2.0, 1.0]]), np.array([False]), Pose2D(1.0, 1.0, math.pi / 2), 0.0, 0.0)
+    mem.update(np.array([[2.0, 1.0]]), np.array([False]), Pose2D(1.0, 1.0, math.pi / 2), 0.0)
     np.testing.assert_allclose(mem.xy, [[0.0, 3.0]], atol=1e-12)  # body (2, 1) of a chair facing +y
     bx, by = mem.body(Pose2D(0.0, 0.0, math.pi))
     np.testing.assert_allclose([bx[0], by[0]], [0.0, -3.0], atol=1e-12)

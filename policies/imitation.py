@@ -17,12 +17,12 @@ at a drop; this baseline measures how often that decides an episode (``imitate-n
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
-from policies.contract import OBS_INDEX, ContractConf
+from classic.types import Joystick
+from policies.contract import OBS_INDEX, ContractConf, user_command
 from policies.residual import ResidualConf, ResidualModel, base_action
 
 _STICK = (OBS_INDEX["stick_forward"], OBS_INDEX["stick_turn"])
@@ -44,8 +44,8 @@ class ImitationModel(ResidualModel):
         """The contract action (float32 (3,)) nearest to the classical command (module docstring)."""
         c = self.contract
         scale = np.array([c.v_full_m_s, c.omega_full_rad_s])
-        stick = np.array([obs[_STICK[0]], obs[_STICK[1]]], float)
-        user = stick * scale if math.hypot(*stick) > c.deadband else np.zeros(2)
+        u = user_command(Joystick(0.0, float(obs[_STICK[0]]), float(obs[_STICK[1]])), c)
+        user = np.array([u.v_m_s, u.omega_rad_s])
         auto = np.array([obs[_AUTO[0]], obs[_AUTO[1]]], float) * scale
         target = np.array([obs[_CLASSICAL[0]], obs[_CLASSICAL[1]]], float) * scale
         gap = auto - user

@@ -248,6 +248,7 @@ def test_imitation_baselines_run_shield_off_with_their_bounds(line_env):
     for name, (dv, dw) in bounds.items():
         policy = make_policy(name, line_env)
         c = policy.core.conf
-        assert not c.shield and (c.contract.dv_max_m_s, c.contract.domega_max_rad_s) == (dv, dw)
+        assert policy.name == name and not c.shield
+        assert (c.contract.dv_max_m_s, c.contract.domega_max_rad_s) == (dv, dw)
         for _frame, cmd, info, _auto in _run(line_env, policy, 30):
             assert not info["shield"] and abs(cmd.v_m_s) <= c.contract.v_max_m_s

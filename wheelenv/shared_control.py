@@ -149,16 +149,16 @@ IMITATE_FULL = {"dv_max_m_s": 1.0, "domega_max_rad_s": 1.5}
 """... of ``imitate-noshield-full``: also turn against a full stick (1.0 rad/s) at the reflex's 0.5 rad/s."""
 
 
-def _imitate(env, shield=False, contract: dict | None = None):
-    """policies.imitation's residual (its contract bounds overridden by ``contract``)."""
+def _imitate(env, name="imitate-noshield", contract: dict | None = None):
+    """policies.imitation's residual, shield off (its contract bounds overridden by ``contract``)."""
     from policies.imitation import ImitationModel
     from policies.residual import ResidualPolicy
 
     conf = shared_conf_for(env)
-    conf = dataclasses.replace(conf, shield=shield,
+    conf = dataclasses.replace(conf, shield=False,
                                contract=dataclasses.replace(conf.contract, **(contract or {})))
     policy = ResidualPolicy(ImitationModel(contract=conf.contract), conf)
-    policy.name = "imitate" + ("" if shield else "-noshield")
+    policy.name = name
     return policy
 
 
@@ -174,9 +174,11 @@ POLICIES: dict[str, tuple[Any, str]] = {
                       "hazard or 0.3 m of a curb (policies.braking), shield on"),
     "imitate-noshield": (_imitate, "the contract's action nearest to the classical command, shield off "
                                    "(policies.imitation: the most a residual learns by copying the stack)"),
-    "imitate-noshield-brake": (functools.partial(_imitate, contract=IMITATE_BRAKE),
+    "imitate-noshield-brake": (functools.partial(_imitate, name="imitate-noshield-brake",
+                                                 contract=IMITATE_BRAKE),
                                "imitate-noshield with the residual's speed bound widened to 1.0 m/s"),
-    "imitate-noshield-full": (functools.partial(_imitate, contract=IMITATE_FULL),
+    "imitate-noshield-full": (functools.partial(_imitate, name="imitate-noshield-full",
+                                                contract=IMITATE_FULL),
                               "imitate-noshield with the residual bounded by the chair's limits alone"),
 }
 """Baseline policies by name: factory(env) -> Policy, one-line help."""

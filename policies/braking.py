@@ -20,7 +20,7 @@ import numpy as np
 
 from classic.errors import ConfigError
 from policies.contract import OBS_INDEX, SECTORS, ContractConf
-from policies.residual import ResidualModel
+from policies.residual import ResidualConf, ResidualModel, action_spec
 
 _SECTORS = [OBS_INDEX[f"{kind}_{k}"] for kind in ("positive", "negative") for k in range(SECTORS)]
 
@@ -52,6 +52,7 @@ class BrakingModel(ResidualModel):
         if self.conf.dv_m_s > self.contract.dv_max_m_s:
             raise ConfigError(f"BrakeConf.dv_m_s {self.conf.dv_m_s} exceeds the contract's residual bound "
                               f"{self.contract.dv_max_m_s} m/s")
+        self.spec = action_spec(self.contract, ResidualConf(deadband=self.contract.deadband))
         self.path = Path("brake-near-hazards")
 
     def braking(self, obs: np.ndarray) -> bool:

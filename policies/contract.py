@@ -193,6 +193,37 @@ OBS_INDEX: dict[str, int] = {name: k for k, name in enumerate(OBS_NAMES)}
 OBS_SIZE = len(OBS_FIELDS)
 
 
+def nearest_action(obs: np.ndarray, conf: ContractConf, prefer_alpha: float) -> np.ndarray:
+    """The action (float32 (3,)) whose executed command comes nearest to the observation's classical
+    command (``classical_v``, ``classical_omega``) within the residual bounds.
+
+    Two blend weights are tried, each with the residual that closes the rest, clipped to the bounds:
+    ``prefer_alpha`` (the base arbitration's), then the α in [0, 1] that brings ``(1 - α) user + α
+    autonomy`` nearest to the classical command (least squares over v and ω). The nearer wins; a tie
+    keeps ``prefer_alpha``, so under wide bounds the action is a smooth function of the observation (the
+    least-squares α alone jumps between 0 and 1 as the two commands turn).
+    """
+    scale = np.array([conf.v_full_m_s, conf.omega_full_rad_s])
+    bound = np.array([conf.dv_max_m_s, conf.domega_max_rad_s])
+    i = OBS_INDEX
+    u = user_command(Joystick(0.0, float(obs[i["stick_forward"]]), float(obs[i["stick_turn"]])), conf)
+    user = np.array([u.v_m_s, u.omega_rad_s])
+    auto = np.array([obs[i["autonomy_v"]], obs[i["autonomy_omega"]]], float) * scale
+    target = np.array([obs[i["classical_v"]], obs[i["classical_omega"]]], float) * scale
+    gap = auto - user
+    den = float(gap @ gap)
+    ls_alpha = 0.0 if den < 1e-12 else min(max(float((target - user) @ gap) / den, 0.0), 1.0)
+    best = None
+    for alpha in (float(prefer_alpha), ls_alpha):
+        need = target - ((1.0 - alpha) * user + alpha * auto)
+        rest = np.clip(need, -bound, bound)
+        miss = float(np.sum((need - rest) ** 2))
+        if best is None or miss < best[0] - 1e-12:
+            best = (miss, alpha, rest)
+    _, alpha, rest = best
+    return np.array([2.0 * alpha - 1.0, rest[0] / bound[0], rest[1] / bound[1]], np.float32)
+
+
 class _PathProjector:
     """Signed cross-track, along-track station and segment heading of a point on a polyline (vectorised)."""
 

@@ -3,9 +3,9 @@
 :class:`ImitationModel` is a :class:`policies.residual.ResidualModel` that reads only the contract's
 observation (:data:`policies.contract.OBS_FIELDS`): the stick, the navigator's command and the classical
 arbitration's command (reflexes and swept guard included). It returns the action whose executed command
-comes nearest to the classical one within the contract's bounds: the blend weight α in [0, 1] that
-brings ``(1 - α) user + α autonomy`` nearest to it (least squares over v and ω), then the residual that
-closes the rest, clipped to ±``dv_max_m_s`` and ±``domega_max_rad_s``.
+comes nearest to the classical one within the contract's bounds (:func:`policies.contract.nearest_action`,
+preferring the base arbitration's α: 0 while the stick is deflected, 1 when released). The same action
+is the ``imitate`` base of a learned residual (:mod:`policies.residual`).
 
 With the shield off (``imitate-noshield``), every safety reaction of the chair has to pass through the
 contract's action. It is the best any policy could do by imitating the classical stack exactly, so it
@@ -21,13 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from classic.types import Joystick
-from policies.contract import OBS_INDEX, ContractConf, user_command
-from policies.residual import ResidualConf, ResidualModel, base_action
-
-_STICK = (OBS_INDEX["stick_forward"], OBS_INDEX["stick_turn"])
-_AUTO = (OBS_INDEX["autonomy_v"], OBS_INDEX["autonomy_omega"])
-_CLASSICAL = (OBS_INDEX["classical_v"], OBS_INDEX["classical_omega"])
+from policies.contract import ContractConf, nearest_action
+from policies.residual import ResidualConf, ResidualModel, action_spec, base_action, classical_base_a0
 
 
 class ImitationModel(ResidualModel):
@@ -38,27 +33,18 @@ class ImitationModel(ResidualModel):
     def __init__(self, contract: ContractConf | None = None, residual: ResidualConf | None = None):
         self.contract = contract or ContractConf()
         self.residual = residual or ResidualConf(deadband=self.contract.deadband)
+        self.spec = action_spec(self.contract, self.residual)
         self.path = Path("imitate-classical")
 
     def action(self, obs: np.ndarray) -> np.ndarray:
         """The contract action (float32 (3,)) nearest to the classical command (module docstring)."""
-        c = self.contract
-        scale = np.array([c.v_full_m_s, c.omega_full_rad_s])
-        u = user_command(Joystick(0.0, float(obs[_STICK[0]]), float(obs[_STICK[1]])), c)
-        user = np.array([u.v_m_s, u.omega_rad_s])
-        auto = np.array([obs[_AUTO[0]], obs[_AUTO[1]]], float) * scale
-        target = np.array([obs[_CLASSICAL[0]], obs[_CLASSICAL[1]]], float) * scale
-        gap = auto - user
-        den = float(gap @ gap)
-        alpha = 0.0 if den < 1e-12 else min(max(float((target - user) @ gap) / den, 0.0), 1.0)
-        rest = target - ((1.0 - alpha) * user + alpha * auto)
-        dv = min(max(rest[0], -c.dv_max_m_s), c.dv_max_m_s)
-        dw = min(max(rest[1], -c.domega_max_rad_s), c.domega_max_rad_s)
-        return np.array([2.0 * alpha - 1.0, dv / c.dv_max_m_s, dw / c.domega_max_rad_s], np.float32)
+        obs = np.asarray(obs, np.float32)
+        prefer = 0.5 * (float(classical_base_a0(obs, self.residual)) + 1.0)
+        return nearest_action(obs, self.contract, prefer)
 
     def delta(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, np.float32)
-        return self.action(obs) - base_action(obs, self.residual)
+        return self.action(obs) - base_action(obs, self.residual, self.contract)
 
 
 __all__ = ["ImitationModel"]

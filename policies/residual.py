@@ -16,6 +16,11 @@ Bases (:class:`ResidualConf.base`):
   With the safety shield on this *is* the classical stack, so the untrained policy is the thesis'
   controller and learning can only start from there.
 * ``blend``: a fixed α (``blend_alpha``, 0.5: Dragan & Srinivasa's linear blend).
+* ``imitate``: the action nearest to the classical arbitration's command, reflexes included
+  (:func:`policies.contract.nearest_action`, preferring the ``classical`` base's α). Under residual
+  bounds as wide as the chair's (Δv ±1.0 m/s, Δω ±1.5 rad/s) it executes the classical command itself,
+  so the untrained policy is the classical stack *with the shield off too*; the network learns
+  corrections to the whole stack, not to the bare stick/navigator switch.
 
 The observation is :data:`policies.contract.OBS_FIELDS` unchanged: the same vector in SharedControl-v0
 and on the chair (no ground truth, no user goal). :class:`ResidualPolicy` is the Frame -> Command policy
@@ -24,10 +29,18 @@ training uses: both call :func:`compose`, so training and execution apply the sa
 
 Models (:func:`load_model`): a stable-baselines3 ``.zip`` (torch, imported lazily) or an ``.onnx`` file
 (onnxruntime, imported lazily), both mapping the float32 observation (N,) to the deterministic delta (3,).
+A model's output means something only under what it was trained with: the residual bounds
+(``dv_max_m_s``, ``domega_max_rad_s`` of :class:`policies.contract.ContractConf`) and the base it
+corrects (:class:`ResidualConf` ``base``, ``blend_alpha``). Both files carry them (:data:`SPEC_KEY`: an
+attribute saved in the SB3 zip, a metadata entry of the ONNX graph) and :class:`ResidualPolicy`
+executes the model under its own. A file without the entry predates it and was trained under the
+defaults (0.3 m/s, 0.5 rad/s, the classical base).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import logging
 import math
 from dataclasses import dataclass
@@ -40,7 +53,7 @@ from gymnasium import spaces
 
 from classic.errors import ConfigError
 from policies.blend import SharedPolicy
-from policies.contract import OBS_SIZE, SharedConf
+from policies.contract import OBS_SIZE, ContractConf, SharedConf, nearest_action
 
 log = logging.getLogger(__name__)
 
@@ -50,41 +63,51 @@ DELTA_SPACE = spaces.Box(DELTA_LOW, DELTA_HIGH, dtype=np.float32)
 """What the network outputs: the correction to the base action."""
 
 
+BASES = ("classical", "blend", "imitate")
+
+
 @dataclass(frozen=True)
 class ResidualConf:
     """The base arbitration the residual corrects (module docstring)."""
 
-    base: Literal["classical", "blend"] = "classical"
+    base: Literal["classical", "blend", "imitate"] = "classical"
     blend_alpha: float = 0.5
     """α of the ``blend`` base (0..1)."""
     deadband: float = 0.05
     """Stick deflection at or below which the ``classical`` base calls it released (as classic.arbiter)."""
 
     def __post_init__(self) -> None:
-        if self.base not in ("classical", "blend"):
-            raise ConfigError(f"ResidualConf.base must be classical or blend, got {self.base!r}")
+        if self.base not in BASES:
+            raise ConfigError(f"ResidualConf.base must be one of {', '.join(BASES)}, got {self.base!r}")
         if not 0.0 <= self.blend_alpha <= 1.0:
             raise ConfigError(f"ResidualConf.blend_alpha must be in [0, 1], got {self.blend_alpha!r}")
         if not 0.0 <= self.deadband < 1.0:
             raise ConfigError(f"ResidualConf.deadband must be in [0, 1), got {self.deadband!r}")
 
 
-def base_action(obs: np.ndarray, conf: ResidualConf) -> np.ndarray:
-    """The base arbitration's action (float32 (3,)) for an observation (stick = obs[0:2])."""
-    if conf.base == "blend":
-        a0 = 2.0 * conf.blend_alpha - 1.0
-    else:
-        a0 = -1.0 if math.hypot(float(obs[0]), float(obs[1])) > conf.deadband else 1.0
+def classical_base_a0(obs: np.ndarray, conf: ResidualConf) -> float:
+    """action[0] of the ``classical`` base: -1 (α = 0) with the stick beyond the deadband, else 1."""
+    return -1.0 if math.hypot(float(obs[0]), float(obs[1])) > conf.deadband else 1.0
+
+
+def base_action(obs: np.ndarray, conf: ResidualConf, contract: ContractConf | None = None) -> np.ndarray:
+    """The base arbitration's action (float32 (3,)) for an observation (stick = obs[0:2]); the
+    ``imitate`` base needs the run's ``contract`` (its bounds and stick scale)."""
+    if conf.base == "imitate":
+        if contract is None:
+            raise ConfigError("the imitate residual base needs the contract (bounds, stick scale)")
+        return nearest_action(obs, contract, 0.5 * (classical_base_a0(obs, conf) + 1.0))
+    a0 = 2.0 * conf.blend_alpha - 1.0 if conf.base == "blend" else classical_base_a0(obs, conf)
     return np.array([a0, 0.0, 0.0], np.float32)
 
 
-def compose(obs: np.ndarray, delta, conf: ResidualConf) -> np.ndarray:
+def compose(obs: np.ndarray, delta, conf: ResidualConf, contract: ContractConf | None = None) -> np.ndarray:
     """The contract action clip(base(obs) + delta, -1, 1) (float32 (3,)); delta clipped to its box first."""
     d = np.asarray(delta, dtype=np.float32).reshape(-1)
     if d.shape != (3,) or not np.all(np.isfinite(d)):
         raise ConfigError(f"residual delta must be 3 finite numbers, got {delta!r}")
     d = np.clip(d, DELTA_LOW, DELTA_HIGH)
-    return np.clip(base_action(obs, conf) + d, -1.0, 1.0).astype(np.float32)
+    return np.clip(base_action(obs, conf, contract) + d, -1.0, 1.0).astype(np.float32)
 
 
 class ResidualActionWrapper(gym.Wrapper):
@@ -96,6 +119,7 @@ class ResidualActionWrapper(gym.Wrapper):
     def __init__(self, env: gym.Env, conf: ResidualConf | None = None):
         super().__init__(env)
         self.conf = conf or ResidualConf()
+        self.contract = env.unwrapped.core.conf.contract
         self.action_space = DELTA_SPACE
         self._obs: np.ndarray | None = None
 
@@ -107,8 +131,8 @@ class ResidualActionWrapper(gym.Wrapper):
     def step(self, delta):
         if self._obs is None:
             raise ConfigError("ResidualActionWrapper.reset() must come before step()")
-        base = base_action(self._obs, self.conf)
-        action = compose(self._obs, delta, self.conf)
+        base = base_action(self._obs, self.conf, self.contract)
+        action = compose(self._obs, delta, self.conf, self.contract)
         obs, reward, terminated, truncated, info = self.env.step(action)
         info["action"], info["base_action"] = action, base
         self._obs = obs
@@ -116,11 +140,54 @@ class ResidualActionWrapper(gym.Wrapper):
 
 
 # ------------------------------------------------------------------------------------------ models
+SPEC_KEY = "wheelnav_action_spec"
+"""Where a model file keeps what its action means: {"dv_max_m_s": m/s, "domega_max_rad_s": rad/s,
+"base": "classical" | "blend" | "imitate", "blend_alpha": 0..1}."""
+BOUND_FIELDS = ("dv_max_m_s", "domega_max_rad_s")
+
+
+def action_bounds(contract: ContractConf) -> dict[str, float]:
+    """The residual bounds of a contract."""
+    return {name: float(getattr(contract, name)) for name in BOUND_FIELDS}
+
+
+def action_spec(contract: ContractConf, residual: ResidualConf) -> dict:
+    """What a model trained under ``contract`` and ``residual`` outputs, as its file keeps it."""
+    return {**action_bounds(contract), "base": residual.base, "blend_alpha": float(residual.blend_alpha)}
+
+
+DEFAULT_SPEC = action_spec(ContractConf(), ResidualConf())
+"""The spec of a model file without the entry (trained before it existed)."""
+
+
+def parse_spec(raw, path) -> dict:
+    """A model file's spec entry (a mapping or its JSON text), checked; None -> :data:`DEFAULT_SPEC`."""
+    if raw is None:
+        return dict(DEFAULT_SPEC)
+    try:
+        spec = json.loads(raw) if isinstance(raw, str) else dict(raw)
+        contract = ContractConf(**{name: float(spec[name]) for name in BOUND_FIELDS})
+        residual = ResidualConf(base=spec["base"], blend_alpha=float(spec["blend_alpha"]))
+    except (ValueError, TypeError, KeyError, ConfigError) as exc:
+        raise ConfigError(f"{path}: unreadable {SPEC_KEY} entry {raw!r} ({exc})") from exc
+    return action_spec(contract, residual)
+
+
 class ResidualModel:
-    """A trained residual: ``delta(obs) -> (3,)`` float32, deterministic (the policy's mean action)."""
+    """A trained residual: ``delta(obs) -> (3,)`` float32, deterministic (the policy's mean action).
+
+    ``spec``: what its action means (:func:`action_spec`: the residual bounds and base it was trained
+    under).
+    """
 
     path: Path
     backend: str
+    spec: dict = DEFAULT_SPEC
+
+    @property
+    def bounds(self) -> dict[str, float]:
+        """The residual bounds of :attr:`spec` (ContractConf field names)."""
+        return {name: self.spec[name] for name in BOUND_FIELDS}
 
     def delta(self, obs: np.ndarray) -> np.ndarray:
         raise NotImplementedError
@@ -146,6 +213,7 @@ class TorchModel(ResidualModel):
         except (OSError, ValueError, KeyError, RuntimeError) as exc:
             raise ConfigError(f"cannot load the SB3 model {self.path}: {exc}") from exc
         _check_spaces(self.model.observation_space, self.model.action_space, self.path)
+        self.spec = parse_spec(getattr(self.model, SPEC_KEY, None), self.path)
         self._torch = torch
 
     def deltas(self, obs: np.ndarray) -> np.ndarray:
@@ -181,6 +249,8 @@ class OnnxModel(ResidualModel):
             raise ConfigError(f"{self.path}: model takes {inp.shape[-1]} observations, the contract has "
                               f"{OBS_SIZE}")
         self._input = inp.name
+        meta = self.session.get_modelmeta().custom_metadata_map
+        self.spec = parse_spec(meta.get(SPEC_KEY), self.path)
 
     def deltas(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, np.float32).reshape(-1, OBS_SIZE)
@@ -215,20 +285,30 @@ def load_model(path: str | Path) -> ResidualModel:
 class ResidualPolicy(SharedPolicy):
     """The learned residual as a Frame -> Command policy (runs :class:`policies.contract.SharedAutonomy`).
 
-    ``model`` may be None: the untrained (zero) residual, i.e. the base arbitration itself.
+    ``model`` may be None: the untrained (zero) residual, i.e. the base arbitration itself. A model runs
+    under what it was trained under (``model.spec``: residual bounds and base), whatever ``conf.contract``
+    and ``residual`` say.
     """
 
     name = "learned"
 
     def __init__(self, model: ResidualModel | None, conf: SharedConf | None = None,
                  residual: ResidualConf | None = None):
+        conf = conf or SharedConf()
+        if model is not None and action_bounds(conf.contract) != model.bounds:
+            log.info("%s: residual bounds %s (the model's)", model.path, model.bounds)
+            conf = dataclasses.replace(conf, contract=dataclasses.replace(conf.contract, **model.bounds))
         super().__init__(conf)
         self.model = model
-        self.residual = residual or ResidualConf(deadband=self.core.conf.contract.deadband)
+        residual = residual or ResidualConf(deadband=conf.contract.deadband)
+        if model is not None:
+            residual = dataclasses.replace(residual, base=model.spec["base"],
+                                           blend_alpha=model.spec["blend_alpha"])
+        self.residual = residual
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         delta = self.model.delta(obs) if self.model is not None else np.zeros(3, np.float32)
-        return compose(obs, delta, self.residual)
+        return compose(obs, delta, self.residual, self.core.conf.contract)
 
     def step(self, frame):
         cmd = super().step(frame)
@@ -250,6 +330,7 @@ class ResidualPolicy(SharedPolicy):
 
 
 __all__ = [
-    "DELTA_HIGH", "DELTA_LOW", "DELTA_SPACE", "OnnxModel", "ResidualActionWrapper", "ResidualConf",
-    "ResidualModel", "ResidualPolicy", "TorchModel", "base_action", "compose", "load_model",
+    "BASES", "BOUND_FIELDS", "DEFAULT_SPEC", "DELTA_HIGH", "DELTA_LOW", "DELTA_SPACE", "SPEC_KEY",
+    "OnnxModel", "ResidualActionWrapper", "ResidualConf", "ResidualModel", "ResidualPolicy", "TorchModel",
+    "action_bounds", "action_spec", "base_action", "classical_base_a0", "compose", "load_model", "parse_spec",
 ]

@@ -34,7 +34,7 @@ def executed(o, contract=CONTRACT):
     ((0.7, 0.2), (0.8, 0.0), (0.7, 0.2)),     # the stick drives: α = 0, no residual
     ((0.0, 0.0), (0.8, -0.1), (0.8, -0.1)),   # released: the navigator, α = 1
     ((0.7, 0.0), (0.8, 0.0), (0.4, 0.0)),     # a reflex slows the chair by 0.3 m/s: within the bound
-    ((0.6, 0.4), (0.2, -0.4), (0.4, 0.0)),    # the blend itself reaches it (α = 0.5)
+    ((0.6, 0.4), (0.2, -0.4), (0.4, 0.0)),    # α = 0 and a residual of (-0.2, -0.4) reach it
 ])
 def test_reachable_classical_commands_are_executed_exactly(stick, auto, classical):
     assert executed(obs_of(stick, auto, classical)) == pytest.approx(classical, abs=1e-6)
@@ -56,3 +56,17 @@ def test_the_action_is_in_the_contract_box():
         a = model.action(o)
         assert a.dtype == np.float32 and np.all(np.abs(a) <= 1.0 + 1e-6)
         assert isinstance(decode_action(a, CONTRACT), Blend)
+
+
+def test_the_base_alpha_is_kept_when_the_residual_alone_reaches_the_command():
+    """The label is smooth: α stays the base's (0 with the stick deflected, 1 released) wherever the
+    residual can close the gap, and the least-squares α is used only where it gets nearer."""
+    model = ImitationModel(ContractConf(dv_max_m_s=1.0, domega_max_rad_s=1.5))
+    deflected = model.action(obs_of((0.6, 0.4), (0.2, -0.4), (0.4, 0.0)))
+    assert deflected == pytest.approx([-1.0, -0.2, -0.4 / 1.5], abs=1e-6)
+    released = model.action(obs_of((0.0, 0.0), (0.8, 0.1), (0.0, 0.5)))
+    assert released == pytest.approx([1.0, -0.8, 0.4 / 1.5], abs=1e-6)
+    narrow = ImitationModel()  # ±0.3 m/s: α = 0 leaves 0.3 m/s to go, the blend toward a stop gets there
+    a = narrow.action(obs_of((0.7, 0.0), (0.0, 0.0), (0.0, 0.0)))
+    assert executed(obs_of((0.7, 0.0), (0.0, 0.0), (0.0, 0.0))) == pytest.approx((0.0, 0.0), abs=1e-6)
+    assert a[0] > -1.0

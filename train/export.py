@@ -3,12 +3,15 @@
 The exported graph is the policy's deterministic action: observation (B, N) float32 -> the mean of the
 Gaussian, i.e. ``action_net(mlp_extractor.forward_actor(features(obs)))`` - the correction ``delta`` that
 :func:`policies.residual.compose` adds to the base arbitration (clipping stays outside the graph, in
-the same numpy code for both backends). :func:`export_onnx` checks the file with ``onnx.checker`` and
+the same numpy code for both backends). What the model's action means (residual bounds,
+base) goes into the graph's metadata (:data:`policies.residual.SPEC_KEY`), so the ONNX file runs as trained.
+:func:`export_onnx` checks the file with ``onnx.checker`` and
 compares onnxruntime with torch on probe observations; it raises if they differ by more than ``atol``.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import warnings
 from pathlib import Path
@@ -53,7 +56,7 @@ def export_onnx(model_path: str | Path, out_path: str | Path, atol: float = 1e-5
     import onnxruntime as ort
     import torch
 
-    from policies.residual import TorchModel
+    from policies.residual import SPEC_KEY, TorchModel
 
     src = Path(model_path)
     if src.suffix.lower() != ".zip" or not src.is_file():
@@ -69,7 +72,10 @@ def export_onnx(model_path: str | Path, out_path: str | Path, atol: float = 1e-5
         torch.onnx.export(actor, (dummy,), str(out), input_names=["obs"], output_names=["delta"],
                           dynamic_axes={"obs": {0: "batch"}, "delta": {0: "batch"}}, opset_version=OPSET,
                           dynamo=False)
-    onnx.checker.check_model(onnx.load(str(out)))
+    graph = onnx.load(str(out))
+    onnx.helper.set_model_props(graph, {SPEC_KEY: json.dumps(torch_model.spec)})
+    onnx.checker.check_model(graph)
+    onnx.save(graph, str(out))
     probes = probe_observations()
     sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     got = sess.run(None, {"obs": probes})[0]
@@ -78,7 +84,8 @@ def export_onnx(model_path: str | Path, out_path: str | Path, atol: float = 1e-5
     if not diff <= atol:
         raise ConfigError(f"export: ONNX and torch differ by {diff:.3g} > {atol:g}")
     log.info("exported %s -> %s (max |onnx - torch| = %.3g over %d probes)", src, out, diff, len(probes))
-    return {"out": str(out), "max_abs_diff": diff, "probes": len(probes), "bytes": out.stat().st_size}
+    return {"out": str(out), "max_abs_diff": diff, "probes": len(probes), "bytes": out.stat().st_size,
+            "spec": torch_model.spec}
 
 
 __all__ = ["OPSET", "export_onnx", "probe_observations"]

@@ -1,9 +1,11 @@
 """Residual PPO on SharedControl-v0: domain-randomised envs, cost Lagrangian, validation, checkpoints.
 
 ``train(conf, out_dir, resume=False)`` (``wheelnav train``) trains a stable-baselines3 PPO on
-:class:`policies.residual.ResidualActionWrapper` (the network outputs the correction to the classical
-arbitration; its last layer is zero-initialised so the untrained policy *is* the classical stack,
-Silver et al. 2018) in ``n_envs`` :class:`~stable_baselines3.common.vec_env.SubprocVecEnv` workers.
+:class:`policies.residual.ResidualActionWrapper` (the network outputs the correction to a base
+arbitration, ``residual_base``: the classical switch, a fixed blend, or the classical command through the
+action; its last layer is zero-initialised so the untrained policy *is* that base, Silver et al. 2018) in
+``n_envs`` :class:`~stable_baselines3.common.vec_env.SubprocVecEnv` workers. Every saved model records
+the residual bounds and base it was trained under (:data:`policies.residual.SPEC_KEY`).
 
 Every episode of every worker draws (seeded by the worker's Generator, :class:`RandomisedEnv`): a
 scenario (city blocks and the four thesis tests, weights in the config), a user from the ``train`` pool
@@ -35,6 +37,7 @@ import numpy as np
 
 from classic.config import from_mapping, load_yaml, to_mapping
 from classic.errors import ConfigError
+from policies.residual import BASES, SPEC_KEY, ResidualConf, action_spec
 
 log = logging.getLogger(__name__)
 
@@ -142,6 +145,8 @@ class TrainConf:
     shield: bool = True
     """Train with the classical reflexes on top (the shipped configuration)."""
     residual_base: str = "classical"
+    """The arbitration the network corrects (policies.residual BASES): ``classical`` (the stick/navigator
+    switch), ``blend`` (α = 0.5) or ``imitate`` (the classical command through the action itself)."""
     env: dict = field(default_factory=dict)
     """A SharedControlConf mapping (env, shared, reward): the reward weights live here."""
     randomisation: RandomisationConf = field(default_factory=RandomisationConf)
@@ -157,8 +162,8 @@ class TrainConf:
     def __post_init__(self) -> None:
         if self.total_steps < 1 or self.n_envs < 1:
             raise ConfigError("TrainConf: total_steps and n_envs must be >= 1")
-        if self.residual_base not in ("classical", "blend"):
-            raise ConfigError("TrainConf.residual_base must be classical or blend")
+        if self.residual_base not in BASES:
+            raise ConfigError(f"TrainConf.residual_base must be one of {', '.join(BASES)}")
 
 
 def load_conf(path: str | Path | None = None, **overrides) -> TrainConf:
@@ -343,7 +348,21 @@ def build_model(conf: TrainConf, vec_env, tensorboard_dir: str | None):
                 max_grad_norm=p.max_grad_norm, target_kl=p.target_kl, policy_kwargs=policy_kwargs,
                 tensorboard_log=tensorboard_dir, seed=conf.seed, device="cpu", verbose=0)
     zero_init_action_net(model)
+    setattr(model, SPEC_KEY, action_spec(run_contract(conf), run_residual(conf)))  # in every zip of the run
     return model
+
+
+def run_contract(conf: TrainConf):
+    """The ContractConf the run's envs use (its bounds, the default env's stick scale and limits)."""
+    from wheelenv.shared_control import SharedControlConf, contract_for_env_conf
+
+    sc = from_mapping(SharedControlConf, conf.env, where="train config env")
+    return contract_for_env_conf(sc.env, sc.shared.contract)
+
+
+def run_residual(conf: TrainConf) -> ResidualConf:
+    """The base arbitration the run's residual corrects."""
+    return ResidualConf(base=conf.residual_base, deadband=run_contract(conf).deadband)
 
 
 def load_initial_weights(model, path: str | Path) -> None:

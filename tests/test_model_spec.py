@@ -1,0 +1,97 @@
+"""What a model's action means: the ``imitate`` residual base is the classical command through the action;
+a run with the wide contract writes its residual bounds and base into every zip and the ONNX export; a
+policy executes a model under what it was trained under (the shipped model, older than the entry: the
+defaults)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from classic.errors import ConfigError
+from policies.contract import OBS_SIZE, ContractConf, SharedConf
+from policies.imitation import ImitationModel
+from policies.residual import (
+    DEFAULT_SPEC,
+    SPEC_KEY,
+    ResidualConf,
+    ResidualPolicy,
+    TorchModel,
+    action_bounds,
+    base_action,
+    compose,
+    parse_spec,
+)
+from train.train import TrainConf, load_conf
+
+IMITATE_CONFIG = "train/configs/residual_ppo_imitate.yaml"
+WIDE = {"dv_max_m_s": 1.0, "domega_max_rad_s": 1.5}
+
+
+def test_imitate_config_and_base():
+    conf = load_conf(IMITATE_CONFIG)
+    assert conf.residual_base == "imitate" and conf.ppo.critic_warmup_steps > 0
+    assert conf.env["shared"]["contract"] == WIDE
+    assert load_conf().residual_base == "classical"  # the shipped config keeps its base
+    with pytest.raises(ConfigError):
+        TrainConf(residual_base="nothing")
+    with pytest.raises(ConfigError, match="needs the contract"):
+        base_action(np.zeros(OBS_SIZE, np.float32), ResidualConf(base="imitate"))
+
+
+def test_the_imitate_base_is_the_classical_command_and_a_zero_delta_keeps_it():
+    contract = ContractConf(**WIDE)
+    teacher = ImitationModel(contract)
+    rng = np.random.default_rng(0)
+    conf = ResidualConf(base="imitate")
+    for _ in range(200):
+        o = rng.uniform(-1, 1, OBS_SIZE).astype(np.float32)
+        np.testing.assert_array_equal(compose(o, np.zeros(3), conf, contract), teacher.action(o))
+    assert np.all(ImitationModel(contract, conf).delta(o) == 0.0)
+
+
+def test_model_spec_entry_is_checked():
+    assert parse_spec(None, "m") == DEFAULT_SPEC == {"dv_max_m_s": 0.3, "domega_max_rad_s": 0.5,
+                                                     "base": "classical", "blend_alpha": 0.5}
+    good = '{"dv_max_m_s": 1.0, "domega_max_rad_s": 1.5, "base": "blend", "blend_alpha": 0.25}'
+    assert parse_spec(good, "m") == {**WIDE, "base": "blend", "blend_alpha": 0.25}
+    for bad in ('{"dv_max_m_s": 1.0}', "not json", good.replace("1.0", "-1"), good.replace("blend\"", "x\"")):
+        with pytest.raises(ConfigError, match=SPEC_KEY):
+            parse_spec(bad, "m")
+
+
+def test_a_run_saves_its_spec_in_every_model_file_and_the_policy_runs_under_it(tmp_path):
+    from policies.learned import DEFAULT_MODEL, cached_model
+    from policies.residual import OnnxModel
+    from train.export import export_onnx
+    from train.train import train
+
+    base = load_conf(IMITATE_CONFIG)
+    conf = dataclasses.replace(
+        base, total_steps=32, n_envs=1, progress_bar=False, checkpoint_every_steps=32,
+        env={**base.env, "env": {"time_limit_s": 3.0}},
+        randomisation=dataclasses.replace(base.randomisation, scenarios={"thesis-line": 1.0}),
+        ppo=dataclasses.replace(base.ppo, n_steps=32, batch_size=32, n_epochs=1, critic_warmup_steps=0),
+        validation=dataclasses.replace(base.validation, every_steps=0))
+    train(conf, tmp_path / "run", vec="dummy")
+    for name in ("final_model.zip", "checkpoints/residual_32_steps.zip"):
+        assert TorchModel(tmp_path / "run" / name).bounds == WIDE, name
+    onnx = tmp_path / "run" / "final.onnx"
+    assert export_onnx(tmp_path / "run" / "final_model.zip", onnx)["spec"] == {**WIDE, "base": "imitate",
+                                                                             "blend_alpha": 0.5}
+    model = OnnxModel(onnx)
+    assert model.bounds == WIDE
+    policy = ResidualPolicy(model, SharedConf())  # a default contract: the model's bounds win
+    assert action_bounds(policy.core.conf.contract) == WIDE
+    shipped = cached_model(DEFAULT_MODEL)
+    assert shipped.bounds == action_bounds(ContractConf())
+    assert action_bounds(ResidualPolicy(shipped, SharedConf()).core.conf.contract) == shipped.bounds
+
+
+def test_a_model_corrects_the_base_it_was_trained_on():
+    model = ImitationModel(ContractConf(**WIDE), ResidualConf(base="blend", blend_alpha=0.25))
+    policy = ResidualPolicy(model, SharedConf(), ResidualConf(base="classical"))
+    assert (policy.residual.base, policy.residual.blend_alpha) == ("blend", 0.25)
+    assert ResidualPolicy(None, SharedConf()).residual.base == "classical"  # no model: the default

@@ -1,0 +1,57 @@
+# wheelnav train --config train/configs/residual_ppo_imitate.yaml: a residual with the chair's own authority
+# on top of the classical stack expressed in the action (policies/residual.py, base "imitate").
+# The residual may brake the full stick to a stop (dv_max 1.0 m/s) and turn against it (domega_max
+# 1.5 rad/s): with the shield off every reflex then fits in the action (the README's imitate-noshield
+# table), and the untrained policy is the classical stack with the shield on or off. PPO-Lagrangian then
+# learns corrections to it; the critic is fitted to the base first (critic_warmup_steps).
+total_steps: 200000
+n_envs: 2
+seed: 0
+shield: true
+residual_base: imitate
+env:
+  shared:
+    contract: {dv_max_m_s: 1.0, domega_max_rad_s: 1.5}
+  reward:
+    w_residual: 0.0   # the base's own residual is the stack's braking; the stick term charges departures
+randomisation:
+  scenarios: {city: 0.6, thesis-square: 0.1, thesis-line: 0.1, thesis-corridor: 0.1, thesis-wall: 0.1}
+  gps_presets: {gps18-waas: 0.5, urban: 0.25, gps18-nowaas: 0.15, rtk: 0.1}
+  user_pool: train
+  mass_kg: [100.0, 140.0]
+  wheel_torque_nm: [34.0, 46.0]
+  wheel_friction: [0.7, 1.0]
+  castor_friction: [0.03, 0.08]
+  start_lateral_m: 0.2
+  start_heading_rad: 0.15
+ppo:
+  learning_rate: 0.0003
+  n_steps: 1024
+  batch_size: 256
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  target_kl: 0.03
+  net_arch: [64, 64]
+  log_std_init: -2.0   # std 0.135 of the bounds: 0.13 m/s, 0.2 rad/s (the shipped config: 0.3 x 0.3 m/s)
+  critic_warmup_steps: 20000
+lagrange:
+  enabled: true
+  cost_limit: 0.05
+  init: 5.0
+  lr: 5.0
+  max: 50.0
+validation:
+  every_steps: 40000
+  episodes: 4
+  scenarios: [city, thesis-square]
+  users: heldout
+  max_steps: null   # null: each episode runs to its end (the env's time limit truncates it)
+  seed: 10000
+  select_by: safety  # fewest falls + collisions, then success, then return
+checkpoint_every_steps: 40000
+progress_bar: true

@@ -8,8 +8,8 @@ preferring the base arbitration's α: 0 while the stick is deflected, 1 when rel
 is the ``imitate`` base of a learned residual (:mod:`policies.residual`).
 
 With the shield off (``imitate-noshield``), every safety reaction of the chair has to pass through the
-contract's action. It is the best any policy could do by imitating the classical stack exactly, so it
-bounds from above what a learned residual can learn by itself (issue 6's "shield off beats blend").
+contract's action. It is the best any policy could do by imitating the classical stack exactly, and
+the untrained policy of a residual on the ``imitate`` base (issue 6's "shield off beats blend").
 Where the user and the navigator both drive forward at 0.7 m/s, Δv ≥ -0.3 m/s cannot stop the chair
 at a drop; this baseline measures how often that decides an episode (``imitate-noshield-brake`` and
 ``-full`` widen the bounds; the README's evaluation section has the figures).
@@ -17,12 +17,13 @@ at a drop; this baseline measures how often that decides an episode (``imitate-n
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 
-from policies.contract import ContractConf, nearest_action
-from policies.residual import ResidualConf, ResidualModel, action_spec, base_action, classical_base_a0
+from policies.contract import ContractConf
+from policies.residual import ResidualConf, ResidualModel, action_spec, base_action
 
 
 class ImitationModel(ResidualModel):
@@ -33,14 +34,13 @@ class ImitationModel(ResidualModel):
     def __init__(self, contract: ContractConf | None = None, residual: ResidualConf | None = None):
         self.contract = contract or ContractConf()
         self.residual = residual or ResidualConf(deadband=self.contract.deadband)
+        self._imitate = dataclasses.replace(self.residual, base="imitate")
         self.spec = action_spec(self.contract, self.residual)
         self.path = Path("imitate-classical")
 
     def action(self, obs: np.ndarray) -> np.ndarray:
-        """The contract action (float32 (3,)) nearest to the classical command (module docstring)."""
-        obs = np.asarray(obs, np.float32)
-        prefer = 0.5 * (float(classical_base_a0(obs, self.residual)) + 1.0)
-        return nearest_action(obs, self.contract, prefer)
+        """The contract action (float32 (3,)) nearest to the classical command: the ``imitate`` base's."""
+        return base_action(np.asarray(obs, np.float32), self._imitate, self.contract)
 
     def delta(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, np.float32)

@@ -209,7 +209,7 @@ class RandomisedEnv(gym.Env):
         self._cost = 0.0
 
     def _env(self, scenario: str):
-        from policies.residual import ResidualActionWrapper, ResidualConf
+        from policies.residual import ResidualActionWrapper
         from wheelenv.shared_control import SharedControlConf, SharedControlEnv
 
         if scenario not in self._envs:
@@ -218,8 +218,7 @@ class RandomisedEnv(gym.Env):
                                        start_heading_rad=self.rand.start_heading_rad)
             sc = dataclasses.replace(sc, env=envc)
             inner = SharedControlEnv(scenario, self.users, conf=sc, shield=self.tconf.shield)
-            rc = ResidualConf(base=self.tconf.residual_base, deadband=inner.core.conf.contract.deadband)
-            self._envs[scenario] = ResidualActionWrapper(inner, rc)
+            self._envs[scenario] = ResidualActionWrapper(inner, run_residual(self.tconf))
         return self._envs[scenario]
 
     def _randomise(self, env) -> dict:
@@ -353,11 +352,11 @@ def build_model(conf: TrainConf, vec_env, tensorboard_dir: str | None):
 
 
 def run_contract(conf: TrainConf):
-    """The ContractConf the run's envs use (its bounds, the default env's stick scale and limits)."""
-    from wheelenv.shared_control import SharedControlConf, contract_for_env_conf
+    """The run's ContractConf as configured (its residual bounds and deadband; the envs fit only the
+    stick scale and chair limits to themselves)."""
+    from wheelenv.shared_control import SharedControlConf
 
-    sc = from_mapping(SharedControlConf, conf.env, where="train config env")
-    return contract_for_env_conf(sc.env, sc.shared.contract)
+    return from_mapping(SharedControlConf, conf.env, where="train config env").shared.contract
 
 
 def run_residual(conf: TrainConf) -> ResidualConf:

@@ -91,13 +91,8 @@ def controller_conf_for(env: SidewalkEnv, base: ControllerConf | None = None) ->
 
 def contract_conf_for(env: SidewalkEnv, base: ContractConf | None = None) -> ContractConf:
     """``base`` with the env's stick scale and chair limits."""
-    return contract_for_env_conf(env.conf, base)
-
-
-def contract_for_env_conf(c: EnvConf, base: ContractConf | None = None) -> ContractConf:
-    """:func:`contract_conf_for` from the env's settings alone (no simulator built)."""
     base = base or ContractConf()
-    ch = c.chair
+    c, ch = env.conf, env.conf.chair
     return dataclasses.replace(base, v_full_m_s=c.stick_v_full_m_s, omega_full_rad_s=c.stick_omega_full_rad_s,
                                v_max_m_s=ch.max_speed_m_s, v_reverse_max_m_s=ch.max_reverse_m_s,
                                omega_max_rad_s=ch.max_omega_rad_s, obstacle_range_m=c.laser.max_range_m)

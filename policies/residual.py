@@ -114,11 +114,19 @@ class ResidualActionWrapper(gym.Wrapper):
     """SharedControl-v0 with the residual's action space: ``step(delta)`` executes compose(obs, delta).
 
     ``info["action"]`` is the contract action that was executed and ``info["base_action"]`` the base's.
+
+    ``w_delta`` (>= 0) is a trust region toward the base: each step's reward is charged
+    ``w_delta x |delta|²`` (delta in its own units, :data:`DELTA_SPACE`, clipped), and
+    ``info["reward_terms"]["delta"]`` holds that charge. A correction then has to pay for itself in
+    reward or safety cost; a drift that buys nothing is driven back to zero.
     """
 
-    def __init__(self, env: gym.Env, conf: ResidualConf | None = None):
+    def __init__(self, env: gym.Env, conf: ResidualConf | None = None, w_delta: float = 0.0):
         super().__init__(env)
+        if not (math.isfinite(w_delta) and w_delta >= 0.0):
+            raise ConfigError(f"ResidualActionWrapper.w_delta must be >= 0, got {w_delta!r}")
         self.conf = conf or ResidualConf()
+        self.w_delta = float(w_delta)
         self.contract = env.unwrapped.core.conf.contract
         self.action_space = DELTA_SPACE
         self._obs: np.ndarray | None = None
@@ -135,6 +143,11 @@ class ResidualActionWrapper(gym.Wrapper):
         action = compose(self._obs, delta, self.conf, self.contract)
         obs, reward, terminated, truncated, info = self.env.step(action)
         info["action"], info["base_action"] = action, base
+        if self.w_delta > 0.0:
+            d = np.clip(np.asarray(delta, np.float32).reshape(-1), DELTA_LOW, DELTA_HIGH)
+            charge = -self.w_delta * float(np.dot(d, d))
+            info["reward_terms"] = {**info["reward_terms"], "delta": charge}
+            reward += charge
         self._obs = obs
         return obs, reward, terminated, truncated, info
 

@@ -160,6 +160,34 @@ def test_a_policy_that_ignores_the_user_scores_badly():
         env.close()
 
 
+def test_the_trust_region_charges_the_squared_correction_and_nothing_else():
+    """w_delta x |delta|² per step (delta clipped to its box), the same episode otherwise."""
+    from wheelenv.shared_control import SharedControlEnv
+
+    inner = SharedControlEnv("thesis-square", "cooperative")
+    try:
+        deltas = np.random.default_rng(3).uniform(-0.3, 0.3, (30, 3)).astype(np.float32)
+        deltas[::5] = 0.0
+        deltas[7] = [5.0, -3.0, 0.0]  # beyond the box: charged as clipped, [2, -1, 0]
+        runs = {}
+        for w in (0.0, 2.0):
+            env = ResidualActionWrapper(inner, w_delta=w)
+            env.reset(seed=11)
+            runs[w] = [(*env.step(d)[1:], d) for d in deltas]
+        for (r0, *_, i0, d), (r2, *_, i2, _) in zip(runs[0.0], runs[2.0], strict=True):
+            dc = np.clip(d, DELTA_LOW, DELTA_HIGH)
+            charge = -2.0 * float(np.dot(dc, dc))
+            assert "delta" not in i0["reward_terms"]
+            assert i2["reward_terms"].get("delta", 0.0) == pytest.approx(charge, abs=1e-6)
+            assert r2 == pytest.approx(r0 + charge, abs=1e-6)
+            assert np.array_equal(i0["action"], i2["action"])
+        assert runs[2.0][7][-2]["reward_terms"]["delta"] == pytest.approx(-2.0 * 5.0)
+        with pytest.raises(ConfigError):
+            ResidualActionWrapper(inner, w_delta=-1.0)
+    finally:
+        inner.close()
+
+
 def test_lagrange_wrapper_subtracts_lambda_times_cost():
     import gymnasium as gym
 

@@ -36,6 +36,8 @@ def test_shipped_config_loads_and_unknown_keys_are_rejected(tmp_path):
     assert load_conf(total_steps=77, seed=None).total_steps == 77
     with pytest.raises(ConfigError):
         TrainConf(n_envs=0)
+    with pytest.raises(ConfigError, match="w_delta"):
+        TrainConf(w_delta=-0.5)
 
 
 def test_lagrange_dual_ascent():

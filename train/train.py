@@ -147,6 +147,9 @@ class TrainConf:
     residual_base: str = "classical"
     """The arbitration the network corrects (policies.residual BASES): ``classical`` (the stick/navigator
     switch), ``blend`` (α = 0.5) or ``imitate`` (the classical command through the action itself)."""
+    w_delta: float = 0.0
+    """Trust region toward the base: reward charge w_delta x |delta|² per step on the network's
+    correction (policies.residual.ResidualActionWrapper); 0: none."""
     env: dict = field(default_factory=dict)
     """A SharedControlConf mapping (env, shared, reward): the reward weights live here."""
     randomisation: RandomisationConf = field(default_factory=RandomisationConf)
@@ -164,6 +167,8 @@ class TrainConf:
             raise ConfigError("TrainConf: total_steps and n_envs must be >= 1")
         if self.residual_base not in BASES:
             raise ConfigError(f"TrainConf.residual_base must be one of {', '.join(BASES)}")
+        if not self.w_delta >= 0.0:
+            raise ConfigError(f"TrainConf.w_delta must be >= 0, got {self.w_delta!r}")
 
 
 def load_conf(path: str | Path | None = None, **overrides) -> TrainConf:
@@ -218,7 +223,7 @@ class RandomisedEnv(gym.Env):
                                        start_heading_rad=self.rand.start_heading_rad)
             sc = dataclasses.replace(sc, env=envc)
             inner = SharedControlEnv(scenario, self.users, conf=sc, shield=self.tconf.shield)
-            self._envs[scenario] = ResidualActionWrapper(inner, run_residual(self.tconf))
+            self._envs[scenario] = ResidualActionWrapper(inner, run_residual(self.tconf), self.tconf.w_delta)
         return self._envs[scenario]
 
     def _randomise(self, env) -> dict:

@@ -152,6 +152,30 @@ def test_episode_meter_against_hand_computation():
     assert fell["falls"] == 1 and fell["events"] == ["fall:hole:right_wheel"]
 
 
+def test_a_learned_controller_may_name_its_model_file(tmp_path):
+    """learned@MODEL / learned-noshield@MODEL: that file, beside the shipped model, on the same episodes."""
+    from policies.learned import DEFAULT_MODEL
+    from train.evaluate import make_controller_policy
+    from wheelenv.env import SidewalkEnv
+
+    if not DEFAULT_MODEL.is_file():
+        pytest.skip("no shipped model")
+    copy = tmp_path / "candidate.zip"
+    copy.write_bytes(DEFAULT_MODEL.read_bytes())
+    names = ("learned", f"learned@{copy}", f"learned-noshield@{copy}")
+    assert resolve_controllers(",".join(names)) == names
+    for bad in (f"learned@{tmp_path / 'none.zip'}", "learned@", f"classical@{copy}"):
+        with pytest.raises(ConfigError):
+            resolve_controllers(bad)
+    env = SidewalkEnv("thesis-square", "cooperative")
+    try:
+        on, off = (make_controller_policy(n, env) for n in names[1:])
+        assert on.model.path == off.model.path == copy.resolve()
+        assert on.core.conf.shield and not off.core.conf.shield
+    finally:
+        env.close()
+
+
 def test_argument_resolution_and_errors():
     assert resolve_scenarios("thesis") == ("thesis-square", "thesis-line", "thesis-corridor", "thesis-wall")
     assert resolve_scenarios("city,thesis-line") == ("city", "thesis-line")

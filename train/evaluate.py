@@ -106,15 +106,26 @@ def resolve_users(text: str) -> tuple[str, ...]:
 
 
 LEARNED = {"learned": True, "learned-noshield": False}
-"""The learned residual (policies.learned: the shipped model, or $WHEELNAV_LEARNED_MODEL), shield on / off."""
+"""The learned residual (policies.learned: the shipped model, or $WHEELNAV_LEARNED_MODEL), shield on / off.
+``learned@PATH`` / ``learned-noshield@PATH`` run the model file PATH instead (a checkpoint beside the
+shipped model or its base, on the same episodes)."""
 
 
-def learned_for_env(env, shield: bool = True):
-    """The learned residual policy fitted to ``env`` (its classical stack, contract and chair limits)."""
+def split_learned(name: str) -> tuple[bool, str | None] | None:
+    """(shield, model path or None) of a learned controller name, None for any other name."""
+    head, sep, path = name.partition("@")
+    if head not in LEARNED or (sep and not path):
+        return None
+    return LEARNED[head], path or None
+
+
+def learned_for_env(env, shield: bool = True, model: str | None = None):
+    """The learned residual policy fitted to ``env`` (its classical stack, contract and chair limits);
+    ``model``: a model file (default: the shipped model or $WHEELNAV_LEARNED_MODEL)."""
     from policies.learned import make_policy as make_learned
     from wheelenv.shared_control import shared_conf_for
 
-    return make_learned(conf=shared_conf_for(env), shield=shield)
+    return make_learned(model, conf=shared_conf_for(env), shield=shield)
 
 
 def sim_learned(env):
@@ -132,8 +143,9 @@ def sim_learned_noshield(env):
 
 def make_controller_policy(name: str, env):
     """A baseline of wheelenv.shared_control.POLICIES or a :data:`LEARNED` policy, fitted to ``env``."""
-    if name in LEARNED:
-        return learned_for_env(env, LEARNED[name])
+    learned = split_learned(name)
+    if learned is not None:
+        return learned_for_env(env, *learned)
     from wheelenv.shared_control import make_policy
 
     return make_policy(name, env)
@@ -144,8 +156,12 @@ def resolve_controllers(text: str) -> tuple[str, ...]:
 
     names = tuple(n.strip() for n in text.split(",") if n.strip())
     for n in names:
-        if n not in POLICIES and n not in LEARNED:
-            raise ConfigError(f"--controllers: unknown {n!r}; choose from {', '.join([*POLICIES, *LEARNED])}")
+        learned = split_learned(n)
+        if n not in POLICIES and learned is None:
+            raise ConfigError(f"--controllers: unknown {n!r}; choose from {', '.join([*POLICIES, *LEARNED])} "
+                              "(learned@MODEL, learned-noshield@MODEL: a model file)")
+        if learned is not None and learned[1] is not None and not Path(learned[1]).is_file():
+            raise ConfigError(f"--controllers: {n!r}: no such model file {learned[1]}")
     if not names or len(set(names)) != len(names):
         raise ConfigError("--controllers: give distinct controller names")
     return names

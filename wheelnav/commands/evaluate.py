@@ -10,7 +10,8 @@ import time
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controllers", default="manual,classical,blend", metavar="A,B",
                         help="comma-separated controllers (manual, classical, autonomous, blend, "
-                             "blend-confidence)")
+                             "blend-confidence, learned, learned-noshield, ...; learned@MODEL and "
+                             "learned-noshield@MODEL run that model file)")
     parser.add_argument("--scenarios", default="thesis", metavar="thesis|city|NAME|FILE",
                         help="thesis (the four §3.8 scenarios), city, scenario names or files, "
                              "comma-separated")

@@ -224,6 +224,30 @@ def nearest_action(obs: np.ndarray, conf: ContractConf, prefer_alpha: float) -> 
     return np.array([2.0 * alpha - 1.0, rest[0] / bound[0], rest[1] / bound[1]], np.float32)
 
 
+def executed_v(obs: np.ndarray, action: np.ndarray, conf: ContractConf) -> float:
+    """The linear speed (m/s, before the chair's limits) ``action`` executes on ``obs``: (1 - α) x the
+    stick's speed + α x the autonomy's + Δv (:func:`blend_command`)."""
+    i = OBS_INDEX
+    user = user_command(Joystick(0.0, float(obs[i["stick_forward"]]), float(obs[i["stick_turn"]])), conf)
+    b = decode_action(action, conf)
+    auto_v = float(obs[i["autonomy_v"]]) * conf.v_full_m_s
+    return (1.0 - b.alpha) * user.v_m_s + b.alpha * auto_v + b.dv_m_s
+
+
+def cap_speed(obs: np.ndarray, action: np.ndarray, reference: np.ndarray, conf: ContractConf) -> np.ndarray:
+    """``action`` (float32 (3,)) with its Δv changed as little as the bounds allow so that its executed
+    speed lies between 0 and the ``reference`` action's: it may slow the chair or steer it, never move
+    it where the reference stands still, the other way, or faster than the reference drives."""
+    v = executed_v(obs, action, conf)
+    v_ref = executed_v(obs, reference, conf)
+    capped = min(max(v, min(0.0, v_ref)), max(0.0, v_ref))
+    if capped == v:
+        return np.asarray(action, np.float32)
+    out = np.array(action, np.float32)
+    out[1] = np.clip(float(out[1]) + (capped - v) / conf.dv_max_m_s, -1.0, 1.0)
+    return out
+
+
 class _PathProjector:
     """Signed cross-track, along-track station and segment heading of a point on a polyline (vectorised)."""
 

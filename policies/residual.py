@@ -53,7 +53,7 @@ from gymnasium import spaces
 
 from classic.errors import ConfigError
 from policies.blend import SharedPolicy
-from policies.contract import OBS_SIZE, ContractConf, SharedConf, nearest_action
+from policies.contract import OBS_SIZE, ContractConf, SharedConf, cap_speed, nearest_action
 
 log = logging.getLogger(__name__)
 
@@ -75,6 +75,9 @@ class ResidualConf:
     """α of the ``blend`` base (0..1)."""
     deadband: float = 0.05
     """Stick deflection at or below which the ``classical`` base calls it released (as classic.arbiter)."""
+    cap_speed: bool = False
+    """The corrected action executes a speed between 0 and the base's (:func:`policies.contract.cap_speed`):
+    the residual may slow or steer the chair, never move it where the base stops or faster than the base."""
 
     def __post_init__(self) -> None:
         if self.base not in BASES:
@@ -102,12 +105,19 @@ def base_action(obs: np.ndarray, conf: ResidualConf, contract: ContractConf | No
 
 
 def compose(obs: np.ndarray, delta, conf: ResidualConf, contract: ContractConf | None = None) -> np.ndarray:
-    """The contract action clip(base(obs) + delta, -1, 1) (float32 (3,)); delta clipped to its box first."""
+    """The contract action clip(base(obs) + delta, -1, 1) (float32 (3,)); delta clipped to its box first;
+    with ``conf.cap_speed``, its speed capped to the base's."""
     d = np.asarray(delta, dtype=np.float32).reshape(-1)
     if d.shape != (3,) or not np.all(np.isfinite(d)):
         raise ConfigError(f"residual delta must be 3 finite numbers, got {delta!r}")
     d = np.clip(d, DELTA_LOW, DELTA_HIGH)
-    return np.clip(base_action(obs, conf, contract) + d, -1.0, 1.0).astype(np.float32)
+    base = base_action(obs, conf, contract)
+    action = np.clip(base + d, -1.0, 1.0).astype(np.float32)
+    if conf.cap_speed:
+        if contract is None:
+            raise ConfigError("a speed-capped residual needs the contract (bounds, stick scale)")
+        action = cap_speed(obs, action, base, contract)
+    return action
 
 
 class ResidualActionWrapper(gym.Wrapper):
@@ -155,7 +165,8 @@ class ResidualActionWrapper(gym.Wrapper):
 # ------------------------------------------------------------------------------------------ models
 SPEC_KEY = "wheelnav_action_spec"
 """Where a model file keeps what its action means: {"dv_max_m_s": m/s, "domega_max_rad_s": rad/s,
-"base": "classical" | "blend" | "imitate", "blend_alpha": 0..1}."""
+"base": "classical" | "blend" | "imitate", "blend_alpha": 0..1, "cap_speed": bool}; a file without
+"cap_speed" was trained without it."""
 BOUND_FIELDS = ("dv_max_m_s", "domega_max_rad_s")
 
 
@@ -166,7 +177,8 @@ def action_bounds(contract: ContractConf) -> dict[str, float]:
 
 def action_spec(contract: ContractConf, residual: ResidualConf) -> dict:
     """What a model trained under ``contract`` and ``residual`` outputs, as its file keeps it."""
-    return {**action_bounds(contract), "base": residual.base, "blend_alpha": float(residual.blend_alpha)}
+    return {**action_bounds(contract), "base": residual.base, "blend_alpha": float(residual.blend_alpha),
+            "cap_speed": bool(residual.cap_speed)}
 
 
 DEFAULT_SPEC = action_spec(ContractConf(), ResidualConf())
@@ -180,7 +192,10 @@ def parse_spec(raw, path) -> dict:
     try:
         spec = json.loads(raw) if isinstance(raw, str) else dict(raw)
         contract = ContractConf(**{name: float(spec[name]) for name in BOUND_FIELDS})
-        residual = ResidualConf(base=spec["base"], blend_alpha=float(spec["blend_alpha"]))
+        cap = spec.get("cap_speed", False)
+        if not isinstance(cap, bool):
+            raise ConfigError(f"cap_speed must be true or false, got {cap!r}")
+        residual = ResidualConf(base=spec["base"], blend_alpha=float(spec["blend_alpha"]), cap_speed=cap)
     except (ValueError, TypeError, KeyError, ConfigError) as exc:
         raise ConfigError(f"{path}: unreadable {SPEC_KEY} entry {raw!r} ({exc})") from exc
     return action_spec(contract, residual)
@@ -316,7 +331,8 @@ class ResidualPolicy(SharedPolicy):
         residual = residual or ResidualConf(deadband=conf.contract.deadband)
         if model is not None:
             residual = dataclasses.replace(residual, base=model.spec["base"],
-                                           blend_alpha=model.spec["blend_alpha"])
+                                           blend_alpha=model.spec["blend_alpha"],
+                                           cap_speed=model.spec["cap_speed"])
         self.residual = residual
 
     def act(self, obs: np.ndarray) -> np.ndarray:

@@ -54,10 +54,15 @@ def test_the_imitate_base_is_the_classical_command_and_a_zero_delta_keeps_it():
 
 def test_model_spec_entry_is_checked():
     assert parse_spec(None, "m") == DEFAULT_SPEC == {"dv_max_m_s": 0.3, "domega_max_rad_s": 0.5,
-                                                     "base": "classical", "blend_alpha": 0.5}
+                                                     "base": "classical", "blend_alpha": 0.5,
+                                                     "cap_speed": False}
     good = '{"dv_max_m_s": 1.0, "domega_max_rad_s": 1.5, "base": "blend", "blend_alpha": 0.25}'
-    assert parse_spec(good, "m") == {**WIDE, "base": "blend", "blend_alpha": 0.25}
-    for bad in ('{"dv_max_m_s": 1.0}', "not json", good.replace("1.0", "-1"), good.replace("blend\"", "x\"")):
+    # a file older than the cap_speed entry was trained without it
+    assert parse_spec(good, "m") == {**WIDE, "base": "blend", "blend_alpha": 0.25, "cap_speed": False}
+    capped = good.replace("}", ', "cap_speed": true}')
+    assert parse_spec(capped, "m")["cap_speed"] is True
+    for bad in ('{"dv_max_m_s": 1.0}', "not json", good.replace("1.0", "-1"), good.replace("blend\"", "x\""),
+                capped.replace("true", '"yes"')):
         with pytest.raises(ConfigError, match=SPEC_KEY):
             parse_spec(bad, "m")
 
@@ -79,8 +84,8 @@ def test_a_run_saves_its_spec_in_every_model_file_and_the_policy_runs_under_it(t
     for name in ("final_model.zip", "checkpoints/residual_32_steps.zip"):
         assert TorchModel(tmp_path / "run" / name).bounds == WIDE, name
     onnx = tmp_path / "run" / "final.onnx"
-    assert export_onnx(tmp_path / "run" / "final_model.zip", onnx)["spec"] == {**WIDE, "base": "imitate",
-                                                                             "blend_alpha": 0.5}
+    assert export_onnx(tmp_path / "run" / "final_model.zip", onnx)["spec"] == {
+        **WIDE, "base": "imitate", "blend_alpha": 0.5, "cap_speed": False}
     model = OnnxModel(onnx)
     assert model.bounds == WIDE
     policy = ResidualPolicy(model, SharedConf())  # a default contract: the model's bounds win
@@ -95,3 +100,39 @@ def test_a_model_corrects_the_base_it_was_trained_on():
     policy = ResidualPolicy(model, SharedConf(), ResidualConf(base="classical"))
     assert (policy.residual.base, policy.residual.blend_alpha) == ("blend", 0.25)
     assert ResidualPolicy(None, SharedConf()).residual.base == "classical"  # no model: the default
+
+
+def test_a_speed_capped_residual_slows_or_steers_but_never_drives_faster_than_its_base():
+    from policies.contract import cap_speed, executed_v
+
+    contract = ContractConf(**WIDE)
+    free, capped = ResidualConf(base="imitate"), ResidualConf(base="imitate", cap_speed=True)
+    rng = np.random.default_rng(5)
+    changed = 0
+    for k in range(3000):
+        o = rng.uniform(-1, 1, OBS_SIZE).astype(np.float32)
+        if k % 3 == 0:
+            o[0:2] *= 0.03  # stick released
+        d = rng.uniform(-0.6, 0.6, 3).astype(np.float32)
+        base, a_free, a_cap = (base_action(o, free, contract), compose(o, d, free, contract),
+                               compose(o, d, capped, contract))
+        v_base, v_free, v_cap = (executed_v(o, a, contract) for a in (base, a_free, a_cap))
+        assert min(0.0, v_base) - 1e-5 <= v_cap <= max(0.0, v_base) + 1e-5
+        assert a_cap[0] == a_free[0] and a_cap[2] == a_free[2]  # α and the turn: the network's
+        if min(0.0, v_base) <= v_free <= max(0.0, v_base):
+            np.testing.assert_array_equal(a_cap, a_free)  # inside the cap: untouched
+        else:
+            changed += 1
+            assert abs(v_cap) < abs(v_free) or np.sign(v_cap) != np.sign(v_free)
+        np.testing.assert_array_equal(compose(o, np.zeros(3), capped, contract), base)
+    assert changed > 300
+    # where the base stands still (a reflex's stop), a forward correction does not move the chair
+    o = np.zeros(OBS_SIZE, np.float32)
+    stop = np.array([-1.0, 0.0, 0.0], np.float32)
+    forward = np.array([-1.0, 0.1, 0.3], np.float32)
+    assert executed_v(o, cap_speed(o, forward, stop, contract), contract) == 0.0
+    with pytest.raises(ConfigError, match="speed-capped"):
+        compose(o, np.zeros(3), ResidualConf(cap_speed=True))
+    model = ImitationModel(contract, ResidualConf(base="imitate"))
+    model.spec = {**model.spec, "cap_speed": True}
+    assert ResidualPolicy(model, SharedConf()).residual.cap_speed  # the policy runs the model's cap

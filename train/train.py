@@ -147,6 +147,9 @@ class TrainConf:
     residual_base: str = "classical"
     """The arbitration the network corrects (policies.residual BASES): ``classical`` (the stick/navigator
     switch), ``blend`` (α = 0.5) or ``imitate`` (the classical command through the action itself)."""
+    cap_speed: bool = False
+    """The residual may slow or steer the chair, never drive it faster than its base
+    (policies.residual.ResidualConf.cap_speed; recorded in the model's spec)."""
     w_delta: float = 0.0
     """Trust region toward the base: reward charge w_delta x |delta|² per step on the network's
     correction (policies.residual.ResidualActionWrapper); 0: none."""
@@ -366,7 +369,8 @@ def run_contract(conf: TrainConf):
 
 def run_residual(conf: TrainConf) -> ResidualConf:
     """The base arbitration the run's residual corrects."""
-    return ResidualConf(base=conf.residual_base, deadband=run_contract(conf).deadband)
+    return ResidualConf(base=conf.residual_base, deadband=run_contract(conf).deadband,
+                        cap_speed=conf.cap_speed)
 
 
 def load_initial_weights(model, path: str | Path) -> None:

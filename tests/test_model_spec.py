@@ -24,7 +24,7 @@ from policies.residual import (
     compose,
     parse_spec,
 )
-from train.train import TrainConf, load_conf
+from train.train import TrainConf, load_conf, run_residual
 
 IMITATE_CONFIG = "train/configs/residual_ppo_imitate.yaml"
 WIDE = {"dv_max_m_s": 1.0, "domega_max_rad_s": 1.5}
@@ -35,6 +35,10 @@ def test_imitate_config_and_base():
     assert conf.residual_base == "imitate" and conf.ppo.critic_warmup_steps > 0
     assert conf.env["shared"]["contract"] == WIDE
     assert load_conf().residual_base == "classical"  # the shipped config keeps its base
+    tr, cap = load_conf("train/configs/residual_ppo_imitate_tr.yaml"), load_conf(
+        "train/configs/residual_ppo_imitate_cap.yaml")
+    assert tr.w_delta == cap.w_delta > 0.0 and not tr.cap_speed and cap.cap_speed
+    assert run_residual(cap) == ResidualConf(base="imitate", cap_speed=True)
     with pytest.raises(ConfigError):
         TrainConf(residual_base="nothing")
     with pytest.raises(ConfigError, match="needs the contract"):

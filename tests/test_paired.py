@@ -1,0 +1,89 @@
+"""train.paired / wheelnav compare: episodes paired by (scenario, user, seed), the exact sign test against
+binomial tails computed by hand and scipy, bad files refused with their line."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from scipy.stats import binomtest
+
+from classic.errors import ConfigError
+from train.paired import compare, compare_all, load_episodes, sign_test_p
+from wheelnav.cli import main
+
+
+def record(controller, seed, falls=0, collisions=0, success=True, scenario="city", user="tremor", **extra):
+    return {"controller": controller, "scenario": scenario, "user": user, "seed": seed, "falls": falls,
+            "collisions": collisions, "success": success, "error": None, **extra}
+
+
+def write(path, records):
+    path.write_text("".join(json.dumps(r) + "\n" for r in records))
+    return path
+
+
+def test_sign_test_matches_the_binomial_tails():
+    assert sign_test_p(0, 0) == 1.0
+    assert sign_test_p(3, 3) == 1.0
+    assert sign_test_p(5, 0) == pytest.approx(2 / 32)  # 2 * (1/2)^5
+    assert sign_test_p(0, 5) == sign_test_p(5, 0)
+    for gained, lost in ((37, 6), (14, 5), (8, 7), (10, 18), (16, 3), (1, 0)):
+        expected = binomtest(min(gained, lost), gained + lost, 0.5).pvalue
+        assert sign_test_p(gained, lost) == pytest.approx(expected, rel=1e-12), (gained, lost)
+
+
+def test_episodes_pair_by_scenario_user_and_seed_across_files(tmp_path):
+    # reference: events on seeds 0 and 1; other: events on seeds 1, 2 and 3 -> gained 2 (2, 3), lost 1 (0)
+    ref = [record("classical", s, falls=int(s in (0, 1)), success=s != 1) for s in range(6)]
+    oth = [record("learned", s, collisions=int(s in (1, 2, 3)), success=s not in (1, 4)) for s in range(6)]
+    oth.append(record("learned", 99))  # no partner: left out
+    oth.append(record("learned", 0, scenario="thesis-square", falls=3))  # another episode, no partner
+    a, b = write(tmp_path / "a.jsonl", ref), write(tmp_path / "b.jsonl", oth)
+    records = load_episodes([a, b])
+    c = compare(records, "classical", "learned")
+    assert c.episodes == 6
+    assert (c.events.gained, c.events.lost) == (2, 1)
+    assert c.events.p == pytest.approx(binomtest(1, 3, 0.5).pvalue)
+    assert (c.event_rate_reference, c.event_rate_other) == (2 / 6, 3 / 6)
+    assert (c.success.gained, c.success.lost) == (0, 1)  # seed 4 lost its success
+    assert [x.other for x in compare_all(records, "classical")] == ["learned"]
+
+
+def test_errored_episodes_are_left_out_of_the_pairing():
+    records = [record("classical", 0), record("learned", 0, falls=1, error="pybullet died"),
+               record("classical", 1), record("learned", 1, falls=1)]
+    c = compare(records, "classical", "learned")
+    assert c.episodes == 1 and c.events.gained == 1
+
+
+def test_bad_files_and_names_are_clear_errors(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_episodes([tmp_path / "missing.jsonl"])
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text(json.dumps(record("classical", 0)) + "\n{not json\n")
+    with pytest.raises(ConfigError, match=r"bad.jsonl:2: not JSON"):
+        load_episodes([bad])
+    bad.write_text(json.dumps({"controller": "classical", "seed": 0}) + "\n")
+    with pytest.raises(ConfigError, match=r"bad.jsonl:1: an episode record needs"):
+        load_episodes([bad])
+    twice = write(tmp_path / "twice.jsonl", [record("classical", 0)])
+    with pytest.raises(ConfigError, match="already read"):
+        load_episodes([twice, twice])
+    records = [record("classical", 0), record("learned", 1)]
+    with pytest.raises(ConfigError, match="share no episode"):
+        compare(records, "classical", "learned")
+    with pytest.raises(ConfigError, match="no episodes of controller 'blend'"):
+        compare_all(records, "blend")
+
+
+def test_compare_command_prints_a_table_and_json(tmp_path, capsys):
+    path = write(tmp_path / "e.jsonl", [record("classical", s) for s in range(5)]
+                 + [record("blend", s, falls=1) for s in range(5)])
+    assert main(["compare", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "| blend | classical | 5 |" in out and "+5 / -0" in out
+    assert main(["compare", str(path), "--reference", "blend", "--json"]) == 0
+    (c,) = json.loads(capsys.readouterr().out)
+    assert (c["other"], c["events"]["lost"], c["events"]["p"]) == ("classical", 5, pytest.approx(1 / 16))
+    assert main(["compare", str(path), "--reference", "learned"]) == 2  # a clear one-line error

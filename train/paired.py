@@ -1,0 +1,159 @@
+"""Paired comparison of controllers on the same seeded episodes (``wheelnav compare``).
+
+``wheelnav evaluate`` runs every controller on the same worlds, users and noise (episode i has seed
+S + i), so two controllers can be compared episode by episode rather than only by their intervals:
+of the episodes where exactly one of the two had a fall or collision, how many went each way. Under
+"no difference" each such discordant episode is a fair coin, so the two-sided exact sign test (a
+binomial test, McNemar's exact test) gives the p-value. Pairing removes the variance between
+episodes, which is most of it: two controllers whose 95 % intervals overlap can still differ clearly.
+
+Input: the JSON Lines files of ``wheelnav evaluate --episodes-out`` (one record per episode,
+:data:`train.evaluate.EPISODE_KEYS`), from one run or several (a checkpoint evaluated today against
+the classical stack evaluated last week), paired by (scenario, user, seed).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from classic.errors import ConfigError
+
+REQUIRED_KEYS = ("controller", "scenario", "user", "seed", "falls", "collisions", "success")
+
+
+@dataclass(frozen=True)
+class PairedCount:
+    """One binary outcome of ``other`` against ``reference`` on their shared episodes.
+
+    ``gained``: episodes where ``other`` has the outcome and ``reference`` not; ``lost``: the reverse;
+    ``p``: two-sided exact sign test on gained against lost (1.0 when there is no discordant episode).
+    """
+
+    gained: int
+    lost: int
+    p: float
+
+
+@dataclass(frozen=True)
+class PairedComparison:
+    """``other`` against ``reference`` on ``episodes`` shared episodes: events (a fall or a collision)
+    and success (the user's goal reached); rates are per episode over the shared episodes."""
+
+    reference: str
+    other: str
+    episodes: int
+    event_rate_reference: float
+    event_rate_other: float
+    events: PairedCount
+    success_rate_reference: float
+    success_rate_other: float
+    success: PairedCount
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def sign_test_p(gained: int, lost: int) -> float:
+    """Two-sided exact sign test: the probability, with a fair coin over ``gained + lost`` discordant
+    episodes, of a split at least as uneven as the one seen (capped at 1)."""
+    n = gained + lost
+    if n == 0:
+        return 1.0
+    k = min(gained, lost)
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n
+    return min(1.0, 2.0 * tail)
+
+
+def load_episodes(paths: list[str | Path]) -> list[dict]:
+    """Read ``--episodes-out`` JSON Lines files; a missing file, a line that is not a JSON object with
+    :data:`REQUIRED_KEYS`, or the same (controller, scenario, user, seed) twice is a ConfigError that
+    names the file and line (nothing is silently dropped)."""
+    records: list[dict] = []
+    seen: dict[tuple, str] = {}
+    for path in map(Path, paths):
+        try:
+            lines = path.read_text(encoding="utf-8").splitlines()
+        except OSError as exc:
+            raise ConfigError(f"cannot read episodes file {path}: {exc}") from exc
+        for number, line in enumerate(lines, start=1):
+            if not line.strip():
+                continue
+            where = f"{path}:{number}"
+            try:
+                record = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise ConfigError(f"{where}: not JSON ({exc.msg})") from exc
+            if not isinstance(record, dict) or any(k not in record for k in REQUIRED_KEYS):
+                raise ConfigError(f"{where}: an episode record needs {', '.join(REQUIRED_KEYS)}")
+            key = (record["controller"], *episode_key(record))
+            if key in seen:
+                raise ConfigError(f"{where}: episode {key} already read from {seen[key]}")
+            seen[key] = where
+            records.append(record)
+    return records
+
+
+def episode_key(record: dict) -> tuple:
+    """What makes two controllers' episodes the same episode: scenario, user and seed."""
+    return (record["scenario"], record["user"], int(record["seed"]))
+
+
+def had_event(record: dict) -> bool:
+    """A fall or a collision ended or marked the episode (an errored episode counts as neither)."""
+    return int(record["falls"] or 0) + int(record["collisions"] or 0) > 0
+
+
+def compare(records: list[dict], reference: str, other: str) -> PairedComparison:
+    """``other`` against ``reference`` on the episodes both ran; ConfigError when they share none.
+    Episodes that errored (``error`` set) in either are left out of the pairing."""
+    by_controller: dict[str, dict[tuple, dict]] = {}
+    for r in records:
+        if not r.get("error"):
+            by_controller.setdefault(r["controller"], {})[episode_key(r)] = r
+    for name in (reference, other):
+        if name not in by_controller:
+            have = ", ".join(sorted(by_controller))
+            raise ConfigError(f"no episodes of controller {name!r} (have: {have})")
+    ref, oth = by_controller[reference], by_controller[other]
+    shared = sorted(set(ref) & set(oth))
+    if not shared:
+        raise ConfigError(f"{reference!r} and {other!r} share no episode (scenario, user, seed)")
+    pairs = [(ref[k], oth[k]) for k in shared]
+    n = len(pairs)
+
+    def count(outcome) -> tuple[float, float, PairedCount]:
+        a = [outcome(r) for r, _ in pairs]
+        b = [outcome(o) for _, o in pairs]
+        gained = sum(1 for x, y in zip(a, b, strict=True) if y and not x)
+        lost = sum(1 for x, y in zip(a, b, strict=True) if x and not y)
+        return sum(a) / n, sum(b) / n, PairedCount(gained, lost, sign_test_p(gained, lost))
+
+    ev_ref, ev_oth, events = count(had_event)
+    su_ref, su_oth, success = count(lambda r: bool(r["success"]))
+    return PairedComparison(reference, other, n, ev_ref, ev_oth, events, su_ref, su_oth, success)
+
+
+def compare_all(records: list[dict], reference: str) -> list[PairedComparison]:
+    """Every other controller in ``records`` against ``reference``, in the order first seen."""
+    names = list(dict.fromkeys(r["controller"] for r in records))
+    if reference not in names:
+        raise ConfigError(f"no episodes of controller {reference!r} (have: {', '.join(names)})")
+    return [compare(records, reference, name) for name in names if name != reference]
+
+
+def markdown_table(comparisons: list[PairedComparison]) -> str:
+    """The comparisons as a Markdown table (events: fewer is better; success: more is better)."""
+    head = ("| controller | against | episodes | event rate | events gained / lost | p | success | "
+            "success gained / lost | p |\n|---|---|---|---|---|---|---|---|---|")
+    rows = [
+        f"| {c.other} | {c.reference} | {c.episodes} "
+        f"| {c.event_rate_other:.3f} vs {c.event_rate_reference:.3f} "
+        f"| +{c.events.gained} / -{c.events.lost} | {c.events.p:.3g} "
+        f"| {c.success_rate_other:.3f} vs {c.success_rate_reference:.3f} "
+        f"| +{c.success.gained} / -{c.success.lost} | {c.success.p:.3g} |"
+        for c in comparisons
+    ]
+    return "\n".join([head, *rows])

@@ -20,6 +20,7 @@ from policies.residual import (
     ResidualPolicy,
     TorchModel,
     action_bounds,
+    action_spec,
     base_action,
     compose,
     parse_spec,
@@ -34,9 +35,8 @@ def test_imitate_config_and_base():
     conf = load_conf(IMITATE_CONFIG)
     assert conf.residual_base == "imitate" and conf.ppo.critic_warmup_steps > 0
     assert conf.env["shared"]["contract"] == WIDE
-    assert load_conf().residual_base == "classical"  # the shipped config keeps its base
-    tr, cap = load_conf("train/configs/residual_ppo_imitate_tr.yaml"), load_conf(
-        "train/configs/residual_ppo_imitate_cap.yaml")
+    assert load_conf("train/configs/residual_ppo_run1.yaml").residual_base == "classical"  # run 1: its base
+    tr, cap = load_conf("train/configs/residual_ppo_imitate_tr.yaml"), load_conf()  # the shipped recipe
     assert tr.w_delta == cap.w_delta > 0.0 and not tr.cap_speed and cap.cap_speed
     assert run_residual(cap) == ResidualConf(base="imitate", cap_speed=True)
     with pytest.raises(ConfigError):
@@ -94,8 +94,9 @@ def test_a_run_saves_its_spec_in_every_model_file_and_the_policy_runs_under_it(t
     assert model.bounds == WIDE
     policy = ResidualPolicy(model, SharedConf())  # a default contract: the model's bounds win
     assert action_bounds(policy.core.conf.contract) == WIDE
-    shipped = cached_model(DEFAULT_MODEL)
-    assert shipped.bounds == action_bounds(ContractConf())
+    shipped = cached_model(DEFAULT_MODEL)  # trained under the shipped config: its bounds, base and cap
+    assert shipped.bounds == WIDE == load_conf().env["shared"]["contract"]
+    assert shipped.spec == action_spec(ContractConf(**WIDE), run_residual(load_conf()))
     assert action_bounds(ResidualPolicy(shipped, SharedConf()).core.conf.contract) == shipped.bounds
 
 

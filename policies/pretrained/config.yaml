@@ -1,9 +1,17 @@
-total_steps: 150000
+total_steps: 300000
 n_envs: 2
 seed: 0
 shield: true
-residual_base: classical
-env: {}
+residual_base: imitate
+cap_speed: true
+w_delta: 1.0
+env:
+  shared:
+    contract:
+      dv_max_m_s: 1.0
+      domega_max_rad_s: 1.5
+  reward:
+    w_residual: 0.0
 randomisation:
   scenarios:
     city: 0.6
@@ -46,21 +54,24 @@ ppo:
   net_arch:
   - 64
   - 64
-  log_std_init: -1.2
+  log_std_init: -3.0
+  critic_warmup_steps: 20000
 lagrange:
   enabled: true
   cost_limit: 0.05
   init: 5.0
   lr: 5.0
-  max: 50.0
+  max: 10.0
 validation:
-  every_steps: 40000
+  every_steps: 0
   episodes: 4
   scenarios:
   - city
   - thesis-square
   users: heldout
-  max_steps: 1200
+  max_steps: null
   seed: 10000
+  select_by: safety
 checkpoint_every_steps: 40000
 progress_bar: true
+init_from: null

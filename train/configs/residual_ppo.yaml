@@ -1,12 +1,22 @@
-# wheelnav train: residual PPO on SharedControl-v0 (train/train.py TrainConf; unknown keys are rejected).
-# The network outputs a correction to the classical arbitration (policies/residual.py, zero-initialised
-# last layer: the untrained policy is the thesis' stack). Shipped model: policies/pretrained/MODEL_CARD.md.
-total_steps: 240000
+# wheelnav train: the shipped model's recipe (run 6, policies/pretrained/MODEL_CARD.md). Residual PPO on
+# SharedControl-v0 (train/train.py TrainConf; unknown keys are rejected). The base is `imitate`: the
+# contract's action nearest to the classical stack's command, so the untrained policy is the stack even
+# with the shield off; the residual has the chair's own authority (dv 1.0 m/s, domega 1.5 rad/s), a trust
+# region toward the base (w_delta), PPO-Lagrangian with lambda <= 10, exploration std 0.05, and the speed
+# cap: the residual may slow or steer the chair, never drive it faster than the stack's command
+# (policies.residual.ResidualConf.cap_speed).
+total_steps: 300000
 n_envs: 2
 seed: 0
 shield: true
-residual_base: classical
-env: {}            # a SharedControlConf mapping (env / shared / reward); defaults = wheelenv.shared_control
+residual_base: imitate
+cap_speed: true
+w_delta: 1.0   # trust region toward the base (policies.residual.ResidualActionWrapper)
+env:
+  shared:
+    contract: {dv_max_m_s: 1.0, domega_max_rad_s: 1.5}
+  reward:
+    w_residual: 0.0   # the base's own residual is the stack's braking; the stick term charges departures
 randomisation:
   scenarios: {city: 0.6, thesis-square: 0.1, thesis-line: 0.1, thesis-corridor: 0.1, thesis-wall: 0.1}
   gps_presets: {gps18-waas: 0.5, urban: 0.25, gps18-nowaas: 0.15, rtk: 0.1}
@@ -30,19 +40,21 @@ ppo:
   max_grad_norm: 0.5
   target_kl: 0.03
   net_arch: [64, 64]
-  log_std_init: -1.2
+  log_std_init: -3.0   # std 0.05 of the bounds: 0.05 m/s, 0.075 rad/s
+  critic_warmup_steps: 20000
 lagrange:
   enabled: true
   cost_limit: 0.05
   init: 5.0
   lr: 5.0
-  max: 50.0
+  max: 10.0
 validation:
-  every_steps: 40000
+  every_steps: 0   # 4 episodes cannot tell models apart; the checkpoints are evaluated paired with the base
   episodes: 4
   scenarios: [city, thesis-square]
   users: heldout
   max_steps: null   # null: each episode runs to its end (the env's time limit truncates it)
   seed: 10000
+  select_by: safety  # fewest falls + collisions, then success, then return
 checkpoint_every_steps: 40000
 progress_bar: true

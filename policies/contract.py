@@ -118,11 +118,17 @@ def user_command(joystick: Joystick | None, conf: ContractConf) -> Command:
     return Command(cmd.v_m_s, cmd.omega_rad_s, "user") if cmd is not None else Command.stop("user")
 
 
-def blend_command(blend: Blend, user: Command, autonomy: Command, conf: ContractConf) -> Command:
-    """executed = (1 - α) user + α autonomy + residual, clipped to the chair's limits."""
+def blended(blend: Blend, user: Command, autonomy: Command) -> tuple[float, float]:
+    """(v m/s, ω rad/s) = (1 - α) user + α autonomy + residual, before the chair's limits."""
     a = blend.alpha
     v = (1.0 - a) * user.v_m_s + a * autonomy.v_m_s + blend.dv_m_s
     w = (1.0 - a) * user.omega_rad_s + a * autonomy.omega_rad_s + blend.domega_rad_s
+    return v, w
+
+
+def blend_command(blend: Blend, user: Command, autonomy: Command, conf: ContractConf) -> Command:
+    """executed = (1 - α) user + α autonomy + residual, clipped to the chair's limits."""
+    v, w = blended(blend, user, autonomy)
     v = min(max(v, -conf.v_reverse_max_m_s), conf.v_max_m_s)
     w = min(max(w, -conf.omega_max_rad_s), conf.omega_max_rad_s)
     return Command(float(v), float(w), "blend")
@@ -193,6 +199,16 @@ OBS_INDEX: dict[str, int] = {name: k for k, name in enumerate(OBS_NAMES)}
 OBS_SIZE = len(OBS_FIELDS)
 
 
+def observed_commands(obs: np.ndarray, conf: ContractConf) -> tuple[Command, Command]:
+    """The user's command (the stick as :func:`user_command` scales it) and the autonomy's, as the
+    observation holds them (m/s, rad/s)."""
+    i = OBS_INDEX
+    user = user_command(Joystick(0.0, float(obs[i["stick_forward"]]), float(obs[i["stick_turn"]])), conf)
+    autonomy = Command(float(obs[i["autonomy_v"]]) * conf.v_full_m_s,
+                       float(obs[i["autonomy_omega"]]) * conf.omega_full_rad_s, "autonomy")
+    return user, autonomy
+
+
 def nearest_action(obs: np.ndarray, conf: ContractConf, prefer_alpha: float) -> np.ndarray:
     """The action (float32 (3,)) whose executed command comes nearest to the observation's classical
     command (``classical_v``, ``classical_omega``) within the residual bounds.
@@ -206,9 +222,9 @@ def nearest_action(obs: np.ndarray, conf: ContractConf, prefer_alpha: float) -> 
     scale = np.array([conf.v_full_m_s, conf.omega_full_rad_s])
     bound = np.array([conf.dv_max_m_s, conf.domega_max_rad_s])
     i = OBS_INDEX
-    u = user_command(Joystick(0.0, float(obs[i["stick_forward"]]), float(obs[i["stick_turn"]])), conf)
+    u, au = observed_commands(obs, conf)
     user = np.array([u.v_m_s, u.omega_rad_s])
-    auto = np.array([obs[i["autonomy_v"]], obs[i["autonomy_omega"]]], float) * scale
+    auto = np.array([au.v_m_s, au.omega_rad_s])
     target = np.array([obs[i["classical_v"]], obs[i["classical_omega"]]], float) * scale
     gap = auto - user
     den = float(gap @ gap)
@@ -226,12 +242,8 @@ def nearest_action(obs: np.ndarray, conf: ContractConf, prefer_alpha: float) -> 
 
 def executed_v(obs: np.ndarray, action: np.ndarray, conf: ContractConf) -> float:
     """The linear speed (m/s, before the chair's limits) ``action`` executes on ``obs``: (1 - α) x the
-    stick's speed + α x the autonomy's + Δv (:func:`blend_command`)."""
-    i = OBS_INDEX
-    user = user_command(Joystick(0.0, float(obs[i["stick_forward"]]), float(obs[i["stick_turn"]])), conf)
-    b = decode_action(action, conf)
-    auto_v = float(obs[i["autonomy_v"]]) * conf.v_full_m_s
-    return (1.0 - b.alpha) * user.v_m_s + b.alpha * auto_v + b.dv_m_s
+    stick's speed + α x the autonomy's + Δv (:func:`blended`)."""
+    return blended(decode_action(action, conf), *observed_commands(obs, conf))[0]
 
 
 def cap_speed(obs: np.ndarray, action: np.ndarray, reference: np.ndarray, conf: ContractConf) -> np.ndarray:

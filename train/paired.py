@@ -15,9 +15,10 @@ the classical stack evaluated last week), paired by (scenario, user, seed).
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
+
+from scipy.stats import binomtest
 
 from classic.errors import ConfigError
 
@@ -60,11 +61,7 @@ def sign_test_p(gained: int, lost: int) -> float:
     """Two-sided exact sign test: the probability, with a fair coin over ``gained + lost`` discordant
     episodes, of a split at least as uneven as the one seen (capped at 1)."""
     n = gained + lost
-    if n == 0:
-        return 1.0
-    k = min(gained, lost)
-    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n
-    return min(1.0, 2.0 * tail)
+    return 1.0 if n == 0 else float(binomtest(min(gained, lost), n, 0.5).pvalue)
 
 
 def load_episodes(paths: list[str | Path]) -> list[dict]:
@@ -106,18 +103,25 @@ def had_event(record: dict) -> bool:
     return int(record["falls"] or 0) + int(record["collisions"] or 0) > 0
 
 
-def compare(records: list[dict], reference: str, other: str) -> PairedComparison:
-    """``other`` against ``reference`` on the episodes both ran; ConfigError when they share none.
-    Episodes that errored (``error`` set) in either are left out of the pairing."""
-    by_controller: dict[str, dict[tuple, dict]] = {}
+def by_controller(records: list[dict]) -> dict[str, dict[tuple, dict]]:
+    """Each controller's episodes by :func:`episode_key`, those that errored (``error`` set) left out."""
+    index: dict[str, dict[tuple, dict]] = {}
     for r in records:
         if not r.get("error"):
-            by_controller.setdefault(r["controller"], {})[episode_key(r)] = r
+            index.setdefault(r["controller"], {})[episode_key(r)] = r
+    return index
+
+
+def compare(records: list[dict] | dict, reference: str, other: str) -> PairedComparison:
+    """``other`` against ``reference`` on the episodes both ran (``records``, or their
+    :func:`by_controller` index); ConfigError when they share none. Episodes that errored in either are
+    left out of the pairing."""
+    index = records if isinstance(records, dict) else by_controller(records)
     for name in (reference, other):
-        if name not in by_controller:
-            have = ", ".join(sorted(by_controller))
+        if name not in index:
+            have = ", ".join(sorted(index))
             raise ConfigError(f"no episodes of controller {name!r} (have: {have})")
-    ref, oth = by_controller[reference], by_controller[other]
+    ref, oth = index[reference], index[other]
     shared = sorted(set(ref) & set(oth))
     if not shared:
         raise ConfigError(f"{reference!r} and {other!r} share no episode (scenario, user, seed)")
@@ -141,7 +145,8 @@ def compare_all(records: list[dict], reference: str) -> list[PairedComparison]:
     names = list(dict.fromkeys(r["controller"] for r in records))
     if reference not in names:
         raise ConfigError(f"no episodes of controller {reference!r} (have: {', '.join(names)})")
-    return [compare(records, reference, name) for name in names if name != reference]
+    index = by_controller(records)
+    return [compare(index, reference, name) for name in names if name != reference]
 
 
 def markdown_table(comparisons: list[PairedComparison]) -> str:

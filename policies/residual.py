@@ -297,7 +297,8 @@ def _check_spaces(obs_space, act_space, path: Path) -> None:
 
 
 def load_model(path: str | Path) -> ResidualModel:
-    """The model in ``path``: ``.zip`` (SB3, torch) or ``.onnx`` (onnxruntime)."""
+    """The model in ``path``: ``.zip`` (SB3, torch), ``.onnx`` (onnxruntime) or ``.npz`` (a learned safety
+    filter, :mod:`policies.safety_filter`, numpy)."""
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"no such model file: {p}")
@@ -306,7 +307,11 @@ def load_model(path: str | Path) -> ResidualModel:
         return TorchModel(p)
     if suffix == ".onnx":
         return OnnxModel(p)
-    raise ConfigError(f"model {p}: expected a stable-baselines3 .zip or an .onnx file")
+    if suffix == ".npz":
+        from policies.safety_filter import SafetyFilterModel
+
+        return SafetyFilterModel(p)
+    raise ConfigError(f"model {p}: expected a stable-baselines3 .zip, an .onnx file or a safety filter .npz")
 
 
 # ------------------------------------------------------------------------------------------ the policy

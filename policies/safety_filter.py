@@ -1,0 +1,155 @@
+"""A learned safety filter as a residual: the classical command, unless a safety critic says it will fall.
+
+Recovery RL (Thananjeyan et al. 2021) with the safety critic of Srinivasan et al. 2020, reduced to what
+a wheelchair needs. The critic ``risk(obs, v, ω)`` is a small network trained by supervision on
+simulator rollouts (:mod:`train.safety_critic`): the probability that a fall or a collision follows
+within ``horizon_s`` when the chair, in the state the contract's observation describes, executes the
+command (v m/s, ω rad/s). On every tick the filter
+
+1. takes the ``imitate`` base's command (the classical stack's, reflexes included:
+   :func:`policies.contract.nearest_action`) and its risk;
+2. keeps it when the risk is at most ``threshold``: the residual is zero and the chair drives exactly as
+   the classical stack would;
+3. otherwise tries the candidates ``(s x v, ω + dω)`` for s in ``speed_scales`` and dω in
+   ``turn_offsets_rad_s`` and executes the one nearest the base command (in units of full stick) among
+   those at most ``threshold``; when none is, the one of least risk.
+
+Every candidate drives no faster than the base and never the other way (the speed cap of
+:func:`policies.contract.cap_speed`): the filter can slow the chair, stop it or steer it, never push it.
+
+The model file is an ``.npz`` (numpy only, no torch on the chair): the layers ``w0, b0, w1, b1, ...``
+of a tanh MLP on ``[obs, v / v_full, ω / ω_full]`` with a sigmoid output, and ``meta``, the JSON of
+:data:`META_KEYS` (the filter's settings and the action spec it runs under).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from classic.errors import ConfigError
+from policies.contract import OBS_SIZE, ContractConf, blended, decode_action, observed_commands
+from policies.residual import ResidualConf, ResidualModel, action_spec, base_action
+
+META_KEYS = ("horizon_s", "threshold", "speed_scales", "turn_offsets_rad_s", "v_full_m_s",
+             "omega_full_rad_s", "spec")
+WIDE = ContractConf(dv_max_m_s=1.0, domega_max_rad_s=1.5)
+"""The residual bounds the filter runs under: the chair's own (it must be able to stop a full stick)."""
+FILTER_RESIDUAL = ResidualConf(base="imitate", cap_speed=True)
+
+
+def mlp_risk(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np.ndarray:
+    """The critic's probability (B,) for inputs (B, OBS_SIZE + 2): tanh hidden layers, sigmoid output."""
+    h = np.asarray(x, np.float32)
+    for w, b in layers[:-1]:
+        h = np.tanh(h @ w + b)
+    w, b = layers[-1]
+    z = (h @ w + b).reshape(-1)
+    return 1.0 / (1.0 + np.exp(-np.clip(z, -60.0, 60.0)))
+
+
+def save_filter(path: str | Path, layers: list[tuple[np.ndarray, np.ndarray]], meta: dict) -> Path:
+    """Write a filter model file (module docstring); ``meta`` must hold :data:`META_KEYS`."""
+    missing = [k for k in META_KEYS if k not in meta]
+    if missing:
+        raise ConfigError(f"safety filter meta lacks {', '.join(missing)}")
+    arrays = {}
+    for k, (w, b) in enumerate(layers):
+        arrays[f"w{k}"], arrays[f"b{k}"] = np.asarray(w, np.float32), np.asarray(b, np.float32)
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    with open(p, "wb") as fh:
+        np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
+    return p
+
+
+class SafetyFilterModel(ResidualModel):
+    """``delta(obs)``: zero while the critic accepts the base command, else the nearest accepted one."""
+
+    backend = "numpy"
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        try:
+            with np.load(self.path, allow_pickle=False) as data:
+                meta = json.loads(str(data["meta"]))
+                n = sum(1 for k in data.files if k.startswith("w"))
+                self.layers = [(data[f"w{k}"].astype(np.float32), data[f"b{k}"].astype(np.float32))
+                               for k in range(n)]
+        except (OSError, ValueError, KeyError) as exc:
+            raise ConfigError(f"cannot load the safety filter {self.path}: {exc}") from exc
+        self._check(meta)
+        self.meta = meta
+        self.threshold = float(meta["threshold"])
+        self.spec = action_spec(WIDE, FILTER_RESIDUAL)
+        if meta["spec"] != self.spec:
+            raise ConfigError(f"{self.path}: spec {meta['spec']} is not the filter's {self.spec}")
+        self.contract = ContractConf(dv_max_m_s=WIDE.dv_max_m_s, domega_max_rad_s=WIDE.domega_max_rad_s,
+                                     v_full_m_s=float(meta["v_full_m_s"]),
+                                     omega_full_rad_s=float(meta["omega_full_rad_s"]))
+        self._scales = np.array([float(s) for s in meta["speed_scales"]], np.float32)
+        self._turns = np.array([float(t) for t in meta["turn_offsets_rad_s"]], np.float32)
+
+    def _check(self, meta: dict) -> None:
+        missing = [k for k in META_KEYS if k not in meta]
+        if missing:
+            raise ConfigError(f"{self.path}: meta lacks {', '.join(missing)}")
+        if not self.layers or self.layers[0][0].shape[0] != OBS_SIZE + 2 or self.layers[-1][0].shape[1] != 1:
+            raise ConfigError(f"{self.path}: the critic must map {OBS_SIZE + 2} inputs to 1")
+        for (w, b), (w2, _) in zip(self.layers, self.layers[1:], strict=False):
+            if w.shape[1] != b.shape[0] or w.shape[1] != w2.shape[0]:
+                raise ConfigError(f"{self.path}: layer shapes do not chain")
+        if not 0.0 < float(meta["threshold"]) < 1.0:
+            raise ConfigError(f"{self.path}: threshold must be in (0, 1), got {meta['threshold']!r}")
+        scales = [float(s) for s in meta["speed_scales"]]
+        if not scales or not all(0.0 <= s <= 1.0 for s in scales):
+            raise ConfigError(f"{self.path}: speed_scales must be in [0, 1], got {scales}")
+
+    def base_command(self, obs: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """The base action (float32 (3,)) and the command it executes (v m/s, ω rad/s, before limits)."""
+        base = base_action(obs, FILTER_RESIDUAL, self.contract)
+        v, w = blended(decode_action(base, self.contract), *observed_commands(obs, self.contract))
+        return base, v, w
+
+    def risk(self, obs: np.ndarray, v_m_s, omega_rad_s) -> np.ndarray:
+        """The critic's probability (B,) of a fall or collision for commands (B,) on one observation."""
+        v = np.atleast_1d(np.asarray(v_m_s, np.float32))
+        w = np.atleast_1d(np.asarray(omega_rad_s, np.float32))
+        c = self.contract
+        x = np.concatenate([np.repeat(np.asarray(obs, np.float32)[None, :], len(v), axis=0),
+                            (v / c.v_full_m_s)[:, None], (w / c.omega_full_rad_s)[:, None]], axis=1)
+        return mlp_risk(self.layers, np.clip(x, -2.0, 2.0))
+
+    def choose(self, obs: np.ndarray) -> tuple[float, float, float]:
+        """(v m/s, ω rad/s, risk) the filter executes on ``obs`` (module docstring, steps 1-3)."""
+        _, vb, wb = self.base_command(obs)
+        scale, turn = np.meshgrid(self._scales, self._turns, indexing="ij")
+        v = np.concatenate([[vb], (scale * vb).ravel()])
+        w = np.concatenate([[wb], (wb + turn).ravel()])
+        w = np.clip(w, -self.contract.omega_max_rad_s, self.contract.omega_max_rad_s)
+        p = self.risk(obs, v, w)
+        if p[0] <= self.threshold:
+            return float(vb), float(wb), float(p[0])
+        c = self.contract
+        departure = ((v - vb) / c.v_full_m_s) ** 2 + ((w - wb) / c.omega_full_rad_s) ** 2
+        ok = p <= self.threshold
+        if ok.any():
+            k = int(np.argmin(np.where(ok, departure, np.inf)))
+        else:
+            k = int(np.argmin(p + 1e-6 * departure))
+        return float(v[k]), float(w[k]), float(p[k])
+
+    def delta(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, np.float32)
+        base, vb, wb = self.base_command(obs)
+        v, w, _ = self.choose(obs)
+        c = self.contract
+        action = base.astype(float).copy()
+        action[1] = np.clip(action[1] + (v - vb) / c.dv_max_m_s, -1.0, 1.0)
+        action[2] = np.clip(action[2] + (w - wb) / c.domega_max_rad_s, -1.0, 1.0)
+        return (action - base).astype(np.float32)
+
+
+__all__ = ["FILTER_RESIDUAL", "META_KEYS", "WIDE", "SafetyFilterModel", "mlp_risk", "save_filter"]

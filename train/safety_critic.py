@@ -1,0 +1,369 @@
+"""The safety critic of :mod:`policies.safety_filter`: rollouts, labels, supervised fit, the model file.
+
+``wheelnav train-critic`` runs three steps:
+
+1. **Rollouts** (:func:`collect`): SharedControl-v0 episodes drawn as ``wheelnav train`` draws them
+   (:class:`train.train.RandomisedEnv`: scenarios, ``train`` users, GPS presets, chair parameters) under
+   the ``imitate`` base (the classical stack's command) plus exploration: a per-episode level of
+   first-order autoregressive noise on the residual's Δv and Δω (``noise_levels``, correlation time
+   ``noise_tau_s``) and the shield on in a share ``shield_share`` of the episodes. Each step keeps the
+   observation, the command the chair executed (after the shield: the critic judges what was driven)
+   and whether a fall or collision happened.
+2. **Labels** (:func:`label`): a step is positive when a fall or collision happens within the next
+   ``horizon_s`` (itself included). The last ``horizon_s`` of an episode cut by the time limit are
+   dropped: nobody knows what followed them.
+3. **Fit** (:func:`fit`): a tanh MLP on ``[obs, v / v_full, ω / ω_full]``, binary cross-entropy with the
+   positives weighted to balance the classes, Adam, whole episodes held out for validation (ROC AUC,
+   the share of steps above the threshold, the share of events flagged beforehand).
+
+The labelled risk is that of the behaviour policy: the filter drives more carefully than the rollouts
+did after the step it judges, so the critic overestimates the filter's own risk (a conservative error).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import logging
+import math
+import multiprocessing as mp
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from classic.errors import ConfigError
+from policies.contract import OBS_SIZE
+from policies.residual import action_spec
+from policies.safety_filter import FILTER_RESIDUAL, WIDE, mlp_risk, save_filter
+
+log = logging.getLogger(__name__)
+
+CONTROL_DT_S = 0.1
+
+
+@dataclass(frozen=True)
+class CriticConf:
+    """What ``wheelnav train-critic`` collects and fits (SI units)."""
+
+    episodes: int = 400
+    workers: int = 2
+    seed: int = 0
+    max_steps: int | None = None
+    """Cut every rollout after this many control steps (None: the env's own time limit)."""
+    noise_levels: tuple[float, ...] = (0.0, 0.15, 0.4)
+    """Std of the residual noise on Δv (m/s) and Δω (x 1.5 rad/s), one level drawn per episode."""
+    noise_tau_s: float = 1.0
+    shield_share: float = 0.5
+    horizon_s: float = 2.0
+    hidden: tuple[int, ...] = (64, 64)
+    epochs: int = 40
+    batch_size: int = 2048
+    learning_rate: float = 1e-3
+    weight_decay: float = 1e-5
+    holdout_share: float = 0.2
+    threshold: float = 0.5
+    """Risk above which the filter replaces the base command (a probability under the balanced loss)."""
+    speed_scales: tuple[float, ...] = (0.7, 0.4, 0.0)
+    turn_offsets_rad_s: tuple[float, ...] = (-0.6, -0.3, 0.0, 0.3, 0.6)
+
+    def __post_init__(self) -> None:
+        if self.episodes < 2 or self.workers < 1 or self.epochs < 1:
+            raise ConfigError("CriticConf: episodes >= 2, workers >= 1, epochs >= 1")
+        if not (self.horizon_s > 0.0 and self.noise_tau_s > 0.0):
+            raise ConfigError("CriticConf: horizon_s and noise_tau_s must be > 0")
+        if not (0.0 <= self.shield_share <= 1.0 and 0.0 < self.holdout_share < 1.0):
+            raise ConfigError("CriticConf: shield_share in [0, 1], holdout_share in (0, 1)")
+        if not 0.0 < self.threshold < 1.0:
+            raise ConfigError(f"CriticConf.threshold must be in (0, 1), got {self.threshold}")
+
+    @property
+    def horizon_steps(self) -> int:
+        return max(1, round(self.horizon_s / CONTROL_DT_S))
+
+
+# ------------------------------------------------------------------------------------------ rollouts
+_ENVS: dict = {}
+
+
+def _train_conf(shield: bool):
+    from train.train import load_conf
+
+    bounds = {"dv_max_m_s": WIDE.dv_max_m_s, "domega_max_rad_s": WIDE.domega_max_rad_s}
+    wide = {"shared": {"contract": bounds}}
+    return dataclasses.replace(load_conf(), shield=shield, residual_base=FILTER_RESIDUAL.base,
+                               cap_speed=FILTER_RESIDUAL.cap_speed, w_delta=0.0, env=wide)
+
+
+def _env(shield: bool):
+    from train.train import RandomisedEnv
+
+    if shield not in _ENVS:
+        _ENVS[shield] = RandomisedEnv(_train_conf(shield), seed=0)
+    return _ENVS[shield]
+
+
+def episode_plan(conf: CriticConf) -> list[tuple[int, int, float, bool]]:
+    """(index, env seed, noise std, shield) of every rollout, drawn from ``conf.seed``."""
+    rng = np.random.default_rng([conf.seed, 7])
+    plan = []
+    for k in range(conf.episodes):
+        noise = float(conf.noise_levels[int(rng.integers(len(conf.noise_levels)))])
+        plan.append((k, int(rng.integers(0, 2**31 - 1)), noise, bool(rng.random() < conf.shield_share)))
+    return plan
+
+
+def rollout(job: tuple[int, int, float, bool], conf: CriticConf) -> dict:
+    """One episode: ``x`` (T, OBS_SIZE + 2) float32, ``event`` (T,) bool, ``truncated``, its summary."""
+    k, seed, noise, shield = job
+    env = _env(shield)
+    rng = np.random.default_rng([conf.seed, k, 11])
+    rho = math.exp(-CONTROL_DT_S / conf.noise_tau_s)
+    obs, _ = env.reset(seed=seed)
+    contract = env.current.unwrapped.core.conf.contract
+    n = np.zeros(2)
+    xs, events = [], []
+    truncated = terminated = False
+    steps = 0
+    info: dict = {}
+    while not (terminated or truncated):
+        n = rho * n + math.sqrt(1.0 - rho * rho) * noise * rng.standard_normal(2)
+        delta = np.array([0.0, n[0], n[1]], np.float32)
+        prev = obs
+        obs, _, terminated, truncated, info = env.step(delta)
+        v, w = info["command_v_m_s"], info["command_omega_rad_s"]
+        xs.append(np.concatenate([prev, [v / contract.v_full_m_s, w / contract.omega_full_rad_s]]))
+        events.append(bool(info["fall"] or info["collision"]))
+        steps += 1
+        if conf.max_steps is not None and steps >= conf.max_steps and not terminated:
+            truncated = True
+    return {"index": k, "x": np.asarray(xs, np.float32), "event": np.asarray(events, bool),
+            "truncated": bool(truncated and not terminated), "noise": noise, "shield": shield,
+            "events": list(info.get("events", ())), "scenario": info.get("scenario"),
+            "user": info.get("user"),
+            "stick_full": (contract.v_full_m_s, contract.omega_full_rad_s)}
+
+
+def _worker(args):
+    job, conf = args
+    return rollout(job, conf)
+
+
+def collect(conf: CriticConf, progress: bool = True) -> list[dict]:
+    """Every rollout of :func:`episode_plan`, in ``conf.workers`` processes, in plan order."""
+    jobs = [(job, conf) for job in episode_plan(conf)]
+    bar = _bar(len(jobs), "rollouts", progress)
+    out: list[dict] = []
+
+    def done(result: dict) -> None:
+        out.append(result)
+        bar.update(1)
+        bar.set_postfix(events=sum(int(r["event"].any()) for r in out),
+                        steps=sum(len(r["event"]) for r in out))
+
+    try:
+        if conf.workers == 1:
+            for job in jobs:
+                done(_worker(job))
+        else:
+            with mp.get_context("spawn").Pool(conf.workers) as pool:
+                for result in pool.imap_unordered(_worker, jobs):
+                    done(result)
+    finally:
+        bar.close()
+    return sorted(out, key=lambda r: r["index"])
+
+
+def _bar(total: int, desc: str, progress: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="ep", disable=not progress)
+
+
+# ------------------------------------------------------------------------------------------ labels
+def label(event: np.ndarray, truncated: bool, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """(y, keep) of one episode: y[t] = an event at a step in [t, t + horizon); keep drops the last
+    ``horizon`` steps of an episode cut by the time limit."""
+    e = np.asarray(event, bool)
+    n = len(e)
+    y = np.zeros(n, bool)
+    for t in np.flatnonzero(e):
+        y[max(0, t - horizon + 1): t + 1] = True
+    keep = np.ones(n, bool)
+    if truncated:
+        keep[max(0, n - horizon):] = False
+    return y, keep
+
+
+def dataset(rollouts: list[dict], horizon: int) -> dict[str, np.ndarray]:
+    """Stacked ``x``, ``y``, ``episode`` (index) and ``plain`` (the episode had no noise and the shield on:
+    the classical stack as it ships) arrays of the kept steps of ``rollouts``."""
+    xs, ys, eps, plain = [], [], [], []
+    for r in rollouts:
+        y, keep = label(r["event"], r["truncated"], horizon)
+        n = int(keep.sum())
+        xs.append(r["x"][keep])
+        ys.append(y[keep])
+        eps.append(np.full(n, r["index"], np.int64))
+        plain.append(np.full(n, r["noise"] == 0.0 and r["shield"], bool))
+    if not xs:
+        raise ConfigError("no rollouts to learn from")
+    return {"x": np.concatenate(xs), "y": np.concatenate(ys), "episode": np.concatenate(eps),
+            "plain": np.concatenate(plain)}
+
+
+# ------------------------------------------------------------------------------------------ fit
+def roc_auc(y: np.ndarray, score: np.ndarray) -> float | None:
+    """Area under the ROC curve (the Mann-Whitney statistic, ties half); None with one class only."""
+    from scipy.stats import rankdata
+
+    y = np.asarray(y, bool)
+    n1, n0 = int(y.sum()), int((~y).sum())
+    if n1 == 0 or n0 == 0:
+        return None
+    r = rankdata(score)
+    return float((r[y].sum() - n1 * (n1 + 1) / 2.0) / (n1 * n0))
+
+
+def fit(data: dict[str, np.ndarray], conf: CriticConf, progress: bool = True):
+    """(layers, metrics): the critic trained on the training episodes, measured on the held-out ones."""
+    import torch
+
+    torch.manual_seed(conf.seed)
+    torch.set_num_threads(max(1, conf.workers))
+    rng = np.random.default_rng([conf.seed, 13])
+    episodes = np.unique(data["episode"])
+    held = rng.choice(episodes, size=max(1, round(conf.holdout_share * len(episodes))), replace=False)
+    is_held = np.isin(data["episode"], held)
+    x_tr, y_tr = data["x"][~is_held], data["y"][~is_held]
+    if not y_tr.any():
+        raise ConfigError("the training rollouts hold no fall or collision: collect more episodes")
+    sizes = [OBS_SIZE + 2, *conf.hidden, 1]
+    mods = []
+    for a, b in itertools.pairwise(sizes):
+        mods += [torch.nn.Linear(a, b), torch.nn.Tanh()]
+    net = torch.nn.Sequential(*mods[:-1])
+    pos_weight = torch.tensor(float((~y_tr).sum()) / float(y_tr.sum()))
+    loss_fn = torch.nn.BCEWithLogitsLoss(pos_weight=pos_weight)
+    opt = torch.optim.Adam(net.parameters(), lr=conf.learning_rate, weight_decay=conf.weight_decay)
+    xt, yt = torch.as_tensor(x_tr), torch.as_tensor(y_tr.astype(np.float32))
+    gen = torch.Generator().manual_seed(conf.seed)
+    bar = _bar(conf.epochs, "fit", progress)
+    for _ in range(conf.epochs):
+        order = torch.randperm(len(xt), generator=gen)
+        total = 0.0
+        for i in range(0, len(xt), conf.batch_size):
+            idx = order[i:i + conf.batch_size]
+            opt.zero_grad()
+            loss = loss_fn(net(xt[idx]).squeeze(-1), yt[idx])
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(idx)
+        bar.set_postfix(loss=f"{total / len(xt):.4f}")
+        bar.update(1)
+    bar.close()
+    linears = [m for m in net if isinstance(m, torch.nn.Linear)]
+    layers = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in linears]
+    metrics = {"train_steps": len(x_tr), "train_positive": int(y_tr.sum()),
+               **holdout_metrics(layers, data, is_held, conf)}
+    return layers, metrics
+
+
+SWEEP = (0.3, 0.5, 0.7, 0.8, 0.9, 0.95, 0.98)
+"""Thresholds the held-out metrics are also given at (``holdout_sweep``)."""
+
+
+def holdout_metrics(layers, data: dict[str, np.ndarray], is_held: np.ndarray, conf: CriticConf) -> dict:
+    """On the held-out episodes: ROC AUC; at the threshold (and at each of :data:`SWEEP`) the share of
+    steps above it (all, and of the ``plain`` episodes: how often the filter would act on the stack as it
+    ships) and the events with a step above it within the horizon before."""
+    x, y, ep = data["x"][is_held], data["y"][is_held], data["episode"][is_held]
+    plain = data["plain"][is_held]
+    p = mlp_risk(layers, x)
+    event_eps = np.unique(ep[y])
+
+    def at(threshold: float) -> dict:
+        flagged = p > threshold
+        caught = sum(bool(flagged[(ep == e) & y].any()) for e in event_eps)
+        return {"flagged_share": float(flagged.mean()) if len(y) else None,
+                "plain_flagged_share": float(flagged[plain].mean()) if plain.any() else None,
+                "events_flagged": int(caught)}
+
+    own = at(conf.threshold)
+    return {"holdout_steps": len(y), "holdout_positive": int(y.sum()), "holdout_auc": roc_auc(y, p),
+            "holdout_flagged_share": own["flagged_share"],
+            "holdout_plain_flagged_share": own["plain_flagged_share"],
+            "holdout_events": len(event_eps), "holdout_events_flagged": own["events_flagged"],
+            "holdout_sweep": {str(t): at(t) for t in SWEEP}}
+
+
+def filter_meta(conf: CriticConf, stick_full: tuple[float, float]) -> dict:
+    """The ``meta`` entry of the model file (:data:`policies.safety_filter.META_KEYS`); ``stick_full``:
+    the speed (m/s) and yaw rate (rad/s) of a full stick in the rollouts (the critic's command scale)."""
+    return {"horizon_s": conf.horizon_s, "threshold": conf.threshold,
+            "speed_scales": list(conf.speed_scales), "turn_offsets_rad_s": list(conf.turn_offsets_rad_s),
+            "v_full_m_s": float(stick_full[0]), "omega_full_rad_s": float(stick_full[1]),
+            "spec": action_spec(WIDE, FILTER_RESIDUAL)}
+
+
+def save_rollouts(rollouts: list[dict], path: str | Path) -> Path:
+    """The rollouts as one ``.npz`` (x, event, and per episode: length, index, truncated, noise, shield,
+    the stick's full scale)."""
+    lengths = np.array([len(r["event"]) for r in rollouts], np.int64)
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(p, x=np.concatenate([r["x"] for r in rollouts]),
+                        event=np.concatenate([r["event"] for r in rollouts]), lengths=lengths,
+                        index=np.array([r["index"] for r in rollouts]),
+                        truncated=np.array([r["truncated"] for r in rollouts]),
+                        noise=np.array([r["noise"] for r in rollouts]),
+                        shield=np.array([r["shield"] for r in rollouts]),
+                        stick_full=np.array([r["stick_full"] for r in rollouts], float))
+    return p
+
+
+def load_rollouts(path: str | Path) -> list[dict]:
+    """What :func:`save_rollouts` wrote."""
+    try:
+        with np.load(path, allow_pickle=False) as d:
+            bounds = np.concatenate([[0], np.cumsum(d["lengths"])])
+            return [{"index": int(d["index"][k]), "x": d["x"][a:b], "event": d["event"][a:b],
+                     "truncated": bool(d["truncated"][k]), "noise": float(d["noise"][k]),
+                     "shield": bool(d["shield"][k]), "stick_full": tuple(d["stick_full"][k])}
+                    for k, (a, b) in enumerate(itertools.pairwise(bounds))]
+    except (OSError, ValueError, KeyError) as exc:
+        raise ConfigError(f"cannot read the rollouts {path}: {exc}") from exc
+
+
+def train_critic(conf: CriticConf, out_dir: str | Path, rollouts_path: str | Path | None = None,
+                 progress: bool = True) -> dict:
+    """Collect (or read ``rollouts_path``), label, fit; write ``rollouts.npz``, ``safety_filter.npz`` and
+    return the summary (counts, timings, held-out metrics)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    if rollouts_path is not None:
+        rollouts = load_rollouts(rollouts_path)
+    else:
+        rollouts = collect(conf, progress)
+        save_rollouts(rollouts, out / "rollouts.npz")
+    t_collect = time.perf_counter() - t0
+    data = dataset(rollouts, conf.horizon_steps)
+    t1 = time.perf_counter()
+    layers, metrics = fit(data, conf, progress)
+    scales = {tuple(r["stick_full"]) for r in rollouts}
+    if len(scales) != 1:
+        raise ConfigError(f"the rollouts mix stick scales {sorted(scales)}: one critic cannot read them all")
+    path = save_filter(out / "safety_filter.npz", layers, filter_meta(conf, scales.pop()))
+    steps = int(sum(len(r["event"]) for r in rollouts))
+    summary = {"model": str(path), "episodes": len(rollouts), "steps": steps,
+               "events": int(sum(int(r["event"].any()) for r in rollouts)),
+               "collect_s": round(t_collect, 1), "steps_per_s": round(steps / max(t_collect, 1e-9), 1),
+               "fit_s": round(time.perf_counter() - t1, 1), **metrics}
+    log.info("safety critic: %s", summary)
+    return summary
+
+
+__all__ = ["CriticConf", "collect", "dataset", "episode_plan", "fit", "holdout_metrics", "label",
+           "load_rollouts", "roc_auc", "rollout", "save_rollouts", "train_critic"]

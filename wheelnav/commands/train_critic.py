@@ -1,0 +1,42 @@
+"""``wheelnav train-critic``: rollouts, labels and the supervised safety critic of the learned safety filter
+(train/safety_critic.py); the model (``safety_filter.npz``) and a summary in --out."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from datetime import datetime
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--episodes", type=int, default=None, metavar="N", help="rollouts (default 400)")
+    parser.add_argument("--workers", type=int, default=None, metavar="K",
+                        help="rollout processes (default 2)")
+    parser.add_argument("--seed", type=int, default=None, metavar="S",
+                        help="seed of the rollouts and the fit")
+    parser.add_argument("--max-steps", type=int, default=None, metavar="N",
+                        help="cut each rollout after N steps")
+    parser.add_argument("--threshold", type=float, default=None, metavar="P",
+                        help="risk above which the filter acts (default 0.5)")
+    parser.add_argument("--epochs", type=int, default=None, metavar="N", help="passes over the data")
+    parser.add_argument("--rollouts", default=None, metavar="FILE.npz",
+                        help="fit on these rollouts (a previous run's rollouts.npz) instead of collecting")
+    parser.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/critic-DATE)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def run(args: argparse.Namespace) -> int:
+    from train.safety_critic import CriticConf, train_critic
+
+    overrides = {"episodes": args.episodes, "workers": args.workers, "seed": args.seed,
+                 "max_steps": args.max_steps, "threshold": args.threshold, "epochs": args.epochs}
+    conf = dataclasses.replace(CriticConf(), **{k: v for k, v in overrides.items() if v is not None})
+    out = Path(args.out or f"runs/critic-{datetime.now():%Y%m%d-%H%M%S}")
+    print(f"wheelnav train-critic: {conf.episodes} rollouts, {conf.workers} workers, seed {conf.seed} "
+          f"-> {out}", flush=True)
+    summary = train_critic(conf, out, rollouts_path=args.rollouts, progress=not args.no_progress)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(json.dumps(summary, indent=2))
+    return 0

@@ -10,9 +10,10 @@ command (v m/s, ω rad/s). On every tick the filter
    :func:`policies.contract.nearest_action`) and its risk;
 2. keeps it when the risk is at most ``threshold``: the residual is zero and the chair drives exactly as
    the classical stack would;
-3. otherwise tries the candidates ``(s x v, ω + dω)`` for s in ``speed_scales`` and dω in
-   ``turn_offsets_rad_s`` and executes the one nearest the base command (in units of full stick) among
-   those at most ``threshold``; when none is, the one of least risk.
+3. otherwise tries the candidates ``(s x v, s x ω + dω)`` for s in ``speed_scales`` and dω in
+   ``turn_offsets_rad_s`` (s < 1 slows the chair along the same arc, s = 0 with dω = 0 stops it, dω
+   steers) and executes the one nearest the base command (in units of full stick) among those at most
+   ``threshold``; when none is, the one of least risk.
 
 Every candidate drives no faster than the base and never the other way (the speed cap of
 :func:`policies.contract.cap_speed`): the filter can slow the chair, stop it or steer it, never push it.
@@ -127,7 +128,7 @@ class SafetyFilterModel(ResidualModel):
         _, vb, wb = self.base_command(obs)
         scale, turn = np.meshgrid(self._scales, self._turns, indexing="ij")
         v = np.concatenate([[vb], (scale * vb).ravel()])
-        w = np.concatenate([[wb], (wb + turn).ravel()])
+        w = np.concatenate([[wb], (scale * wb + turn).ravel()])
         w = np.clip(w, -self.contract.omega_max_rad_s, self.contract.omega_max_rad_s)
         p = self.risk(obs, v, w)
         if p[0] <= self.threshold:

@@ -60,15 +60,16 @@ def test_the_filter_keeps_a_safe_base_command_and_slows_a_risky_one_to_the_neare
     assert np.array_equal(model.delta(slow), np.zeros(3, np.float32))
     fast = _obs(auto=(0.9, 0.2), classical=(0.9, 0.2))
     v, w = _executed(model, fast)
-    # candidates 0.7 x 0.9 = 0.63 (risky), 0.4 x 0.9 = 0.36 (safe): the nearer safe one, same turn rate
-    assert v == pytest.approx(0.36, abs=1e-5) and w == pytest.approx(0.2, abs=1e-5)
+    # candidates 0.7 x 0.9 = 0.63 (risky), 0.4 x 0.9 = 0.36 (safe): the nearer safe one, on the same arc
+    assert v == pytest.approx(0.36, abs=1e-5) and w == pytest.approx(0.08, abs=1e-5)
     assert model.risk(fast, [v], [w])[0] <= model.threshold
 
 
 def test_with_every_candidate_risky_the_filter_takes_the_least_risk(tmp_path):
     model = SafetyFilterModel(_save(tmp_path, _speed_critic(-0.5, gain=2.0)))  # risky whatever the speed
-    v, _ = _executed(model, _obs(auto=(0.9, 0.0), classical=(0.9, 0.0)))
-    assert v == pytest.approx(0.0, abs=1e-6)  # the stop: the least speed, the least risk
+    v, w = _executed(model, _obs(auto=(0.9, 0.4), classical=(0.9, 0.4)))
+    assert v == pytest.approx(0.0, abs=1e-6)  # the least speed, the least risk ...
+    assert w == pytest.approx(0.3, abs=1e-6)  # ... and of those (this critic reads v alone) the nearest
 
 
 def test_the_filter_never_drives_faster_than_the_base_nor_the_other_way(tmp_path):
@@ -134,8 +135,8 @@ def _synthetic_rollouts(rng, n=40, length=120):
     out = []
     for k in range(n):
         x = rng.uniform(-1, 1, (length, OBS_SIZE + 2)).astype(np.float32)
-        out.append({"index": k, "x": x, "event": x[:, V_IN] > 0.6, "truncated": False, "noise": 0.0,
-                    "shield": False, "stick_full": (1.0, 1.0)})
+        out.append({"index": k, "seed": k, "x": x, "event": x[:, V_IN] > 0.6, "truncated": False,
+                    "noise": 0.0, "shield": False, "stick_full": (1.0, 1.0)})
     return out
 
 
@@ -195,3 +196,27 @@ def test_the_learned_factory_runs_a_filter_file_as_the_chair_would(tmp_path):
     assert policy.describe()["backend"] == "numpy" and policy.describe()["base"] == "imitate"
     assert policy.residual.cap_speed and policy.core.conf.shield
     assert make_policy(_save(tmp_path, _speed_critic(0.5)), shield=False).name == "learned-noshield"
+
+
+def test_an_interrupted_collection_resumes_from_its_checkpoint_and_refuses_another_plan(tmp_path,
+                                                                                         monkeypatch):
+    import train.safety_critic as sc
+
+    ran = []
+
+    def fake_worker(args):
+        (k, seed, noise, shield), _ = args
+        ran.append(k)
+        x = np.zeros((4, OBS_SIZE + 2), np.float32)
+        return {"index": k, "seed": seed, "x": x, "event": np.zeros(4, bool), "truncated": True,
+                "noise": noise, "shield": shield, "stick_full": (1.0, 1.0)}
+
+    monkeypatch.setattr(sc, "_worker", fake_worker)
+    path = tmp_path / "rollouts.npz"
+    conf = dataclasses.replace(CriticConf(), episodes=3, workers=1)
+    assert [r["index"] for r in sc.collect(conf, progress=False, checkpoint=path)] == [0, 1, 2]
+    ran.clear()
+    more = sc.collect(dataclasses.replace(conf, episodes=5), progress=False, checkpoint=path)
+    assert ran == [3, 4] and [r["index"] for r in more] == [0, 1, 2, 3, 4]
+    with pytest.raises(ConfigError, match="another plan"):
+        sc.collect(dataclasses.replace(conf, seed=1), progress=False, checkpoint=path)

@@ -27,6 +27,7 @@ import itertools
 import logging
 import math
 import multiprocessing as mp
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -65,7 +66,8 @@ class CriticConf:
     holdout_share: float = 0.2
     threshold: float = 0.5
     """Risk above which the filter replaces the base command (a probability under the balanced loss)."""
-    speed_scales: tuple[float, ...] = (0.7, 0.4, 0.0)
+    speed_scales: tuple[float, ...] = (1.0, 0.7, 0.4, 0.0)
+    """The filter's candidates: (s x v, s x ω + dω) for each scale s and each of ``turn_offsets_rad_s``."""
     turn_offsets_rad_s: tuple[float, ...] = (-0.6, -0.3, 0.0, 0.3, 0.6)
 
     def __post_init__(self) -> None:
@@ -138,7 +140,7 @@ def rollout(job: tuple[int, int, float, bool], conf: CriticConf) -> dict:
         steps += 1
         if conf.max_steps is not None and steps >= conf.max_steps and not terminated:
             truncated = True
-    return {"index": k, "x": np.asarray(xs, np.float32), "event": np.asarray(events, bool),
+    return {"index": k, "seed": seed, "x": np.asarray(xs, np.float32), "event": np.asarray(events, bool),
             "truncated": bool(truncated and not terminated), "noise": noise, "shield": shield,
             "events": list(info.get("events", ())), "scenario": info.get("scenario"),
             "user": info.get("user"),
@@ -150,14 +152,30 @@ def _worker(args):
     return rollout(job, conf)
 
 
-def collect(conf: CriticConf, progress: bool = True) -> list[dict]:
-    """Every rollout of :func:`episode_plan`, in ``conf.workers`` processes, in plan order."""
-    jobs = [(job, conf) for job in episode_plan(conf)]
-    bar = _bar(len(jobs), "rollouts", progress)
+def collect(conf: CriticConf, progress: bool = True, checkpoint: str | Path | None = None,
+            save_every: int = 25) -> list[dict]:
+    """Every rollout of :func:`episode_plan`, in ``conf.workers`` processes, in plan order.
+
+    With ``checkpoint`` (an ``.npz`` of :func:`save_rollouts`), the rollouts done are saved there every
+    ``save_every`` episodes and at the end, and those already in it are not run again: an interrupted
+    collection resumes where it stopped. A checkpoint from another plan is a ConfigError."""
+    plan = episode_plan(conf)
     out: list[dict] = []
+    if checkpoint is not None and Path(checkpoint).is_file():
+        out = _matching(load_rollouts(checkpoint), plan, checkpoint)
+        log.info("resuming: %d of %d rollouts in %s", len(out), len(plan), checkpoint)
+    have = {r["index"] for r in out}
+    jobs = [(job, conf) for job in plan if job[0] not in have]
+    bar = _bar(len(plan), "rollouts", progress)
+    bar.update(len(out))
+    fresh = 0
 
     def done(result: dict) -> None:
+        nonlocal fresh
         out.append(result)
+        fresh += 1
+        if checkpoint is not None and fresh % save_every == 0:
+            save_rollouts(sorted(out, key=lambda r: r["index"]), checkpoint)
         bar.update(1)
         bar.set_postfix(events=sum(int(r["event"].any()) for r in out),
                         steps=sum(len(r["event"]) for r in out))
@@ -172,7 +190,18 @@ def collect(conf: CriticConf, progress: bool = True) -> list[dict]:
                     done(result)
     finally:
         bar.close()
+        if checkpoint is not None and out:
+            save_rollouts(sorted(out, key=lambda r: r["index"]), checkpoint)
     return sorted(out, key=lambda r: r["index"])
+
+
+def _matching(saved: list[dict], plan: list[tuple[int, int, float, bool]], path) -> list[dict]:
+    by_index = {k: (seed, noise, shield) for k, seed, noise, shield in plan}
+    for r in saved:
+        if by_index.get(r["index"]) != (r["seed"], r["noise"], r["shield"]):
+            raise ConfigError(f"{path} holds rollout {r['index']} of another plan (seed, episodes or "
+                              f"noise levels differ): choose another --out")
+    return saved
 
 
 def _bar(total: int, desc: str, progress: bool):
@@ -308,18 +337,22 @@ def filter_meta(conf: CriticConf, stick_full: tuple[float, float]) -> dict:
 
 
 def save_rollouts(rollouts: list[dict], path: str | Path) -> Path:
-    """The rollouts as one ``.npz`` (x, event, and per episode: length, index, truncated, noise, shield,
-    the stick's full scale)."""
+    """The rollouts as one ``.npz`` (x, event, and per episode: length, index, env seed, truncated, noise,
+    shield, the stick's full scale), written whole to a temporary file and then renamed."""
     lengths = np.array([len(r["event"]) for r in rollouts], np.int64)
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(p, x=np.concatenate([r["x"] for r in rollouts]),
-                        event=np.concatenate([r["event"] for r in rollouts]), lengths=lengths,
-                        index=np.array([r["index"] for r in rollouts]),
-                        truncated=np.array([r["truncated"] for r in rollouts]),
-                        noise=np.array([r["noise"] for r in rollouts]),
-                        shield=np.array([r["shield"] for r in rollouts]),
-                        stick_full=np.array([r["stick_full"] for r in rollouts], float))
+    tmp = p.with_name(p.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        np.savez_compressed(fh, x=np.concatenate([r["x"] for r in rollouts]),
+                            event=np.concatenate([r["event"] for r in rollouts]), lengths=lengths,
+                            index=np.array([r["index"] for r in rollouts]),
+                            seed=np.array([r["seed"] for r in rollouts], np.int64),
+                            truncated=np.array([r["truncated"] for r in rollouts]),
+                            noise=np.array([r["noise"] for r in rollouts]),
+                            shield=np.array([r["shield"] for r in rollouts]),
+                            stick_full=np.array([r["stick_full"] for r in rollouts], float))
+    os.replace(tmp, p)
     return p
 
 
@@ -328,9 +361,11 @@ def load_rollouts(path: str | Path) -> list[dict]:
     try:
         with np.load(path, allow_pickle=False) as d:
             bounds = np.concatenate([[0], np.cumsum(d["lengths"])])
-            return [{"index": int(d["index"][k]), "x": d["x"][a:b], "event": d["event"][a:b],
-                     "truncated": bool(d["truncated"][k]), "noise": float(d["noise"][k]),
-                     "shield": bool(d["shield"][k]), "stick_full": tuple(d["stick_full"][k])}
+            seeds = d["seed"] if "seed" in d.files else np.full(len(d["lengths"]), -1)  # older files
+            return [{"index": int(d["index"][k]), "seed": int(seeds[k]), "x": d["x"][a:b],
+                     "event": d["event"][a:b], "truncated": bool(d["truncated"][k]),
+                     "noise": float(d["noise"][k]), "shield": bool(d["shield"][k]),
+                     "stick_full": tuple(d["stick_full"][k])}
                     for k, (a, b) in enumerate(itertools.pairwise(bounds))]
     except (OSError, ValueError, KeyError) as exc:
         raise ConfigError(f"cannot read the rollouts {path}: {exc}") from exc
@@ -338,16 +373,16 @@ def load_rollouts(path: str | Path) -> list[dict]:
 
 def train_critic(conf: CriticConf, out_dir: str | Path, rollouts_path: str | Path | None = None,
                  progress: bool = True) -> dict:
-    """Collect (or read ``rollouts_path``), label, fit; write ``rollouts.npz``, ``safety_filter.npz`` and
-    return the summary (counts, timings, held-out metrics)."""
+    """Collect (or read ``rollouts_path``), label, fit; write ``rollouts.npz`` (resumed when the same
+    command is run again on the same ``out_dir``), ``safety_filter.npz`` and return the summary (counts,
+    timings, held-out metrics)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     if rollouts_path is not None:
         rollouts = load_rollouts(rollouts_path)
     else:
-        rollouts = collect(conf, progress)
-        save_rollouts(rollouts, out / "rollouts.npz")
+        rollouts = collect(conf, progress, checkpoint=out / "rollouts.npz")
     t_collect = time.perf_counter() - t0
     data = dataset(rollouts, conf.horizon_steps)
     t1 = time.perf_counter()

@@ -161,6 +161,10 @@ def test_rollouts_round_trip_through_their_file(tmp_path):
         assert b["stick_full"] == (1.0, 1.0)
     with pytest.raises(ConfigError, match="cannot read"):
         load_rollouts(tmp_path / "missing.npz")
+    other = tmp_path / "other.npz"
+    np.savez(other, x=np.zeros(3))
+    with pytest.raises(ConfigError, match="not a rollouts file"):
+        load_rollouts(other)
 
 
 def test_a_rollout_in_pybullet_is_deterministic_and_records_what_the_chair_executed():

@@ -357,18 +357,23 @@ def save_rollouts(rollouts: list[dict], path: str | Path) -> Path:
 
 
 def load_rollouts(path: str | Path) -> list[dict]:
-    """What :func:`save_rollouts` wrote."""
+    """What :func:`save_rollouts` wrote (each array of the file read once: an ``NpzFile`` decompresses an
+    array again on every access)."""
     try:
         with np.load(path, allow_pickle=False) as d:
-            bounds = np.concatenate([[0], np.cumsum(d["lengths"])])
-            seeds = d["seed"] if "seed" in d.files else np.full(len(d["lengths"]), -1)  # older files
-            return [{"index": int(d["index"][k]), "seed": int(seeds[k]), "x": d["x"][a:b],
-                     "event": d["event"][a:b], "truncated": bool(d["truncated"][k]),
-                     "noise": float(d["noise"][k]), "shield": bool(d["shield"][k]),
-                     "stick_full": tuple(d["stick_full"][k])}
-                    for k, (a, b) in enumerate(itertools.pairwise(bounds))]
-    except (OSError, ValueError, KeyError) as exc:
+            a = {name: d[name] for name in d.files}
+    except (OSError, ValueError) as exc:
         raise ConfigError(f"cannot read the rollouts {path}: {exc}") from exc
+    try:
+        bounds = np.concatenate([[0], np.cumsum(a["lengths"])])
+        seeds = a.get("seed", np.full(len(a["lengths"]), -1))  # files before the seed was kept
+        return [{"index": int(a["index"][k]), "seed": int(seeds[k]), "x": a["x"][lo:hi],
+                 "event": a["event"][lo:hi], "truncated": bool(a["truncated"][k]),
+                 "noise": float(a["noise"][k]), "shield": bool(a["shield"][k]),
+                 "stick_full": tuple(float(v) for v in a["stick_full"][k])}
+                for k, (lo, hi) in enumerate(itertools.pairwise(bounds))]
+    except (KeyError, IndexError) as exc:
+        raise ConfigError(f"{path}: not a rollouts file ({exc})") from exc
 
 
 def train_critic(conf: CriticConf, out_dir: str | Path, rollouts_path: str | Path | None = None,

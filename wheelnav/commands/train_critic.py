@@ -34,8 +34,9 @@ def run(args: argparse.Namespace) -> int:
                  "max_steps": args.max_steps, "threshold": args.threshold, "epochs": args.epochs}
     conf = dataclasses.replace(CriticConf(), **{k: v for k, v in overrides.items() if v is not None})
     out = Path(args.out or f"runs/critic-{datetime.now():%Y%m%d-%H%M%S}")
-    print(f"wheelnav train-critic: {conf.episodes} rollouts, {conf.workers} workers, seed {conf.seed} "
-          f"-> {out}", flush=True)
+    source = (f"the rollouts of {args.rollouts}" if args.rollouts else
+              f"{conf.episodes} rollouts, {conf.workers} workers")
+    print(f"wheelnav train-critic: {source}, seed {conf.seed} -> {out}", flush=True)
     summary = train_critic(conf, out, rollouts_path=args.rollouts, progress=not args.no_progress)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))

@@ -123,9 +123,9 @@ class SafetyFilterModel(ResidualModel):
                             (v / c.v_full_m_s)[:, None], (w / c.omega_full_rad_s)[:, None]], axis=1)
         return mlp_risk(self.layers, np.clip(x, -2.0, 2.0))
 
-    def choose(self, obs: np.ndarray) -> tuple[float, float, float]:
-        """(v m/s, ω rad/s, risk) the filter executes on ``obs`` (module docstring, steps 1-3)."""
-        _, vb, wb = self.base_command(obs)
+    def choose(self, obs: np.ndarray, vb: float, wb: float) -> tuple[float, float, float]:
+        """(v m/s, ω rad/s, risk) the filter executes on ``obs`` whose base command is (vb, wb)
+        (:meth:`base_command`; module docstring, steps 1-3)."""
         scale, turn = np.meshgrid(self._scales, self._turns, indexing="ij")
         v = np.concatenate([[vb], (scale * vb).ravel()])
         w = np.concatenate([[wb], (scale * wb + turn).ravel()])
@@ -145,7 +145,7 @@ class SafetyFilterModel(ResidualModel):
     def delta(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, np.float32)
         base, vb, wb = self.base_command(obs)
-        v, w, _ = self.choose(obs)
+        v, w, _ = self.choose(obs, vb, wb)
         c = self.contract
         action = base.astype(float).copy()
         action[1] = np.clip(action[1] + (v - vb) / c.dv_max_m_s, -1.0, 1.0)

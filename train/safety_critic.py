@@ -169,16 +169,19 @@ def collect(conf: CriticConf, progress: bool = True, checkpoint: str | Path | No
     bar = _bar(len(plan), "rollouts", progress)
     bar.update(len(out))
     fresh = 0
+    events = sum(int(r["event"].any()) for r in out)
+    steps = sum(len(r["event"]) for r in out)
 
     def done(result: dict) -> None:
-        nonlocal fresh
+        nonlocal fresh, events, steps
         out.append(result)
         fresh += 1
+        events += int(result["event"].any())
+        steps += len(result["event"])
         if checkpoint is not None and fresh % save_every == 0:
             save_rollouts(sorted(out, key=lambda r: r["index"]), checkpoint)
         bar.update(1)
-        bar.set_postfix(events=sum(int(r["event"].any()) for r in out),
-                        steps=sum(len(r["event"]) for r in out))
+        bar.set_postfix(events=events, steps=steps)
 
     try:
         if conf.workers == 1:

@@ -90,8 +90,8 @@ class SafetyFilterModel(ResidualModel):
         self.contract = ContractConf(dv_max_m_s=WIDE.dv_max_m_s, domega_max_rad_s=WIDE.domega_max_rad_s,
                                      v_full_m_s=float(meta["v_full_m_s"]),
                                      omega_full_rad_s=float(meta["omega_full_rad_s"]))
-        self._scales = np.array([float(s) for s in meta["speed_scales"]], np.float32)
-        self._turns = np.array([float(t) for t in meta["turn_offsets_rad_s"]], np.float32)
+        self.speed_scales = np.array([float(s) for s in meta["speed_scales"]], np.float32)
+        self.turn_offsets = np.array([float(t) for t in meta["turn_offsets_rad_s"]], np.float32)
 
     def _check(self, meta: dict) -> None:
         missing = [k for k in META_KEYS if k not in meta]
@@ -110,9 +110,7 @@ class SafetyFilterModel(ResidualModel):
 
     def base_command(self, obs: np.ndarray) -> tuple[np.ndarray, float, float]:
         """The base action (float32 (3,)) and the command it executes (v m/s, ω rad/s, before limits)."""
-        base = base_action(obs, FILTER_RESIDUAL, self.contract)
-        v, w = blended(decode_action(base, self.contract), *observed_commands(obs, self.contract))
-        return base, v, w
+        return base_command(obs, self.contract)
 
     def risk(self, obs: np.ndarray, v_m_s, omega_rad_s) -> np.ndarray:
         """The critic's probability (B,) of a fall or collision for commands (B,) on one observation."""
@@ -126,10 +124,7 @@ class SafetyFilterModel(ResidualModel):
     def choose(self, obs: np.ndarray, vb: float, wb: float) -> tuple[float, float, float]:
         """(v m/s, ω rad/s, risk) the filter executes on ``obs`` whose base command is (vb, wb)
         (:meth:`base_command`; module docstring, steps 1-3)."""
-        scale, turn = np.meshgrid(self._scales, self._turns, indexing="ij")
-        v = np.concatenate([[vb], (scale * vb).ravel()])
-        w = np.concatenate([[wb], (scale * wb + turn).ravel()])
-        w = np.clip(w, -self.contract.omega_max_rad_s, self.contract.omega_max_rad_s)
+        v, w = candidate_commands(vb, wb, self.speed_scales, self.turn_offsets, self.contract.omega_max_rad_s)
         p = self.risk(obs, v, w)
         if p[0] <= self.threshold:
             return float(vb), float(wb), float(p[0])
@@ -146,11 +141,35 @@ class SafetyFilterModel(ResidualModel):
         obs = np.asarray(obs, np.float32)
         base, vb, wb = self.base_command(obs)
         v, w, _ = self.choose(obs, vb, wb)
-        c = self.contract
-        action = base.astype(float).copy()
-        action[1] = np.clip(action[1] + (v - vb) / c.dv_max_m_s, -1.0, 1.0)
-        action[2] = np.clip(action[2] + (w - wb) / c.domega_max_rad_s, -1.0, 1.0)
-        return (action - base).astype(np.float32)
+        return residual_for(base, v - vb, w - wb, self.contract)
 
 
-__all__ = ["FILTER_RESIDUAL", "META_KEYS", "WIDE", "SafetyFilterModel", "mlp_risk", "save_filter"]
+def base_command(obs: np.ndarray, contract: ContractConf) -> tuple[np.ndarray, float, float]:
+    """The ``imitate`` base's action (float32 (3,)) on ``obs`` under ``contract`` and the command it
+    executes (v m/s, ω rad/s, before the chair's limits): the classical stack's, as near as the action
+    allows."""
+    base = base_action(obs, FILTER_RESIDUAL, contract)
+    v, w = blended(decode_action(base, contract), *observed_commands(obs, contract))
+    return base, v, w
+
+
+def candidate_commands(vb: float, wb: float, scales, turns,
+                       omega_max_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(v, ω) arrays of the filter's candidates for the base command (vb m/s, wb rad/s): the base first,
+    then ``(s x vb, s x wb + dω)`` for every scale s and turn offset dω (rad/s), ω within the chair's."""
+    scale, turn = np.meshgrid(np.asarray(scales, np.float32), np.asarray(turns, np.float32), indexing="ij")
+    v = np.concatenate([[vb], (scale * vb).ravel()])
+    w = np.concatenate([[wb], (scale * wb + turn).ravel()])
+    return v, np.clip(w, -omega_max_rad_s, omega_max_rad_s)
+
+
+def residual_for(base: np.ndarray, dv_m_s: float, domega_rad_s: float, contract: ContractConf) -> np.ndarray:
+    """The residual (float32 (3,)) that moves the base action's command by (dv m/s, dω rad/s)."""
+    action = np.asarray(base, float).copy()
+    action[1] = np.clip(action[1] + dv_m_s / contract.dv_max_m_s, -1.0, 1.0)
+    action[2] = np.clip(action[2] + domega_rad_s / contract.domega_max_rad_s, -1.0, 1.0)
+    return (action - base).astype(np.float32)
+
+
+__all__ = ["FILTER_RESIDUAL", "META_KEYS", "WIDE", "SafetyFilterModel", "base_command", "candidate_commands",
+           "mlp_risk", "residual_for", "save_filter"]

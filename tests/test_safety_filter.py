@@ -209,7 +209,7 @@ def test_an_interrupted_collection_resumes_from_its_checkpoint_and_refuses_anoth
     ran = []
 
     def fake_worker(args):
-        (k, seed, noise, shield), _ = args
+        (k, seed, noise, shield), *_ = args
         ran.append(k)
         x = np.zeros((4, OBS_SIZE + 2), np.float32)
         return {"index": k, "seed": seed, "x": x, "event": np.zeros(4, bool), "truncated": True,

@@ -64,6 +64,8 @@ class CriticConf:
     learning_rate: float = 1e-3
     weight_decay: float = 1e-5
     holdout_share: float = 0.2
+    cf_weight: float = 1.0
+    """Total loss weight of the counterfactual rows against the behaviour rows' 1 (:func:`sample_weights`)."""
     threshold: float = 0.5
     """Risk above which the filter replaces the base command (a probability under the balanced loss)."""
     speed_scales: tuple[float, ...] = (1.0, 0.7, 0.4, 0.0)
@@ -116,10 +118,16 @@ def episode_plan(conf: CriticConf) -> list[tuple[int, int, float, bool]]:
     return plan
 
 
-def rollout(job: tuple[int, int, float, bool], conf: CriticConf) -> dict:
-    """One episode: ``x`` (T, OBS_SIZE + 2) float32, ``event`` (T,) bool, ``truncated``, its summary."""
+def rollout(job: tuple[int, int, float, bool], conf: CriticConf, brancher=None) -> dict:
+    """One episode: ``x`` (T, OBS_SIZE + 2) float32, ``event`` (T,) bool, ``truncated``, its summary.
+
+    With a ``brancher`` (:class:`train.counterfactual.Brancher`) the counterfactual labels of its branch
+    points too: ``branch_x`` (B, OBS_SIZE + 2) and ``branch_y`` (B,); the episode itself is the same."""
     k, seed, noise, shield = job
     env = _env(shield)
+    if brancher is not None:
+        brancher.reset()
+    bxs, bys = [], []
     rng = np.random.default_rng([conf.seed, k, 11])
     rho = math.exp(-CONTROL_DT_S / conf.noise_tau_s)
     obs, _ = env.reset(seed=seed)
@@ -133,6 +141,9 @@ def rollout(job: tuple[int, int, float, bool], conf: CriticConf) -> dict:
         n = rho * n + math.sqrt(1.0 - rho * rho) * noise * rng.standard_normal(2)
         delta = np.array([0.0, n[0], n[1]], np.float32)
         prev = obs
+        if brancher is not None and (got := brancher(env, obs, steps)) is not None:
+            bxs.append(got[0])
+            bys.append(got[1])
         obs, _, terminated, truncated, info = env.step(delta)
         v, w = info["command_v_m_s"], info["command_omega_rad_s"]
         xs.append(np.concatenate([prev, [v / contract.v_full_m_s, w / contract.omega_full_rad_s]]))
@@ -140,21 +151,33 @@ def rollout(job: tuple[int, int, float, bool], conf: CriticConf) -> dict:
         steps += 1
         if conf.max_steps is not None and steps >= conf.max_steps and not terminated:
             truncated = True
+    width = OBS_SIZE + 2
     return {"index": k, "seed": seed, "x": np.asarray(xs, np.float32), "event": np.asarray(events, bool),
+            "branch_x": np.concatenate(bxs) if bxs else np.zeros((0, width), np.float32),
+            "branch_y": np.concatenate(bys) if bys else np.zeros(0, bool),
             "truncated": bool(truncated and not terminated), "noise": noise, "shield": shield,
             "events": list(info.get("events", ())), "scenario": info.get("scenario"),
             "user": info.get("user"),
             "stick_full": (contract.v_full_m_s, contract.omega_full_rad_s)}
 
 
+_BRANCHERS: dict = {}
+
+
 def _worker(args):
-    job, conf = args
-    return rollout(job, conf)
+    job, conf, branch = args
+    brancher = None
+    if branch is not None:
+        from train.counterfactual import Brancher
+
+        brancher = _BRANCHERS.setdefault(branch, Brancher(branch))
+    return rollout(job, conf, brancher)
 
 
 def collect(conf: CriticConf, progress: bool = True, checkpoint: str | Path | None = None,
-            save_every: int = 25) -> list[dict]:
-    """Every rollout of :func:`episode_plan`, in ``conf.workers`` processes, in plan order.
+            save_every: int = 25, branch=None) -> list[dict]:
+    """Every rollout of :func:`episode_plan`, in ``conf.workers`` processes, in plan order; with
+    ``branch`` (a :class:`train.counterfactual.BranchConf`) with counterfactual labels.
 
     With ``checkpoint`` (an ``.npz`` of :func:`save_rollouts`), the rollouts done are saved there every
     ``save_every`` episodes and at the end, and those already in it are not run again: an interrupted
@@ -165,29 +188,34 @@ def collect(conf: CriticConf, progress: bool = True, checkpoint: str | Path | No
         out = _matching(load_rollouts(checkpoint), plan, checkpoint)
         log.info("resuming: %d of %d rollouts in %s", len(out), len(plan), checkpoint)
     have = {r["index"] for r in out}
-    jobs = [(job, conf) for job in plan if job[0] not in have]
+    jobs = [(job, conf, branch) for job in plan if job[0] not in have]
     bar = _bar(len(plan), "rollouts", progress)
     bar.update(len(out))
     fresh = 0
     events = sum(int(r["event"].any()) for r in out)
     steps = sum(len(r["event"]) for r in out)
+    branches = sum(len(_branch(r)[1]) for r in out)
 
     def done(result: dict) -> None:
-        nonlocal fresh, events, steps
+        nonlocal fresh, events, steps, branches
         out.append(result)
         fresh += 1
         events += int(result["event"].any())
         steps += len(result["event"])
+        branches += len(_branch(result)[1])
         if checkpoint is not None and fresh % save_every == 0:
             save_rollouts(sorted(out, key=lambda r: r["index"]), checkpoint)
         bar.update(1)
-        bar.set_postfix(events=events, steps=steps)
+        bar.set_postfix(events=events, steps=steps, **({"branch_rows": branches} if branch else {}))
 
     try:
         if conf.workers == 1:
             for job in jobs:
                 done(_worker(job))
         else:
+            if branch is not None:  # the workers fork: no thread pools to copy mid-lock
+                for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+                    os.environ.setdefault(var, "1")
             with mp.get_context("spawn").Pool(conf.workers) as pool:
                 for result in pool.imap_unordered(_worker, jobs):
                     done(result)
@@ -229,20 +257,35 @@ def label(event: np.ndarray, truncated: bool, horizon: int) -> tuple[np.ndarray,
 
 
 def dataset(rollouts: list[dict], horizon: int) -> dict[str, np.ndarray]:
-    """Stacked ``x``, ``y``, ``episode`` (index) and ``plain`` (the episode had no noise and the shield on:
-    the classical stack as it ships) arrays of the kept steps of ``rollouts``."""
-    xs, ys, eps, plain = [], [], [], []
+    """Stacked ``x``, ``y``, ``episode`` (index), ``plain`` (the episode had no noise and the shield on:
+    the classical stack as it ships) and ``cf`` (a counterfactual row, :mod:`train.counterfactual`) arrays
+    of the kept steps of ``rollouts`` followed by their counterfactual rows."""
+    xs, ys, eps, plain, cf = [], [], [], [], []
     for r in rollouts:
         y, keep = label(r["event"], r["truncated"], horizon)
-        n = int(keep.sum())
-        xs.append(r["x"][keep])
-        ys.append(y[keep])
-        eps.append(np.full(n, r["index"], np.int64))
-        plain.append(np.full(n, r["noise"] == 0.0 and r["shield"], bool))
+        bx, by = _branch(r)
+        for x_part, y_part, is_cf in ((r["x"][keep], y[keep], False), (bx, by, True)):
+            xs.append(x_part)
+            ys.append(y_part)
+            eps.append(np.full(len(y_part), r["index"], np.int64))
+            plain.append(np.full(len(y_part), r["noise"] == 0.0 and r["shield"], bool))
+            cf.append(np.full(len(y_part), is_cf, bool))
     if not xs:
         raise ConfigError("no rollouts to learn from")
     return {"x": np.concatenate(xs), "y": np.concatenate(ys), "episode": np.concatenate(eps),
-            "plain": np.concatenate(plain)}
+            "plain": np.concatenate(plain), "cf": np.concatenate(cf)}
+
+
+def sample_weights(y: np.ndarray, cf: np.ndarray, cf_weight: float) -> np.ndarray:
+    """Per-row loss weights (mean 1): the behaviour rows and the counterfactual rows each weigh 1 and
+    ``cf_weight`` in total, split equally between their positives and their negatives."""
+    w = np.zeros(len(y), np.float64)
+    for group, mass in ((~cf, 1.0), (cf, cf_weight)):
+        for cls in (y, ~y):
+            cell = group & cls
+            if cell.any():
+                w[cell] = mass / cell.sum()
+    return (w * len(w) / w.sum()).astype(np.float32)
 
 
 # ------------------------------------------------------------------------------------------ fit
@@ -269,6 +312,8 @@ def fit(data: dict[str, np.ndarray], conf: CriticConf, progress: bool = True):
     held = rng.choice(episodes, size=max(1, round(conf.holdout_share * len(episodes))), replace=False)
     is_held = np.isin(data["episode"], held)
     x_tr, y_tr = data["x"][~is_held], data["y"][~is_held]
+    cf = data.get("cf", np.zeros(len(data["y"]), bool))
+    w_tr = sample_weights(y_tr, cf[~is_held], conf.cf_weight)
     if not y_tr.any():
         raise ConfigError("the training rollouts hold no fall or collision: collect more episodes")
     sizes = [OBS_SIZE + 2, *conf.hidden, 1]
@@ -276,10 +321,9 @@ def fit(data: dict[str, np.ndarray], conf: CriticConf, progress: bool = True):
     for a, b in itertools.pairwise(sizes):
         mods += [torch.nn.Linear(a, b), torch.nn.Tanh()]
     net = torch.nn.Sequential(*mods[:-1])
-    pos_weight = torch.tensor(float((~y_tr).sum()) / float(y_tr.sum()))
-    loss_fn = torch.nn.BCEWithLogitsLoss(pos_weight=pos_weight)
+    loss_fn = torch.nn.BCEWithLogitsLoss(reduction="none")
     opt = torch.optim.Adam(net.parameters(), lr=conf.learning_rate, weight_decay=conf.weight_decay)
-    xt, yt = torch.as_tensor(x_tr), torch.as_tensor(y_tr.astype(np.float32))
+    xt, yt, wt = torch.as_tensor(x_tr), torch.as_tensor(y_tr.astype(np.float32)), torch.as_tensor(w_tr)
     gen = torch.Generator().manual_seed(conf.seed)
     bar = _bar(conf.epochs, "fit", progress)
     for _ in range(conf.epochs):
@@ -288,7 +332,7 @@ def fit(data: dict[str, np.ndarray], conf: CriticConf, progress: bool = True):
         for i in range(0, len(xt), conf.batch_size):
             idx = order[i:i + conf.batch_size]
             opt.zero_grad()
-            loss = loss_fn(net(xt[idx]).squeeze(-1), yt[idx])
+            loss = (loss_fn(net(xt[idx]).squeeze(-1), yt[idx]) * wt[idx]).mean()
             loss.backward()
             opt.step()
             total += float(loss.detach()) * len(idx)
@@ -310,8 +354,10 @@ def holdout_metrics(layers, data: dict[str, np.ndarray], is_held: np.ndarray, co
     """On the held-out episodes: ROC AUC; at the threshold (and at each of :data:`SWEEP`) the share of
     steps above it (all, and of the ``plain`` episodes: how often the filter would act on the stack as it
     ships) and the events with a step above it within the horizon before."""
-    x, y, ep = data["x"][is_held], data["y"][is_held], data["episode"][is_held]
-    plain = data["plain"][is_held]
+    cf = data.get("cf", np.zeros(len(data["y"]), bool))
+    rows = is_held & ~cf
+    x, y, ep = data["x"][rows], data["y"][rows], data["episode"][rows]
+    plain = data["plain"][rows]
     p = mlp_risk(layers, x)
     event_eps = np.unique(ep[y])
 
@@ -327,7 +373,20 @@ def holdout_metrics(layers, data: dict[str, np.ndarray], is_held: np.ndarray, co
             "holdout_flagged_share": own["flagged_share"],
             "holdout_plain_flagged_share": own["plain_flagged_share"],
             "holdout_events": len(event_eps), "holdout_events_flagged": own["events_flagged"],
-            "holdout_sweep": {str(t): at(t) for t in SWEEP}}
+            "holdout_sweep": {str(t): at(t) for t in SWEEP}, **_cf_metrics(layers, data, is_held & cf, conf)}
+
+
+def _cf_metrics(layers, data: dict[str, np.ndarray], rows: np.ndarray, conf: CriticConf) -> dict:
+    """The held-out counterfactual rows: ROC AUC and the filter's decisions at its branch points."""
+    if not rows.any():
+        return {}
+    from train.counterfactual import decision_metrics
+
+    x, y = data["x"][rows], data["y"][rows]
+    return {"cf_holdout_rows": int(rows.sum()), "cf_holdout_positive": int(y.sum()),
+            "cf_holdout_auc": roc_auc(y, mlp_risk(layers, x)),
+            "cf_decisions": {str(t): decision_metrics(layers, x, y, t)
+                             for t in sorted({conf.threshold, *SWEEP})}}
 
 
 def filter_meta(conf: CriticConf, stick_full: tuple[float, float]) -> dict:
@@ -354,9 +413,18 @@ def save_rollouts(rollouts: list[dict], path: str | Path) -> Path:
                             truncated=np.array([r["truncated"] for r in rollouts]),
                             noise=np.array([r["noise"] for r in rollouts]),
                             shield=np.array([r["shield"] for r in rollouts]),
-                            stick_full=np.array([r["stick_full"] for r in rollouts], float))
+                            stick_full=np.array([r["stick_full"] for r in rollouts], float),
+                            branch_x=np.concatenate([_branch(r)[0] for r in rollouts]),
+                            branch_y=np.concatenate([_branch(r)[1] for r in rollouts]),
+                            branch_lengths=np.array([len(_branch(r)[1]) for r in rollouts], np.int64))
     os.replace(tmp, p)
     return p
+
+
+def _branch(r: dict) -> tuple[np.ndarray, np.ndarray]:
+    """A rollout's counterfactual rows (empty when it has none)."""
+    return (r.get("branch_x", np.zeros((0, OBS_SIZE + 2), np.float32)),
+            r.get("branch_y", np.zeros(0, bool)))
 
 
 def load_rollouts(path: str | Path) -> list[dict]:
@@ -369,18 +437,30 @@ def load_rollouts(path: str | Path) -> list[dict]:
         raise ConfigError(f"cannot read the rollouts {path}: {exc}") from exc
     try:
         bounds = np.concatenate([[0], np.cumsum(a["lengths"])])
-        seeds = a.get("seed", np.full(len(a["lengths"]), -1))  # files before the seed was kept
+        n = len(a["lengths"])
+        seeds = a.get("seed", np.full(n, -1))  # files before the seed was kept
+        blen = a.get("branch_lengths", np.zeros(n, np.int64))  # files before counterfactual rows
+        bx = a.get("branch_x", np.zeros((0, OBS_SIZE + 2), np.float32))
+        by = a.get("branch_y", np.zeros(0, bool))
+        bb = np.concatenate([[0], np.cumsum(blen)])
         return [{"index": int(a["index"][k]), "seed": int(seeds[k]), "x": a["x"][lo:hi],
                  "event": a["event"][lo:hi], "truncated": bool(a["truncated"][k]),
                  "noise": float(a["noise"][k]), "shield": bool(a["shield"][k]),
-                 "stick_full": tuple(float(v) for v in a["stick_full"][k])}
+                 "stick_full": tuple(float(v) for v in a["stick_full"][k]),
+                 "branch_x": bx[bb[k]:bb[k + 1]], "branch_y": by[bb[k]:bb[k + 1]]}
                 for k, (lo, hi) in enumerate(itertools.pairwise(bounds))]
     except (KeyError, IndexError) as exc:
         raise ConfigError(f"{path}: not a rollouts file ({exc})") from exc
 
 
+def _renumbered(extra: list[dict], rollouts: list[dict]) -> list[dict]:
+    """``extra`` with episode indices after those of ``rollouts`` (the holdout draws whole episodes)."""
+    first = 1 + max((r["index"] for r in rollouts), default=-1)
+    return [{**r, "index": first + k} for k, r in enumerate(extra)]
+
+
 def train_critic(conf: CriticConf, out_dir: str | Path, rollouts_path: str | Path | None = None,
-                 progress: bool = True) -> dict:
+                 progress: bool = True, branch=None, extra_rollouts: str | Path | None = None) -> dict:
     """Collect (or read ``rollouts_path``), label, fit; write ``rollouts.npz`` (resumed when the same
     command is run again on the same ``out_dir``), ``safety_filter.npz`` and return the summary (counts,
     timings, held-out metrics)."""
@@ -390,8 +470,11 @@ def train_critic(conf: CriticConf, out_dir: str | Path, rollouts_path: str | Pat
     if rollouts_path is not None:
         rollouts = load_rollouts(rollouts_path)
     else:
-        rollouts = collect(conf, progress, checkpoint=out / "rollouts.npz")
+        rollouts = collect(conf, progress, checkpoint=out / "rollouts.npz", branch=branch,
+                           save_every=10 if branch is not None else 25)
     t_collect = time.perf_counter() - t0
+    if extra_rollouts is not None:
+        rollouts = rollouts + _renumbered(load_rollouts(extra_rollouts), rollouts)
     data = dataset(rollouts, conf.horizon_steps)
     t1 = time.perf_counter()
     layers, metrics = fit(data, conf, progress)

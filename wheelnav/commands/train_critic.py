@@ -23,21 +23,45 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--epochs", type=int, default=None, metavar="N", help="passes over the data")
     parser.add_argument("--rollouts", default=None, metavar="FILE.npz",
                         help="fit on these rollouts (a previous run's rollouts.npz) instead of collecting")
+    parser.add_argument("--counterfactual", default=None, metavar="PROPOSAL.npz",
+                        help="label the candidates by forking the simulator at the branch points this "
+                             "filter's critic picks (train/counterfactual.py)")
+    parser.add_argument("--noise-levels", default=None, metavar="A,B,...",
+                        help="exploration noise std per episode, drawn among these (default 0,0.15,0.4)")
+    parser.add_argument("--shield-share", type=float, default=None, metavar="P",
+                        help="share of rollouts with the shield on (default 0.5)")
+    parser.add_argument("--extra-rollouts", default=None, metavar="FILE.npz",
+                        help="fit on these saved rollouts too (a previous run's rollouts.npz)")
     parser.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/critic-DATE)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
 def run(args: argparse.Namespace) -> int:
+    from classic.errors import ConfigError
+    from train.counterfactual import BranchConf
     from train.safety_critic import CriticConf, train_critic
 
+    noise = None
+    if args.noise_levels is not None:
+        try:
+            noise = tuple(float(v) for v in args.noise_levels.split(",") if v.strip())
+        except ValueError as exc:
+            raise ConfigError(f"--noise-levels: comma-separated numbers, not {args.noise_levels!r}") from exc
     overrides = {"episodes": args.episodes, "workers": args.workers, "seed": args.seed,
-                 "max_steps": args.max_steps, "threshold": args.threshold, "epochs": args.epochs}
+                 "max_steps": args.max_steps, "threshold": args.threshold, "epochs": args.epochs,
+                 "noise_levels": noise, "shield_share": args.shield_share}
     conf = dataclasses.replace(CriticConf(), **{k: v for k, v in overrides.items() if v is not None})
     out = Path(args.out or f"runs/critic-{datetime.now():%Y%m%d-%H%M%S}")
     source = (f"the rollouts of {args.rollouts}" if args.rollouts else
               f"{conf.episodes} rollouts, {conf.workers} workers")
     print(f"wheelnav train-critic: {source}, seed {conf.seed} -> {out}", flush=True)
-    summary = train_critic(conf, out, rollouts_path=args.rollouts, progress=not args.no_progress)
+    branch = None
+    if args.counterfactual is not None:
+        if not Path(args.counterfactual).is_file():
+            raise ConfigError(f"--counterfactual: no such file {args.counterfactual}")
+        branch = BranchConf(proposal=str(args.counterfactual))
+    summary = train_critic(conf, out, rollouts_path=args.rollouts, progress=not args.no_progress,
+                           branch=branch, extra_rollouts=args.extra_rollouts)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))
     return 0

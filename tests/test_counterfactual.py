@@ -1,0 +1,155 @@
+"""train.counterfactual: a forked branch is what the simulator would have done and leaves the episode
+unchanged, the candidates' rows and labels, the filter's decision at a branch point, the loss weights of
+behaviour and counterfactual rows, and the rollouts file keeping the counterfactual rows."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from classic.errors import ConfigError, WheelnavError
+from policies.contract import OBS_SIZE
+from policies.safety_filter import SafetyFilterModel, save_filter
+from train.counterfactual import (
+    BranchConf,
+    Brancher,
+    branch_outcomes,
+    branch_points,
+    candidate_pairs,
+    decision_metrics,
+    filter_choice,
+    in_fork,
+)
+from train.safety_critic import (
+    CriticConf,
+    _env,
+    dataset,
+    filter_meta,
+    load_rollouts,
+    rollout,
+    sample_weights,
+    save_rollouts,
+)
+
+SHORT = {"option_s": 0.2, "horizon_s": 0.5}
+
+
+def _proposal(tmp_path, bias: float = -5.0):
+    """A filter file whose critic's risk is sigmoid(bias) everywhere (no branch point by risk)."""
+    layers = [(np.zeros((OBS_SIZE + 2, 1), np.float32), np.array([bias], np.float32))]
+    return save_filter(tmp_path / "proposal.npz", layers, filter_meta(CriticConf(), (1.0, 1.0)))
+
+
+def test_a_forked_branch_is_exactly_what_the_simulator_does_and_leaves_the_parent_unchanged():
+    env = _env(True)
+    env.reset(seed=4321)
+    for _ in range(5):
+        env.step(np.zeros(3, np.float32))
+
+    def drive():
+        out = []
+        for _ in range(8):
+            _, _, _, _, info = env.step(np.array([0.0, 0.3, 0.5], np.float32))
+            out.append((info["x_m"], info["y_m"], info["theta_rad"]))
+        return out
+
+    forked = in_fork(drive)
+    assert len(forked) == 8
+    assert drive() == forked  # the parent, driven the same way afterwards, meets the same states
+
+
+def test_a_failing_branch_raises_with_the_childs_traceback():
+    def broken():
+        raise ValueError("boom in the child")
+
+    with pytest.raises(WheelnavError, match="boom in the child"):
+        in_fork(broken)
+
+
+def test_branching_leaves_the_rollout_unchanged_and_labels_every_candidate(tmp_path):
+    conf = dataclasses.replace(CriticConf(), max_steps=24, workers=1)
+    brancher = Brancher(BranchConf(proposal=str(_proposal(tmp_path)), every_steps=10, **SHORT))
+    job = (0, 777, 0.15, True)
+    plain, branched = rollout(job, conf), rollout(job, conf, brancher)
+    assert np.array_equal(plain["x"], branched["x"]) and np.array_equal(plain["event"], branched["event"])
+    n_cand = len(candidate_pairs(brancher.model))
+    assert n_cand == 1 + len(CriticConf().speed_scales) * len(CriticConf().turn_offsets_rad_s) - 1
+    assert branched["branch_x"].shape == (3 * n_cand, OBS_SIZE + 2)  # steps 0, 10, 20
+    assert branched["branch_y"].dtype == bool and len(plain["branch_y"]) == 0
+    assert [sl.stop - sl.start for sl in branch_points(branched["branch_x"])] == [n_cand] * 3
+    # each branch point's observation is the rollout's at that step; the first candidate is the base
+    for sl, step in zip(branch_points(branched["branch_x"]), (0, 10, 20), strict=True):
+        assert np.array_equal(branched["branch_x"][sl][0, :OBS_SIZE], plain["x"][step, :OBS_SIZE])
+
+
+def test_a_stop_candidate_never_falls_where_driving_on_does_not_either(tmp_path):
+    model = SafetyFilterModel(_proposal(tmp_path))
+    env = _env(True)
+    obs, _ = env.reset(seed=99)
+    x, hit = branch_outcomes(env, obs, model, BranchConf(proposal="unused", **SHORT))
+    pairs = candidate_pairs(model)
+    stop = pairs.index((0.0, 0.0))
+    assert x[stop, OBS_SIZE] == 0.0 and x[stop, OBS_SIZE + 1] == 0.0
+    assert not hit[stop]
+    assert x.shape == (len(pairs), OBS_SIZE + 2)
+
+
+def test_the_branch_points_are_where_the_proposal_flags_the_base_at_most_every_min_gap(tmp_path):
+    risky = Brancher(BranchConf(proposal=str(_proposal(tmp_path, bias=5.0)), min_gap_steps=3,
+                                every_steps=1000, **SHORT))
+    obs = np.zeros(OBS_SIZE, np.float32)
+    picked = [t for t in range(10) if risky.wants(obs, t) and not setattr(risky, "last", t)]
+    assert picked == [0, 3, 6, 9]
+    calm = Brancher(BranchConf(proposal=str(_proposal(tmp_path, bias=-5.0)), every_steps=4, **SHORT))
+    assert [t for t in range(10) if calm.wants(obs, t)] == [0, 4, 8]
+    with pytest.raises(ConfigError):
+        BranchConf(proposal="x", option_s=3.0, horizon_s=2.0)
+
+
+def test_the_filter_choice_at_a_branch_point_and_its_decision_metrics():
+    # three candidates: the base (fast), slower, stop; commands in full-stick units in the last columns
+    x = np.zeros((3, OBS_SIZE + 2), np.float32)
+    x[:, OBS_SIZE] = [0.8, 0.4, 0.0]
+    assert filter_choice(np.array([0.2, 0.1, 0.0]), x, 0.5) == 0  # base accepted
+    assert filter_choice(np.array([0.9, 0.4, 0.0]), x, 0.5) == 1  # nearest accepted
+    assert filter_choice(np.array([0.9, 0.8, 0.7]), x, 0.5) == 2  # least risk
+    # a critic whose risk is the speed itself: at threshold 0.5 it slows every branch point to 0.4
+    w0 = np.zeros((OBS_SIZE + 2, 1), np.float32)
+    w0[OBS_SIZE, 0] = 40.0
+    layers = [(w0, np.array([-40.0 * 0.6], np.float32))]
+    xs = np.concatenate([x, x + np.eye(1, OBS_SIZE + 2, 0, np.float32)])  # two branch points
+    ys = np.array([True, False, False, False, False, True])
+    m = decision_metrics(layers, xs, ys, 0.5)
+    assert m == {"branch_points": 2, "acted": 2, "acted_on_safe_base": 1, "base_hits": 1, "chosen_hits": 0,
+                 "avoidable_hits": 1}
+
+
+def test_behaviour_and_counterfactual_rows_weigh_as_configured_and_are_kept_by_the_rollouts_file(tmp_path):
+    y = np.array([1, 0, 0, 0, 1, 0], bool)
+    cf = np.array([0, 0, 0, 0, 1, 1], bool)
+    w = sample_weights(y, cf, cf_weight=2.0)
+    assert w.mean() == pytest.approx(1.0)
+    assert w[~cf].sum() * 2.0 == pytest.approx(w[cf].sum())
+    assert w[~cf & y].sum() == pytest.approx(w[~cf & ~y].sum())
+    rng = np.random.default_rng(3)
+    rollouts = [{"index": k, "seed": k, "x": rng.random((6, OBS_SIZE + 2)).astype(np.float32),
+                 "event": np.zeros(6, bool), "truncated": False, "noise": 0.0, "shield": True,
+                 "stick_full": (1.0, 1.0), "branch_x": rng.random((2 * k, OBS_SIZE + 2)).astype(np.float32),
+                 "branch_y": np.arange(2 * k) % 2 == 0} for k in range(3)]
+    back = load_rollouts(save_rollouts(rollouts, tmp_path / "r.npz"))
+    for a, b in zip(rollouts, back, strict=True):
+        assert np.array_equal(a["branch_x"], b["branch_x"]) and np.array_equal(a["branch_y"], b["branch_y"])
+    data = dataset(back, horizon=2)
+    assert data["cf"].sum() == 6 and len(data["y"]) == 18 + 6
+    assert np.array_equal(data["y"][data["cf"]], np.concatenate([r["branch_y"] for r in rollouts]))
+
+
+def test_train_critic_refuses_a_missing_proposal_and_bad_noise_levels(tmp_path):
+    from wheelnav.cli import main
+
+    out = str(tmp_path / "run")
+    assert main(["train-critic", "--counterfactual", str(tmp_path / "none.npz"), "--out", out]) == 2
+    assert main(["train-critic", "--noise-levels", "0,lots", "--out", out]) == 2
+    assert not (tmp_path / "run" / "rollouts.npz").exists()

@@ -1,0 +1,217 @@
+"""Counterfactual labels for the safety critic: fork the simulator at a state and try every candidate.
+
+The behaviour labels of :mod:`train.safety_critic` say what followed the command a *noisy* rollout drove,
+so the critic learns the risk of the behaviour policy: near a curb it rates the stack's own command as
+risky because the noisy rollouts often fell there, and the filter then stops a chair the stack would
+have driven past safely (the 2026-12-22 filter: 43 episodes ending short without an event against the
+stack's 28). Counterfactual labels say instead what each of the filter's candidates would have led to
+from that very state.
+
+At a branch point of a rollout the process forks once per candidate
+(:func:`policies.safety_filter.candidate_commands`: a speed scale s and a turn offset dω); the child
+drives the candidate, the same (s, dω) applied to each tick's base command, for ``option_s``, then the
+base command (the classical stack) until ``horizon_s``, and reports whether a fall or a collision
+happened. The parent's episode goes on untouched. ``os.fork`` copies the whole simulation (the pybullet
+DIRECT world, the estimator, the user model, every random generator), so nothing has to be saved or
+restored and a branch is exactly what the simulator would have done (POSIX only).
+
+Branch points: the steps where a proposal critic (a previous ``safety_filter.npz``) rates the base command
+above ``branch_risk``, the states where a filter would act, at most one every ``min_gap_steps``; and one
+every ``every_steps`` steps for coverage.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from classic.errors import ConfigError, WheelnavError
+from policies.contract import OBS_SIZE
+from policies.safety_filter import SafetyFilterModel, base_command, residual_for
+
+CONTROL_DT_S = 0.1
+
+
+@dataclass(frozen=True)
+class BranchConf:
+    """Where to branch and what a branch drives (SI units)."""
+
+    proposal: str
+    """A ``safety_filter.npz`` whose critic picks the branch points (and whose candidates are tried)."""
+    branch_risk: float = 0.5
+    """Branch where the proposal rates the base command above this (its filter's threshold: where it acts)."""
+    min_gap_steps: int = 5
+    every_steps: int = 200
+    option_s: float = 0.5
+    """How long a branch drives its candidate before handing back to the stack."""
+    horizon_s: float = 2.0
+    """How long a branch is watched for a fall or a collision (from the branch point)."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.option_s <= self.horizon_s:
+            raise ConfigError("BranchConf: 0 < option_s <= horizon_s")
+        if self.min_gap_steps < 1 or self.every_steps < 1:
+            raise ConfigError("BranchConf: min_gap_steps and every_steps >= 1")
+
+    @property
+    def option_steps(self) -> int:
+        return max(1, round(self.option_s / CONTROL_DT_S))
+
+    @property
+    def horizon_steps(self) -> int:
+        return max(1, round(self.horizon_s / CONTROL_DT_S))
+
+
+def candidate_pairs(model: SafetyFilterModel) -> list[tuple[float, float]]:
+    """(s, dω rad/s) of every distinct candidate, the base (1, 0) first (the filter's order)."""
+    pairs = [(1.0, 0.0)]
+    for s in model.speed_scales:
+        for t in model.turn_offsets:
+            pair = (float(s), float(t))
+            if pair not in pairs:
+                pairs.append(pair)
+    return pairs
+
+
+def drive_candidate(env, obs: np.ndarray, model: SafetyFilterModel, scale: float, turn_rad_s: float,
+                    option_steps: int, horizon_steps: int) -> bool:
+    """Drive ``env`` from ``obs``: the candidate (scale, turn) for ``option_steps``, then the base; True
+    when a fall or collision happens within ``horizon_steps``. Changes ``env``: run it in a fork."""
+    c = model.contract
+    for t in range(horizon_steps):
+        if t < option_steps:
+            base, vb, wb = base_command(obs, c)
+            w = min(max(scale * wb + turn_rad_s, -c.omega_max_rad_s), c.omega_max_rad_s)
+            delta = residual_for(base, scale * vb - vb, w - wb, c)
+        else:
+            delta = np.zeros(3, np.float32)
+        obs, _, terminated, truncated, info = env.step(delta)
+        if info["fall"] or info["collision"]:
+            return True
+        if terminated or truncated:
+            return False
+    return False
+
+
+def in_fork(fn):
+    """``fn()`` run in a forked child of this process, which the child's work leaves unchanged; its
+    result (picklable), or a WheelnavError with the child's traceback."""
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: never returns
+        code = 0
+        try:
+            os.close(r)
+            payload = b"R" + pickle.dumps(fn())
+        except BaseException:  # reported to the parent, which raises
+            payload = b"E" + traceback.format_exc().encode()
+            code = 1
+        try:
+            with os.fdopen(w, "wb") as fh:
+                fh.write(payload)
+        finally:
+            os._exit(code)
+    os.close(w)
+    with os.fdopen(r, "rb") as fh:
+        data = fh.read()
+    os.waitpid(pid, 0)
+    if not data.startswith(b"R"):
+        trace = data[1:].decode(errors="replace") or "no output"
+        raise WheelnavError(f"a counterfactual branch failed: {trace}")
+    return pickle.loads(data[1:])
+
+
+def branch_outcomes(env, obs: np.ndarray, model: SafetyFilterModel,
+                    conf: BranchConf) -> tuple[np.ndarray, np.ndarray]:
+    """(x (C, OBS_SIZE + 2) float32, hit (C,) bool) of every candidate at the current state of ``env``,
+    whose observation is ``obs``: the critic's input for the candidate's command now, and whether its
+    branch fell or collided."""
+    if not hasattr(os, "fork"):
+        raise ConfigError("counterfactual labels fork the simulator: POSIX only")
+    c = model.contract
+    _, vb, wb = base_command(obs, c)
+    xs, hits = [], []
+    for scale, turn in candidate_pairs(model):
+        w = min(max(scale * wb + turn, -c.omega_max_rad_s), c.omega_max_rad_s)
+        xs.append(np.concatenate([obs, [scale * vb / c.v_full_m_s, w / c.omega_full_rad_s]]))
+        hits.append(in_fork(lambda s=scale, t=turn: drive_candidate(
+            env, obs, model, s, t, conf.option_steps, conf.horizon_steps)))
+    return np.asarray(xs, np.float32), np.asarray(hits, bool)
+
+
+class Brancher:
+    """Decides the branch points of one rollout and labels them (module docstring)."""
+
+    def __init__(self, conf: BranchConf):
+        self.conf = conf
+        self.model = SafetyFilterModel(Path(conf.proposal))
+        self.last = -math.inf
+
+    def reset(self) -> None:
+        self.last = -math.inf
+
+    def wants(self, obs: np.ndarray, step: int) -> bool:
+        if step - self.last < self.conf.min_gap_steps:
+            return False
+        if step % self.conf.every_steps == 0:
+            return True
+        _, vb, wb = self.model.base_command(obs)
+        return float(self.model.risk(obs, vb, wb)[0]) > self.conf.branch_risk
+
+    def __call__(self, env, obs: np.ndarray, step: int):
+        """(x, hit) of the candidates at this step, or None when it is not a branch point."""
+        if not self.wants(obs, step):
+            return None
+        self.last = step
+        return branch_outcomes(env, obs, self.model, self.conf)
+
+
+def branch_points(x: np.ndarray) -> list[slice]:
+    """The consecutive rows of each branch point in counterfactual rows ``x`` (they share the observation;
+    the first row is the base command)."""
+    obs = x[:, :OBS_SIZE]
+    starts = [0, *(np.flatnonzero(np.any(obs[1:] != obs[:-1], axis=1)) + 1).tolist()]
+    return [slice(a, b) for a, b in zip(starts, [*starts[1:], len(x)], strict=True)]
+
+
+def filter_choice(risk: np.ndarray, x: np.ndarray, threshold: float) -> int:
+    """Which row of one branch point the filter executes (:meth:`SafetyFilterModel.choose`'s rule on the
+    critic's ``risk`` of each row; ``x``'s last two columns are the commands in full-stick units)."""
+    if risk[0] <= threshold:
+        return 0
+    departure = ((x[:, -2:] - x[0, -2:]) ** 2).sum(axis=1)
+    ok = risk <= threshold
+    if ok.any():
+        return int(np.argmin(np.where(ok, departure, np.inf)))
+    return int(np.argmin(risk + 1e-6 * departure))
+
+
+def decision_metrics(layers, x: np.ndarray, y: np.ndarray, threshold: float) -> dict:
+    """What a filter with this critic would have done at the branch points of ``x`` / ``y``: how often it
+    acted, how often it acted where the stack's own command was safe, and how often the stack's command
+    (``base_hits``) and the filter's choice (``chosen_hits``) were followed by a fall or collision."""
+    from policies.safety_filter import mlp_risk
+
+    risk = mlp_risk(layers, x)
+    n = acted = false_alarm = base_hits = chosen_hits = avoidable = 0
+    for sl in branch_points(x):
+        k = filter_choice(risk[sl], x[sl], threshold)
+        hit = y[sl]
+        n += 1
+        acted += k != 0
+        false_alarm += k != 0 and not hit[0]
+        base_hits += bool(hit[0])
+        chosen_hits += bool(hit[k])
+        avoidable += bool(hit[0] and not hit.all())
+    return {"branch_points": n, "acted": acted, "acted_on_safe_base": false_alarm, "base_hits": base_hits,
+            "chosen_hits": chosen_hits, "avoidable_hits": avoidable}
+
+
+__all__ = ["BranchConf", "Brancher", "branch_outcomes", "branch_points", "candidate_pairs",
+           "decision_metrics", "drive_candidate", "filter_choice", "in_fork"]

@@ -153,3 +153,37 @@ def test_train_critic_refuses_a_missing_proposal_and_bad_noise_levels(tmp_path):
     assert main(["train-critic", "--counterfactual", str(tmp_path / "none.npz"), "--out", out]) == 2
     assert main(["train-critic", "--noise-levels", "0,lots", "--out", out]) == 2
     assert not (tmp_path / "run" / "rollouts.npz").exists()
+
+
+def test_pre_event_branch_points_cover_the_window_before_the_first_event():
+    from train.counterfactual import pre_event_steps
+
+    ev = np.zeros(50, bool)
+    ev[40] = ev[45] = True
+    rollouts = [{"index": 3, "event": ev, "shield": True},
+                {"index": 4, "event": np.zeros(9, bool), "shield": True},
+                {"index": 5, "event": ev, "shield": False}]
+    at = pre_event_steps(rollouts, window_s=1.0, stride=2)
+    assert at == ((3, 50, (31, 33, 35, 37, 39)), (5, 50, (31, 33, 35, 37, 39)))
+    assert pre_event_steps(rollouts, window_s=1.0, stride=1, shield=True) == ((3, 50, tuple(range(30, 40))),)
+
+
+def test_a_replay_takes_its_sources_number_and_a_diverging_replay_is_refused(tmp_path, monkeypatch):
+    import train.safety_critic as sc
+
+    def r(index, seed, n=4):
+        return {"index": index, "seed": seed, "x": np.zeros((n, OBS_SIZE + 2), np.float32),
+                "event": np.zeros(n, bool), "truncated": False, "noise": 0.0, "shield": True,
+                "stick_full": (1.0, 1.0)}
+
+    merged = sc._merged([r(7, 100)], [r(0, 5), r(1, 100), r(2, -1)])
+    assert [m["index"] for m in merged] == [7, 8, 7, 10]
+
+    monkeypatch.setattr(sc, "_worker", lambda args: r(args[0][0], args[0][1], n=6))
+    conf = dataclasses.replace(CriticConf(), episodes=3, workers=1)
+    plan = sc.episode_plan(conf)
+    ok = BranchConf(proposal="unused", at_steps=((1, 6, (2, 3)),))
+    got = sc.collect(conf, progress=False, branch=ok)
+    assert [g["index"] for g in got] == [1] and len(got[0]["x"]) == 0 and got[0]["seed"] == plan[1][1]
+    with pytest.raises(WheelnavError, match="replayed to 6 steps, not 9"):
+        sc.collect(conf, progress=False, branch=BranchConf(proposal="unused", at_steps=((1, 9, (2,)),)))

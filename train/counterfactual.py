@@ -52,6 +52,10 @@ class BranchConf:
     """How long a branch drives its candidate before handing back to the stack."""
     horizon_s: float = 2.0
     """How long a branch is watched for a fall or a collision (from the branch point)."""
+    at_steps: tuple[tuple[int, int, tuple[int, ...]], ...] = ()
+    """(episode index, its length, steps): explicit branch points in the episodes of a previous collection
+    of the same plan, replayed (:func:`pre_event_steps`); when given, only these episodes run and the
+    proposal's critic picks nothing."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.option_s <= self.horizon_s:
@@ -152,11 +156,16 @@ class Brancher:
         self.conf = conf
         self.model = SafetyFilterModel(Path(conf.proposal))
         self.last = -math.inf
+        self.at = {k: frozenset(steps) for k, _, steps in conf.at_steps}
+        self.episode: int | None = None
 
-    def reset(self) -> None:
+    def reset(self, episode: int | None = None) -> None:
         self.last = -math.inf
+        self.episode = episode
 
     def wants(self, obs: np.ndarray, step: int) -> bool:
+        if self.at:
+            return step in self.at.get(self.episode, ())
         if step - self.last < self.conf.min_gap_steps:
             return False
         if step % self.conf.every_steps == 0:
@@ -170,6 +179,23 @@ class Brancher:
             return None
         self.last = step
         return branch_outcomes(env, obs, self.model, self.conf)
+
+
+def pre_event_steps(rollouts: list[dict], window_s: float = 3.0, stride: int = 2,
+                    shield: bool | None = None) -> tuple[tuple[int, int, tuple[int, ...]], ...]:
+    """:attr:`BranchConf.at_steps` for the last ``window_s`` before the first fall or collision of each
+    episode of ``rollouts`` (every ``stride``-th step, the event's own step excluded); only the episodes
+    with that ``shield`` setting when it is given."""
+    window = max(1, round(window_s / CONTROL_DT_S))
+    out = []
+    for r in rollouts:
+        hits = np.flatnonzero(r["event"])
+        if len(hits) == 0 or (shield is not None and r["shield"] != shield):
+            continue
+        first = int(hits[0])
+        steps = tuple(range(first - 1, max(-1, first - 1 - window), -stride))[::-1]
+        out.append((int(r["index"]), len(r["event"]), steps))
+    return tuple(out)
 
 
 def branch_points(x: np.ndarray) -> list[slice]:
@@ -214,4 +240,4 @@ def decision_metrics(layers, x: np.ndarray, y: np.ndarray, threshold: float) -> 
 
 
 __all__ = ["BranchConf", "Brancher", "branch_outcomes", "branch_points", "candidate_pairs",
-           "decision_metrics", "drive_candidate", "filter_choice", "in_fork"]
+           "decision_metrics", "drive_candidate", "filter_choice", "in_fork", "pre_event_steps"]

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from classic.errors import ConfigError
+from classic.errors import ConfigError, WheelnavError
 from policies.contract import OBS_SIZE
 from policies.residual import action_spec
 from policies.safety_filter import FILTER_RESIDUAL, WIDE, mlp_risk, save_filter
@@ -126,7 +126,7 @@ def rollout(job: tuple[int, int, float, bool], conf: CriticConf, brancher=None) 
     k, seed, noise, shield = job
     env = _env(shield)
     if brancher is not None:
-        brancher.reset()
+        brancher.reset(k)
     bxs, bys = [], []
     rng = np.random.default_rng([conf.seed, k, 11])
     rho = math.exp(-CONTROL_DT_S / conf.noise_tau_s)
@@ -188,8 +188,9 @@ def collect(conf: CriticConf, progress: bool = True, checkpoint: str | Path | No
         out = _matching(load_rollouts(checkpoint), plan, checkpoint)
         log.info("resuming: %d of %d rollouts in %s", len(out), len(plan), checkpoint)
     have = {r["index"] for r in out}
-    jobs = [(job, conf, branch) for job in plan if job[0] not in have]
-    bar = _bar(len(plan), "rollouts", progress)
+    replay = {k: n for k, n, _ in branch.at_steps} if branch is not None else {}
+    jobs = [(job, conf, branch) for job in plan if job[0] not in have and (not replay or job[0] in replay)]
+    bar = _bar(len(jobs) + len(out), "rollouts", progress)
     bar.update(len(out))
     fresh = 0
     events = sum(int(r["event"].any()) for r in out)
@@ -198,6 +199,12 @@ def collect(conf: CriticConf, progress: bool = True, checkpoint: str | Path | No
 
     def done(result: dict) -> None:
         nonlocal fresh, events, steps, branches
+        if replay:  # a replayed episode brings its counterfactual rows only: its steps are in its source
+            if len(result["event"]) != replay[result["index"]]:
+                raise WheelnavError(f"rollout {result['index']} replayed to {len(result['event'])} steps, "
+                                    f"not {replay[result['index']]}: not the same plan, or the simulator "
+                                    f"changed")
+            result = {**result, "x": result["x"][:0], "event": result["event"][:0], "truncated": False}
         out.append(result)
         fresh += 1
         events += int(result["event"].any())
@@ -453,17 +460,24 @@ def load_rollouts(path: str | Path) -> list[dict]:
         raise ConfigError(f"{path}: not a rollouts file ({exc})") from exc
 
 
-def _renumbered(extra: list[dict], rollouts: list[dict]) -> list[dict]:
-    """``extra`` with episode indices after those of ``rollouts`` (the holdout draws whole episodes)."""
+def _merged(rollouts: list[dict], extra: list[dict]) -> list[dict]:
+    """``rollouts`` and ``extra``, the latter's episodes numbered after the former's, except that an
+    episode of the same env seed (a replay, :attr:`train.counterfactual.BranchConf.at_steps`) takes its
+    twin's number: the holdout draws whole episodes, and a replay must fall on its source's side."""
+    twin = {r["seed"]: r["index"] for r in rollouts if r["seed"] >= 0}
     first = 1 + max((r["index"] for r in rollouts), default=-1)
-    return [{**r, "index": first + k} for k, r in enumerate(extra)]
+    out = list(rollouts)
+    for k, r in enumerate(extra):
+        out.append({**r, "index": twin.get(r["seed"], first + k) if r["seed"] >= 0 else first + k})
+    return out
 
 
 def train_critic(conf: CriticConf, out_dir: str | Path, rollouts_path: str | Path | None = None,
-                 progress: bool = True, branch=None, extra_rollouts: str | Path | None = None) -> dict:
-    """Collect (or read ``rollouts_path``), label, fit; write ``rollouts.npz`` (resumed when the same
-    command is run again on the same ``out_dir``), ``safety_filter.npz`` and return the summary (counts,
-    timings, held-out metrics)."""
+                 progress: bool = True, branch=None, extra_rollouts=()) -> dict:
+    """Collect (with ``branch``, a :class:`train.counterfactual.BranchConf`, with counterfactual labels) or
+    read ``rollouts_path``; add the files ``extra_rollouts`` (:func:`_merged`); label, fit; write
+    ``rollouts.npz`` (resumed when the same command is run again on the same ``out_dir``),
+    ``safety_filter.npz`` and return the summary (counts, timings, held-out metrics)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -473,8 +487,8 @@ def train_critic(conf: CriticConf, out_dir: str | Path, rollouts_path: str | Pat
         rollouts = collect(conf, progress, checkpoint=out / "rollouts.npz", branch=branch,
                            save_every=10 if branch is not None else 25)
     t_collect = time.perf_counter() - t0
-    if extra_rollouts is not None:
-        rollouts = rollouts + _renumbered(load_rollouts(extra_rollouts), rollouts)
+    for extra in extra_rollouts or ():
+        rollouts = _merged(rollouts, load_rollouts(extra))
     data = dataset(rollouts, conf.horizon_steps)
     t1 = time.perf_counter()
     layers, metrics = fit(data, conf, progress)

@@ -26,12 +26,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--counterfactual", default=None, metavar="PROPOSAL.npz",
                         help="label the candidates by forking the simulator at the branch points this "
                              "filter's critic picks (train/counterfactual.py)")
+    parser.add_argument("--before-events", default=None, metavar="ROLLOUTS.npz",
+                        help="with --counterfactual: replay the episodes of this collection (same --episodes "
+                             "and --seed) that had a fall or collision and branch at every step of the "
+                             "3 s before it")
+    parser.add_argument("--events-shield", choices=("on", "off", "any"), default="any",
+                        help="with --before-events: only the episodes with the shield on / off")
     parser.add_argument("--noise-levels", default=None, metavar="A,B,...",
                         help="exploration noise std per episode, drawn among these (default 0,0.15,0.4)")
     parser.add_argument("--shield-share", type=float, default=None, metavar="P",
                         help="share of rollouts with the shield on (default 0.5)")
-    parser.add_argument("--extra-rollouts", default=None, metavar="FILE.npz",
-                        help="fit on these saved rollouts too (a previous run's rollouts.npz)")
+    parser.add_argument("--extra-rollouts", default=None, metavar="FILE.npz[,FILE.npz...]",
+                        help="fit on these saved rollouts too (previous runs' rollouts.npz, comma-separated)")
     parser.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/critic-DATE)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
@@ -59,9 +65,21 @@ def run(args: argparse.Namespace) -> int:
     if args.counterfactual is not None:
         if not Path(args.counterfactual).is_file():
             raise ConfigError(f"--counterfactual: no such file {args.counterfactual}")
-        branch = BranchConf(proposal=str(args.counterfactual))
+        at_steps = ()
+        if args.before_events is not None:
+            from train.counterfactual import pre_event_steps
+            from train.safety_critic import load_rollouts
+
+            shield = {"on": True, "off": False, "any": None}[args.events_shield]
+            at_steps = pre_event_steps(load_rollouts(args.before_events), stride=1, shield=shield)
+            print(f"branching before the events of {len(at_steps)} episodes of {args.before_events}",
+                  flush=True)
+        branch = BranchConf(proposal=str(args.counterfactual), at_steps=at_steps)
+    elif args.before_events is not None:
+        raise ConfigError("--before-events needs --counterfactual PROPOSAL.npz (its candidates)")
     summary = train_critic(conf, out, rollouts_path=args.rollouts, progress=not args.no_progress,
-                           branch=branch, extra_rollouts=args.extra_rollouts)
+                           branch=branch,
+                           extra_rollouts=[f for f in (args.extra_rollouts or "").split(",") if f])
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))
     return 0

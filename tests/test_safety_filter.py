@@ -72,6 +72,20 @@ def test_with_every_candidate_risky_the_filter_takes_the_least_risk(tmp_path):
     assert w == pytest.approx(0.3, abs=1e-6)  # ... and of those (this critic reads v alone) the nearest
 
 
+def test_a_stop_only_filter_stops_the_chair_when_it_flags_and_is_the_stack_otherwise(tmp_path, capsys):
+    from wheelnav.cli import main
+
+    stop_only = {"speed_scales": [0.0], "turn_offsets_rad_s": [0.0]}
+    model = SafetyFilterModel(_save(tmp_path, _speed_critic(0.5), **stop_only))
+    slow = _obs(auto=(0.3, 0.1), classical=(0.3, 0.1))
+    assert np.array_equal(model.delta(slow), np.zeros(3, np.float32))
+    v, w = _executed(model, _obs(auto=(0.9, 0.4), classical=(0.9, 0.4)))
+    assert v == pytest.approx(0.0, abs=1e-6) and w == pytest.approx(0.0, abs=1e-6)
+    for flag in ("--speed-scales", "--turn-offsets"):
+        assert main(["train-critic", flag, "", "--out", str(tmp_path / "run")]) == 2
+        assert main(["train-critic", flag, "fast", "--out", str(tmp_path / "run")]) == 2
+
+
 def test_the_filter_never_drives_faster_than_the_base_nor_the_other_way(tmp_path):
     rng = np.random.default_rng(3)
     w0, b0 = rng.normal(0, 1.0, (OBS_SIZE + 2, 16)), rng.normal(0, 1, 16)

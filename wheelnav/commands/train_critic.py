@@ -21,6 +21,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threshold", type=float, default=None, metavar="P",
                         help="risk above which the filter acts (default 0.5)")
     parser.add_argument("--epochs", type=int, default=None, metavar="N", help="passes over the data")
+    parser.add_argument("--cf-weight", type=float, default=None, metavar="W",
+                        help="total loss weight of the counterfactual rows against the behaviour rows' 1 "
+                             "(default 1)")
+    parser.add_argument("--speed-scales", default=None, metavar="S,S,...",
+                        help="the filter's candidate speed scales in [0, 1] (default 1,0.7,0.4,0; 0 alone "
+                             "with --turn-offsets 0: the filter stops the chair when it acts)")
+    parser.add_argument("--turn-offsets", default=None, metavar="W,W,...",
+                        help="the filter's candidate turn offsets, rad/s (default -0.6,-0.3,0,0.3,0.6)")
     parser.add_argument("--rollouts", default=None, metavar="FILE.npz",
                         help="fit on these rollouts (a previous run's rollouts.npz) instead of collecting")
     parser.add_argument("--counterfactual", default=None, metavar="PROPOSAL.npz",
@@ -32,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "3 s before it")
     parser.add_argument("--events-shield", choices=("on", "off", "any"), default="any",
                         help="with --before-events: only the episodes with the shield on / off")
+    parser.add_argument("--option-s", type=float, default=None, metavar="S",
+                        help="with --counterfactual: a branch drives its candidate for S seconds, then the "
+                             "stack, up to the 2 s horizon (default 0.5; 2 = the candidate throughout)")
     parser.add_argument("--noise-levels", default=None, metavar="A,B,...",
                         help="exploration noise std per episode, drawn among these (default 0,0.15,0.4)")
     parser.add_argument("--shield-share", type=float, default=None, metavar="P",
@@ -47,15 +58,23 @@ def run(args: argparse.Namespace) -> int:
     from train.counterfactual import BranchConf
     from train.safety_critic import CriticConf, train_critic
 
-    noise = None
-    if args.noise_levels is not None:
+    def numbers(flag: str, text: str | None) -> tuple[float, ...] | None:
+        if text is None:
+            return None
         try:
-            noise = tuple(float(v) for v in args.noise_levels.split(",") if v.strip())
+            out = tuple(float(v) for v in text.split(",") if v.strip())
         except ValueError as exc:
-            raise ConfigError(f"--noise-levels: comma-separated numbers, not {args.noise_levels!r}") from exc
+            raise ConfigError(f"{flag}: comma-separated numbers, not {text!r}") from exc
+        if not out:
+            raise ConfigError(f"{flag}: at least one number")
+        return out
+
+    noise = numbers("--noise-levels", args.noise_levels)
     overrides = {"episodes": args.episodes, "workers": args.workers, "seed": args.seed,
                  "max_steps": args.max_steps, "threshold": args.threshold, "epochs": args.epochs,
-                 "noise_levels": noise, "shield_share": args.shield_share}
+                 "noise_levels": noise, "shield_share": args.shield_share, "cf_weight": args.cf_weight,
+                 "speed_scales": numbers("--speed-scales", args.speed_scales),
+                 "turn_offsets_rad_s": numbers("--turn-offsets", args.turn_offsets)}
     conf = dataclasses.replace(CriticConf(), **{k: v for k, v in overrides.items() if v is not None})
     out = Path(args.out or f"runs/critic-{datetime.now():%Y%m%d-%H%M%S}")
     source = (f"the rollouts of {args.rollouts}" if args.rollouts else
@@ -74,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
             at_steps = pre_event_steps(load_rollouts(args.before_events), stride=1, shield=shield)
             print(f"branching before the events of {len(at_steps)} episodes of {args.before_events}",
                   flush=True)
-        branch = BranchConf(proposal=str(args.counterfactual), at_steps=at_steps)
+        option = {"option_s": args.option_s} if args.option_s is not None else {}
+        branch = BranchConf(proposal=str(args.counterfactual), at_steps=at_steps, **option)
     elif args.before_events is not None:
         raise ConfigError("--before-events needs --counterfactual PROPOSAL.npz (its candidates)")
     summary = train_critic(conf, out, rollouts_path=args.rollouts, progress=not args.no_progress,

@@ -187,3 +187,29 @@ def test_a_replay_takes_its_sources_number_and_a_diverging_replay_is_refused(tmp
     assert [g["index"] for g in got] == [1] and len(got[0]["x"]) == 0 and got[0]["seed"] == plan[1][1]
     with pytest.raises(WheelnavError, match="replayed to 6 steps, not 9"):
         sc.collect(conf, progress=False, branch=BranchConf(proposal="unused", at_steps=((1, 9, (2,)),)))
+
+
+def test_the_fit_learns_what_the_counterfactual_rows_say_and_measures_their_decisions():
+    """Behaviour rows carry no risk; the counterfactual rows say a candidate falls exactly when it turns
+    right (ω input < -0.2). The fit must learn it from them and the held-out decisions must show it."""
+    from train.safety_critic import fit
+
+    rng = np.random.default_rng(11)
+    rollouts = []
+    for k in range(30):
+        obs = rng.uniform(-1, 1, (4, OBS_SIZE)).astype(np.float32)  # four branch points
+        cand = np.array([[0.6, -0.5], [0.6, 0.0], [0.3, 0.4], [0.0, 0.0]], np.float32)  # base first
+        bx = np.concatenate([np.concatenate([np.repeat(o[None], 4, 0), cand], 1) for o in obs])
+        ev = np.zeros(50, bool)
+        ev[-1] = k % 3 == 0  # a few behaviour events, so the behaviour group has positives too
+        x = rng.uniform(-1, 1, (50, OBS_SIZE + 2)).astype(np.float32)
+        rollouts.append({"index": k, "seed": k, "x": x, "event": ev, "truncated": False, "noise": 0.0,
+                         "shield": True, "stick_full": (1.0, 1.0), "branch_x": bx,
+                         "branch_y": bx[:, OBS_SIZE + 1] < -0.2})
+    conf = dataclasses.replace(CriticConf(), epochs=60, batch_size=256, learning_rate=3e-3, workers=1,
+                               cf_weight=3.0)
+    _, metrics = fit(dataset(rollouts, horizon=1), conf, progress=False)
+    assert metrics["cf_holdout_auc"] > 0.95
+    d = metrics["cf_decisions"]["0.5"]
+    assert d["base_hits"] == d["branch_points"] and d["acted"] >= 0.8 * d["branch_points"]
+    assert d["chosen_hits"] == d["base_hits"] - d["acted"]  # wherever it acted, it chose a safe candidate

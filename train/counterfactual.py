@@ -239,5 +239,19 @@ def decision_metrics(layers, x: np.ndarray, y: np.ndarray, threshold: float) -> 
             "chosen_hits": chosen_hits, "avoidable_hits": avoidable}
 
 
+def cf_holdout_metrics(layers, x: np.ndarray, y: np.ndarray, thresholds) -> dict:
+    """Held-out counterfactual rows ``x`` / ``y``: their ROC AUC and, at each threshold, the filter's
+    decisions at their branch points (:func:`decision_metrics`); {} when there are none."""
+    if len(y) == 0:
+        return {}
+    from policies.safety_filter import mlp_risk
+    from train.safety_critic import roc_auc
+
+    return {"cf_holdout_rows": len(y), "cf_holdout_positive": int(y.sum()),
+            "cf_holdout_auc": roc_auc(y, mlp_risk(layers, x)),
+            "cf_decisions": {str(t): decision_metrics(layers, x, y, t) for t in thresholds}}
+
+
 __all__ = ["BranchConf", "Brancher", "branch_outcomes", "branch_points", "candidate_pairs",
-           "decision_metrics", "drive_candidate", "filter_choice", "in_fork", "pre_event_steps"]
+           "cf_holdout_metrics", "decision_metrics", "drive_candidate", "filter_choice", "in_fork",
+           "pre_event_steps"]

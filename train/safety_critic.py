@@ -38,6 +38,7 @@ from classic.errors import ConfigError, WheelnavError
 from policies.contract import OBS_SIZE
 from policies.residual import action_spec
 from policies.safety_filter import FILTER_RESIDUAL, WIDE, mlp_risk, save_filter
+from train.counterfactual import Brancher, cf_holdout_metrics
 
 log = logging.getLogger(__name__)
 
@@ -168,9 +169,9 @@ def _worker(args):
     job, conf, branch = args
     brancher = None
     if branch is not None:
-        from train.counterfactual import Brancher
-
-        brancher = _BRANCHERS.setdefault(branch, Brancher(branch))
+        if branch not in _BRANCHERS:
+            _BRANCHERS[branch] = Brancher(branch)
+        brancher = _BRANCHERS[branch]
     return rollout(job, conf, brancher)
 
 
@@ -380,20 +381,9 @@ def holdout_metrics(layers, data: dict[str, np.ndarray], is_held: np.ndarray, co
             "holdout_flagged_share": own["flagged_share"],
             "holdout_plain_flagged_share": own["plain_flagged_share"],
             "holdout_events": len(event_eps), "holdout_events_flagged": own["events_flagged"],
-            "holdout_sweep": {str(t): at(t) for t in SWEEP}, **_cf_metrics(layers, data, is_held & cf, conf)}
-
-
-def _cf_metrics(layers, data: dict[str, np.ndarray], rows: np.ndarray, conf: CriticConf) -> dict:
-    """The held-out counterfactual rows: ROC AUC and the filter's decisions at its branch points."""
-    if not rows.any():
-        return {}
-    from train.counterfactual import decision_metrics
-
-    x, y = data["x"][rows], data["y"][rows]
-    return {"cf_holdout_rows": int(rows.sum()), "cf_holdout_positive": int(y.sum()),
-            "cf_holdout_auc": roc_auc(y, mlp_risk(layers, x)),
-            "cf_decisions": {str(t): decision_metrics(layers, x, y, t)
-                             for t in sorted({conf.threshold, *SWEEP})}}
+            "holdout_sweep": {str(t): at(t) for t in SWEEP},
+            **cf_holdout_metrics(layers, data["x"][is_held & cf], data["y"][is_held & cf],
+                                 sorted({conf.threshold, *SWEEP}))}
 
 
 def filter_meta(conf: CriticConf, stick_full: tuple[float, float]) -> dict:

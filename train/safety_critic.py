@@ -18,6 +18,8 @@
 
 The labelled risk is that of the behaviour policy: the filter drives more carefully than the rollouts
 did after the step it judges, so the critic overestimates the filter's own risk (a conservative error).
+Counterfactual rows (:mod:`train.counterfactual`: every candidate tried from the same state) label the
+candidates themselves; the fit weighs them against the behaviour rows by ``cf_weight``.
 """
 
 from __future__ import annotations

@@ -90,8 +90,8 @@ class SafetyFilterModel(ResidualModel):
         self.contract = ContractConf(dv_max_m_s=WIDE.dv_max_m_s, domega_max_rad_s=WIDE.domega_max_rad_s,
                                      v_full_m_s=float(meta["v_full_m_s"]),
                                      omega_full_rad_s=float(meta["omega_full_rad_s"]))
-        self.speed_scales = np.array([float(s) for s in meta["speed_scales"]], np.float32)
-        self.turn_offsets = np.array([float(t) for t in meta["turn_offsets_rad_s"]], np.float32)
+        self.pairs = candidate_pairs(meta["speed_scales"], meta["turn_offsets_rad_s"])
+        """(s, dω rad/s) of every candidate besides the base command (:func:`candidate_commands`)."""
 
     def _check(self, meta: dict) -> None:
         missing = [k for k in META_KEYS if k not in meta]
@@ -124,17 +124,10 @@ class SafetyFilterModel(ResidualModel):
     def choose(self, obs: np.ndarray, vb: float, wb: float) -> tuple[float, float, float]:
         """(v m/s, ω rad/s, risk) the filter executes on ``obs`` whose base command is (vb, wb)
         (:meth:`base_command`; module docstring, steps 1-3)."""
-        v, w = candidate_commands(vb, wb, self.speed_scales, self.turn_offsets, self.contract.omega_max_rad_s)
-        p = self.risk(obs, v, w)
-        if p[0] <= self.threshold:
-            return float(vb), float(wb), float(p[0])
         c = self.contract
-        departure = ((v - vb) / c.v_full_m_s) ** 2 + ((w - wb) / c.omega_full_rad_s) ** 2
-        ok = p <= self.threshold
-        if ok.any():
-            k = int(np.argmin(np.where(ok, departure, np.inf)))
-        else:
-            k = int(np.argmin(p + 1e-6 * departure))
+        v, w = candidate_commands(vb, wb, self.pairs, c.omega_max_rad_s)
+        p = self.risk(obs, v, w)
+        k = choose_index(p, np.stack([v / c.v_full_m_s, w / c.omega_full_rad_s], axis=1), self.threshold)
         return float(v[k]), float(w[k]), float(p[k])
 
     def delta(self, obs: np.ndarray) -> np.ndarray:
@@ -153,14 +146,36 @@ def base_command(obs: np.ndarray, contract: ContractConf) -> tuple[np.ndarray, f
     return base, v, w
 
 
-def candidate_commands(vb: float, wb: float, scales, turns,
+def candidate_pairs(speed_scales, turn_offsets_rad_s) -> tuple[tuple[float, float], ...]:
+    """(s, dω rad/s) of each scale with each offset, once each, without (1, 0): the base command itself."""
+    pairs: list[tuple[float, float]] = []
+    for s in speed_scales:
+        for t in turn_offsets_rad_s:
+            if (float(s), float(t)) not in pairs and (float(s), float(t)) != (1.0, 0.0):
+                pairs.append((float(s), float(t)))
+    return tuple(pairs)
+
+
+def candidate_commands(vb: float, wb: float, pairs,
                        omega_max_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
     """(v, ω) arrays of the filter's candidates for the base command (vb m/s, wb rad/s): the base first,
-    then ``(s x vb, s x wb + dω)`` for every scale s and turn offset dω (rad/s), ω within the chair's."""
-    scale, turn = np.meshgrid(np.asarray(scales, np.float32), np.asarray(turns, np.float32), indexing="ij")
-    v = np.concatenate([[vb], (scale * vb).ravel()])
-    w = np.concatenate([[wb], (scale * wb + turn).ravel()])
+    then ``(s x vb, s x wb + dω)`` for each (s, dω) of ``pairs``; ω within ±``omega_max_rad_s``."""
+    scale, turn = np.asarray(pairs, np.float32).reshape(-1, 2).T
+    v = np.concatenate([[vb], scale * vb])
+    w = np.concatenate([[wb], scale * wb + turn])
     return v, np.clip(w, -omega_max_rad_s, omega_max_rad_s)
+
+
+def choose_index(risk: np.ndarray, commands: np.ndarray, threshold: float) -> int:
+    """The filter's rule (module docstring, steps 2-3): which of the candidates (``commands`` (C, 2) in
+    full-stick units, the base first) it executes given the critic's ``risk`` (C,) of each."""
+    if risk[0] <= threshold:
+        return 0
+    departure = ((commands - commands[0]) ** 2).sum(axis=1)
+    ok = risk <= threshold
+    if ok.any():
+        return int(np.argmin(np.where(ok, departure, np.inf)))
+    return int(np.argmin(risk + 1e-6 * departure))
 
 
 def residual_for(base: np.ndarray, dv_m_s: float, domega_rad_s: float, contract: ContractConf) -> np.ndarray:
@@ -172,4 +187,4 @@ def residual_for(base: np.ndarray, dv_m_s: float, domega_rad_s: float, contract:
 
 
 __all__ = ["FILTER_RESIDUAL", "META_KEYS", "WIDE", "SafetyFilterModel", "base_command", "candidate_commands",
-           "mlp_risk", "residual_for", "save_filter"]
+           "candidate_pairs", "choose_index", "mlp_risk", "residual_for", "save_filter"]

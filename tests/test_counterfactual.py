@@ -11,15 +11,19 @@ import pytest
 
 from classic.errors import ConfigError, WheelnavError
 from policies.contract import OBS_SIZE
-from policies.safety_filter import SafetyFilterModel, save_filter
+from policies.safety_filter import (
+    SafetyFilterModel,
+    base_command,
+    candidate_commands,
+    choose_index,
+    save_filter,
+)
 from train.counterfactual import (
     BranchConf,
     Brancher,
     branch_outcomes,
     branch_points,
-    candidate_pairs,
     decision_metrics,
-    filter_choice,
     in_fork,
 )
 from train.safety_critic import (
@@ -74,7 +78,7 @@ def test_branching_leaves_the_rollout_unchanged_and_labels_every_candidate(tmp_p
     job = (0, 777, 0.15, True)
     plain, branched = rollout(job, conf), rollout(job, conf, brancher)
     assert np.array_equal(plain["x"], branched["x"]) and np.array_equal(plain["event"], branched["event"])
-    n_cand = len(candidate_pairs(brancher.model))
+    n_cand = 1 + len(brancher.model.pairs)
     assert n_cand == 1 + len(CriticConf().speed_scales) * len(CriticConf().turn_offsets_rad_s) - 1
     assert branched["branch_x"].shape == (3 * n_cand, OBS_SIZE + 2)  # steps 0, 10, 20
     assert branched["branch_y"].dtype == bool and len(plain["branch_y"]) == 0
@@ -84,16 +88,19 @@ def test_branching_leaves_the_rollout_unchanged_and_labels_every_candidate(tmp_p
         assert np.array_equal(branched["branch_x"][sl][0, :OBS_SIZE], plain["x"][step, :OBS_SIZE])
 
 
-def test_a_stop_candidate_never_falls_where_driving_on_does_not_either(tmp_path):
+def test_the_branch_rows_are_the_filters_candidates_at_that_state_and_standing_still_does_not_fall(tmp_path):
     model = SafetyFilterModel(_proposal(tmp_path))
     env = _env(True)
     obs, _ = env.reset(seed=99)
     x, hit = branch_outcomes(env, obs, model, BranchConf(proposal="unused", **SHORT))
-    pairs = candidate_pairs(model)
-    stop = pairs.index((0.0, 0.0))
+    _, vb, wb = base_command(obs, model.contract)
+    v, w = candidate_commands(vb, wb, model.pairs, model.contract.omega_max_rad_s)
+    assert x.shape == (1 + len(model.pairs), OBS_SIZE + 2) and np.all(x[:, :OBS_SIZE] == obs)
+    assert np.allclose(x[:, OBS_SIZE], v / model.contract.v_full_m_s)
+    assert np.allclose(x[:, OBS_SIZE + 1], w / model.contract.omega_full_rad_s)
+    stop = 1 + model.pairs.index((0.0, 0.0))
     assert x[stop, OBS_SIZE] == 0.0 and x[stop, OBS_SIZE + 1] == 0.0
-    assert not hit[stop]
-    assert x.shape == (len(pairs), OBS_SIZE + 2)
+    assert not hit[stop]  # the chair at rest at its start, kept still for 0.5 s
 
 
 def test_the_branch_points_are_where_the_proposal_flags_the_base_at_most_every_min_gap(tmp_path):
@@ -112,9 +119,10 @@ def test_the_filter_choice_at_a_branch_point_and_its_decision_metrics():
     # three candidates: the base (fast), slower, stop; commands in full-stick units in the last columns
     x = np.zeros((3, OBS_SIZE + 2), np.float32)
     x[:, OBS_SIZE] = [0.8, 0.4, 0.0]
-    assert filter_choice(np.array([0.2, 0.1, 0.0]), x, 0.5) == 0  # base accepted
-    assert filter_choice(np.array([0.9, 0.4, 0.0]), x, 0.5) == 1  # nearest accepted
-    assert filter_choice(np.array([0.9, 0.8, 0.7]), x, 0.5) == 2  # least risk
+    cmd = x[:, -2:]
+    assert choose_index(np.array([0.2, 0.1, 0.0]), cmd, 0.5) == 0  # base accepted
+    assert choose_index(np.array([0.9, 0.4, 0.0]), cmd, 0.5) == 1  # nearest accepted
+    assert choose_index(np.array([0.9, 0.8, 0.7]), cmd, 0.5) == 2  # least risk
     # a critic whose risk is the speed itself: at threshold 0.5 it slows every branch point to 0.4
     w0 = np.zeros((OBS_SIZE + 2, 1), np.float32)
     w0[OBS_SIZE, 0] = 40.0

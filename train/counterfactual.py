@@ -8,7 +8,7 @@ stack's 28). Counterfactual labels say instead what each of the filter's candida
 from that very state.
 
 At a branch point of a rollout the process forks once per candidate
-(:func:`policies.safety_filter.candidate_commands`: a speed scale s and a turn offset dω); the child
+(:func:`policies.safety_filter.candidate_pairs`: a speed scale s and a turn offset dω); the child
 drives the candidate, the same (s, dω) applied to each tick's base command, for ``option_s``, then the
 base command (the classical stack) until ``horizon_s``, and reports whether a fall or a collision
 happened. The parent's episode goes on untouched. ``os.fork`` copies the whole simulation (the pybullet
@@ -33,9 +33,18 @@ import numpy as np
 
 from classic.errors import ConfigError, WheelnavError
 from policies.contract import OBS_SIZE
-from policies.safety_filter import SafetyFilterModel, base_command, residual_for
+from policies.safety_filter import (
+    SafetyFilterModel,
+    base_command,
+    candidate_commands,
+    choose_index,
+    mlp_risk,
+    residual_for,
+)
+from wheelenv.chair import ChairConf
 
-CONTROL_DT_S = 0.1
+CONTROL_DT_S = ChairConf.control_dt_s
+"""The control period (s) of the simulated chair: one env step."""
 
 
 @dataclass(frozen=True)
@@ -72,27 +81,17 @@ class BranchConf:
         return max(1, round(self.horizon_s / CONTROL_DT_S))
 
 
-def candidate_pairs(model: SafetyFilterModel) -> list[tuple[float, float]]:
-    """(s, dω rad/s) of every distinct candidate, the base (1, 0) first (the filter's order)."""
-    pairs = [(1.0, 0.0)]
-    for s in model.speed_scales:
-        for t in model.turn_offsets:
-            pair = (float(s), float(t))
-            if pair not in pairs:
-                pairs.append(pair)
-    return pairs
-
-
-def drive_candidate(env, obs: np.ndarray, model: SafetyFilterModel, scale: float, turn_rad_s: float,
-                    option_steps: int, horizon_steps: int) -> bool:
-    """Drive ``env`` from ``obs``: the candidate (scale, turn) for ``option_steps``, then the base; True
-    when a fall or collision happens within ``horizon_steps``. Changes ``env``: run it in a fork."""
+def drive_candidate(env, obs: np.ndarray, model: SafetyFilterModel, k: int, option_steps: int,
+                    horizon_steps: int) -> bool:
+    """Drive ``env`` from ``obs``: the filter's candidate ``k`` (0: the base command,
+    :func:`policies.safety_filter.candidate_commands`) for ``option_steps``, then the base; True when a
+    fall or collision happens within ``horizon_steps``. Changes ``env``: run it in a fork."""
     c = model.contract
     for t in range(horizon_steps):
         if t < option_steps:
             base, vb, wb = base_command(obs, c)
-            w = min(max(scale * wb + turn_rad_s, -c.omega_max_rad_s), c.omega_max_rad_s)
-            delta = residual_for(base, scale * vb - vb, w - wb, c)
+            v, w = candidate_commands(vb, wb, model.pairs, c.omega_max_rad_s)
+            delta = residual_for(base, float(v[k]) - vb, float(w[k]) - wb, c)
         else:
             delta = np.zeros(3, np.float32)
         obs, _, terminated, truncated, info = env.step(delta)
@@ -140,13 +139,12 @@ def branch_outcomes(env, obs: np.ndarray, model: SafetyFilterModel,
         raise ConfigError("counterfactual labels fork the simulator: POSIX only")
     c = model.contract
     _, vb, wb = base_command(obs, c)
-    xs, hits = [], []
-    for scale, turn in candidate_pairs(model):
-        w = min(max(scale * wb + turn, -c.omega_max_rad_s), c.omega_max_rad_s)
-        xs.append(np.concatenate([obs, [scale * vb / c.v_full_m_s, w / c.omega_full_rad_s]]))
-        hits.append(in_fork(lambda s=scale, t=turn: drive_candidate(
-            env, obs, model, s, t, conf.option_steps, conf.horizon_steps)))
-    return np.asarray(xs, np.float32), np.asarray(hits, bool)
+    v, w = candidate_commands(vb, wb, model.pairs, c.omega_max_rad_s)
+    x = np.concatenate([np.repeat(np.asarray(obs, np.float32)[None], len(v), axis=0),
+                        np.stack([v / c.v_full_m_s, w / c.omega_full_rad_s], axis=1)], axis=1)
+    hits = [in_fork(lambda k=k: drive_candidate(env, obs, model, k, conf.option_steps, conf.horizon_steps))
+            for k in range(len(v))]
+    return x.astype(np.float32), np.asarray(hits, bool)
 
 
 class Brancher:
@@ -206,28 +204,14 @@ def branch_points(x: np.ndarray) -> list[slice]:
     return [slice(a, b) for a, b in zip(starts, [*starts[1:], len(x)], strict=True)]
 
 
-def filter_choice(risk: np.ndarray, x: np.ndarray, threshold: float) -> int:
-    """Which row of one branch point the filter executes (:meth:`SafetyFilterModel.choose`'s rule on the
-    critic's ``risk`` of each row; ``x``'s last two columns are the commands in full-stick units)."""
-    if risk[0] <= threshold:
-        return 0
-    departure = ((x[:, -2:] - x[0, -2:]) ** 2).sum(axis=1)
-    ok = risk <= threshold
-    if ok.any():
-        return int(np.argmin(np.where(ok, departure, np.inf)))
-    return int(np.argmin(risk + 1e-6 * departure))
-
-
 def decision_metrics(layers, x: np.ndarray, y: np.ndarray, threshold: float) -> dict:
     """What a filter with this critic would have done at the branch points of ``x`` / ``y``: how often it
     acted, how often it acted where the stack's own command was safe, and how often the stack's command
     (``base_hits``) and the filter's choice (``chosen_hits``) were followed by a fall or collision."""
-    from policies.safety_filter import mlp_risk
-
     risk = mlp_risk(layers, x)
     n = acted = false_alarm = base_hits = chosen_hits = avoidable = 0
     for sl in branch_points(x):
-        k = filter_choice(risk[sl], x[sl], threshold)
+        k = choose_index(risk[sl], x[sl, -2:], threshold)
         hit = y[sl]
         n += 1
         acted += k != 0
@@ -244,14 +228,12 @@ def cf_holdout_metrics(layers, x: np.ndarray, y: np.ndarray, thresholds) -> dict
     decisions at their branch points (:func:`decision_metrics`); {} when there are none."""
     if len(y) == 0:
         return {}
-    from policies.safety_filter import mlp_risk
-    from train.safety_critic import roc_auc
+    from train.safety_critic import roc_auc  # train.safety_critic imports this module
 
     return {"cf_holdout_rows": len(y), "cf_holdout_positive": int(y.sum()),
             "cf_holdout_auc": roc_auc(y, mlp_risk(layers, x)),
             "cf_decisions": {str(t): decision_metrics(layers, x, y, t) for t in thresholds}}
 
 
-__all__ = ["BranchConf", "Brancher", "branch_outcomes", "branch_points", "candidate_pairs",
-           "cf_holdout_metrics", "decision_metrics", "drive_candidate", "filter_choice", "in_fork",
-           "pre_event_steps"]
+__all__ = ["CONTROL_DT_S", "BranchConf", "Brancher", "branch_outcomes", "branch_points",
+           "cf_holdout_metrics", "decision_metrics", "drive_candidate", "in_fork", "pre_event_steps"]

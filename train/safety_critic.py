@@ -40,11 +40,9 @@ from classic.errors import ConfigError, WheelnavError
 from policies.contract import OBS_SIZE
 from policies.residual import action_spec
 from policies.safety_filter import FILTER_RESIDUAL, WIDE, mlp_risk, save_filter
-from train.counterfactual import Brancher, cf_holdout_metrics
+from train.counterfactual import CONTROL_DT_S, Brancher, cf_holdout_metrics
 
 log = logging.getLogger(__name__)
-
-CONTROL_DT_S = 0.1
 
 
 @dataclass(frozen=True)

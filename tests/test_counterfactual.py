@@ -160,6 +160,7 @@ def test_train_critic_refuses_a_missing_proposal_and_bad_noise_levels(tmp_path):
     out = str(tmp_path / "run")
     assert main(["train-critic", "--counterfactual", str(tmp_path / "none.npz"), "--out", out]) == 2
     assert main(["train-critic", "--noise-levels", "0,lots", "--out", out]) == 2
+    assert main(["train-critic", "--option-s", "2", "--out", out]) == 2  # without --counterfactual
     assert not (tmp_path / "run" / "rollouts.npz").exists()
 
 

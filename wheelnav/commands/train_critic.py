@@ -95,8 +95,8 @@ def run(args: argparse.Namespace) -> int:
                   flush=True)
         option = {"option_s": args.option_s} if args.option_s is not None else {}
         branch = BranchConf(proposal=str(args.counterfactual), at_steps=at_steps, **option)
-    elif args.before_events is not None:
-        raise ConfigError("--before-events needs --counterfactual PROPOSAL.npz (its candidates)")
+    elif args.before_events is not None or args.option_s is not None:
+        raise ConfigError("--before-events and --option-s need --counterfactual PROPOSAL.npz")
     summary = train_critic(conf, out, rollouts_path=args.rollouts, progress=not args.no_progress,
                            branch=branch,
                            extra_rollouts=[f for f in (args.extra_rollouts or "").split(",") if f])

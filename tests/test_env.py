@@ -16,7 +16,7 @@ from classic.types import Command
 from wheelenv.env import EnvConf, SidewalkEnv
 from wheelenv.observation import AnchoredFrame
 from wheelenv.reward import PathTracker
-from wheelenv.world.events import detect_collisions, detect_fall
+from wheelenv.world.events import FallDetector, detect_collisions
 from wheelnav.commands.sim import ManualController
 
 
@@ -276,22 +276,26 @@ def test_path_tracker_update_is_the_nearest_of_the_segment_and_its_neighbours():
 
 
 def test_fall_and_collision_shortcuts_agree_with_the_full_detectors(city):
-    """Every step of random driving: the env's no-fall / no-collision shortcuts never hide an event."""
+    """Every step of random driving: the env's no-fall / no-collision shortcuts never hide an event (a
+    second fall detector beside the env's runs on every step, never skipped)."""
     rng = np.random.default_rng(0)
     city.reset(seed=3)
+    full = FallDetector(city.layout, city.conf.fall_drop_m, city.conf.max_tilt_rad)
     seen = {"fall": 0, "collision": 0}
     a = np.zeros(2, np.float32)
     for k in range(3000):
         if k % 15 == 0:
             a = np.array([rng.uniform(0.2, 1.0), rng.uniform(-1.0, 1.0)], np.float32)
         _obs, _r, term, trunc, info = city.step(a)
-        falls = detect_fall(city.chair, city.layout, city.conf.fall_drop_m, city.conf.max_tilt_rad)
+        falls = full(city.chair)
         hits = detect_collisions(city.chair, city.world)
         assert info["fall"] == bool(falls) and info["collision"] == bool(hits)
+        assert info["events"][:len(falls)] == tuple(f"fall:{e.kind}:{e.link}" for e in falls)
         seen["fall"] += info["fall"]
         seen["collision"] += info["collision"]
         if term or trunc:
             if min(seen.values()) >= 3:
                 break
             city.reset()
+            full = FallDetector(city.layout, city.conf.fall_drop_m, city.conf.max_tilt_rad)
     assert min(seen.values()) >= 3

@@ -22,7 +22,7 @@ from wheelenv.world.conf import (
     WorldConf,
     den_sidewalk,
 )
-from wheelenv.world.events import detect_collisions, detect_fall
+from wheelenv.world.events import FallDetector, detect_collisions, detect_fall
 from wheelenv.world.layout import Layout, WorldError
 from wheelenv.world.physics import PhysicsConf, new_client, step_control
 
@@ -168,6 +168,79 @@ def test_chair_drives_down_a_curb_cut_without_a_fall(client):
         z.append(chair.pose3d()[0][2] - chair.wheel_radius_m)
     assert chair.pose().x_m > 21.0  # crossed the street
     assert min(z) == pytest.approx(0.0, abs=5e-3)
+
+
+def _crossing_world(client):
+    crossing = CrossingConf(s_m=20.0, street_width_m=6.0, ramp_length_m=1.2)  # street x 17..23, ramps 1.2 m
+    layout = Layout(np.array([[0.0, 0.0], [40.0, 0.0]]), WorldConf(crossings=(crossing,)))
+    World(client, layout, visuals=False)
+    return layout, Chair(client)
+
+
+def test_ground_z_is_the_extruded_surface(client):
+    layout, _ = _crossing_world(client)
+    world = World(client, layout, visuals=False)
+    for x, y in ((10.0, 0.3), (16.4, 0.3), (20.0, 0.3), (20.0, 6.0), (16.4, 2.0), (30.0, 2.0), (23.6, -0.5)):
+        assert layout.ground_z(x, y) == pytest.approx(world.ground_height(x, y), abs=1e-6)
+    assert layout.near_curb_cut(20.0, 6.0) and not layout.near_curb_cut(8.0, 0.0)
+
+
+def test_rolling_out_of_a_crossing_on_the_street_plane_is_not_a_fall(client):
+    """In the crossing street, drive 3 m across the sidewalk's line: out of the crossing's rectangle onto
+    the same street plane. No wheel drops; the memory-less check calls it a curb fall (the old bug)."""
+    layout, chair = _crossing_world(client)
+    detector = FallDetector(layout)
+    chair.reset(20.0, 3.5, math.pi / 2, 0.0)  # in the street, heading north (out of the crossing)
+    stateless = []
+    for _ in range(50):
+        chair.command(0.8, 0.0)
+        step_control(client, PC)
+        assert detector(chair) == []
+        stateless += detect_fall(chair, layout)
+    assert chair.pose().y_m > 5.05 + 0.85  # the whole chair beyond the crossing street's rectangle
+    assert {e.kind for e in stateless} == {"curb"}
+
+
+def test_driving_off_a_ramps_side_is_a_fall(client):
+    """Halfway up a curb cut (5 cm under the axle), drive sideways off the ramp onto the street plane:
+    a curb fall, measured from the ramp's height there."""
+    layout, chair = _crossing_world(client)
+    detector = FallDetector(layout)
+    chair.reset(23.6, 0.0, math.pi / 2, float(layout.ground_z(23.6, 0.0)))
+    events = []
+    for _ in range(40):
+        chair.command(0.6, 0.0)
+        step_control(client, PC)
+        events = detector(chair)
+        if events:
+            break
+    assert events and {e.kind for e in events} == {"curb"}
+    assert all(0.04 < e.depth_m < 0.10 for e in events)  # from the ramp's height there, not the curb top
+    assert chair.pose().y_m < 0.75 + 0.3  # the castors went first, the axle is still above the ramp
+
+
+def test_the_memory_detector_finds_the_curb_and_hole_falls_the_surface_check_finds(client):
+    """Off the sidewalk's edge and into a hole: the same falls, at the same step, as detect_fall."""
+    for conf, start, kind in ((WorldConf(), (10.0, 0.0, math.pi / 2), "curb"),
+                              (WorldConf(holes=(HoleConf(s_m=12.0, lateral_m=0.0, length_m=0.8, width_m=0.8,
+                                                          depth_m=0.09),)), (10.0, 0.0, 0.0), "hole")):
+        layout = Layout(np.array([[0.0, 0.0], [40.0, 0.0]]), conf)
+        cid = new_client(PC)
+        try:
+            World(cid, layout, visuals=False)
+            chair = Chair(cid)
+            chair.reset(*start, layout.curb_top_z_m)
+            detector = FallDetector(layout)
+            for _ in range(60):
+                chair.command(0.8, 0.0)
+                step_control(cid, PC)
+                mine, theirs = detector(chair), detect_fall(chair, layout)
+                assert [(e.kind, e.link) for e in mine] == [(e.kind, e.link) for e in theirs]
+                if mine:
+                    break
+            assert mine and {e.kind for e in mine} == {kind}
+        finally:
+            p.disconnect(cid)
 
 
 def test_collision_with_a_pole_is_detected(client):

@@ -32,7 +32,7 @@ from wheelenv.sensors.laser import TiltedLaser
 from wheelenv.sensors.odometry import WheelEncoders
 from wheelenv.users import Goal, SimulatedUser, UserConf, preset, sample_goal, sample_user
 from wheelenv.world.builder import World
-from wheelenv.world.events import detect_collisions, detect_fall
+from wheelenv.world.events import FallDetector, detect_collisions
 from wheelenv.world.physics import configure, new_client, step_control
 
 log = logging.getLogger(__name__)
@@ -230,6 +230,7 @@ class SidewalkEnv(gym.Env):
         configure(cid, self.conf.physics)
         self.world = World(cid, scen.layout, visuals=self.render_mode is not None)
         self.chair = Chair(cid, self.episode_conf.chair)
+        self._fall_detector = FallDetector(scen.layout, self.conf.fall_drop_m, self.conf.max_tilt_rad)
         names = WHEEL_LINKS + CASTOR_LINKS
         self._link_ids = [self.chair.link_ids[n] for n in names]
         self._link_radii = [self.chair.wheel_radius_m] * len(WHEEL_LINKS) + \
@@ -371,22 +372,26 @@ class SidewalkEnv(gym.Env):
         return Frame(t, odo, stick, self._fix, scan, False)
 
     def _falls(self) -> list:
-        """``detect_fall``, skipped when no wheel or castor can be ``fall_drop_m`` below any surface.
+        """This tick's falls (:class:`FallDetector`: each link measured from the surface it should be on),
+        the detector skipped when no wheel or castor can be ``fall_drop_m`` below any surface.
 
         Every surface of the layout is at most the curb top, so if each link's lowest point is above
-        curb top - fall_drop_m and the chair is not tilted past the limit, ``detect_fall`` finds nothing.
-        The links' heights come from the pose just read and their fixed offsets in the axle frame;
-        pybullet's cached link states (which ``detect_fall`` reads) lag them by up to one substep, so
-        the shortcut keeps ``FALL_CHECK_MARGIN_M`` in hand.
+        curb top - fall_drop_m and the chair is not tilted past the limit, there is no fall, and away
+        from a curb cut (whose ramps slope below the curb top) every link stands on the curb top or
+        rests on an edge at its height: the detector only learns that. The links' heights come from the
+        pose just read and their fixed offsets in the axle frame; pybullet's cached link states (which
+        the detector reads) lag them by up to one substep, so the shortcut keeps
+        ``FALL_CHECK_MARGIN_M`` in hand.
         """
         c = self.conf
-        m, pz = self._m, self._pos3[2]
-        if m[8] >= math.cos(c.max_tilt_rad):
+        m, (px, py, pz) = self._m, self._pos3
+        if m[8] >= math.cos(c.max_tilt_rad) and not self.layout.near_curb_cut(px, py):
             floor = self.layout.curb_top_z_m - c.fall_drop_m + FALL_CHECK_MARGIN_M
             zx, zy, zz = m[6], m[7], m[8]
             if all(pz + zx * ox + zy * oy + zz * oz - r >= floor for (ox, oy, oz), r in self._link_offsets):
+                self._fall_detector.on_top()
                 return []
-        return detect_fall(self.chair, self.layout, c.fall_drop_m, c.max_tilt_rad)
+        return self._fall_detector(self.chair)
 
     def _collisions(self) -> list:
         """``detect_collisions``, skipped when no obstacle or wall is within the chair's reach.

@@ -311,6 +311,32 @@ class Layout:
             z = np.where(inside, zr, z)
         return float(z) if z.ndim == 0 else z
 
+    def ground_z(self, x, y):
+        """Height (m) of the physical surface at (x, y), what the world builder extrudes: the curb top on
+        the sidewalk, verges and wall bases, a hole's floor, a ramp's top, 0 (the street plane)
+        elsewhere. Unlike :meth:`surface_z` it does not say where the chair should be."""
+        xa, ya = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        if not getattr(self, "_ground_prepared", False):
+            for g in (self.raised, *(h.polygon for h in self.holes), *(r.polygon for r in self.ramps)):
+                shapely.prepare(g)
+            self._ground_prepared = True
+        z = np.where(shapely.contains_xy(self.raised, xa, ya), self.curb_top_z_m, 0.0)
+        for hole in self.holes:
+            z = np.where(shapely.contains_xy(hole.polygon, xa, ya), self.curb_top_z_m - hole.depth_m, z)
+        for ramp in self.ramps:
+            ox, oy = ramp.origin_xy
+            along = (xa - ox) * ramp.direction_xy[0] + (ya - oy) * ramp.direction_xy[1]
+            zr = ramp.height_m * np.clip(along / ramp.length_m, 0.0, 1.0)
+            z = np.where(shapely.contains_xy(ramp.polygon, xa, ya), zr, z)
+        return float(z) if z.ndim == 0 else z
+
+    def near_curb_cut(self, x: float, y: float, margin_m: float = 2.0) -> bool:
+        """True when (x, y) lies within ``margin_m`` (m, per axis) of a crossing's curb-cut rectangle."""
+        if not hasattr(self, "_cut_boxes"):
+            self._cut_boxes = [c.bounds for c in self.crossing_cuts]
+        return any(x0 - margin_m <= x <= x1 + margin_m and y0 - margin_m <= y <= y1 + margin_m
+                   for x0, y0, x1, y1 in self._cut_boxes)
+
     def on_sidewalk(self, x, y):
         """True where (x, y) is on the walkable sidewalk or a ramp (not in a hole, not in the street)."""
         xa, ya = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))

@@ -220,6 +220,9 @@ class ResidualModel:
     def delta(self, obs: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def reset(self) -> None:
+        """A new episode (nothing to forget: only a model with a memory overrides this)."""
+
     def deltas(self, obs: np.ndarray) -> np.ndarray:
         """Batch form: (B, N) -> (B, 3)."""
         return np.stack([self.delta(o) for o in np.asarray(obs, np.float32)])
@@ -339,6 +342,11 @@ class ResidualPolicy(SharedPolicy):
                                            blend_alpha=model.spec["blend_alpha"],
                                            cap_speed=model.spec["cap_speed"])
         self.residual = residual
+
+    def reset(self, route, start, t_s: float = 0.0) -> None:
+        super().reset(route, start, t_s)
+        if self.model is not None:
+            self.model.reset()
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         delta = self.model.delta(obs) if self.model is not None else np.zeros(3, np.float32)

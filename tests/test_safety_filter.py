@@ -205,6 +205,13 @@ def test_train_critic_command_fits_saved_rollouts_and_writes_a_loadable_filter(t
     assert summary["episodes"] == 10 and summary["steps"] == 500 and summary["holdout_steps"] == 100
     assert isinstance(load_model(out / "safety_filter.npz"), SafetyFilterModel)
     assert main(["train-critic", "--rollouts", str(tmp_path / "none.npz"), "--out", str(out)]) == 2
+    # with a history and a hold: the model file says so and its critic reads the history
+    assert main(["train-critic", "--rollouts", str(path), "--epochs", "1", "--history-taus", "1,5",
+                 "--hold-s", "0.5", "--out", str(tmp_path / "hist"), "--no-progress"]) == 0
+    model = load_model(tmp_path / "hist" / "safety_filter.npz")
+    assert model.history.taus_s == (1.0, 5.0) and model.hold_ticks == 5
+    assert model.layers[0][0].shape[0] == OBS_SIZE + 2 + 14
+    assert main(["train-critic", "--history-taus", "1,x", "--out", str(tmp_path / "bad")]) == 2
 
 
 def test_the_learned_factory_runs_a_filter_file_as_the_chair_would(tmp_path):

@@ -34,6 +34,7 @@ import numpy as np
 from classic.errors import ConfigError, WheelnavError
 from policies.contract import OBS_SIZE
 from policies.safety_filter import (
+    CONTROL_DT_S,
     SafetyFilterModel,
     base_command,
     candidate_commands,
@@ -41,10 +42,6 @@ from policies.safety_filter import (
     mlp_risk,
     residual_for,
 )
-from wheelenv.chair import ChairConf
-
-CONTROL_DT_S = ChairConf.control_dt_s
-"""The control period (s) of the simulated chair: one env step."""
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,7 @@ import numpy as np
 from classic.errors import ConfigError, WheelnavError
 from policies.contract import OBS_SIZE
 from policies.residual import action_spec
-from policies.safety_filter import FILTER_RESIDUAL, WIDE, mlp_risk, save_filter
+from policies.safety_filter import FILTER_RESIDUAL, WIDE, InteractionHistory, mlp_risk, save_filter
 from train.counterfactual import CONTROL_DT_S, Brancher, cf_holdout_metrics
 
 log = logging.getLogger(__name__)
@@ -72,6 +72,11 @@ class CriticConf:
     speed_scales: tuple[float, ...] = (1.0, 0.7, 0.4, 0.0)
     """The filter's candidates: (s x v, s x ω + dω) for each scale s and each of ``turn_offsets_rad_s``."""
     turn_offsets_rad_s: tuple[float, ...] = (-0.6, -0.3, 0.0, 0.3, 0.6)
+    history_taus_s: tuple[float, ...] = ()
+    """Time constants (s) of the critic's :class:`policies.safety_filter.InteractionHistory` (none: it
+    reads each observation alone). Not with counterfactual rows (a branch row has no past)."""
+    hold_s: float = 0.0
+    """Once the filter acts it refuses the base command for this long (s)."""
 
     def __post_init__(self) -> None:
         if self.episodes < 2 or self.workers < 1 or self.epochs < 1:
@@ -82,6 +87,8 @@ class CriticConf:
             raise ConfigError("CriticConf: shield_share in [0, 1], holdout_share in (0, 1)")
         if not 0.0 < self.threshold < 1.0:
             raise ConfigError(f"CriticConf.threshold must be in (0, 1), got {self.threshold}")
+        if not (self.hold_s >= 0.0 and all(t > 0.0 for t in self.history_taus_s)):
+            raise ConfigError("CriticConf: hold_s >= 0 and history time constants > 0 s")
 
     @property
     def horizon_steps(self) -> int:
@@ -264,15 +271,24 @@ def label(event: np.ndarray, truncated: bool, horizon: int) -> tuple[np.ndarray,
     return y, keep
 
 
-def dataset(rollouts: list[dict], horizon: int) -> dict[str, np.ndarray]:
+def dataset(rollouts: list[dict], horizon: int, history_taus_s=()) -> dict[str, np.ndarray]:
     """Stacked ``x``, ``y``, ``episode`` (index), ``plain`` (the episode had no noise and the shield on:
     the classical stack as it ships) and ``cf`` (a counterfactual row, :mod:`train.counterfactual`) arrays
-    of the kept steps of ``rollouts`` followed by their counterfactual rows."""
+    of the kept steps of ``rollouts`` followed by their counterfactual rows. With ``history_taus_s`` each
+    row also holds the :class:`policies.safety_filter.InteractionHistory` after its step."""
+    history = InteractionHistory(history_taus_s) if history_taus_s else None
     xs, ys, eps, plain, cf = [], [], [], [], []
     for r in rollouts:
         y, keep = label(r["event"], r["truncated"], horizon)
         bx, by = _branch(r)
-        for x_part, y_part, is_cf in ((r["x"][keep], y[keep], False), (bx, by, True)):
+        x = r["x"]
+        if history is not None:
+            if len(by):
+                raise ConfigError("a critic with a history cannot learn from counterfactual rows")
+            x = np.concatenate([x, history.features(x[:, :OBS_SIZE])], axis=1)
+        for x_part, y_part, is_cf in ((x[keep], y[keep], False), (bx, by, True)):
+            if not len(y_part):
+                continue
             xs.append(x_part)
             ys.append(y_part)
             eps.append(np.full(len(y_part), r["index"], np.int64))
@@ -324,7 +340,7 @@ def fit(data: dict[str, np.ndarray], conf: CriticConf, progress: bool = True):
     w_tr = sample_weights(y_tr, cf[~is_held], conf.cf_weight)
     if not y_tr.any():
         raise ConfigError("the training rollouts hold no fall or collision: collect more episodes")
-    sizes = [OBS_SIZE + 2, *conf.hidden, 1]
+    sizes = [data["x"].shape[1], *conf.hidden, 1]
     mods = []
     for a, b in itertools.pairwise(sizes):
         mods += [torch.nn.Linear(a, b), torch.nn.Tanh()]
@@ -392,7 +408,8 @@ def filter_meta(conf: CriticConf, stick_full: tuple[float, float]) -> dict:
     return {"horizon_s": conf.horizon_s, "threshold": conf.threshold,
             "speed_scales": list(conf.speed_scales), "turn_offsets_rad_s": list(conf.turn_offsets_rad_s),
             "v_full_m_s": float(stick_full[0]), "omega_full_rad_s": float(stick_full[1]),
-            "spec": action_spec(WIDE, FILTER_RESIDUAL)}
+            "spec": action_spec(WIDE, FILTER_RESIDUAL), "history_taus_s": list(conf.history_taus_s),
+            "hold_s": conf.hold_s}
 
 
 def save_rollouts(rollouts: list[dict], path: str | Path) -> Path:
@@ -479,7 +496,7 @@ def train_critic(conf: CriticConf, out_dir: str | Path, rollouts_path: str | Pat
     t_collect = time.perf_counter() - t0
     for extra in extra_rollouts or ():
         rollouts = _merged(rollouts, load_rollouts(extra))
-    data = dataset(rollouts, conf.horizon_steps)
+    data = dataset(rollouts, conf.horizon_steps, conf.history_taus_s)
     t1 = time.perf_counter()
     layers, metrics = fit(data, conf, progress)
     scales = {tuple(r["stick_full"]) for r in rollouts}

@@ -29,6 +29,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "with --turn-offsets 0: the filter stops the chair when it acts)")
     parser.add_argument("--turn-offsets", default=None, metavar="W,W,...",
                         help="the filter's candidate turn offsets, rad/s (default -0.6,-0.3,0,0.3,0.6)")
+    parser.add_argument("--history-taus", default=None, metavar="T,T,...",
+                        help="the critic also reads exponential averages of how the stack and the user "
+                             "have been interacting over these time constants, s (default none)")
+    parser.add_argument("--hold-s", type=float, default=None, metavar="S",
+                        help="once the filter acts it refuses the stack's command for S seconds (default 0)")
     parser.add_argument("--rollouts", default=None, metavar="FILE.npz",
                         help="fit on these rollouts (a previous run's rollouts.npz) instead of collecting")
     parser.add_argument("--counterfactual", default=None, metavar="PROPOSAL.npz",
@@ -74,7 +79,8 @@ def run(args: argparse.Namespace) -> int:
                  "max_steps": args.max_steps, "threshold": args.threshold, "epochs": args.epochs,
                  "noise_levels": noise, "shield_share": args.shield_share, "cf_weight": args.cf_weight,
                  "speed_scales": numbers("--speed-scales", args.speed_scales),
-                 "turn_offsets_rad_s": numbers("--turn-offsets", args.turn_offsets)}
+                 "turn_offsets_rad_s": numbers("--turn-offsets", args.turn_offsets),
+                 "history_taus_s": numbers("--history-taus", args.history_taus), "hold_s": args.hold_s}
     conf = dataclasses.replace(CriticConf(), **{k: v for k, v in overrides.items() if v is not None})
     out = Path(args.out or f"runs/critic-{datetime.now():%Y%m%d-%H%M%S}")
     source = (f"the rollouts of {args.rollouts}" if args.rollouts else

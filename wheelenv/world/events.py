@@ -7,7 +7,7 @@ height it came from where the ground steps down. A wheel that drops off a curb, 
 a hole is measured from the edge it rolled over; a wheel that rolls on at the same height has not
 fallen, wherever it is: a chair that came down a curb cut into the street and drifts out of the
 crossing's rectangle onto the same street plane (before 2026-12-22 such a castor counted as a curb
-fall: three of the classical stack's seven curb falls on the 200 held-out impaired city episodes).
+fall: four of the classical stack's seven curb falls on the 200 held-out impaired city episodes).
 :func:`detect_fall` has no memory: it measures from ``Layout.surface_z`` (the curb top, a ramp, a
 crossing street), right for a chair that has not left the sidewalk. Collisions are
 pybullet contact points between the chair and an obstacle or a wall.

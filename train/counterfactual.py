@@ -232,5 +232,5 @@ def cf_holdout_metrics(layers, x: np.ndarray, y: np.ndarray, thresholds) -> dict
             "cf_decisions": {str(t): decision_metrics(layers, x, y, t) for t in thresholds}}
 
 
-__all__ = ["CONTROL_DT_S", "BranchConf", "Brancher", "branch_outcomes", "branch_points",
+__all__ = ["BranchConf", "Brancher", "branch_outcomes", "branch_points",
            "cf_holdout_metrics", "decision_metrics", "drive_candidate", "in_fork", "pre_event_steps"]

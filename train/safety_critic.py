@@ -39,8 +39,15 @@ import numpy as np
 from classic.errors import ConfigError, WheelnavError
 from policies.contract import OBS_SIZE
 from policies.residual import action_spec
-from policies.safety_filter import FILTER_RESIDUAL, WIDE, InteractionHistory, mlp_risk, save_filter
-from train.counterfactual import CONTROL_DT_S, Brancher, cf_holdout_metrics
+from policies.safety_filter import (
+    CONTROL_DT_S,
+    FILTER_RESIDUAL,
+    WIDE,
+    InteractionHistory,
+    mlp_risk,
+    save_filter,
+)
+from train.counterfactual import Brancher, cf_holdout_metrics
 
 log = logging.getLogger(__name__)
 

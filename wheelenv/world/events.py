@@ -69,7 +69,9 @@ class FallDetector:
     def on_top(self) -> None:
         """Every link is at the curb top's height away from any curb cut (the env's no-fall shortcut):
         the reference of each is the curb top (it stands on it, or rests on an edge at that height)."""
-        self.reference = np.full(len(WHEEL_LINKS) + len(CASTOR_LINKS), self.layout.curb_top_z_m)
+        if self.reference is None:
+            self.reference = np.empty(len(WHEEL_LINKS) + len(CASTOR_LINKS))
+        self.reference.fill(self.layout.curb_top_z_m)
 
     def __call__(self, chair: Chair) -> list[FallEvent]:
         """This tick's falls (empty list: none), then the references moved to this tick's ground."""
@@ -97,23 +99,10 @@ class FallDetector:
 
 def detect_fall(chair: Chair, layout: Layout, drop_m: float = 0.04,
                 max_tilt_rad: float = 0.35) -> list[FallEvent]:
-    """Falls of the chair now (empty list: none), measured from ``layout.surface_z`` (no memory: right
-    for a chair that has not left the sidewalk; the env uses :class:`FallDetector`). 0.35 rad = 20 deg,
-    beyond any kerb ramp."""
-    tilt = chair.tilt_rad()
-    events = []
-    radius = {n: chair.wheel_radius_m for n in WHEEL_LINKS}
-    radius.update({n: chair.castor_radius_m for n in CASTOR_LINKS})
-    for name, pos in chair.link_positions().items():
-        x, y = float(pos[0]), float(pos[1])
-        depth = float(layout.surface_z(x, y)) - (float(pos[2]) - radius[name])
-        if depth > drop_m:
-            kind = "hole" if bool(layout.in_hole(x, y)) else "curb"
-            events.append(FallEvent(kind, name, x, y, depth, tilt))
-    if tilt > max_tilt_rad:
-        pos = chair.pose()
-        events.append(FallEvent("tip", "chassis", pos.x_m, pos.y_m, 0.0, tilt))
-    return events
+    """Falls of the chair now (empty list: none), measured from ``layout.surface_z`` (no memory: a
+    :class:`FallDetector`'s first tick; right for a chair that has not left the sidewalk; the env keeps
+    one detector per episode). 0.35 rad = 20 deg, beyond any kerb ramp."""
+    return FallDetector(layout, drop_m, max_tilt_rad)(chair)
 
 
 def detect_collisions(chair: Chair, world: World) -> list[CollisionEvent]:

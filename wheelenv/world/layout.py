@@ -59,6 +59,12 @@ class Ramp:
     length_m: float
     height_m: float
 
+    def top_z(self, x, y):
+        """Height (m) of the ramp's top above (x, y), extended beyond its quad (0 before, height after)."""
+        ox, oy = self.origin_xy
+        along = (x - ox) * self.direction_xy[0] + (y - oy) * self.direction_xy[1]
+        return self.height_m * np.clip(along / self.length_m, 0.0, 1.0)
+
 
 def _rect(cx: float, cy: float, heading: float, length: float, width: float) -> Polygon:
     c, s = math.cos(heading), math.sin(heading)
@@ -131,6 +137,9 @@ class Layout:
         self.obstacles = [self._make_obstacle(o) for o in self.conf.obstacles]
         self.trees_xy = np.array([[o.x_m, o.y_m] for o in self.obstacles if o.kind == "tree"]).reshape(-1, 2)
         self._walls_union = shapely.union_all(self.walls) if self.walls else None
+        for g in (self.raised, *(h.polygon for h in self.holes), *(r.polygon for r in self.ramps)):
+            shapely.prepare(g)  # ground_z's point queries, every control tick near a curb cut
+        self._cut_boxes = [c.bounds for c in self.crossing_cuts]
 
     # -- construction helpers ----------------------------------------------------------------
     @staticmethod
@@ -304,11 +313,7 @@ class Layout:
         for street in self.crossing_streets:
             z = np.where(shapely.intersects_xy(street, xa, ya), self.street_z_m, z)
         for ramp in self.ramps:
-            inside = shapely.intersects_xy(ramp.polygon, xa, ya)
-            ox, oy = ramp.origin_xy
-            along = (xa - ox) * ramp.direction_xy[0] + (ya - oy) * ramp.direction_xy[1]
-            zr = ramp.height_m * np.clip(along / ramp.length_m, 0.0, 1.0)
-            z = np.where(inside, zr, z)
+            z = np.where(shapely.intersects_xy(ramp.polygon, xa, ya), ramp.top_z(xa, ya), z)
         return float(z) if z.ndim == 0 else z
 
     def ground_z(self, x, y):
@@ -316,24 +321,15 @@ class Layout:
         the sidewalk, verges and wall bases, a hole's floor, a ramp's top, 0 (the street plane)
         elsewhere. Unlike :meth:`surface_z` it does not say where the chair should be."""
         xa, ya = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
-        if not getattr(self, "_ground_prepared", False):
-            for g in (self.raised, *(h.polygon for h in self.holes), *(r.polygon for r in self.ramps)):
-                shapely.prepare(g)
-            self._ground_prepared = True
         z = np.where(shapely.contains_xy(self.raised, xa, ya), self.curb_top_z_m, 0.0)
         for hole in self.holes:
             z = np.where(shapely.contains_xy(hole.polygon, xa, ya), self.curb_top_z_m - hole.depth_m, z)
         for ramp in self.ramps:
-            ox, oy = ramp.origin_xy
-            along = (xa - ox) * ramp.direction_xy[0] + (ya - oy) * ramp.direction_xy[1]
-            zr = ramp.height_m * np.clip(along / ramp.length_m, 0.0, 1.0)
-            z = np.where(shapely.contains_xy(ramp.polygon, xa, ya), zr, z)
+            z = np.where(shapely.contains_xy(ramp.polygon, xa, ya), ramp.top_z(xa, ya), z)
         return float(z) if z.ndim == 0 else z
 
     def near_curb_cut(self, x: float, y: float, margin_m: float = 2.0) -> bool:
         """True when (x, y) lies within ``margin_m`` (m, per axis) of a crossing's curb-cut rectangle."""
-        if not hasattr(self, "_cut_boxes"):
-            self._cut_boxes = [c.bounds for c in self.crossing_cuts]
         return any(x0 - margin_m <= x <= x1 + margin_m and y0 - margin_m <= y <= y1 + margin_m
                    for x0, y0, x1, y1 in self._cut_boxes)
 

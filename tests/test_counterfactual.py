@@ -26,16 +26,8 @@ from train.counterfactual import (
     decision_metrics,
     in_fork,
 )
-from train.safety_critic import (
-    CriticConf,
-    _env,
-    dataset,
-    filter_meta,
-    load_rollouts,
-    rollout,
-    sample_weights,
-    save_rollouts,
-)
+from train.critic_rollouts import _env, load_rollouts, rollout, save_rollouts
+from train.safety_critic import CriticConf, dataset, filter_meta, sample_weights
 
 SHORT = {"option_s": 0.2, "horizon_s": 0.5}
 
@@ -178,7 +170,7 @@ def test_pre_event_branch_points_cover_the_window_before_the_first_event():
 
 
 def test_a_replay_takes_its_sources_number_and_a_diverging_replay_is_refused(tmp_path, monkeypatch):
-    import train.safety_critic as sc
+    import train.critic_rollouts as sc
 
     def r(index, seed, n=4):
         return {"index": index, "seed": seed, "x": np.zeros((n, OBS_SIZE + 2), np.float32),

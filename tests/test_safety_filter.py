@@ -13,17 +13,8 @@ from classic.errors import ConfigError
 from policies.contract import OBS_INDEX, OBS_SIZE, ContractConf, blended, decode_action, observed_commands
 from policies.residual import compose, load_model
 from policies.safety_filter import FILTER_RESIDUAL, WIDE, SafetyFilterModel, mlp_risk, save_filter
-from train.safety_critic import (
-    CriticConf,
-    dataset,
-    filter_meta,
-    fit,
-    label,
-    load_rollouts,
-    roc_auc,
-    rollout,
-    save_rollouts,
-)
+from train.critic_rollouts import load_rollouts, rollout, save_rollouts
+from train.safety_critic import CriticConf, dataset, filter_meta, fit, label, roc_auc
 
 V_IN = OBS_SIZE  # the critic's input index of v / v_full
 
@@ -225,7 +216,7 @@ def test_the_learned_factory_runs_a_filter_file_as_the_chair_would(tmp_path):
 
 def test_an_interrupted_collection_resumes_from_its_checkpoint_and_refuses_another_plan(tmp_path,
                                                                                          monkeypatch):
-    import train.safety_critic as sc
+    import train.critic_rollouts as sc
 
     ran = []
 

@@ -1,5 +1,6 @@
 """``wheelnav train-critic``: rollouts, labels and the supervised safety critic of the learned safety filter
-(train/safety_critic.py); the model (``safety_filter.npz``) and a summary in --out."""
+(train/critic_rollouts.py, train/safety_critic.py); the model (``safety_filter.npz``) and a summary in
+--out."""
 
 from __future__ import annotations
 
@@ -93,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         at_steps = ()
         if args.before_events is not None:
             from train.counterfactual import pre_event_steps
-            from train.safety_critic import load_rollouts
+            from train.critic_rollouts import load_rollouts
 
             shield = {"on": True, "off": False, "any": None}[args.events_shield]
             at_steps = pre_event_steps(load_rollouts(args.before_events), stride=1, shield=shield)

@@ -47,7 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def align_frame(ctl, frame: str, truth: tuple[float, float, float]) -> None:
     """Set the controller's odometry frame (x m, y m, θ rad) for the tick about to run: unchanged
     (``odometry``), with the true heading (``heading``) or to the true pose (``pose``); ``truth`` is the
-    true pose at the tick's start, which the tick's odometry then moves, as it moves the real frame."""
+    true pose at the tick's start, which the tick's odometry then moves, as it moves the real frame.
+    It writes the controller's private dead-reckoned pose: an oracle reaches inside, no controller may."""
     if frame == "pose":
         ctl._odo = tuple(truth)
     elif frame == "heading":

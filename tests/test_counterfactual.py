@@ -177,7 +177,7 @@ def test_a_replay_takes_its_sources_number_and_a_diverging_replay_is_refused(tmp
                 "event": np.zeros(n, bool), "truncated": False, "noise": 0.0, "shield": True,
                 "stick_full": (1.0, 1.0)}
 
-    merged = sc._merged([r(7, 100)], [r(0, 5), r(1, 100), r(2, -1)])
+    merged = sc.merge_rollouts([r(7, 100)], [r(0, 5), r(1, 100), r(2, -1)])
     assert [m["index"] for m in merged] == [7, 8, 7, 10]
 
     monkeypatch.setattr(sc, "_worker", lambda args: r(args[0][0], args[0][1], n=6))

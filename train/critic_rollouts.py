@@ -134,12 +134,12 @@ def collect(conf: CriticConf, progress: bool = True, checkpoint: str | Path | No
     have = {r["index"] for r in out}
     replay = {k: n for k, n, _ in branch.at_steps} if branch is not None else {}
     jobs = [(job, conf, branch) for job in plan if job[0] not in have and (not replay or job[0] in replay)]
-    bar = _bar(len(jobs) + len(out), "rollouts", progress)
+    bar = progress_bar(len(jobs) + len(out), "rollouts", progress)
     bar.update(len(out))
     fresh = 0
     events = sum(int(r["event"].any()) for r in out)
     steps = sum(len(r["event"]) for r in out)
-    branches = sum(len(_branch(r)[1]) for r in out)
+    branches = sum(len(branch_rows(r)[1]) for r in out)
 
     def done(result: dict) -> None:
         nonlocal fresh, events, steps, branches
@@ -153,7 +153,7 @@ def collect(conf: CriticConf, progress: bool = True, checkpoint: str | Path | No
         fresh += 1
         events += int(result["event"].any())
         steps += len(result["event"])
-        branches += len(_branch(result)[1])
+        branches += len(branch_rows(result)[1])
         if checkpoint is not None and fresh % save_every == 0:
             save_rollouts(sorted(out, key=lambda r: r["index"]), checkpoint)
         bar.update(1)
@@ -186,7 +186,8 @@ def _matching(saved: list[dict], plan: list[tuple[int, int, float, bool]], path)
     return saved
 
 
-def _bar(total: int, desc: str, progress: bool):
+def progress_bar(total: int, desc: str, progress: bool):
+    """A tqdm bar of ``total`` episodes (disabled when not ``progress``)."""
     from tqdm import tqdm
 
     return tqdm(total=total, desc=desc, unit="ep", disable=not progress)
@@ -209,14 +210,14 @@ def save_rollouts(rollouts: list[dict], path: str | Path) -> Path:
                             noise=np.array([r["noise"] for r in rollouts]),
                             shield=np.array([r["shield"] for r in rollouts]),
                             stick_full=np.array([r["stick_full"] for r in rollouts], float),
-                            branch_x=np.concatenate([_branch(r)[0] for r in rollouts]),
-                            branch_y=np.concatenate([_branch(r)[1] for r in rollouts]),
-                            branch_lengths=np.array([len(_branch(r)[1]) for r in rollouts], np.int64))
+                            branch_x=np.concatenate([branch_rows(r)[0] for r in rollouts]),
+                            branch_y=np.concatenate([branch_rows(r)[1] for r in rollouts]),
+                            branch_lengths=np.array([len(branch_rows(r)[1]) for r in rollouts], np.int64))
     os.replace(tmp, p)
     return p
 
 
-def _branch(r: dict) -> tuple[np.ndarray, np.ndarray]:
+def branch_rows(r: dict) -> tuple[np.ndarray, np.ndarray]:
     """A rollout's counterfactual rows (empty when it has none)."""
     return (r.get("branch_x", np.zeros((0, OBS_SIZE + 2), np.float32)),
             r.get("branch_y", np.zeros(0, bool)))
@@ -248,7 +249,7 @@ def load_rollouts(path: str | Path) -> list[dict]:
         raise ConfigError(f"{path}: not a rollouts file ({exc})") from exc
 
 
-def _merged(rollouts: list[dict], extra: list[dict]) -> list[dict]:
+def merge_rollouts(rollouts: list[dict], extra: list[dict]) -> list[dict]:
     """``rollouts`` and ``extra``, the latter's episodes numbered after the former's, except that an
     episode of the same env seed (a replay, :attr:`train.counterfactual.BranchConf.at_steps`) takes its
     twin's number: the holdout draws whole episodes, and a replay must fall on its source's side."""
@@ -259,4 +260,5 @@ def _merged(rollouts: list[dict], extra: list[dict]) -> list[dict]:
         out.append({**r, "index": twin.get(r["seed"], first + k) if r["seed"] >= 0 else first + k})
     return out
 
-__all__ = ["collect", "episode_plan", "load_rollouts", "rollout", "save_rollouts"]
+__all__ = ["branch_rows", "collect", "episode_plan", "load_rollouts", "merge_rollouts", "progress_bar",
+           "rollout", "save_rollouts"]

@@ -44,7 +44,7 @@ from policies.safety_filter import (
     save_filter,
 )
 from train.counterfactual import cf_holdout_metrics
-from train.critic_rollouts import _bar, _branch, _merged, collect, load_rollouts
+from train.critic_rollouts import branch_rows, collect, load_rollouts, merge_rollouts, progress_bar
 
 log = logging.getLogger(__name__)
 
@@ -123,7 +123,7 @@ def dataset(rollouts: list[dict], horizon: int, history_taus_s=()) -> dict[str, 
     xs, ys, eps, plain, cf = [], [], [], [], []
     for r in rollouts:
         y, keep = label(r["event"], r["truncated"], horizon)
-        bx, by = _branch(r)
+        bx, by = branch_rows(r)
         x = r["x"]
         if history is not None:
             if len(by):
@@ -192,7 +192,7 @@ def fit(data: dict[str, np.ndarray], conf: CriticConf, progress: bool = True):
     opt = torch.optim.Adam(net.parameters(), lr=conf.learning_rate, weight_decay=conf.weight_decay)
     xt, yt, wt = torch.as_tensor(x_tr), torch.as_tensor(y_tr.astype(np.float32)), torch.as_tensor(w_tr)
     gen = torch.Generator().manual_seed(conf.seed)
-    bar = _bar(conf.epochs, "fit", progress)
+    bar = progress_bar(conf.epochs, "fit", progress)
     for _ in range(conf.epochs):
         order = torch.randperm(len(xt), generator=gen)
         total = 0.0
@@ -258,7 +258,8 @@ def filter_meta(conf: CriticConf, stick_full: tuple[float, float]) -> dict:
 def train_critic(conf: CriticConf, out_dir: str | Path, rollouts_path: str | Path | None = None,
                  progress: bool = True, branch=None, extra_rollouts=()) -> dict:
     """Collect (with ``branch``, a :class:`train.counterfactual.BranchConf`, with counterfactual labels) or
-    read ``rollouts_path``; add the files ``extra_rollouts`` (:func:`_merged`); label, fit; write
+    read ``rollouts_path``; add the files ``extra_rollouts``
+    (:func:`train.critic_rollouts.merge_rollouts`); label, fit; write
     ``rollouts.npz`` (resumed when the same command is run again on the same ``out_dir``),
     ``safety_filter.npz`` and return the summary (counts, timings, held-out metrics)."""
     out = Path(out_dir)
@@ -271,7 +272,7 @@ def train_critic(conf: CriticConf, out_dir: str | Path, rollouts_path: str | Pat
                            save_every=10 if branch is not None else 25)
     t_collect = time.perf_counter() - t0
     for extra in extra_rollouts or ():
-        rollouts = _merged(rollouts, load_rollouts(extra))
+        rollouts = merge_rollouts(rollouts, load_rollouts(extra))
     data = dataset(rollouts, conf.horizon_steps, conf.history_taus_s)
     t1 = time.perf_counter()
     layers, metrics = fit(data, conf, progress)

@@ -61,8 +61,6 @@ def run_episode(frame: str, seed: int, max_steps: int | None = None) -> dict:
     """One held-out impaired city episode of the classical stack with its memory frame from ``frame``."""
     from train.evaluate import _env, make_controller_policy
 
-    if frame not in FRAMES:
-        raise ConfigError(f"unknown memory frame {frame!r}; choose from {', '.join(FRAMES)}")
     env = _env("city", "heldout")
     policy = make_controller_policy("classical", env)
     _obs, info = env.reset(seed=seed)

@@ -108,7 +108,7 @@ def test_falls_collisions_per_km_against_hand_computation():
     assert m["falls_collisions_per_km"] == pytest.approx(m["falls_per_km"] + m["collisions_per_km"])
     lo, hi = m["falls_collisions_per_km_ci"]
     assert lo <= 2.0 <= hi
-    # the other figures' intervals are those without it (it draws last from the generator)
+    # the other figures' intervals are those without it (it draws after them from the generator)
     old = {k: v for k, v in m.items() if not k.startswith("falls_collisions")}
     assert aggregate(eps, seed=3, n_boot=500)["falls_per_km_ci"] == old["falls_per_km_ci"]
     # hand-computed intervals: every episode at 2 events/km -> every resample is 2/km
@@ -146,10 +146,52 @@ def test_episode_meter_against_hand_computation():
     assert r["follow_rms"] == pytest.approx(math.sqrt(np.mean(np.square(errs))))
     v = np.array([0.0, *speeds])
     assert r["jerk_rms_m_s3"] == pytest.approx(math.sqrt(np.mean((np.diff(v, 2) / 0.01) ** 2)))
-    assert r["interventions"] == 1 and r["final_error_m"] == pytest.approx(4.0)
+    assert r["interventions"] == 1 and r["intervention_spells"] == 1
+    assert r["final_error_m"] == pytest.approx(4.0)
     assert r["events"] == []
     fell = meter.result(dict(final, fall=True, events=("fall:hole:right_wheel",)))
     assert fell["falls"] == 1 and fell["events"] == ["fall:hole:right_wheel"]
+
+
+def _spells(flags, conf=None):
+    meter = EpisodeMeter(conf or MetricConf(), ("flush", "flush"), 0.9)
+    meter.start({"x_m": 0.0, "y_m": 0.0, "v_m_s": 0.0})
+    for k, flag in enumerate(flags):
+        meter.step({"x_m": 0.1 * k, "y_m": 0.0, "v_m_s": 0.0, "lateral_m": 0.0}, (0.0, 0.0), (0.0, 0.0),
+                   {"shield": flag})
+    r = meter.result({"x_m": 0.0, "y_m": 0.0, "goal_xy_m": (9.0, 9.0), "reached_goal": False, "fall": False,
+                      "collision": False, "t_s": 0.1 * len(flags)})
+    return r["interventions"], r["intervention_spells"]
+
+
+def test_intervention_spells_join_a_flickering_shield_and_keep_separate_ones():
+    on, off = [True], [False]
+    # a flag that toggles every one to three ticks for 6 s: 20 onsets, one spell
+    flicker = (on + off + on * 2 + off * 3) * 10
+    assert _spells(flicker) == (20, 1)
+    # two reflexes 1.0 s apart (10 ticks without the shield at 10 Hz) are two spells; 0.9 s apart, one
+    assert _spells(on * 5 + off * 10 + on * 5) == (2, 2)
+    assert _spells(on * 5 + off * 9 + on * 5) == (2, 1)
+    assert _spells(off * 20) == (0, 0)
+    # spell_gap_s = 0: every onset is its own spell
+    assert _spells(flicker, MetricConf(spell_gap_s=0.0)) == (20, 20)
+    with pytest.raises(ValueError, match="spell_gap_s"):
+        MetricConf(spell_gap_s=-1.0)
+
+
+def test_spells_per_km_draw_last_and_are_none_for_older_records():
+    eps = [_ep(1, 400.0, False, interventions=7, intervention_spells=2), _ep(0, 600.0, intervention_spells=0)]
+    m = aggregate(eps, seed=3, n_boot=500)
+    assert m["intervention_spells_per_km"] == pytest.approx(2.0) and m["interventions_per_km"] == 7.0
+    # records written before spells were counted: every other figure and interval as before
+    older = [{k: v for k, v in e.items() if k != "intervention_spells"} for e in eps]
+    old = aggregate(older, seed=3, n_boot=500)
+    assert old["intervention_spells_per_km"] is None
+
+    def without_spells(figures):
+        return {k: v for k, v in figures.items() if "spells" not in k}
+
+    assert without_spells(m) == without_spells(old)
 
 
 def test_a_learned_controller_may_name_its_model_file(tmp_path):

@@ -340,7 +340,7 @@ def summarise(spec: EvalSpec, results: list[dict]) -> dict:
 
 EPISODE_KEYS = ("controller", "scenario", "user", "seed", "success", "falls", "collisions", "events",
                 "distance_m", "time_s", "final_error_m", "min_clearance_m", "agreement", "overridden",
-                "interventions", "error")
+                "interventions", "intervention_spells", "error")
 """The fields of :func:`write_episodes`' records (``time_s``: when the episode ended, s)."""
 
 
@@ -389,7 +389,8 @@ COLUMNS = (("success", "success", "{:.0%}"), ("falls/km", "falls_per_km", "{:.2f
            ("rest m", "rest_error_m", "{:.2f}"), ("rest-end m", "rest_to_route_end_m", "{:.2f}"),
            ("agree", "agreement", "{:.2f}"), ("overr", "overridden", "{:.2f}"),
            ("jerk", "jerk_rms_m_s3", "{:.2f}"), ("t goal s", "time_to_goal_s", "{:.1f}"),
-           ("interv/km", "interventions_per_km", "{:.1f}"))
+           ("interv/km", "interventions_per_km", "{:.1f}"),
+           ("spells/km", "intervention_spells_per_km", "{:.1f}"))
 
 
 def _cell(fmt: str, value, ci) -> str:

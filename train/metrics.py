@@ -19,12 +19,18 @@
   stick, Euclidean over (v/v_full, ω/ω_full)); ``overridden`` — share of steps it differed by more than
   ``override_tol`` (0.25); ``follow_rms`` — RMS of that difference;
 * ``jerk_rms_m_s3`` — RMS of the second difference of the true speed (comfort);
-* ``interventions`` — onsets of a safety reflex overriding the driver (policy ``step_info()["shield"]``).
+* ``interventions`` — onsets of a safety reflex overriding the driver (policy ``step_info()["shield"]``);
+  ``intervention_spells`` — the same onsets, with those that come less than ``spell_gap_s`` (1.0 s)
+  after the shield last acted joined into one spell: a shield flag that toggles every tick or two while
+  the executed command stays the same (a residual that copies a holding reflex, which the shield then
+  re-decides) counts once, as the driver feels it; a reflex that lets go for 1 s and acts again counts
+  twice. The chair's 1 m/s² ramp needs about that long to hand a perceptible change back to the driver.
 
 :func:`aggregate` turns a list of them into per-controller figures with 95 % percentile-bootstrap
 intervals (seeded; rates per km are ratio estimators resampled by episode). ``falls_collisions_per_km``
 (issue 6's safety target) counts both kinds of event: (falls + collisions) / km, = falls_per_km +
-collisions_per_km, with its own interval (drawn after every other one, so theirs do not change).
+collisions_per_km, with its own interval (drawn after every other one, so theirs do not change);
+``intervention_spells_per_km`` draws after it, for the same reason.
 """
 
 from __future__ import annotations
@@ -45,6 +51,18 @@ class MetricConf:
     v_full_m_s: float = 1.0
     omega_full_rad_s: float = 1.0
     dt_s: float = 0.1
+    spell_gap_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.dt_s) and self.dt_s > 0.0):
+            raise ValueError(f"MetricConf.dt_s must be > 0, got {self.dt_s!r}")
+        if not (math.isfinite(self.spell_gap_s) and self.spell_gap_s >= 0.0):
+            raise ValueError(f"MetricConf.spell_gap_s must be a finite number >= 0, got {self.spell_gap_s!r}")
+
+    @property
+    def spell_gap_steps(self) -> int:
+        """Steps without the shield after which its next onset starts a new spell."""
+        return max(1, round(self.spell_gap_s / self.dt_s))
 
 
 class EpisodeMeter:
@@ -62,7 +80,9 @@ class EpisodeMeter:
         self.follow2 = 0.0
         self.v: list[float] = []
         self.interventions = 0
+        self.spells = 0
         self._shield = False
+        self._last_shield_step: int | None = None
         self.distance = 0.0
         self._xy: tuple[float, float] | None = None
 
@@ -95,6 +115,10 @@ class EpisodeMeter:
         self.v.append(info["v_m_s"])
         shield = bool(step_info.get("shield", False))
         self.interventions += shield and not self._shield
+        if shield:
+            last = self._last_shield_step
+            self.spells += last is None or self.n - last - 1 >= c.spell_gap_steps
+            self._last_shield_step = self.n
         self._shield = shield
 
     def result(self, info: dict) -> dict:
@@ -114,7 +138,7 @@ class EpisodeMeter:
             "agreement": self.agree / n, "overridden": self.overridden / n,
             "follow_rms": math.sqrt(self.follow2 / n),
             "jerk_rms_m_s3": float(np.sqrt(np.mean(jerk * jerk))),
-            "interventions": self.interventions,
+            "interventions": self.interventions, "intervention_spells": self.spells,
             "events": list(info.get("events", ())),  # what ended it: "fall:hole:right_wheel", ...
         }
 
@@ -176,6 +200,13 @@ def aggregate(episodes: Sequence[dict], seed: int = 0, n_boot: int = 2000) -> di
     rows = np.stack([events, dist], axis=1)
     out["falls_collisions_per_km"] = _per_km(rows)
     out["falls_collisions_per_km_ci"] = list(bootstrap_ci(rows, _per_km, rng, n_boot))
+    # drawn last, so that no interval above changes from the reports made before it existed; None for
+    # records from before it (their spells were not counted)
+    out["intervention_spells_per_km"], out["intervention_spells_per_km_ci"] = None, [None, None]
+    if all("intervention_spells" in e for e in episodes):
+        rows = np.stack([np.array([e["intervention_spells"] for e in episodes], dtype=float), dist], axis=1)
+        out["intervention_spells_per_km"] = _per_km(rows)
+        out["intervention_spells_per_km_ci"] = list(bootstrap_ci(rows, _per_km, rng, n_boot))
     out["distance_km"] = float(dist.sum() / 1000.0)
     out["errors"] = int(sum(1 for e in episodes if e.get("error")))
     out["falls"] = int(sum(e["falls"] for e in episodes))

@@ -175,7 +175,7 @@ def test_intervention_spells_join_a_flickering_shield_and_keep_separate_ones():
     assert _spells(off * 20) == (0, 0)
     # spell_gap_s = 0: every onset is its own spell
     assert _spells(flicker, MetricConf(spell_gap_s=0.0)) == (20, 20)
-    with pytest.raises(ValueError, match="spell_gap_s"):
+    with pytest.raises(ConfigError, match="spell_gap_s"):
         MetricConf(spell_gap_s=-1.0)
 
 

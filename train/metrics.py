@@ -41,6 +41,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from classic.errors import ConfigError
+
 
 @dataclass(frozen=True)
 class MetricConf:
@@ -55,9 +57,9 @@ class MetricConf:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dt_s) and self.dt_s > 0.0):
-            raise ValueError(f"MetricConf.dt_s must be > 0, got {self.dt_s!r}")
+            raise ConfigError(f"MetricConf.dt_s must be > 0, got {self.dt_s!r}")
         if not (math.isfinite(self.spell_gap_s) and self.spell_gap_s >= 0.0):
-            raise ValueError(f"MetricConf.spell_gap_s must be a finite number >= 0, got {self.spell_gap_s!r}")
+            raise ConfigError(f"MetricConf.spell_gap_s must be finite and >= 0, got {self.spell_gap_s!r}")
 
     @property
     def spell_gap_steps(self) -> int:

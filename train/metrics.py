@@ -83,8 +83,7 @@ class EpisodeMeter:
         self.v: list[float] = []
         self.interventions = 0
         self.spells = 0
-        self._shield = False
-        self._last_shield_step: int | None = None
+        self._last_shield_step: int | None = None  # the last step the shield acted on
         self.distance = 0.0
         self._xy: tuple[float, float] | None = None
 
@@ -115,13 +114,12 @@ class EpisodeMeter:
         self.agree += e <= c.agree_tol
         self.overridden += e > c.override_tol
         self.v.append(info["v_m_s"])
-        shield = bool(step_info.get("shield", False))
-        self.interventions += shield and not self._shield
-        if shield:
+        if step_info.get("shield", False):
             last = self._last_shield_step
-            self.spells += last is None or self.n - last - 1 >= c.spell_gap_steps
+            gap = math.inf if last is None else self.n - last - 1  # steps without the shield before this
+            self.interventions += gap >= 1
+            self.spells += gap >= c.spell_gap_steps
             self._last_shield_step = self.n
-        self._shield = shield
 
     def result(self, info: dict) -> dict:
         c, n = self.conf, max(self.n, 1)

@@ -29,7 +29,7 @@
 :func:`aggregate` turns a list of them into per-controller figures with 95 % percentile-bootstrap
 intervals (seeded; rates per km are ratio estimators resampled by episode). ``falls_collisions_per_km``
 (issue 6's safety target) counts both kinds of event: (falls + collisions) / km, = falls_per_km +
-collisions_per_km, with its own interval (drawn after every other one, so theirs do not change);
+collisionsper_km, with its own interval (drawn after every other one, so theirs do not change);
 ``intervention_spells_per_km`` draws after it, for the same reason.
 """
 
@@ -164,7 +164,8 @@ def _mean(rows: np.ndarray) -> float:
     return float(np.mean(rows[:, 0])) if len(rows) else math.nan
 
 
-def _per_km(rows: np.ndarray) -> float:
+def per_km(rows: np.ndarray) -> float:
+    """Σ column 0 per km of Σ column 1 (m): a ratio estimator; NaN with no distance."""
     km = rows[:, 1].sum() / 1000.0
     return float(rows[:, 0].sum() / km) if km > 0 else math.nan
 
@@ -186,8 +187,8 @@ def aggregate(episodes: Sequence[dict], seed: int = 0, n_boot: int = 2000) -> di
     dist = np.array([e["distance_m"] for e in episodes], dtype=float)
     for name, key in RATES:
         rows = np.stack([np.array([e[key] for e in episodes], dtype=float), dist], axis=1)
-        out[name] = _per_km(rows)
-        out[f"{name}_ci"] = list(bootstrap_ci(rows, _per_km, rng, n_boot))
+        out[name] = per_km(rows)
+        out[f"{name}_ci"] = list(bootstrap_ci(rows, per_km, rng, n_boot))
     bad = np.array([[e["fell"] or e["collided"]] for e in episodes], dtype=float).reshape(-1, 1)
     out["fall_or_collision_rate"] = _mean(bad)
     out["fall_or_collision_rate_ci"] = list(bootstrap_ci(bad, _mean, rng, n_boot))
@@ -198,15 +199,15 @@ def aggregate(episodes: Sequence[dict], seed: int = 0, n_boot: int = 2000) -> di
     out["min_clearance_worst_m"] = min(clear) if clear else None
     events = np.array([e["falls"] + e["collisions"] for e in episodes], dtype=float)
     rows = np.stack([events, dist], axis=1)
-    out["falls_collisions_per_km"] = _per_km(rows)
-    out["falls_collisions_per_km_ci"] = list(bootstrap_ci(rows, _per_km, rng, n_boot))
+    out["falls_collisions_per_km"] = per_km(rows)
+    out["falls_collisions_per_km_ci"] = list(bootstrap_ci(rows, per_km, rng, n_boot))
     # drawn last, so that no interval above changes from the reports made before it existed; None for
     # records from before it (their spells were not counted)
     out["intervention_spells_per_km"], out["intervention_spells_per_km_ci"] = None, [None, None]
     if all("intervention_spells" in e for e in episodes):
         rows = np.stack([np.array([e["intervention_spells"] for e in episodes], dtype=float), dist], axis=1)
-        out["intervention_spells_per_km"] = _per_km(rows)
-        out["intervention_spells_per_km_ci"] = list(bootstrap_ci(rows, _per_km, rng, n_boot))
+        out["intervention_spells_per_km"] = per_km(rows)
+        out["intervention_spells_per_km_ci"] = list(bootstrap_ci(rows, per_km, rng, n_boot))
     out["distance_km"] = float(dist.sum() / 1000.0)
     out["errors"] = int(sum(1 for e in episodes if e.get("error")))
     out["falls"] = int(sum(e["falls"] for e in episodes))

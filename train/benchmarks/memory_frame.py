@@ -29,6 +29,7 @@ import sys
 import numpy as np
 
 from classic.errors import ConfigError
+from train.metrics import bootstrap_ci, per_km
 
 FRAMES = ("odometry", "heading", "pose")
 
@@ -91,14 +92,13 @@ def summarise(episodes: list[dict], seed: int = 0, n_boot: int = 2000) -> dict:
     for k, frame in enumerate(dict.fromkeys(e["frame"] for e in episodes)):
         mine = [e for e in episodes if e["frame"] == frame]
         ev = np.array([int(e["fall"] or e["collision"]) for e in mine], float)
-        km = np.array([e["distance_m"] for e in mine]) / 1000.0
-        idx = np.random.default_rng([seed, k]).integers(0, len(mine), (n_boot, len(mine)))
-        boot = ev[idx].sum(axis=1) / np.maximum(km[idx].sum(axis=1), 1e-9)
+        rows = np.stack([ev, [e["distance_m"] for e in mine]], axis=1)
+        km = rows[:, 1].sum() / 1000.0
         kinds = [":".join(e["events"][0].split(":")[:2]) for e in mine if e["events"]]
-        out[frame] = {"episodes": len(mine), "km": float(km.sum()), "events": int(ev.sum()),
+        ci = bootstrap_ci(rows, per_km, np.random.default_rng([seed, k]), n_boot)
+        out[frame] = {"episodes": len(mine), "km": float(km), "events": int(ev.sum()),
                       "by_kind": {kd: kinds.count(kd) for kd in sorted(set(kinds))},
-                      "events_per_km": float(ev.sum() / max(km.sum(), 1e-9)),
-                      "events_per_km_ci": [float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5))],
+                      "events_per_km": per_km(rows), "events_per_km_ci": list(ci),
                       "success": float(np.mean([e["success"] for e in mine])),
                       "seeds_with_event": [e["seed"] for e in mine if e["fall"] or e["collision"]]}
     return out

@@ -18,9 +18,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-import multiprocessing
 import os
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,6 +26,7 @@ import numpy as np
 
 from classic.errors import ConfigError, WheelnavError
 from train.metrics import EpisodeMeter, MetricConf, aggregate
+from train.parallel import imap_progress
 
 log = logging.getLogger(__name__)
 
@@ -297,23 +296,11 @@ def _close_envs() -> None:
 # ------------------------------------------------------------------------------------------ driver
 def run_jobs(jobs: list[Job], workers: int, metric: MetricConf, progress: bool = True) -> list[dict]:
     """Run ``jobs`` in ``workers`` processes (1: in this process); results in job order."""
-    from tqdm import tqdm
-
-    bar = tqdm(total=len(jobs), file=sys.stderr, disable=not progress, unit="ep", desc="evaluate")
     results: list[dict | None] = [None] * len(jobs)
     try:
-        if workers <= 1:
-            for job in jobs:
-                results[job.index] = run_episode(job, metric)
-                bar.update(1)
-        else:
-            ctx = multiprocessing.get_context("spawn")
-            with ctx.Pool(workers) as pool:
-                for res in pool.imap_unordered(_worker, [(j, metric) for j in jobs]):
-                    results[res["index"]] = res
-                    bar.update(1)
+        for res in imap_progress(_worker, [(j, metric) for j in jobs], workers, "evaluate", progress):
+            results[res["index"]] = res
     finally:
-        bar.close()
         if workers <= 1:
             _close_envs()
     return results  # type: ignore[return-value]

@@ -23,13 +23,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import multiprocessing
-import sys
 
 import numpy as np
 
 from classic.errors import ConfigError
 from train.metrics import bootstrap_ci, per_km
+from train.parallel import imap_progress
 
 FRAMES = ("odometry", "heading", "pose")
 
@@ -105,8 +104,6 @@ def summarise(episodes: list[dict], seed: int = 0, n_boot: int = 2000) -> dict:
 
 
 def measure(args: argparse.Namespace) -> dict:
-    from tqdm import tqdm
-
     frames = tuple(f.strip() for f in args.frames.split(",") if f.strip())
     bad = [f for f in frames if f not in FRAMES]
     if bad or not frames:
@@ -114,20 +111,7 @@ def measure(args: argparse.Namespace) -> dict:
     if args.episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
     jobs = [(f, args.seed + i, args.max_steps) for f in frames for i in range(args.episodes)]
-    episodes = []
-    bar = tqdm(total=len(jobs), file=sys.stderr, unit="ep", desc="memory-frame")
-    try:
-        if args.workers <= 1:
-            for job in jobs:
-                episodes.append(_worker(job))
-                bar.update(1)
-        else:
-            with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
-                for e in pool.imap_unordered(_worker, jobs):
-                    episodes.append(e)
-                    bar.update(1)
-    finally:
-        bar.close()
+    episodes = list(imap_progress(_worker, jobs, args.workers, "memory-frame"))
     episodes.sort(key=lambda e: (frames.index(e["frame"]), e["seed"]))
     if args.episodes_out:
         with open(args.episodes_out, "w", encoding="utf-8") as fh:

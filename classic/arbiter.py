@@ -10,12 +10,15 @@ les plus proches"; the thesis' diagram has no emergency stop, the project adds i
    contact line): a direct reactive command, "non discutable" (§C.4.5). The speed is capped so the
    chair can still stop ``stop_distance_m`` from it (the obstacle is at least that far from the axle
    when the chair stops); the chair turns away from it (§B.4: an obstacle on the left -> turn right and
-   vice versa), never toward an edge whose margin is violated; with no side free it only stops.
+   vice versa; a drop edge: away from the side its lower level lies on, :attr:`Hazard.drop_side`, not
+   from its extent's centre, which for an edge seen at an angle lies on the safe side), never toward an
+   edge whose margin is violated; with no side free it only stops.
    Drops (negative obstacles) in the corridor count too: no command drives over a detected drop.
    A drop edge across the whole corridor (a frontal drop: the street beyond an outer corner, see
    :class:`classic.curb_margins.FrontalDropDetector`) has no side to turn away from: the speed is
    capped the same way and the driver's own yaw rate is kept (the user or the navigator turns the
-   chair along the sidewalk; at the stopping distance the chair only turns in place).
+   chair along the sidewalk; at the stopping distance the chair only turns in place), less any turn
+   toward a known drop side.
 3. ``curb`` — a violated Den1/Den2 margin (§C.4.6): MRDD below the allowed limit turns left, MRDG
    turns right (the yaw rate of :func:`classic.curbs.margin_command`); any turn toward the violated
    edge is removed (the commanded ω is bounded on that side by the correction) and the speed is capped
@@ -171,6 +174,9 @@ class Hazard:
     lateral_min_m: float
     lateral_max_m: float
     edge: bool = False
+    drop_side: int = 0
+    """For a drop edge: the body-y side its lower level lies on (-1 right, +1 left, 0 unknown: a drop
+    across the whole scan, a hole); see :attr:`classic.curbs.Obstacle.drop_side`."""
 
 
 @dataclass(frozen=True)
@@ -234,7 +240,7 @@ def hazards_of(obs: CurbObservation | None) -> tuple[Hazard, ...]:
     """The obstacles of one curb observation as :class:`Hazard` (edges included, flagged)."""
     if obs is None:
         return ()
-    return tuple(Hazard(o.kind, o.x_m, o.y_m, o.lateral_min_m, o.lateral_max_m, o.edge)
+    return tuple(Hazard(o.kind, o.x_m, o.y_m, o.lateral_min_m, o.lateral_max_m, o.edge, o.drop_side)
                  for o in (*obs.negative, *obs.positive))
 
 
@@ -272,22 +278,34 @@ def obstacle_reflex(hazard: Hazard, base: Command, right_bad: bool, left_bad: bo
     if hazard.x_m > near_distance_m(conf, geom):
         return None
     v_cap = min(conf.near_speed_m_s, approach_speed_m_s(hazard.x_m, conf))
+    v = min(max(base.v_m_s, 0.0), v_cap)
+    drop_side = hazard.drop_side if hazard.kind == "negative" and hazard.edge else 0
     if spans_corridor(hazard, geom, conf):
         w = base.omega_rad_s
+        if drop_side:  # an edge seen at an angle: never toward the side its lower level lies on
+            w = max(w, 0.0) if drop_side < 0 else min(w, 0.0)
         w = max(w, 0.0) if right_bad and not left_bad else (min(w, 0.0) if left_bad and not right_bad else w)
-        v = min(max(base.v_m_s, 0.0), v_cap)
         return Command(v, w, "obstacle"), f"drop across the corridor {hazard.x_m:.2f} m ahead"
-    centre = 0.5 * (hazard.lateral_min_m + hazard.lateral_max_m)
-    # away from the obstacle's side; a centred one: toward the side with the more room
-    turn_left = centre < 0.0 if abs(centre) > 1e-6 else not left_bad
-    if turn_left and left_bad:
-        turn_left = False
-    elif not turn_left and right_bad:
-        turn_left = True
-    if left_bad and right_bad:
-        return Command(0.0, 0.0, "obstacle"), f"{hazard.kind} obstacle {hazard.x_m:.2f} m ahead, no side free"
+    if drop_side:
+        # away from the edge's lower level, whatever its extent's centre says: an edge seen at an angle
+        # crosses the chair's axis, and the centre of its extent on the scan line, or a remembered point
+        # of it, can lie on the safe side (cooperative city seed 79: "turn right" into the right edge).
+        # With the margin on the far side violated too, no side is free: stop.
+        turn_left = drop_side < 0
+        if (left_bad and turn_left) or (right_bad and not turn_left):
+            return Command(0.0, 0.0, "obstacle"), f"drop edge {hazard.x_m:.2f} m ahead, no side free"
+    else:
+        centre = 0.5 * (hazard.lateral_min_m + hazard.lateral_max_m)
+        # away from the obstacle's side; a centred one: toward the side with the more room
+        turn_left = centre < 0.0 if abs(centre) > 1e-6 else not left_bad
+        if turn_left and left_bad:
+            turn_left = False
+        elif not turn_left and right_bad:
+            turn_left = True
+        if left_bad and right_bad:
+            why = f"{hazard.kind} obstacle {hazard.x_m:.2f} m ahead, no side free"
+            return Command(0.0, 0.0, "obstacle"), why
     w = conf.reflex_omega_rad_s if turn_left else -conf.reflex_omega_rad_s
-    v = min(max(base.v_m_s, 0.0), v_cap)
     side = "left" if turn_left else "right"
     return Command(v, w, "obstacle"), f"{hazard.kind} obstacle {hazard.x_m:.2f} m ahead: turn {side}"
 

@@ -360,9 +360,10 @@ class ClassicalController:
     def _remember(self, obs: CurbObservation, scan, pose: Pose2D, t_s: float) -> None:
         """Add the scan's drop points and (``obstacle_memory``) its raised obstacles' hit points to the
         memories (odometry frame: ``pose`` is :attr:`odometry_pose`)."""
-        drops = [(o.x_m, y, o.edge) for o in obs.negative for y in (o.lateral_min_m, o.y_m, o.lateral_max_m)]
-        d = np.asarray(drops, dtype=float).reshape(-1, 3)
-        self.drops.update(d[:, :2], d[:, 2] > 0.5, pose, t_s)
+        drops = [(o.x_m, y, o.edge, o.drop_side) for o in obs.negative
+                 for y in (o.lateral_min_m, o.y_m, o.lateral_max_m)]
+        d = np.asarray(drops, dtype=float).reshape(-1, 4)
+        self.drops.update(d[:, :2], d[:, 2] > 0.5, pose, t_s, drop_side=d[:, 3])
         if not self.conf.obstacle_memory:
             return
         pts = [self._hit_points(scan, o) for o in obs.positive]
@@ -383,7 +384,8 @@ class ClassicalController:
     def drop_hazards(self, ahead_only: bool = True) -> tuple[Hazard, ...]:
         """The drop hazards beside the current scan's, seen from the chair now: a frontal drop across the
         corridor (lateral extent: the chair's half-width plus the arbiter's corridor margin, first), then
-        each remembered drop point within ``drop_memory_m`` as a point hazard (body frame, m; edge=True):
+        each remembered drop point within ``drop_memory_m`` as a point hazard (body frame, m; edge=True, with
+        the side of its lower level, HazardMemory.drop_sides):
         only those ahead of the axle with ``ahead_only`` (the default, the observation's meaning), every
         one without it (what step() gives the arbiter: its swept guard also needs the drops beside and
         behind the chair, for a drive wheel and for reversing)."""
@@ -394,11 +396,12 @@ class ClassicalController:
         if not len(self.drops):
             return tuple(out)
         bx, by = self.drops.body(self.odometry_pose)
+        sides = self.drops.drop_sides(self.odometry_pose)
         near = np.hypot(bx, by) <= self.conf.drop_memory_m
         if ahead_only:
             near &= bx > 0.0
-        out.extend(Hazard("negative", float(x), float(y), float(y), float(y), True)
-                   for x, y in zip(bx[near], by[near], strict=True))
+        out.extend(Hazard("negative", float(x), float(y), float(y), float(y), True, int(side))
+                   for x, y, side in zip(bx[near], by[near], sides[near], strict=True))
         return tuple(out)
 
     def obstacle_hazards(self) -> tuple[Hazard, ...]:

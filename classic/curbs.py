@@ -154,6 +154,11 @@ class Obstacle:
     lateral_max_m: float
     edge: bool
     """True if ground does not resume beyond it: a sidewalk edge rather than a hole or pole."""
+    drop_side: int = 0
+    """Body-y side of an edge's lower level: -1 the walk outward to the right found it (the drop lies
+    right of ``lateral_max_m``), +1 the left walk (left of ``lateral_min_m``), 0 both or neither (a drop
+    across the whole scan, a hole, a pole). An edge seen at an angle can cross the chair's axis: its
+    extent's centre then lies on the safe side, and only this says which side the ground ends on."""
 
 
 @dataclass(frozen=True)
@@ -190,6 +195,12 @@ class CurbObservation:
     """Per-beam height above the fitted ground (NaN for no return)."""
     bounds_m: tuple[float, float] = (math.inf, math.inf)
     """Known-clear lateral extent (right, left), positive magnitudes: no edge estimate lies beyond."""
+
+
+def _drop_side(o: Obstacle, right: set, left: set) -> int:
+    """Obstacle.drop_side of an edge run: which outward walk (right, left or both) ended on it."""
+    run = (o.first_beam, o.last_beam)
+    return (run in left) - (run in right) if o.kind == "negative" else 0
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -292,8 +303,8 @@ class CurbDetector:
         right = self._side(np.arange(i90, -1, -1), cls, eff, haz, land, hit, valid, obstacles)
         left = self._side(np.arange(i90, len(ang)), cls, eff, haz, land, hit, valid, obstacles)
         edges = right[2] | left[2]
-        obstacles = [dataclasses.replace(o, edge=True) if (o.first_beam, o.last_beam) in edges else o
-                     for o in obstacles]
+        obstacles = [dataclasses.replace(o, edge=True, drop_side=_drop_side(o, right[2], left[2]))
+                     if (o.first_beam, o.last_beam) in edges else o for o in obstacles]
         den1, den2, bounds = self._scenario(deg, right, left)
         scenario = {(True, True): 1, (True, False): 2, (False, True): 3, (False, False): 4}[
             (den1.source == "measured", den2.source == "measured")]

@@ -71,19 +71,25 @@ class HazardMemory:
         self._t = np.empty(0)  # scan time (s) when each was last seen
         self.edge = np.empty(0, dtype=bool)
         """(N,) True for an edge point (module docstring)."""
+        self.drop_dir = np.empty((0, 2))
+        """(N, 2): unit vector (odometry frame) toward an edge point's lower level, 0 where unknown."""
 
     def __len__(self) -> int:
         return len(self.xy)
 
-    def update(self, body_xy: np.ndarray, edge: np.ndarray, pose: Pose2D, t_s: float) -> None:
+    def update(self, body_xy: np.ndarray, edge: np.ndarray, pose: Pose2D, t_s: float,
+               drop_side: np.ndarray | None = None) -> None:
         """Add one scan's points (body frame (N, 2) m, seen from the odometry ``pose``; ``edge`` (N,)
-        bool), merge those in one cell, forget the expired. ``t_s``: the scan's time."""
+        bool; ``drop_side`` (N,) -1 / 0 / +1, the body-y side of an edge point's lower level, None: all
+        0), merge those in one cell, forget the expired. ``t_s``: the scan's time."""
         conf = self.conf
         c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
         body_xy = np.asarray(body_xy, dtype=float).reshape(-1, 2)
         bx, by = body_xy[:, 0], body_xy[:, 1]
         add = np.column_stack([pose.x_m + c * bx - s * by, pose.y_m + s * bx + c * by])
+        side = np.zeros(len(add)) if drop_side is None else np.asarray(drop_side, dtype=float).reshape(-1)
         xy = np.vstack([self.xy, add])
+        direction = np.vstack([self.drop_dir, np.column_stack([-s * side, c * side])])  # body (0, side)
         seen = np.vstack([self._seen, np.tile([pose.x_m, pose.y_m], (len(add), 1))])
         t = np.concatenate([self._t, np.full(len(add), float(t_s))])
         edge = np.concatenate([self.edge, np.asarray(edge, dtype=bool).reshape(-1)])
@@ -91,23 +97,32 @@ class HazardMemory:
             cells = np.floor(xy / conf.cell_m).astype(np.int64)
             _, last = np.unique(cells[::-1], axis=0, return_index=True)
             idx = np.sort(len(xy) - 1 - last)
-            xy, seen, t, edge = xy[idx], seen[idx], t[idx], edge[idx]
+            xy, seen, t, edge, direction = xy[idx], seen[idx], t[idx], edge[idx], direction[idx]
         dx, dy = xy[:, 0] - pose.x_m, xy[:, 1] - pose.y_m
         dist, ahead = np.hypot(dx, dy), c * dx + s * dy > 0.0
         moved = np.hypot(seen[:, 0] - pose.x_m, seen[:, 1] - pose.y_m)
         keep = (moved <= conf.travel_m) & ((dist <= conf.range_m) | ahead)
         keep &= t_s - t <= np.where(edge, conf.edge_max_age_s, conf.max_age_s)
-        xy, seen, t, edge, dist = xy[keep], seen[keep], t[keep], edge[keep], dist[keep]
+        xy, seen, t, edge, direction, dist = (xy[keep], seen[keep], t[keep], edge[keep], direction[keep],
+                                              dist[keep])
         if len(xy) > conf.max_points:  # the nearest are the ones that matter
             near = np.sort(np.argsort(dist, kind="stable")[: conf.max_points])
-            xy, seen, t, edge = xy[near], seen[near], t[near], edge[near]
-        self.xy, self._seen, self._t, self.edge = xy, seen, t, edge
+            xy, seen, t, edge, direction = xy[near], seen[near], t[near], edge[near], direction[near]
+        self.xy, self._seen, self._t, self.edge, self.drop_dir = xy, seen, t, edge, direction
 
     def body(self, pose: Pose2D) -> tuple[np.ndarray, np.ndarray]:
         """Body-frame (m) coordinates (x, y) of every point seen from the odometry ``pose``."""
         c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
         dx, dy = self.xy[:, 0] - pose.x_m, self.xy[:, 1] - pose.y_m
         return c * dx + s * dy, -s * dx + c * dy
+
+    def drop_sides(self, pose: Pose2D, min_lateral: float = 0.5) -> np.ndarray:
+        """(N,) int: the body-y side (-1 right, +1 left) each point's lower level lies on, seen from the
+        odometry ``pose``; 0 where unknown, or where the chair has turned so far since that the drop
+        lies mostly ahead or behind (the lateral part of its direction below ``min_lateral``)."""
+        c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+        lateral = -s * self.drop_dir[:, 0] + c * self.drop_dir[:, 1]  # body y of the direction
+        return np.where(np.abs(lateral) >= min_lateral, np.sign(lateral), 0.0).astype(int)
 
 
 __all__ = ["HazardMemory", "MemoryConf"]

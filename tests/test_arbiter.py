@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -193,6 +194,34 @@ def test_drop_across_the_corridor_keeps_the_drivers_turn():
     # a drop edge covering only part of the corridor is still turned away from (§B.4)
     d = decide("autonomous", extra_hazards=(Hazard("negative", 1.5, 0.2, 0.2, 1.0, True),))
     assert d.command.omega_rad_s == -CONF.reflex_omega_rad_s
+
+
+@pytest.mark.parametrize("side", [-1, 1])
+def test_an_edge_seen_at_an_angle_is_turned_away_from_its_drop_not_its_centre(side):
+    """Cooperative city seed 79: the chair heading obliquely at the right edge; the remembered points of
+    that edge lay just left of its axis, and the reflex turned away from them, right, off the curb. A drop
+    edge with a known side is turned away from that side, whatever its extent's centre; with the margin
+    on the other side violated too, no side is free and the chair stops; across the whole corridor the
+    driver's turn toward the drop is removed."""
+    away = -side * CONF.reflex_omega_rad_s
+    point = Hazard("negative", 1.5, -side * 0.1, -side * 0.1, -side * 0.1, True, side)  # on the safe side
+    d = decide("autonomous", extra_hazards=(point,))
+    assert d.active == "obstacle" and d.command.omega_rad_s == pytest.approx(away)
+    unknown = Hazard("negative", 1.5, -side * 0.1, -side * 0.1, -side * 0.1, True)  # a hole's point
+    assert decide("autonomous", extra_hazards=(unknown,)).command.omega_rad_s == pytest.approx(-away)
+    scan_edge = obstacle("negative", 1.6, *sorted((-side * 0.06, side * 7.0)), edge=True)
+    scan_edge = dataclasses.replace(scan_edge, drop_side=side)
+    d = decide("semi_autonomous", stick=(0.9, side * 0.8), obs=observation(obstacles=[scan_edge]))
+    assert d.active == "obstacle" and d.command.omega_rad_s == pytest.approx(away)
+    far_side = observation(mrdd=0.0, mrdg=0.6) if side > 0 else observation(mrdd=0.6, mrdg=0.0)
+    d = decide("autonomous", obs=far_side, extra_hazards=(point,))
+    assert d.active == "obstacle" and (d.command.v_m_s, d.command.omega_rad_s) == (0.0, 0.0)
+    half = GEOM.half_width_m + CONF.corridor_margin_m
+    across = Hazard("negative", 1.5, 0.0, -half - 0.1, half + 0.1, True, side)
+    toward = decide("semi_autonomous", stick=(0.9, side * 0.4), extra_hazards=(across,))
+    assert toward.active == "obstacle" and toward.command.omega_rad_s == 0.0
+    kept = decide("semi_autonomous", stick=(0.9, -side * 0.4), extra_hazards=(across,))
+    assert kept.command.omega_rad_s == pytest.approx(-side * 0.4)
 
 
 finite = st.floats(-5.0, 5.0, allow_nan=False)

@@ -292,6 +292,27 @@ def test_pole_is_a_positive_obstacle_and_hole_a_negative_one():
     assert obs.den1.y_m == pytest.approx(-1.0, abs=0.03) and obs.den2.y_m == pytest.approx(1.0, abs=0.03)
 
 
+@pytest.mark.parametrize("side", [-1, 1])
+def test_an_edge_seen_at_an_angle_says_which_side_its_drop_lies_on(side):
+    """A curb 0.3 m to the side at the axle, closing in at 10° (a chair heading obliquely toward it): on
+    the scan line the edge lies just across the chair's axis, on the safe side, and the centre of the
+    drop's extent far out on the street. ``drop_side`` is the side of the walk that ended on it, the side
+    its lower level lies on; a hole or a pole has none."""
+    t = math.tan(math.radians(10.0))
+    zf = lambda X, Y: np.where(side * Y > 0.3 - X * t, -0.12, 0.0)  # noqa: E731
+    r = cast_field(zf, 0.0)
+    obs = CurbDetector(GEOM).detect(scan_of(r))
+    (edge,) = obs.negative
+    assert edge.edge and edge.drop_side == side
+    inner = edge.lateral_max_m if side < 0 else edge.lateral_min_m  # the boundary nearest the axis
+    assert -side * inner > 0.0  # across the axis, on the side of the sidewalk
+    assert inner == pytest.approx(-side * (2.19 * t - 0.3), abs=0.05)
+    sw = Sidewalk(right_y=-1.0, left_y=1.0, poles=((1.8, 0.3, 0.08),), holes=((1.9, 2.7, -0.6, -0.3, 0.08),))
+    obs = detect(sw)
+    assert all(o.drop_side == 0 for o in (*obs.positive, *obs.negative) if not o.edge)
+    assert {o.drop_side for o in obs.negative if o.edge} == {-1, 1}
+
+
 # --- scenarios and tracker -------------------------------------------------------------------------
 
 @pytest.mark.parametrize("absent", ["flush", "wall"])

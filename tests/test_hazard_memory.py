@@ -82,6 +82,20 @@ def test_memory_keeps_points_in_its_frame_and_body_is_their_view_from_a_pose():
     np.testing.assert_allclose([bx[0], by[0]], [0.0, -3.0], atol=1e-12)
 
 
+def test_the_side_of_a_remembered_drop_turns_with_the_chair():
+    """A drop seen on the right keeps its direction in the odometry frame: still on the right after a
+    small turn, unknown (ahead or behind) after a quarter turn, on the left after a half turn; a hole's
+    point and a point given no side have none."""
+    mem = HazardMemory()
+    here = Pose2D(2.0, 1.0, 0.3)
+    mem.update(np.array([[1.5, -0.4], [1.5, 0.4]]), np.array([True, False]), here, 0.0,
+               drop_side=np.array([-1, 0]))
+    mem.update(np.array([[1.0, 1.0]]), np.array([True]), here, 0.0)
+    for turn, side in ((0.0, -1), (0.5, -1), (math.pi / 2, 0), (-math.pi / 2, 0), (math.pi, 1)):
+        np.testing.assert_array_equal(mem.drop_sides(Pose2D(2.5, 1.2, 0.3 + turn)), [side, 0, 0])
+    assert mem.drop_sides(here).dtype.kind == "i"
+
+
 @pytest.mark.parametrize("field, value", [("travel_m", -1.0), ("max_age_s", math.nan), ("cell_m", 0.0),
                                           ("cell_m", math.inf), ("max_points", 0)])
 def test_memory_conf_rejects_bad_values(field, value):

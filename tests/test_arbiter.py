@@ -16,7 +16,9 @@ from classic.arbiter import (
     approach_speed_m_s,
     arbitrate,
     braking_distance_m,
+    hazards_of,
     near_distance_m,
+    nearest_in_corridor,
     stop_distance_m,
 )
 from classic.config import from_mapping
@@ -233,8 +235,11 @@ def situations(draw):
     obstacles = []
     for _ in range(draw(st.integers(0, 3))):
         y0 = draw(st.floats(-2.0, 2.0))
-        obstacles.append(obstacle(draw(st.sampled_from(["negative", "positive"])), draw(st.floats(0.3, 3.0)),
-                                  y0, y0 + draw(st.floats(0.0, 1.0)), draw(st.booleans())))
+        o = obstacle(draw(st.sampled_from(["negative", "positive"])), draw(st.floats(0.3, 3.0)),
+                     y0, y0 + draw(st.floats(0.0, 1.0)), draw(st.booleans()))
+        if o.kind == "negative" and o.edge:
+            o = dataclasses.replace(o, drop_side=draw(st.sampled_from([-1, 0, 1])))
+        obstacles.append(o)
     obs = observation(draw(st.floats(-0.3, 1.5)), draw(st.floats(-0.3, 1.5)), obstacles)
     nav = draw(st.one_of(st.none(), st.builds(Command, wild, wild)))
     return dict(mode=draw(st.sampled_from(["manual", "semi_autonomous", "autonomous"])),
@@ -261,6 +266,9 @@ def test_commands_never_exceed_the_limits(s):
         x = min(h.x_m for h in ahead)
         if x <= near_distance_m(CONF, GEOM):
             assert v <= approach_speed_m_s(x, CONF) + 1e-12
+        nearest = nearest_in_corridor(hazards_of(obs), GEOM, CONF)
+        if d.active == "obstacle" and nearest is not None and nearest.kind == "negative" and nearest.edge:
+            assert w * nearest.drop_side <= 0.0  # never toward the side a drop edge's lower level lies on
     if d.active in ("idle", "joystick", "navigator") and (v, w) == (0.0, 0.0):
         return  # nobody asked to move: the reflexes start no motion of their own (a released stick stops)
     lim = allowed_margin_m(obs, CURB)

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from classic.arbiter import (
@@ -246,8 +246,14 @@ def situations(draw):
                 stick=(draw(wild), draw(wild)), nav=nav, obs=obs, estop=draw(st.booleans()))
 
 
+SEED_79 = dict(mode="autonomous", stick=(0.0, 0.0), nav=NAV, estop=False, obs=observation(0.4, 0.4, [
+    dataclasses.replace(obstacle("negative", 1.5, 0.1, 0.5, True), drop_side=-1)]))
+"""A right drop edge whose extent on the scan line lies left of the axis (cooperative city seed 79)."""
+
+
 @settings(max_examples=400, deadline=None)
 @given(situations())
+@example(SEED_79)
 def test_commands_never_exceed_the_limits(s):
     d = decide(**s)
     v, w = d.command.v_m_s, d.command.omega_rad_s

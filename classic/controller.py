@@ -15,7 +15,9 @@ Each :meth:`ClassicalController.step`:
    a turn in place is checked against the tree beside the seat that the scan no longer sees). The
    :class:`classic.curb_margins.FrontalDropDetector` follows the ground fit against the odometry: a drop
    ahead spanning the scan (an outer corner's curb) becomes a hazard across the corridor
-   (:attr:`frontal`) and the scan is read as :func:`classic.curb_margins.frontal_view`. A missing or
+   (:attr:`frontal`), nearer where its edge line (:attr:`frontal_edge`, fitted to the remembered edge
+   points: classic.frontal_edge) crosses the corridor, whose points also go to the swept guard; the scan
+   is read as :func:`classic.curb_margins.frontal_view`. A missing or
    stale scan (older than ``laser_max_age_s``) stops the chair: no curb detection without it;
 3. PlanAlgo (§C.4.3): a non-edge obstacle in the corridor asks :func:`classic.planner.avoid_far_obstacle`
    for a detour (``detour``); a :class:`~classic.planner.Blocked` with no room stops the navigator.
@@ -45,106 +47,35 @@ from __future__ import annotations
 import collections
 import logging
 import math
-from dataclasses import dataclass, field
-from typing import Literal, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
 from classic.arbiter import (
-    MODES,
-    ArbiterConf,
     Decision,
     Hazard,
-    Mode,
     arbitrate,
     in_corridor,
     stop_distance_m,
 )
+from classic.controller_conf import ControllerConf
 from classic.curb_margins import CurbTracker, FrontalDrop, FrontalDropDetector, frontal_view
-from classic.curbs import CurbConf, CurbDetector, CurbObservation
-from classic.errors import ConfigError, WheelnavError
+from classic.curbs import CurbDetector, CurbObservation
+from classic.errors import WheelnavError
+from classic.frontal_edge import EdgeLine, edge_hazards, fit_edge_line, frontal_hazard
 from classic.hazard_memory import HazardMemory, MemoryConf
-from classic.localize import LocalizerConf, make_localizer
-from classic.navigator import NavConf, NavPointToPoint
-from classic.planner import Blocked, PlanConf, avoid_far_obstacle, plan_route
+from classic.localize import make_localizer
+from classic.navigator import NavPointToPoint
+from classic.planner import Blocked, avoid_far_obstacle, plan_route
 from classic.route import Route
-from classic.scanner import ScannerGeometry
 from classic.types import Command, Estimate, Frame, GpsFix, Pose2D, wrap_angle
-from classic.wall import WallConf, WallError, fit_wall, wall_command
+from classic.wall import WallError, fit_wall, wall_command
 
 log = logging.getLogger(__name__)
 
 
 class ControllerError(WheelnavError):
     """The controller was used out of order (step before reset) or given unusable input."""
-
-
-@dataclass(frozen=True)
-class ControllerConf:
-    """Everything the classical stack needs; each part is its module's own conf."""
-
-    mode: Mode = "autonomous"
-    path: Literal["plan", "route"] = "plan"
-    """``plan``: plan_route onto the sidewalk (PlanConf side/offset); ``route``: the route is the path."""
-    localizer: LocalizerConf = field(default_factory=LocalizerConf)
-    nav: NavConf = field(default_factory=NavConf)
-    plan: PlanConf = field(default_factory=PlanConf)
-    curb: CurbConf = field(default_factory=CurbConf)
-    scanner: ScannerGeometry = field(default_factory=ScannerGeometry)
-    arbiter: ArbiterConf = field(default_factory=ArbiterConf)
-    wall: WallConf = field(default_factory=WallConf)
-    wall_follow: bool = False
-    """§C.4.7: align with a wall when one bounds a side (its yaw rate replaces the navigator's)."""
-    detour: bool = True
-    """§C.4.3: plan a detour around an obstacle in the corridor when there is room and time."""
-    laser_max_age_s: float = 0.5
-    """A scan older than this (s) counts as missing: the chair stops."""
-    wait_first_fix_s: float = 10.0
-    """Autonomous start: wait up to this long (s) for the first GPS fix at the known start (§2.18.2)."""
-    touch_m: float = 0.5
-    """Semi-autonomous: a stick excursion shorter than this (odometry, m) is a touch: advance 3 points."""
-    drop_memory_travel_m: float = 4.0
-    """A remembered drop is forgotten once the chair is this far (odometry, m, straight line) from where it
-    last saw it (the estimate's drift grows with travel; the former 5 s at the 0.8 m/s cruise). The
-    displacement, not the distance driven: rocking in place in front of a hole does not forget it."""
-    drop_memory_m: float = 4.0
-    """Remembered drops farther than this from the chair (m) bound no speed; forgotten once also behind."""
-    edge_memory_s: float = 5.0
-    """Sidewalk-edge drops (no ground beyond) are also forgotten this long (s) after last seen."""
-    drop_cell_m: float = 0.05
-    """Remembered drop points closer than this grid cell (m) are one (a re-detection refreshes it)."""
-    drop_memory_max: int = 4000
-    """Most drop points remembered; beyond it the farthest from the chair are forgotten first."""
-    obstacle_memory: bool = True
-    """Remember the hit points of raised obstacles for the swept guard (False: the current scan only)."""
-    obstacle_memory_travel_m: float = 3.0
-    """A remembered obstacle point is forgotten once the chair is this far (odometry, m) from where it
-    last saw it."""
-    obstacle_memory_m: float = 3.0
-    """Remembered obstacle points farther than this (m) are not given to the guard (forgotten once also
-    behind the axle)."""
-    obstacle_memory_s: float = 30.0
-    """A remembered obstacle point is also forgotten this long (s) after last seen: a pedestrian moves."""
-    history_len: int = 3000
-    """Ticks kept in :attr:`ClassicalController.history` (5 min at 10 Hz)."""
-
-    def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ConfigError(f"ControllerConf.mode must be one of {', '.join(MODES)}, got {self.mode!r}")
-        if self.path not in ("plan", "route"):
-            raise ConfigError(f"ControllerConf.path must be 'plan' or 'route', got {self.path!r}")
-        for name in ("laser_max_age_s", "wait_first_fix_s", "touch_m", "drop_memory_travel_m",
-                     "drop_memory_m", "edge_memory_s", "obstacle_memory_travel_m", "obstacle_memory_m",
-                     "obstacle_memory_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ConfigError(f"ControllerConf.{name} must be a finite number >= 0, got {value!r}")
-        if not (math.isfinite(self.drop_cell_m) and self.drop_cell_m > 0.0):
-            raise ConfigError(f"ControllerConf.drop_cell_m must be finite and > 0, got {self.drop_cell_m}")
-        if self.drop_memory_max < 1:
-            raise ConfigError(f"ControllerConf.drop_memory_max must be >= 1, got {self.drop_memory_max}")
-        if self.history_len < 0:
-            raise ConfigError(f"ControllerConf.history_len must be >= 0, got {self.history_len}")
 
 
 class ControllerStatus(NamedTuple):
@@ -236,6 +167,7 @@ class ClassicalController:
         self.tracker.reset()
         self.frontal_detector.reset()
         self.frontal: FrontalDrop = self.frontal_detector.state
+        self.frontal_edge: EdgeLine | None = None
         self._scan_travel_m = 0.0
         self._scan_turn_rad = 0.0
         self.history.clear()
@@ -326,7 +258,8 @@ class ClassicalController:
         laser_ok = self._perceive(frame, pose)
         self._joystick_events(frame, pose)
         self.autonomy_command = self._autonomy(frame.t_s, pose)
-        self.guard_hazards = self.obstacle_hazards()
+        edge = self.frontal_edge if self.frontal.active else None
+        self.guard_hazards = (*self.obstacle_hazards(), *edge_hazards(edge, self.odometry_pose))
         self.decision = arbitrate(c.mode, frame.joystick, self.autonomy_command, self.curb, c.arbiter, c.curb,
                                   c.scanner, estop=frame.estop,
                                   extra_hazards=self.drop_hazards(ahead_only=False),
@@ -349,6 +282,7 @@ class ClassicalController:
             raw = self.detector.detect(scan)
             self.frontal = self.frontal_detector.update(raw.ground, self._scan_travel_m, self._scan_turn_rad)
             self._scan_travel_m = self._scan_turn_rad = 0.0
+            self._track_frontal_edge(Pose2D(*self._odo))
             if self.frontal.active:
                 obs = frontal_view(raw, self.frontal, self.conf.curb)  # the tracker keeps its last values
             else:
@@ -356,6 +290,16 @@ class ClassicalController:
             self.curb, self.margins = obs, (obs.mrdd_m, obs.mrdg_m)
             self._remember(obs, scan, Pose2D(*self._odo), scan.t_s)
         return True
+
+    def _track_frontal_edge(self, pose: Pose2D) -> None:
+        """Fit the frontal drop's edge line when it is detected, forget it when the hold ends
+        (classic.frontal_edge; ``pose``: the odometry pose of the scan)."""
+        if self.frontal.active and self.frontal_edge is None:
+            self.frontal_edge = fit_edge_line(pose, self.frontal.distance_m, self.drops.xy[self.drops.edge],
+                                              self.conf.frontal_edge)
+            log.debug("frontal edge line: %s", "fitted" if self.frontal_edge.fitted else "square")
+        elif not self.frontal.active:
+            self.frontal_edge = None
 
     def _remember(self, obs: CurbObservation, scan, pose: Pose2D, t_s: float) -> None:
         """Add the scan's drop points and (``obstacle_memory``) its raised obstacles' hit points to the
@@ -392,7 +336,7 @@ class ClassicalController:
         out = []
         if self.frontal.active and self.curb is not None:
             half = self.conf.scanner.half_width_m + self.conf.arbiter.corridor_margin_m
-            out.append(Hazard("negative", self._frontal_x(), 0.0, -half, half, True))
+            out.append(frontal_hazard(self._frontal_x(), self.frontal_edge, self.odometry_pose, half))
         if not len(self.drops):
             return tuple(out)
         bx, by = self.drops.body(self.odometry_pose)

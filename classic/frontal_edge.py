@@ -12,8 +12,9 @@ Before the fit settles on the lower level, the scan line crosses such an edge pa
 scans sees a drop edge on one side, whose end points the drop memory keeps (odometry frame). They lie on
 the edge. :func:`fit_edge_line` fits a line through the detection's point on the axis and the remembered
 edge points near it; with too few of them, or points that are not on one line (a side curb beside a
-square corner), the line is square to the chair's heading at detection. The line's points then go to the
-reflex and the swept guard as remembered drop points do, seen from wherever the chair has turned since.
+square corner), the line is square to the chair's heading at detection. Seen from wherever the chair
+has turned since, the line's nearest point in the corridor holds the reflex (:func:`frontal_hazard`),
+and its points go to the swept guard (:func:`edge_hazards`).
 Deterministic; no randomness.
 """
 
@@ -26,6 +27,7 @@ import numpy as np
 
 from classic.arbiter import Hazard
 from classic.errors import ConfigError
+from classic.hazard_memory import lateral_sides
 from classic.types import Pose2D
 
 
@@ -38,15 +40,17 @@ class EdgeLineConf:
     fit_min_points: int = 4
     """Fewer points than this near it: the line is square to the heading at detection."""
     fit_max_rms_m: float = 0.10
-    """Points farther (RMS, m) from their fitted line than this are not one edge: square line. So is a
-    line within 15° of the heading (an edge along the chair's path does not span the scan)."""
+    """Points farther (RMS, m) from their fitted line than this are not one edge: square line."""
+    min_angle_deg: float = 15.0
+    """A fitted line closer than this to the heading is not kept either (square line): an edge along the
+    chair's path does not span the scan."""
     half_length_m: float = 1.5
     """The line is sampled this far on each side of the detection's point (m)."""
     spacing_m: float = 0.05
     """Spacing of the sampled points (m): the swept guard's step."""
 
     def __post_init__(self) -> None:
-        for name in ("fit_radius_m", "fit_max_rms_m", "half_length_m", "spacing_m"):
+        for name in ("fit_radius_m", "fit_max_rms_m", "min_angle_deg", "half_length_m", "spacing_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"EdgeLineConf.{name} must be finite and > 0, got {value!r}")
@@ -66,18 +70,19 @@ class EdgeLine:
     """True when the orientation came from remembered edge points, False: square to the heading."""
 
     def body(self, pose: Pose2D) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Body-frame x, y (m) of the points seen from the odometry ``pose``, and the body-y side (-1
-        right, +1 left, 0 mostly ahead: lateral part of the normal below 0.5) of the lower level."""
-        c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        dx, dy = self.points[:, 0] - pose.x_m, self.points[:, 1] - pose.y_m
-        lateral = -s * self.normal[0] + c * self.normal[1]
-        side = int(np.sign(lateral)) if abs(lateral) >= 0.5 else 0
-        return c * dx + s * dy, -s * dx + c * dy, np.full(len(dx), side, dtype=int)
+        """Body-frame x, y (m) of the points seen from the odometry ``pose``, and :meth:`side` for each."""
+        x, y = pose.to_body(self.points)
+        return x, y, np.full(len(x), self.side(pose), dtype=int)
+
+    def side(self, pose: Pose2D) -> int:
+        """The body-y side of the lower level seen from the odometry ``pose``: -1 right, +1 left, 0 mostly
+        ahead (hazard_memory.lateral_sides)."""
+        return int(lateral_sides(self.normal[None, :], pose)[0])
 
     def nearest_ahead(self, pose: Pose2D, half_width_m: float) -> float:
         """The least body x (m) of the line within ``half_width_m`` of the chair's axis, seen from the
         odometry ``pose`` (exact: the sampled segment clipped to the corridor); inf when it misses it."""
-        x, y, _ = self.body(pose)
+        x, y = pose.to_body(self.points[[0, -1]])
         (x0, x1), (y0, y1) = (x[0], x[-1]), (y[0], y[-1])
         if abs(y1 - y0) < 1e-12:
             return min(x0, x1) if abs(y0) <= half_width_m else math.inf
@@ -105,9 +110,9 @@ def fit_edge_line(pose: Pose2D, distance_m: float, edge_points: np.ndarray,
     rel = rel[np.hypot(rel[:, 0], rel[:, 1]) <= conf.fit_radius_m]
     if len(rel) >= conf.fit_min_points:
         _, sv, vt = np.linalg.svd(rel, full_matrices=False)  # through the anchor: no centring
-        rms = sv[-1] / math.sqrt(len(rel)) if len(sv) > 1 else 0.0
-        if rms <= conf.fit_max_rms_m and abs(vt[0] @ heading) <= math.cos(math.radians(15.0)):
-            along, fitted = vt[0], True  # (a line within 15 deg of the heading would not span the scan)
+        rms = sv[-1] / math.sqrt(len(rel))  # (2 singular values: fit_min_points >= 2)
+        if rms <= conf.fit_max_rms_m and abs(vt[0] @ heading) <= math.cos(math.radians(conf.min_angle_deg)):
+            along, fitted = vt[0], True
     normal = np.array([along[1], -along[0]])
     if normal @ heading < 0.0:  # the lower level lies beyond the line, away from the chair
         normal = -normal
@@ -121,7 +126,7 @@ def frontal_hazard(x_bound_m: float, line: EdgeLine | None, pose: Pose2D, half_w
     ``line`` (None: not fitted yet) crosses the corridor, with the side of its lower level (body y)."""
     x, side = x_bound_m, 0
     if line is not None:
-        x, side = min(x, line.nearest_ahead(pose, half_width_m)), int(line.body(pose)[2][0])
+        x, side = min(x, line.nearest_ahead(pose, half_width_m)), line.side(pose)
     return Hazard("negative", max(x, 1e-3), 0.0, -half_width_m, half_width_m, True, side)
 
 

@@ -112,17 +112,20 @@ class HazardMemory:
 
     def body(self, pose: Pose2D) -> tuple[np.ndarray, np.ndarray]:
         """Body-frame (m) coordinates (x, y) of every point seen from the odometry ``pose``."""
-        c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        dx, dy = self.xy[:, 0] - pose.x_m, self.xy[:, 1] - pose.y_m
-        return c * dx + s * dy, -s * dx + c * dy
+        return pose.to_body(self.xy)
 
     def drop_sides(self, pose: Pose2D, min_lateral: float = 0.5) -> np.ndarray:
         """(N,) int: the body-y side (-1 right, +1 left) each point's lower level lies on, seen from the
-        odometry ``pose``; 0 where unknown, or where the chair has turned so far since that the drop
-        lies mostly ahead or behind (the lateral part of its direction below ``min_lateral``)."""
-        c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        lateral = -s * self.drop_dir[:, 0] + c * self.drop_dir[:, 1]  # body y of the direction
-        return np.where(np.abs(lateral) >= min_lateral, np.sign(lateral), 0.0).astype(int)
+        odometry ``pose``; 0 where unknown (:func:`lateral_sides`)."""
+        return lateral_sides(self.drop_dir, pose, min_lateral)
 
 
-__all__ = ["HazardMemory", "MemoryConf"]
+def lateral_sides(directions: np.ndarray, pose: Pose2D, min_lateral: float = 0.5) -> np.ndarray:
+    """(N,) int: the body-y side (-1 right, +1 left) of unit ``directions`` (N, 2, odometry frame) seen
+    from the odometry ``pose``; 0 for a zero direction, or one the chair has turned so far from that it
+    points mostly ahead or behind (its lateral part below ``min_lateral``)."""
+    _, lateral = pose.rotate_to_body(directions)
+    return np.where(np.abs(lateral) >= min_lateral, np.sign(lateral), 0.0).astype(int)
+
+
+__all__ = ["HazardMemory", "MemoryConf", "lateral_sides"]

@@ -150,6 +150,16 @@ class Pose2D:
     def as_array(self) -> np.ndarray:
         return np.array([self.x_m, self.y_m, self.theta_rad])
 
+    def rotate_to_body(self, vectors) -> tuple[np.ndarray, np.ndarray]:
+        """Body-frame components (x forward, y left) of vectors (N, 2) given in this pose's frame."""
+        v = np.asarray(vectors, dtype=float).reshape(-1, 2)
+        c, s = math.cos(self.theta_rad), math.sin(self.theta_rad)
+        return c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]
+
+    def to_body(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """Body-frame coordinates (x forward, y left; m) of points (N, 2) m given in this pose's frame."""
+        return self.rotate_to_body(np.asarray(points, dtype=float).reshape(-1, 2) - [self.x_m, self.y_m])
+
 
 @dataclass(frozen=True)
 class Estimate:

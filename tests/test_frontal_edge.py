@@ -86,6 +86,8 @@ def test_bad_settings_and_inputs_are_refused():
         EdgeLineConf(spacing_m=0.0)
     with pytest.raises(ConfigError):
         EdgeLineConf(fit_min_points=1)
+    with pytest.raises(ConfigError):
+        EdgeLineConf(min_angle_deg=math.nan)
     with pytest.raises(ValueError):
         fit_edge_line(Pose2D(0.0, 0.0, 0.0), math.inf, np.empty((0, 2)))
 

@@ -12,7 +12,7 @@ contract's action. It is the best any policy could do by imitating the classical
 the untrained policy of a residual on the ``imitate`` base (issue 6's "shield off beats blend").
 Where the user and the navigator both drive forward at 0.7 m/s, Δv ≥ -0.3 m/s cannot stop the chair
 at a drop; this baseline measures how often that decides an episode (``imitate-noshield-brake`` and
-``-full`` widen the bounds; the README's evaluation section has the figures).
+``-full`` widen the bounds; docs/experiments.md has the figures).
 """
 
 from __future__ import annotations

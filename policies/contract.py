@@ -260,6 +260,27 @@ def cap_speed(obs: np.ndarray, action: np.ndarray, reference: np.ndarray, conf: 
     return out
 
 
+def executed_omega(obs: np.ndarray, action: np.ndarray, conf: ContractConf) -> float:
+    """The yaw rate (rad/s, before the chair's limits) ``action`` executes on ``obs`` (:func:`blended`)."""
+    return blended(decode_action(action, conf), *observed_commands(obs, conf))[1]
+
+
+def cap_turn(obs: np.ndarray, action: np.ndarray, reference: np.ndarray, conf: ContractConf) -> np.ndarray:
+    """``action`` (float32 (3,)) with its Δω changed as little as the bounds allow so that its executed
+    yaw rate lies between the user's (the stick's, :func:`observed_commands`) and the ``reference``
+    action's: it may turn the chair as the user asks, as the reference does, or in between, never a turn
+    that neither of them asked for (rad/s)."""
+    w = executed_omega(obs, action, conf)
+    w_user = observed_commands(obs, conf)[0].omega_rad_s
+    w_ref = executed_omega(obs, reference, conf)
+    capped = min(max(w, min(w_user, w_ref)), max(w_user, w_ref))
+    if capped == w:
+        return np.asarray(action, np.float32)
+    out = np.array(action, np.float32)
+    out[2] = np.clip(float(out[2]) + (capped - w) / conf.domega_max_rad_s, -1.0, 1.0)
+    return out
+
+
 class _PathProjector:
     """Signed cross-track, along-track station and segment heading of a point on a polyline (vectorised)."""
 

@@ -53,7 +53,7 @@ from gymnasium import spaces
 
 from classic.errors import ConfigError
 from policies.blend import SharedPolicy
-from policies.contract import OBS_SIZE, ContractConf, SharedConf, cap_speed, nearest_action
+from policies.contract import OBS_SIZE, ContractConf, SharedConf, cap_speed, cap_turn, nearest_action
 
 log = logging.getLogger(__name__)
 
@@ -78,6 +78,9 @@ class ResidualConf:
     cap_speed: bool = False
     """The corrected action executes a speed between 0 and the base's (:func:`policies.contract.cap_speed`):
     the residual may slow or steer the chair, never move it where the base stops or faster than the base."""
+    cap_turn: bool = False
+    """The corrected action executes a yaw rate between the user's and the base's
+    (:func:`policies.contract.cap_turn`): the residual blends the two turns, never invents a third."""
 
     def __post_init__(self) -> None:
         if self.base not in BASES:
@@ -106,7 +109,8 @@ def base_action(obs: np.ndarray, conf: ResidualConf, contract: ContractConf | No
 
 def compose(obs: np.ndarray, delta, conf: ResidualConf, contract: ContractConf | None = None) -> np.ndarray:
     """The contract action clip(base(obs) + delta, -1, 1) (float32 (3,)); delta clipped to its box first;
-    with ``conf.cap_speed``, its speed capped to the base's."""
+    with ``conf.cap_speed``, its speed capped to the base's; with ``conf.cap_turn``, its yaw rate kept
+    between the user's and the base's."""
     d = np.asarray(delta, dtype=np.float32).reshape(-1)
     if d.shape != (3,) or not np.all(np.isfinite(d)):
         raise ConfigError(f"residual delta must be 3 finite numbers, got {delta!r}")
@@ -117,6 +121,10 @@ def compose(obs: np.ndarray, delta, conf: ResidualConf, contract: ContractConf |
         if contract is None:
             raise ConfigError("a speed-capped residual needs the contract (bounds, stick scale)")
         action = cap_speed(obs, action, base, contract)
+    if conf.cap_turn:
+        if contract is None:
+            raise ConfigError("a turn-capped residual needs the contract (bounds, stick scale)")
+        action = cap_turn(obs, action, base, contract)
     return action
 
 
@@ -165,8 +173,8 @@ class ResidualActionWrapper(gym.Wrapper):
 # ------------------------------------------------------------------------------------------ models
 SPEC_KEY = "wheelnav_action_spec"
 """Where a model file keeps what its action means: {"dv_max_m_s": m/s, "domega_max_rad_s": rad/s,
-"base": "classical" | "blend" | "imitate", "blend_alpha": 0..1, "cap_speed": bool}; a file without
-"cap_speed" was trained without it."""
+"base": "classical" | "blend" | "imitate", "blend_alpha": 0..1, "cap_speed": bool, "cap_turn": bool}; a
+file without "cap_speed" or "cap_turn" was trained without it."""
 BOUND_FIELDS = ("dv_max_m_s", "domega_max_rad_s")
 
 
@@ -178,7 +186,7 @@ def action_bounds(contract: ContractConf) -> dict[str, float]:
 def action_spec(contract: ContractConf, residual: ResidualConf) -> dict:
     """What a model trained under ``contract`` and ``residual`` outputs, as its file keeps it."""
     return {**action_bounds(contract), "base": residual.base, "blend_alpha": float(residual.blend_alpha),
-            "cap_speed": bool(residual.cap_speed)}
+            "cap_speed": bool(residual.cap_speed), "cap_turn": bool(residual.cap_turn)}
 
 
 DEFAULT_SPEC = action_spec(ContractConf(), ResidualConf())
@@ -192,10 +200,11 @@ def parse_spec(raw, path) -> dict:
     try:
         spec = json.loads(raw) if isinstance(raw, str) else dict(raw)
         contract = ContractConf(**{name: float(spec[name]) for name in BOUND_FIELDS})
-        cap = spec.get("cap_speed", False)
-        if not isinstance(cap, bool):
-            raise ConfigError(f"cap_speed must be true or false, got {cap!r}")
-        residual = ResidualConf(base=spec["base"], blend_alpha=float(spec["blend_alpha"]), cap_speed=cap)
+        caps = {name: spec.get(name, False) for name in ("cap_speed", "cap_turn")}
+        for name, cap in caps.items():
+            if not isinstance(cap, bool):
+                raise ConfigError(f"{name} must be true or false, got {cap!r}")
+        residual = ResidualConf(base=spec["base"], blend_alpha=float(spec["blend_alpha"]), **caps)
     except (ValueError, TypeError, KeyError, ConfigError) as exc:
         raise ConfigError(f"{path}: unreadable {SPEC_KEY} entry {raw!r} ({exc})") from exc
     return action_spec(contract, residual)
@@ -340,7 +349,8 @@ class ResidualPolicy(SharedPolicy):
         if model is not None:
             residual = dataclasses.replace(residual, base=model.spec["base"],
                                            blend_alpha=model.spec["blend_alpha"],
-                                           cap_speed=model.spec["cap_speed"])
+                                           cap_speed=model.spec["cap_speed"],
+                                           cap_turn=model.spec["cap_turn"])
         self.residual = residual
 
     def reset(self, route, start, t_s: float = 0.0) -> None:

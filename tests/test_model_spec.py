@@ -59,14 +59,17 @@ def test_the_imitate_base_is_the_classical_command_and_a_zero_delta_keeps_it():
 def test_model_spec_entry_is_checked():
     assert parse_spec(None, "m") == DEFAULT_SPEC == {"dv_max_m_s": 0.3, "domega_max_rad_s": 0.5,
                                                      "base": "classical", "blend_alpha": 0.5,
-                                                     "cap_speed": False}
+                                                     "cap_speed": False, "cap_turn": False}
     good = '{"dv_max_m_s": 1.0, "domega_max_rad_s": 1.5, "base": "blend", "blend_alpha": 0.25}'
-    # a file older than the cap_speed entry was trained without it
-    assert parse_spec(good, "m") == {**WIDE, "base": "blend", "blend_alpha": 0.25, "cap_speed": False}
+    # a file older than the cap entries was trained without them
+    assert parse_spec(good, "m") == {**WIDE, "base": "blend", "blend_alpha": 0.25, "cap_speed": False,
+                                     "cap_turn": False}
     capped = good.replace("}", ', "cap_speed": true}')
     assert parse_spec(capped, "m")["cap_speed"] is True
+    turn = good.replace("}", ', "cap_turn": true}')
+    assert parse_spec(turn, "m")["cap_turn"] is True and not parse_spec(turn, "m")["cap_speed"]
     for bad in ('{"dv_max_m_s": 1.0}', "not json", good.replace("1.0", "-1"), good.replace("blend\"", "x\""),
-                capped.replace("true", '"yes"')):
+                capped.replace("true", '"yes"'), turn.replace("true", "1")):
         with pytest.raises(ConfigError, match=SPEC_KEY):
             parse_spec(bad, "m")
 
@@ -89,7 +92,7 @@ def test_a_run_saves_its_spec_in_every_model_file_and_the_policy_runs_under_it(t
         assert TorchModel(tmp_path / "run" / name).bounds == WIDE, name
     onnx = tmp_path / "run" / "final.onnx"
     assert export_onnx(tmp_path / "run" / "final_model.zip", onnx)["spec"] == {
-        **WIDE, "base": "imitate", "blend_alpha": 0.5, "cap_speed": False}
+        **WIDE, "base": "imitate", "blend_alpha": 0.5, "cap_speed": False, "cap_turn": False}
     model = OnnxModel(onnx)
     assert model.bounds == WIDE
     policy = ResidualPolicy(model, SharedConf())  # a default contract: the model's bounds win
@@ -141,3 +144,38 @@ def test_a_speed_capped_residual_slows_or_steers_but_never_drives_faster_than_it
     model = ImitationModel(contract, ResidualConf(base="imitate"))
     model.spec = {**model.spec, "cap_speed": True}
     assert ResidualPolicy(model, SharedConf()).residual.cap_speed  # the policy runs the model's cap
+
+
+def test_a_turn_capped_residual_turns_between_the_user_and_its_base_never_beyond():
+    """cap_turn: the executed yaw rate lies between the stick's and the base's (the stack's, for the
+    imitate base); inside that range the network's action is untouched, and α and Δv stay the network's."""
+    from policies.contract import cap_turn, executed_omega, observed_commands
+
+    contract = ContractConf(**WIDE)
+    free = ResidualConf(base="imitate", cap_speed=True)
+    capped = ResidualConf(base="imitate", cap_speed=True, cap_turn=True)
+    rng = np.random.default_rng(7)
+    changed = 0
+    for _ in range(3000):
+        o = rng.uniform(-1, 1, OBS_SIZE).astype(np.float32)
+        d = rng.uniform(-0.6, 0.6, 3).astype(np.float32)
+        base, a_free, a_cap = (base_action(o, free, contract), compose(o, d, free, contract),
+                               compose(o, d, capped, contract))
+        w_user = observed_commands(o, contract)[0].omega_rad_s
+        w_base, w_free, w_cap = (executed_omega(o, a, contract) for a in (base, a_free, a_cap))
+        lo, hi = min(w_user, w_base), max(w_user, w_base)
+        assert lo - 1e-5 <= w_cap <= hi + 1e-5
+        assert a_cap[0] == a_free[0] and a_cap[1] == a_free[1]
+        if lo <= w_free <= hi:
+            np.testing.assert_array_equal(a_cap, a_free)
+        else:
+            changed += 1
+        np.testing.assert_array_equal(compose(o, np.zeros(3), capped, contract), base)
+    assert changed > 300
+    # the user asks no turn and the base none: a turn of the network's own is removed
+    o = np.zeros(OBS_SIZE, np.float32)
+    straight = np.array([1.0, 0.0, 0.0], np.float32)
+    assert executed_omega(o, cap_turn(o, np.array([1.0, 0.0, 0.4], np.float32), straight, contract),
+                          contract) == 0.0
+    with pytest.raises(ConfigError, match="turn-capped"):
+        compose(o, np.zeros(3), ResidualConf(cap_turn=True))

@@ -150,6 +150,9 @@ class TrainConf:
     cap_speed: bool = False
     """The residual may slow or steer the chair, never drive it faster than its base
     (policies.residual.ResidualConf.cap_speed; recorded in the model's spec)."""
+    cap_turn: bool = False
+    """The residual turns the chair between the user's and its base's yaw rate, never beyond either
+    (policies.residual.ResidualConf.cap_turn; recorded in the model's spec)."""
     w_delta: float = 0.0
     """Trust region toward the base: reward charge w_delta x |delta|² per step on the network's
     correction (policies.residual.ResidualActionWrapper); 0: none."""
@@ -370,7 +373,7 @@ def run_contract(conf: TrainConf):
 def run_residual(conf: TrainConf) -> ResidualConf:
     """The base arbitration the run's residual corrects."""
     return ResidualConf(base=conf.residual_base, deadband=run_contract(conf).deadband,
-                        cap_speed=conf.cap_speed)
+                        cap_speed=conf.cap_speed, cap_turn=conf.cap_turn)
 
 
 def load_initial_weights(model, path: str | Path) -> None:

@@ -36,9 +36,12 @@ def test_imitate_config_and_base():
     assert conf.residual_base == "imitate" and conf.ppo.critic_warmup_steps > 0
     assert conf.env["shared"]["contract"] == WIDE
     assert load_conf("train/configs/residual_ppo_run1.yaml").residual_base == "classical"  # run 1: its base
-    tr, cap = load_conf("train/configs/residual_ppo_imitate_tr.yaml"), load_conf()  # the shipped recipe
-    assert tr.w_delta == cap.w_delta > 0.0 and not tr.cap_speed and cap.cap_speed
-    assert run_residual(cap) == ResidualConf(base="imitate", cap_speed=True)
+    tr = load_conf("train/configs/residual_ppo_imitate_tr.yaml")
+    run6 = load_conf("train/configs/residual_ppo_run6.yaml")
+    assert tr.w_delta == run6.w_delta > 0.0 and not tr.cap_speed and run6.cap_speed and not run6.cap_turn
+    shipped = load_conf()  # the shipped recipe (run 7): run 6's with the turn cap
+    assert shipped == dataclasses.replace(run6, cap_turn=True)
+    assert run_residual(shipped) == ResidualConf(base="imitate", cap_speed=True, cap_turn=True)
     with pytest.raises(ConfigError):
         TrainConf(residual_base="nothing")
     with pytest.raises(ConfigError, match="needs the contract"):

@@ -4,6 +4,7 @@ seed: 0
 shield: true
 residual_base: imitate
 cap_speed: true
+cap_turn: true
 w_delta: 1.0
 env:
   shared:
@@ -73,5 +74,5 @@ validation:
   seed: 10000
   select_by: safety
 checkpoint_every_steps: 40000
-progress_bar: true
+progress_bar: false
 init_from: null

@@ -8,6 +8,6 @@ pybullet: 3.2.7
 scipy: 1.17.1
 onnx: 1.24.0
 onnxruntime: 1.32.0
-git_commit: e4dce652cecf929c244a916c49bf8c3ea2534a62
-command: .venv/bin/wheelnav train --config train/configs/residual_ppo_imitate_cap.yaml
-  --out /work/runs/imit_cap
+git_commit: acbefd6af9f4d5ebea619883e0647ffeaaed64f5
+command: /work/main/wheelnav/cli.py train --config train/configs/residual_ppo_turncap.yaml
+  --out /work/runs/run7 --no-progress

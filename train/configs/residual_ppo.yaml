@@ -1,4 +1,6 @@
-# wheelnav train: the shipped model's recipe (run 6, policies/pretrained/MODEL_CARD.md). Residual PPO on
+# wheelnav train: the shipped model's recipe (run 7, policies/pretrained/MODEL_CARD.md): run 6's recipe
+# (residual_ppo_run6.yaml) with the turn cap as well: the residual turns the chair between the user's yaw rate and
+# the stack's, never beyond either (policies.residual.ResidualConf.cap_turn). Run 6's recipe: residual PPO on
 # SharedControl-v0 (train/train.py TrainConf; unknown keys are rejected). The base is `imitate`: the
 # contract's action nearest to the classical stack's command, so the untrained policy is the stack even
 # with the shield off; the residual has the chair's own authority (dv 1.0 m/s, domega 1.5 rad/s), a trust
@@ -11,6 +13,7 @@ seed: 0
 shield: true
 residual_base: imitate
 cap_speed: true
+cap_turn: true
 w_delta: 1.0   # trust region toward the base (policies.residual.ResidualActionWrapper)
 env:
   shared:

@@ -240,29 +240,40 @@ def nearest_action(obs: np.ndarray, conf: ContractConf, prefer_alpha: float) -> 
     return np.array([2.0 * alpha - 1.0, rest[0] / bound[0], rest[1] / bound[1]], np.float32)
 
 
+def executed_command(obs: np.ndarray, action: np.ndarray, conf: ContractConf) -> tuple[float, float]:
+    """(v m/s, ω rad/s) that ``action`` executes on ``obs``, before the chair's limits: (1 - α) x the
+    stick's command + α x the autonomy's + the residual (:func:`blended`)."""
+    return blended(decode_action(action, conf), *observed_commands(obs, conf))
+
+
 def executed_v(obs: np.ndarray, action: np.ndarray, conf: ContractConf) -> float:
-    """The linear speed (m/s, before the chair's limits) ``action`` executes on ``obs``: (1 - α) x the
-    stick's speed + α x the autonomy's + Δv (:func:`blended`)."""
-    return blended(decode_action(action, conf), *observed_commands(obs, conf))[0]
+    """The linear speed (m/s) of :func:`executed_command`."""
+    return executed_command(obs, action, conf)[0]
+
+
+def executed_omega(obs: np.ndarray, action: np.ndarray, conf: ContractConf) -> float:
+    """The yaw rate (rad/s) of :func:`executed_command`."""
+    return executed_command(obs, action, conf)[1]
+
+
+def _residual_into(action: np.ndarray, k: int, value: float, lo: float, hi: float,
+                   bound: float) -> np.ndarray:
+    """``action`` with its residual component ``k`` (1: Δv, 2: Δω; normalised by ``bound``) moved as
+    little as the bounds allow so that the executed ``value`` it gives comes into [lo, hi]."""
+    capped = min(max(value, lo), hi)
+    if capped == value:
+        return np.asarray(action, np.float32)
+    out = np.array(action, np.float32)
+    out[k] = np.clip(float(out[k]) + (capped - value) / bound, -1.0, 1.0)
+    return out
 
 
 def cap_speed(obs: np.ndarray, action: np.ndarray, reference: np.ndarray, conf: ContractConf) -> np.ndarray:
     """``action`` (float32 (3,)) with its Δv changed as little as the bounds allow so that its executed
     speed lies between 0 and the ``reference`` action's: it may slow the chair or steer it, never move
     it where the reference stands still, the other way, or faster than the reference drives."""
-    v = executed_v(obs, action, conf)
-    v_ref = executed_v(obs, reference, conf)
-    capped = min(max(v, min(0.0, v_ref)), max(0.0, v_ref))
-    if capped == v:
-        return np.asarray(action, np.float32)
-    out = np.array(action, np.float32)
-    out[1] = np.clip(float(out[1]) + (capped - v) / conf.dv_max_m_s, -1.0, 1.0)
-    return out
-
-
-def executed_omega(obs: np.ndarray, action: np.ndarray, conf: ContractConf) -> float:
-    """The yaw rate (rad/s, before the chair's limits) ``action`` executes on ``obs`` (:func:`blended`)."""
-    return blended(decode_action(action, conf), *observed_commands(obs, conf))[1]
+    v, v_ref = executed_v(obs, action, conf), executed_v(obs, reference, conf)
+    return _residual_into(action, 1, v, min(0.0, v_ref), max(0.0, v_ref), conf.dv_max_m_s)
 
 
 def cap_turn(obs: np.ndarray, action: np.ndarray, reference: np.ndarray, conf: ContractConf) -> np.ndarray:
@@ -270,15 +281,11 @@ def cap_turn(obs: np.ndarray, action: np.ndarray, reference: np.ndarray, conf: C
     yaw rate lies between the user's (the stick's, :func:`observed_commands`) and the ``reference``
     action's: it may turn the chair as the user asks, as the reference does, or in between, never a turn
     that neither of them asked for (rad/s)."""
-    w = executed_omega(obs, action, conf)
-    w_user = observed_commands(obs, conf)[0].omega_rad_s
-    w_ref = executed_omega(obs, reference, conf)
-    capped = min(max(w, min(w_user, w_ref)), max(w_user, w_ref))
-    if capped == w:
-        return np.asarray(action, np.float32)
-    out = np.array(action, np.float32)
-    out[2] = np.clip(float(out[2]) + (capped - w) / conf.domega_max_rad_s, -1.0, 1.0)
-    return out
+    user, autonomy = observed_commands(obs, conf)
+    w = blended(decode_action(action, conf), user, autonomy)[1]
+    w_ref = blended(decode_action(reference, conf), user, autonomy)[1]
+    return _residual_into(action, 2, w, min(user.omega_rad_s, w_ref), max(user.omega_rad_s, w_ref),
+                          conf.domega_max_rad_s)
 
 
 class _PathProjector:

@@ -117,13 +117,12 @@ def compose(obs: np.ndarray, delta, conf: ResidualConf, contract: ContractConf |
     d = np.clip(d, DELTA_LOW, DELTA_HIGH)
     base = base_action(obs, conf, contract)
     action = np.clip(base + d, -1.0, 1.0).astype(np.float32)
+    if (conf.cap_speed or conf.cap_turn) and contract is None:
+        which = "speed" if conf.cap_speed else "turn"
+        raise ConfigError(f"a {which}-capped residual needs the contract (bounds, stick scale)")
     if conf.cap_speed:
-        if contract is None:
-            raise ConfigError("a speed-capped residual needs the contract (bounds, stick scale)")
         action = cap_speed(obs, action, base, contract)
     if conf.cap_turn:
-        if contract is None:
-            raise ConfigError("a turn-capped residual needs the contract (bounds, stick scale)")
         action = cap_turn(obs, action, base, contract)
     return action
 

@@ -429,6 +429,16 @@ class SidewalkEnv(gym.Env):
                 best = min(best, max(float(pt[8]), 0.0))
         return best
 
+    def hole_clearance_m(self, within_m: float) -> float:
+        """True horizontal distance (m) from the nearest wheel or castor centre to a hole (0 over one), or
+        ``within_m`` when none is that close (privileged: for rewards and metrics, not for policies)."""
+        if not self.layout.holes:
+            return within_m
+        m, (px, py, _) = self._m, self._pos3
+        xs = [px + m[0] * ox + m[1] * oy + m[2] * oz for (ox, oy, oz), _ in self._link_offsets]
+        ys = [py + m[3] * ox + m[4] * oy + m[5] * oz for (ox, oy, oz), _ in self._link_offsets]
+        return float(min(within_m, float(np.min(self.layout.hole_distance(xs, ys)))))
+
     def _update_goal(self) -> bool:
         """Has the user reached the final goal? Out-and-back: at the far end, turn round for the return."""
         if not self.user.arrived:

@@ -29,7 +29,7 @@ from wheelenv.scenarios import ScenarioConf
 
 log = logging.getLogger(__name__)
 
-SHARED_TERMS = ("stick", "override", "residual", "intervention", "near_miss")
+SHARED_TERMS = ("stick", "override", "residual", "intervention", "near_miss", "near_hole")
 """The shared-control reward terms added to Sidewalk-v0's (wheelenv.reward.TERMS)."""
 
 
@@ -44,7 +44,10 @@ class SharedRewardConf:
     * ``intervention``: ``-w_intervention`` on a step where the safety shield changed the command;
     * ``near_miss``: ``-w_near_miss`` x (1 - d / ``near_miss_m``) while the true clearance d between the
       chair and an obstacle or wall is below ``near_miss_m`` (a dense signal before the rare collision;
-      ground truth, for training only; 0 by default: the term is then 0 and costs nothing).
+      ground truth, for training only; 0 by default: the term is then 0 and costs nothing);
+    * ``near_hole``: ``-w_near_hole`` x (1 - d / ``near_hole_m``) while the true horizontal distance d
+      from a wheel or castor to a hole is below ``near_hole_m`` (the same dense signal before the rare
+      hole fall, which a curb's ``curb_margin`` term already has; ground truth, training only, 0 by default).
     """
 
     w_stick: float = 0.05
@@ -54,13 +57,17 @@ class SharedRewardConf:
     w_near_miss: float = 0.0
     near_miss_m: float = 0.15
     """Clearance (m) below which the near-miss term acts."""
+    w_near_hole: float = 0.0
+    near_hole_m: float = 0.3
+    """Wheel-to-hole distance (m) below which the near-hole term acts."""
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
             if not value >= 0.0:
                 raise ConfigError(f"SharedRewardConf.{name} must be >= 0, got {value!r}")
-        if not self.near_miss_m > 0.0:
-            raise ConfigError(f"SharedRewardConf.near_miss_m must be > 0, got {self.near_miss_m!r}")
+        for name in ("near_miss_m", "near_hole_m"):
+            if not getattr(self, name) > 0.0:
+                raise ConfigError(f"SharedRewardConf.{name} must be > 0, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -325,6 +332,10 @@ class SharedControlEnv(gym.Env):
         if rc.w_near_miss > 0.0:
             clear = self.base.obstacle_clearance_m(rc.near_miss_m)
             terms["near_miss"] = -rc.w_near_miss * (1.0 - clear / rc.near_miss_m)
+        terms["near_hole"] = 0.0
+        if rc.w_near_hole > 0.0:
+            clear = self.base.hole_clearance_m(rc.near_hole_m)
+            terms["near_hole"] = -rc.w_near_hole * (1.0 - clear / rc.near_hole_m)
         info["reward_terms"] = terms
         info["executed_v_m_s"], info["executed_omega_rad_s"] = cmd.v_m_s, cmd.omega_rad_s
         info.update(self._shared_info())

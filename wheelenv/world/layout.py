@@ -345,6 +345,13 @@ class Layout:
         xa, ya = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
         return shapely.contains_xy(self.hole_union, xa, ya) if self.holes else np.zeros(xa.shape, bool)
 
+    def hole_distance(self, x, y):
+        """Horizontal distance (m) from each (x, y) to the nearest hole (0 over one; inf without holes)."""
+        xa, ya = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        if not self.holes:
+            return np.full(xa.shape, np.inf)
+        return shapely.distance(self.hole_union, shapely.points(xa, ya))
+
     def shadow_at(self, x, y):
         """GPS shadowing in [0, 1] at (x, y): 0 open sky, 1 fully masked (trees and building walls).
 

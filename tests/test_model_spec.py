@@ -39,8 +39,13 @@ def test_imitate_config_and_base():
     tr = load_conf("train/configs/residual_ppo_imitate_tr.yaml")
     run6 = load_conf("train/configs/residual_ppo_run6.yaml")
     assert tr.w_delta == run6.w_delta > 0.0 and not tr.cap_speed and run6.cap_speed and not run6.cap_turn
-    shipped = load_conf()  # the shipped recipe (run 7): run 6's with the turn cap
-    assert shipped == dataclasses.replace(run6, cap_turn=True)
+    run7 = load_conf("train/configs/residual_ppo_run7.yaml")
+    assert run7 == dataclasses.replace(run6, cap_turn=True)  # run 7: run 6's with the turn cap
+    shipped = load_conf()  # the shipped recipe (run 8): run 7's with a denser safety signal, nothing else
+    assert shipped.w_delta == 0.2 and shipped.env["reward"]["w_near_hole"] == 0.1
+    assert "city-dense" in shipped.randomisation.scenarios
+    assert dataclasses.replace(shipped, w_delta=run7.w_delta, env=run7.env,
+                               randomisation=run7.randomisation) == run7
     assert run_residual(shipped) == ResidualConf(base="imitate", cap_speed=True, cap_turn=True)
     with pytest.raises(ConfigError):
         TrainConf(residual_base="nothing")

@@ -5,21 +5,24 @@ shield: true
 residual_base: imitate
 cap_speed: true
 cap_turn: true
-w_delta: 1.0
+w_delta: 0.2
 env:
   shared:
     contract:
       dv_max_m_s: 1.0
       domega_max_rad_s: 1.5
   reward:
+    w_near_hole: 0.1
+    near_hole_m: 0.3
     w_residual: 0.0
 randomisation:
   scenarios:
-    city: 0.6
-    thesis-square: 0.1
-    thesis-line: 0.1
-    thesis-corridor: 0.1
-    thesis-wall: 0.1
+    city-dense: 0.3
+    city: 0.4
+    thesis-square: 0.075
+    thesis-line: 0.075
+    thesis-corridor: 0.075
+    thesis-wall: 0.075
   gps_presets:
     gps18-waas: 0.5
     urban: 0.25
@@ -74,5 +77,5 @@ validation:
   seed: 10000
   select_by: safety
 checkpoint_every_steps: 40000
-progress_bar: false
+progress_bar: true
 init_from: null

@@ -8,6 +8,6 @@ pybullet: 3.2.7
 scipy: 1.17.1
 onnx: 1.24.0
 onnxruntime: 1.32.0
-git_commit: acbefd6af9f4d5ebea619883e0647ffeaaed64f5
-command: /work/main/wheelnav/cli.py train --config train/configs/residual_ppo_turncap.yaml
-  --out /work/runs/run7 --no-progress
+git_commit: e17f98904337f02c8999dc267558415a48dd7731
+command: .venv/bin/wheelnav train --config train/configs/residual_ppo_nearhole.yaml
+  --out /work/runs/run8

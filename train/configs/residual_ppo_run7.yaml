@@ -1,10 +1,12 @@
-# wheelnav train: run 8 (exploratory, policies/pretrained/MODEL_CARD.md): the shipped recipe (run 7,
-# residual_ppo.yaml) given a denser safety signal. Runs 1-7 saw 6-8 falls or collisions in 300 k steps, too
-# rare for PPO to learn from, and the trust region (w_delta 1.0) held the residual at its base (mean |delta|
-# 0.03). Under the speed and turn caps the residual can only slow the chair or blend the user's and the
-# stack's turns, so the trust region guards against little. Changes: w_delta 1.0 -> 0.2; a dense near-hole
-# term (a wheel or castor within 0.3 m of a hole, ground truth, training only: SharedRewardConf.w_near_hole);
-# a third of the episodes on city-dense (3x obstacles, trees and holes per metre).
+# wheelnav train: run 7's recipe (shipped 2026-12-23 until run 8, policies/pretrained/MODEL_CARD.md): run 6's recipe
+# (residual_ppo_run6.yaml) with the turn cap as well: the residual turns the chair between the user's yaw rate and
+# the stack's, never beyond either (policies.residual.ResidualConf.cap_turn). Run 6's recipe: residual PPO on
+# SharedControl-v0 (train/train.py TrainConf; unknown keys are rejected). The base is `imitate`: the
+# contract's action nearest to the classical stack's command, so the untrained policy is the stack even
+# with the shield off; the residual has the chair's own authority (dv 1.0 m/s, domega 1.5 rad/s), a trust
+# region toward the base (w_delta), PPO-Lagrangian with lambda <= 10, exploration std 0.05, and the speed
+# cap: the residual may slow or steer the chair, never drive it faster than the stack's command
+# (policies.residual.ResidualConf.cap_speed).
 total_steps: 300000
 n_envs: 2
 seed: 0
@@ -12,16 +14,14 @@ shield: true
 residual_base: imitate
 cap_speed: true
 cap_turn: true
-w_delta: 0.2   # trust region toward the base (policies.residual.ResidualActionWrapper)
+w_delta: 1.0   # trust region toward the base (policies.residual.ResidualActionWrapper)
 env:
   shared:
     contract: {dv_max_m_s: 1.0, domega_max_rad_s: 1.5}
   reward:
-    w_near_hole: 0.1  # per step at a hole's rim, falling linearly to 0 at near_hole_m
-    near_hole_m: 0.3
     w_residual: 0.0   # the base's own residual is the stack's braking; the stick term charges departures
 randomisation:
-  scenarios: {city-dense: 0.3, city: 0.4, thesis-square: 0.075, thesis-line: 0.075, thesis-corridor: 0.075, thesis-wall: 0.075}
+  scenarios: {city: 0.6, thesis-square: 0.1, thesis-line: 0.1, thesis-corridor: 0.1, thesis-wall: 0.1}
   gps_presets: {gps18-waas: 0.5, urban: 0.25, gps18-nowaas: 0.15, rtk: 0.1}
   user_pool: train
   mass_kg: [100.0, 140.0]

@@ -79,6 +79,12 @@ class SharedControlConf:
     reward: SharedRewardConf = field(default_factory=SharedRewardConf)
 
 
+def _proximity(weight: float, within_m: float, distance) -> float:
+    """A proximity term: -weight x (1 - d / within_m) for the true distance d = ``distance(within_m)`` (m,
+    capped at within_m); 0 without asking for d when the weight is 0."""
+    return -weight * (1.0 - distance(within_m) / within_m) if weight > 0.0 else 0.0
+
+
 # ------------------------------------------------------------------------------------------ glue
 def controller_conf_for(env: SidewalkEnv, base: ControllerConf | None = None) -> ControllerConf:
     """``base`` (default ControllerConf()) fitted to ``env``: the simulated laser's mount and the chair's
@@ -328,14 +334,8 @@ class SharedControlEnv(gym.Env):
         terms["override"] = -rc.w_override * blend.alpha if stick_on else 0.0
         terms["residual"] = -rc.w_residual * (rv * rv + rw * rw)
         terms["intervention"] = -rc.w_intervention if core.shield_active else 0.0
-        terms["near_miss"] = 0.0
-        if rc.w_near_miss > 0.0:
-            clear = self.base.obstacle_clearance_m(rc.near_miss_m)
-            terms["near_miss"] = -rc.w_near_miss * (1.0 - clear / rc.near_miss_m)
-        terms["near_hole"] = 0.0
-        if rc.w_near_hole > 0.0:
-            clear = self.base.hole_clearance_m(rc.near_hole_m)
-            terms["near_hole"] = -rc.w_near_hole * (1.0 - clear / rc.near_hole_m)
+        terms["near_miss"] = _proximity(rc.w_near_miss, rc.near_miss_m, self.base.obstacle_clearance_m)
+        terms["near_hole"] = _proximity(rc.w_near_hole, rc.near_hole_m, self.base.hole_clearance_m)
         info["reward_terms"] = terms
         info["executed_v_m_s"], info["executed_omega_rad_s"] = cmd.v_m_s, cmd.omega_rad_s
         info.update(self._shared_info())

@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("wheelnav.commands.bench", "benchmarks that print figures (nmea, localization, env, curbs)"),
     "evaluate": ("wheelnav.commands.evaluate", "controllers on the same seeded episodes: metrics, CIs"),
     "compare": ("wheelnav.commands.compare", "pair controllers by episode: events gained / lost, sign test"),
+    "power": ("wheelnav.commands.power", "odds of passing the safety test (½ the events, disjoint CIs)"),
     "deploy": ("wheelnav.commands.deploy", "run the 10 Hz loop on the chair's devices, log it in MCAP"),
     "replay": ("wheelnav.commands.replay", "re-run a controller on a deploy log, compare the commands"),
     "virtual-chair": ("wheelnav.commands.virtual_chair", "the simulator behind ptys that speak the devices"),

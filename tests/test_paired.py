@@ -9,7 +9,7 @@ import pytest
 from scipy.stats import binomtest
 
 from classic.errors import ConfigError
-from train.paired import compare, compare_all, load_episodes, sign_test_p
+from train.paired import compare, compare_all, load_episodes, sign_test_p, summarise_records
 from wheelnav.cli import main
 
 
@@ -87,3 +87,36 @@ def test_compare_command_prints_a_table_and_json(tmp_path, capsys):
     (c,) = json.loads(capsys.readouterr().out)
     assert (c["other"], c["events"]["lost"], c["events"]["p"]) == ("classical", 5, pytest.approx(1 / 16))
     assert main(["compare", str(path), "--reference", "learned"]) == 2  # a clear one-line error
+
+
+def test_summary_merges_runs_split_by_seed(tmp_path):
+    # one controller evaluated as two runs (seeds 0-3 and 4-7): 2 falls + 1 collision over 8 x 500 m
+    def rec(seed, **kw):
+        return record("blend", seed, distance_m=500.0, agreement=0.5, overridden=0.25, interventions=2,
+                      intervention_spells=1, time_s=60.0, min_clearance_m=0.2, final_error_m=0.3, **kw)
+    first = write(tmp_path / "0-3.jsonl", [rec(0, falls=1), rec(1), rec(2, success=False), rec(3)])
+    second = write(tmp_path / "4-7.jsonl", [rec(4, collisions=1), rec(5, falls=1), rec(6), rec(7)])
+    (m,) = summarise_records(load_episodes([first, second])).values()
+    assert (m["episodes"], m["falls"], m["collisions"]) == (8, 2, 1)
+    assert m["distance_km"] == pytest.approx(4.0)
+    assert m["falls_collisions_per_km"] == pytest.approx(3 / 4.0)
+    assert m["fall_or_collision_rate"] == pytest.approx(3 / 8) and m["success"] == pytest.approx(7 / 8)
+    assert m["intervention_spells_per_km"] == pytest.approx(2.0)
+    lo, hi = m["falls_collisions_per_km_ci"]
+    assert lo <= 0.75 <= hi
+    errored = write(tmp_path / "err.jsonl", [rec(8, falls=1, error="pybullet died")])
+    (again,) = summarise_records(load_episodes([first, second, errored])).values()
+    assert again["episodes"] == 8 and again["falls"] == 2  # an errored episode is left out, as in pairing
+
+
+def test_compare_summary_prints_each_controllers_row(tmp_path, capsys):
+    recs = [record(c, s, falls=int(c == "blend"), distance_m=1000.0, agreement=1.0, overridden=0.0,
+                   interventions=0, time_s=10.0, min_clearance_m=0.5, final_error_m=0.1)
+            for c in ("classical", "blend") for s in range(4)]
+    path = write(tmp_path / "e.jsonl", recs)
+    assert main(["compare", str(path), "--summary"]) == 0
+    out = capsys.readouterr().out
+    assert "| blend | 4 | 4.00 | 4 | 0 | 1.00 [1.00, 1.00] |" in out and "| blend | classical | 4 |" in out
+    assert main(["compare", str(path), "--summary", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["summary"]["classical"]["falls"] == 0 and data["comparisons"][0]["events"]["gained"] == 4

@@ -21,6 +21,7 @@ from pathlib import Path
 from scipy.stats import binomtest
 
 from classic.errors import ConfigError
+from train.metrics import aggregate
 
 REQUIRED_KEYS = ("controller", "scenario", "user", "seed", "falls", "collisions", "success")
 
@@ -162,3 +163,49 @@ def markdown_table(comparisons: list[PairedComparison]) -> str:
         for c in comparisons
     ]
     return "\n".join([head, *rows])
+
+
+SUMMARY_COLUMNS = (("episodes", "episodes", "{:d}"), ("km", "distance_km", "{:.2f}"),
+                   ("falls", "falls", "{:d}"), ("collisions", "collisions", "{:d}"),
+                   ("falls/km", "falls_per_km", "{:.2f}"),
+                   ("(falls+collisions)/km", "falls_collisions_per_km", "{:.2f}"),
+                   ("episodes with a fall or collision", "fall_or_collision_rate", "{:.0%}"),
+                   ("success", "success", "{:.2f}"), ("agreement", "agreement", "{:.2f}"),
+                   ("overridden", "overridden", "{:.2f}"),
+                   ("interventions/km", "interventions_per_km", "{:.0f}"),
+                   ("spells/km", "intervention_spells_per_km", "{:.1f}"))
+"""The columns of :func:`summary_table` (header, key of :func:`train.metrics.aggregate`, format)."""
+
+
+def summarise_records(records: list[dict], seed: int = 0) -> dict[str, dict]:
+    """Each controller's figures over its records (errored episodes left out), with the 95 % bootstrap
+    intervals of :func:`train.metrics.aggregate` (seeded by ``seed`` and the controller's order): the
+    figures of one evaluation run as several (seeds 0-99 and 100-199), or of its records re-read later.
+    The intervals are their own draw, so they may differ from the evaluation's report in the last digit;
+    the counts and means are the same."""
+    index = by_controller(records)
+    out: dict[str, dict] = {}
+    for k, (name, episodes) in enumerate(index.items()):
+        rows = [{**r, "fell": int(r["falls"] or 0) > 0, "collided": int(r["collisions"] or 0) > 0}
+                for _, r in sorted(episodes.items())]
+        out[name] = aggregate(rows, seed=seed + 7919 * k)
+    return out
+
+
+def _summary_cell(fmt: str, value, ci) -> str:
+    if value is None or (isinstance(value, float) and value != value):
+        return "-"
+    text = fmt.format(value)
+    if ci and all(c is not None and c == c for c in ci):
+        text += f" [{fmt.format(ci[0]).rstrip('%')}, {fmt.format(ci[1]).rstrip('%')}]"
+    return text
+
+
+def summary_table(summary: dict[str, dict]) -> str:
+    """:func:`summarise_records` as a Markdown table, one row per controller (the README's columns)."""
+    head = "| controller | " + " | ".join(h for h, _, _ in SUMMARY_COLUMNS) + " |"
+    rows = [head, "|---" * (len(SUMMARY_COLUMNS) + 1) + "|"]
+    for name, m in summary.items():
+        cells = [_summary_cell(fmt, m.get(key), m.get(f"{key}_ci")) for _, key, fmt in SUMMARY_COLUMNS]
+        rows.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)

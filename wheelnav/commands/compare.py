@@ -1,4 +1,5 @@
-"""``wheelnav compare``: controllers against a reference, paired by episode (sign test on the events)."""
+"""``wheelnav compare``: controllers against a reference, paired by episode (sign test on the events);
+``--summary`` adds each controller's figures over the records read (several runs merged)."""
 
 from __future__ import annotations
 
@@ -11,16 +12,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="JSON Lines files written by wheelnav evaluate --episodes-out")
     parser.add_argument("--reference", default="classical", metavar="CONTROLLER",
                         help="the controller the others are paired against (default classical)")
+    parser.add_argument("--summary", action="store_true",
+                        help="also each controller's figures over all its records, with 95 %% bootstrap "
+                             "intervals (the evaluation's table for runs split by seed)")
     parser.add_argument("--json", action="store_true", help="print the comparisons as JSON")
 
 
 def run(args: argparse.Namespace) -> int:
-    from train.paired import compare_all, load_episodes, markdown_table
+    from train.evaluate import json_safe
+    from train.paired import compare_all, load_episodes, markdown_table, summarise_records, summary_table
 
-    comparisons = compare_all(load_episodes(args.episodes), args.reference)
+    records = load_episodes(args.episodes)
+    comparisons = compare_all(records, args.reference)
+    summary = summarise_records(records) if args.summary else None
     if args.json:
-        print(json.dumps([c.as_dict() for c in comparisons], indent=1))
+        pairs = [c.as_dict() for c in comparisons]
+        print(json.dumps(pairs if summary is None else json_safe({"summary": summary, "comparisons": pairs}),
+                         indent=1))
     else:
+        if summary is not None:
+            print(summary_table(summary) + "\n")
         print(markdown_table(comparisons))
         print("\nevents: episodes with a fall or collision; gained / lost: episodes where only the "
               "controller / only the reference had it; p: two-sided exact sign test")

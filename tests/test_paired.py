@@ -109,6 +109,19 @@ def test_summary_merges_runs_split_by_seed(tmp_path):
     assert again["episodes"] == 8 and again["falls"] == 2  # an errored episode is left out, as in pairing
 
 
+def test_summary_row_does_not_depend_on_the_other_records_read(tmp_path):
+    # the same blend records read alone, after another controller's, or in another order: the same row
+    def rec(name, seed):
+        return record(name, seed, falls=int(seed % 3 == 0), distance_m=100.0 + seed, agreement=0.5,
+                      overridden=0.2, interventions=1, time_s=30.0, min_clearance_m=0.3, final_error_m=0.2)
+    blend = write(tmp_path / "blend.jsonl", [rec("blend", s) for s in range(12)])
+    other = write(tmp_path / "other.jsonl", [rec("classical", s) for s in range(12)])
+    alone = summarise_records(load_episodes([blend]))["blend"]
+    after = summarise_records(load_episodes([other, blend]))["blend"]
+    before = summarise_records(load_episodes([blend, other]))["blend"]
+    assert alone == after == before
+
+
 def test_compare_summary_prints_each_controllers_row(tmp_path, capsys):
     recs = [record(c, s, falls=int(c == "blend"), distance_m=1000.0, agreement=1.0, overridden=0.0,
                    interventions=0, time_s=10.0, min_clearance_m=0.5, final_error_m=0.1)

@@ -15,6 +15,7 @@ the classical stack evaluated last week), paired by (scenario, user, seed).
 from __future__ import annotations
 
 import json
+import zlib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -179,16 +180,16 @@ SUMMARY_COLUMNS = (("episodes", "episodes", "{:d}"), ("km", "distance_km", "{:.2
 
 def summarise_records(records: list[dict], seed: int = 0) -> dict[str, dict]:
     """Each controller's figures over its records (errored episodes left out), with the 95 % bootstrap
-    intervals of :func:`train.metrics.aggregate` (seeded by ``seed`` and the controller's order): the
+    intervals of :func:`train.metrics.aggregate` (seeded by ``seed`` and the controller's name, so a
+    controller's row does not depend on which other records are read with it, nor in what order): the
     figures of one evaluation run as several (seeds 0-99 and 100-199), or of its records re-read later.
     The intervals are their own draw, so they may differ from the evaluation's report in the last digit;
     the counts and means are the same."""
-    index = by_controller(records)
     out: dict[str, dict] = {}
-    for k, (name, episodes) in enumerate(index.items()):
+    for name, episodes in by_controller(records).items():
         rows = [{**r, "fell": int(r["falls"] or 0) > 0, "collided": int(r["collisions"] or 0) > 0}
                 for _, r in sorted(episodes.items())]
-        out[name] = aggregate(rows, seed=seed + 7919 * k)
+        out[name] = aggregate(rows, seed=seed + zlib.crc32(name.encode()))
     return out
 
 

@@ -89,6 +89,17 @@ def test_compare_command_prints_a_table_and_json(tmp_path, capsys):
     assert main(["compare", str(path), "--reference", "learned"]) == 2  # a clear one-line error
 
 
+def test_spells_are_paired_by_episode_and_absent_counts_are_not_invented():
+    # learned takes over in more spells on seeds 0-6, as many on 7, fewer on 8
+    spells = {"classical": [2] * 9, "learned": [3, 4, 3, 5, 3, 3, 9, 2, 1]}
+    recs = [record(c, s, intervention_spells=spells[c][s]) for c in spells for s in range(9)]
+    (c,) = compare_all(recs, "classical")
+    assert (c.spells.gained, c.spells.lost) == (7, 1)
+    assert c.spells.p == pytest.approx(sign_test_p(7, 1)) and c.spells.p < 0.08
+    old = [record(c, s) for c in ("classical", "learned") for s in range(3)]  # records before spells
+    assert compare_all(old, "classical")[0].spells is None
+
+
 def test_summary_merges_runs_split_by_seed(tmp_path):
     # one controller evaluated as two runs (seeds 0-3 and 4-7): 2 falls + 1 collision over 8 x 500 m
     def rec(seed, **kw):

@@ -43,7 +43,9 @@ class PairedCount:
 @dataclass(frozen=True)
 class PairedComparison:
     """``other`` against ``reference`` on ``episodes`` shared episodes: events (a fall or a collision)
-    and success (the user's goal reached); rates are per episode over the shared episodes."""
+    and success (the user's goal reached); rates are per episode over the shared episodes. ``spells``:
+    episodes where ``other`` took over the stick in more intervention spells than ``reference``
+    (gained) or in fewer (lost), the cooperative-user test; None when a record has no spell count."""
 
     reference: str
     other: str
@@ -54,6 +56,7 @@ class PairedComparison:
     success_rate_reference: float
     success_rate_other: float
     success: PairedCount
+    spells: PairedCount | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -139,7 +142,17 @@ def compare(records: list[dict] | dict, reference: str, other: str) -> PairedCom
 
     ev_ref, ev_oth, events = count(had_event)
     su_ref, su_oth, success = count(lambda r: bool(r["success"]))
-    return PairedComparison(reference, other, n, ev_ref, ev_oth, events, su_ref, su_oth, success)
+    return PairedComparison(reference, other, n, ev_ref, ev_oth, events, su_ref, su_oth, success,
+                            _spells(pairs))
+
+
+def _spells(pairs: list[tuple[dict, dict]]) -> PairedCount | None:
+    """More / fewer intervention spells of the second of each pair (None if a record lacks the count)."""
+    if not all(r.get("intervention_spells") is not None for pair in pairs for r in pair):
+        return None
+    diffs = [int(o["intervention_spells"]) - int(r["intervention_spells"]) for r, o in pairs]
+    more, fewer = sum(d > 0 for d in diffs), sum(d < 0 for d in diffs)
+    return PairedCount(more, fewer, sign_test_p(more, fewer))
 
 
 def compare_all(records: list[dict], reference: str) -> list[PairedComparison]:
@@ -154,13 +167,14 @@ def compare_all(records: list[dict], reference: str) -> list[PairedComparison]:
 def markdown_table(comparisons: list[PairedComparison]) -> str:
     """The comparisons as a Markdown table (events: fewer is better; success: more is better)."""
     head = ("| controller | against | episodes | event rate | events gained / lost | p | success | "
-            "success gained / lost | p |\n|---|---|---|---|---|---|---|---|---|")
+            "success gained / lost | p | spells more / fewer | p |\n" + "|---" * 11 + "|")
     rows = [
         f"| {c.other} | {c.reference} | {c.episodes} "
         f"| {c.event_rate_other:.3f} vs {c.event_rate_reference:.3f} "
         f"| +{c.events.gained} / -{c.events.lost} | {c.events.p:.3g} "
         f"| {c.success_rate_other:.3f} vs {c.success_rate_reference:.3f} "
-        f"| +{c.success.gained} / -{c.success.lost} | {c.success.p:.3g} |"
+        f"| +{c.success.gained} / -{c.success.lost} | {c.success.p:.3g} "
+        + ("| - | - |" if c.spells is None else f"| {c.spells.gained} / {c.spells.lost} | {c.spells.p:.3g} |")
         for c in comparisons
     ]
     return "\n".join([head, *rows])

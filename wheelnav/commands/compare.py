@@ -34,5 +34,6 @@ def run(args: argparse.Namespace) -> int:
             print(summary_table(summary) + "\n")
         print(markdown_table(comparisons))
         print("\nevents: episodes with a fall or collision; gained / lost: episodes where only the "
-              "controller / only the reference had it; p: two-sided exact sign test")
+              "controller / only the reference had it; spells more / fewer: episodes where the controller "
+              "took over the stick in more / fewer intervention spells; p: two-sided exact sign test")
     return 0

@@ -4,8 +4,8 @@ Each :meth:`ClassicalController.step`:
 
 1. localisation (§3, App. A): ``predict`` with the frame's odometry (once per new odometry sample),
    ``update_gps`` with the frame's fix when it is a new one (not the one of the last tick);
-2. perception (App. C.2, §C.4.6): :class:`classic.curbs.CurbDetector` on a new laser scan, then
-   :class:`classic.curb_margins.CurbTracker`. Two :class:`classic.hazard_memory.HazardMemory` keep what
+2. perception (App. C.2, §C.4.6): :class:`classic.perception.curbs.CurbDetector` on a new laser scan, then
+   :class:`classic.perception.curb_margins.CurbTracker`. Two :class:`classic.perception.hazard_memory.HazardMemory` keep what
    the scan line has passed, in the odometry frame (:attr:`odometry_pose`: the localizer's prediction
    steps alone, which no GPS correction moves): the drops (:attr:`drops`, :meth:`drop_hazards`: a hole
    under the scan line still bounds the speed; forgotten once the chair is ``drop_memory_travel_m`` from
@@ -13,14 +13,14 @@ Each :meth:`ClassicalController.step`:
    hold a chair standing beside a curb in the obstacle reflex) and the raised obstacles' hit points
    (:attr:`obstacles`, :meth:`obstacle_hazards`, ``obstacle_memory``: for the swept guard alone, so that
    a turn in place is checked against the tree beside the seat that the scan no longer sees). The
-   :class:`classic.curb_margins.FrontalDropDetector` follows the ground fit against the odometry: a drop
+   :class:`classic.perception.curb_margins.FrontalDropDetector` follows the ground fit against the odometry: a drop
    ahead spanning the scan (an outer corner's curb) becomes a hazard across the corridor
    (:attr:`frontal`), nearer where its edge line (:attr:`frontal_edge`, fitted to the remembered edge
-   points: classic.frontal_edge) crosses the corridor, whose points also go to the swept guard; the scan
-   is read as :func:`classic.curb_margins.frontal_view`. A missing or
+   points: classic.perception.frontal_edge) crosses the corridor, whose points also go to the swept guard; the scan
+   is read as :func:`classic.perception.curb_margins.frontal_view`. A missing or
    stale scan (older than ``laser_max_age_s``) stops the chair: no curb detection without it;
-3. PlanAlgo (§C.4.3): a non-edge obstacle in the corridor asks :func:`classic.planner.avoid_far_obstacle`
-   for a detour (``detour``); a :class:`~classic.planner.Blocked` with no room stops the navigator.
+3. PlanAlgo (§C.4.3): a non-edge obstacle in the corridor asks :func:`classic.navigation.planner.avoid_far_obstacle`
+   for a detour (``detour``); a :class:`~classic.navigation.planner.Blocked` with no room stops the navigator.
    Planner trouble (a :class:`~classic.errors.WheelnavError` from the planner or the new list) never
    leaves step(): the route is kept (no detour, the obstacle reflex of the arbiter still stops the chair
    short of the obstacle, as in the thesis' reactive mode), a warning is logged and
@@ -28,7 +28,7 @@ Each :meth:`ClassicalController.step`:
 4. NavPointToPoint (§C.4) gives the autonomy command (every tick, in every mode: the blend and
    residual policies read :attr:`autonomy_command`); optional wall alignment (§C.4.7, ``wall_follow``)
    takes its yaw rate when a wall bounds one side;
-5. Joymanuel (:func:`classic.arbiter.arbitrate`) with the joystick and the estop input.
+5. Joymanuel (:func:`classic.arbitration.arbiter.arbitrate`) with the joystick and the estop input.
 
 §C.3 in the semi-autonomous mode: while the stick is deflected the user drives; on release the
 navigator rejoins the list at the nearest point ahead (``rejoin`` with the distance the odometry
@@ -37,7 +37,7 @@ list by 3 points (NavConf.advance_points). In the autonomous mode a touch (stick
 advances 3 points and the stick never drives.
 
 The path (``path``): ``plan`` transposes the route onto the sidewalk with
-:func:`classic.planner.plan_route` (PlanConf side / offset); ``route`` takes the route as the path
+:func:`classic.navigation.planner.plan_route` (PlanConf side / offset); ``route`` takes the route as the path
 already on the sidewalk and only densifies it at ``PlanConf.spacing_m``. Frame: ENU metres about the
 route's datum (``route.frame``). Deterministic: no randomness (the wall fit is seeded by its conf).
 """
@@ -51,25 +51,19 @@ from typing import NamedTuple
 
 import numpy as np
 
-from classic.arbiter import (
-    Decision,
-    Hazard,
-    arbitrate,
-    in_corridor,
-    stop_distance_m,
-)
+from classic.arbitration.arbiter import Decision, arbitrate, in_corridor, stop_distance_m
 from classic.controller_conf import ControllerConf
-from classic.curb_margins import CurbTracker, FrontalDrop, FrontalDropDetector, frontal_view
-from classic.curbs import CurbDetector, CurbObservation
 from classic.errors import WheelnavError
-from classic.frontal_edge import EdgeLine, edge_hazards, fit_edge_line, frontal_hazard
-from classic.hazard_memory import HazardMemory, MemoryConf
-from classic.localize import make_localizer
-from classic.navigator import NavPointToPoint
-from classic.planner import Blocked, avoid_far_obstacle, plan_route
-from classic.route import Route
-from classic.types import Command, Estimate, Frame, GpsFix, Pose2D, wrap_angle
-from classic.wall import WallError, fit_wall, wall_command
+from classic.localization import make_localizer
+from classic.navigation.navigator import NavPointToPoint
+from classic.navigation.planner import Blocked, avoid_far_obstacle, plan_route
+from classic.navigation.route import Route
+from classic.navigation.wall import WallError, fit_wall, wall_command
+from classic.perception.curb_margins import CurbTracker, FrontalDrop, FrontalDropDetector, frontal_view
+from classic.perception.curbs import CurbDetector, CurbObservation
+from classic.perception.frontal_edge import EdgeLine, edge_hazards, fit_edge_line, frontal_hazard
+from classic.perception.hazard_memory import HazardMemory, MemoryConf
+from classic.types import Command, Estimate, Frame, GpsFix, Hazard, Pose2D, wrap_angle
 
 log = logging.getLogger(__name__)
 
@@ -82,7 +76,7 @@ class ControllerStatus(NamedTuple):
     """:attr:`ClassicalController.status`: the last tick's decision and trouble."""
 
     active: str | None
-    """The arbiter priority that decided (classic.arbiter.Decision.active), None before the first tick."""
+    """The arbiter priority that decided (classic.arbitration.arbiter.Decision.active), None before the first tick."""
     nav_index: int
     blocked: str | None
     """Why PlanAlgo found no way past an obstacle (the navigator stops), None when it did not."""
@@ -197,7 +191,7 @@ class ClassicalController:
     # ------------------------------------------------------------------ properties for plots / obs
     @property
     def active(self) -> str | None:
-        """The priority that decided the last command (see classic.arbiter)."""
+        """The priority that decided the last command (see classic.arbitration.arbiter)."""
         return None if self.decision is None else self.decision.active
 
     @property
@@ -293,7 +287,7 @@ class ClassicalController:
 
     def _track_frontal_edge(self, pose: Pose2D) -> None:
         """Fit the frontal drop's edge line when it is detected, forget it when the hold ends
-        (classic.frontal_edge; ``pose``: the odometry pose of the scan)."""
+        (classic.perception.frontal_edge; ``pose``: the odometry pose of the scan)."""
         if self.frontal.active and self.frontal_edge is None:
             self.frontal_edge = fit_edge_line(pose, self.frontal.distance_m, self.drops.xy[self.drops.edge],
                                               self.conf.frontal_edge)

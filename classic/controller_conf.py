@@ -8,15 +8,15 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-from classic.arbiter import MODES, ArbiterConf, Mode
-from classic.curbs import CurbConf
+from classic.arbitration.conf import MODES, ArbiterConf, Mode
 from classic.errors import ConfigError
-from classic.frontal_edge import EdgeLineConf
-from classic.localize import LocalizerConf
-from classic.navigator import NavConf
-from classic.planner import PlanConf
-from classic.scanner import ScannerGeometry
-from classic.wall import WallConf
+from classic.localization import LocalizerConf
+from classic.navigation.navigator import NavConf
+from classic.navigation.planner import PlanConf
+from classic.navigation.wall import WallConf
+from classic.perception.conf import CurbConf
+from classic.perception.frontal_edge import EdgeLineConf
+from classic.perception.scanner import ScannerGeometry
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,7 @@ class ControllerConf:
     arbiter: ArbiterConf = field(default_factory=ArbiterConf)
     wall: WallConf = field(default_factory=WallConf)
     frontal_edge: EdgeLineConf = field(default_factory=EdgeLineConf)
-    """How a frontal drop's edge line is fitted to the remembered edge points (classic.frontal_edge)."""
+    """How a frontal drop's edge line is fitted to the remembered edge points (classic.perception.frontal_edge)."""
     wall_follow: bool = False
     """§C.4.7: align with a wall when one bounds a side (its yaw rate replaces the navigator's)."""
     detour: bool = True

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -173,3 +174,19 @@ class Estimate:
 def wrap_angle(angle_rad: float) -> float:
     """Wrap an angle to [-pi, pi)."""
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class Hazard:
+    """An obstacle for the reflexes, in the body frame: the point nearest the chair's axis and the
+    lateral extent (m). ``kind`` negative = a drop / hole, positive = a pole, a wall."""
+
+    kind: Literal["negative", "positive"]
+    x_m: float
+    y_m: float
+    lateral_min_m: float
+    lateral_max_m: float
+    edge: bool = False
+    drop_side: int = 0
+    """For a drop edge: the body-y side its lower level lies on (-1 right, +1 left, 0 unknown: a drop
+    across the whole scan, a hole); see :attr:`classic.perception.curbs.Obstacle.drop_side`."""

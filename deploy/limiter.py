@@ -42,7 +42,7 @@ class LimiterConf:
     dt_s: float = 0.1
     """Control period (the thesis' 10 Hz loop)."""
     v_max_m_s: float = 1.0
-    """Forward speed limit (the controller's own cap, classic.arbiter.ArbiterConf.v_max_m_s)."""
+    """Forward speed limit (the controller's own cap, classic.arbitration.arbiter.ArbiterConf.v_max_m_s)."""
     v_reverse_max_m_s: float = 0.3
     """Reverse speed limit (the tilted laser looks ahead only)."""
     a_max_m_s2: float = 0.8

@@ -46,8 +46,8 @@ from typing import Literal
 import numpy as np
 
 from classic.errors import ConfigError
-from classic.geo import distance_m
-from classic.localize import LocalizerConf, gps_sigma_m
+from classic.gps.geo import distance_m
+from classic.localization import LocalizerConf, gps_sigma_m
 from classic.types import Estimate, GpsFix, Joystick, Odometry
 
 log = logging.getLogger(__name__)
@@ -60,7 +60,7 @@ class SafetyConf:
     """Fail-safe thresholds (SI units)."""
 
     deadband: float = 0.05
-    """Stick deflection at or below which it reads neutral (classic.arbiter.ArbiterConf.deadband)."""
+    """Stick deflection at or below which it reads neutral (classic.arbitration.arbiter.ArbiterConf.deadband)."""
     startup_neutral_s: float = 0.5
     """Start-up and re-arm: the stick must read neutral this long (continuously) before motion."""
     startup_requires_fix: bool = True
@@ -93,7 +93,7 @@ class SafetyConf:
     """Dead-man: the chair must be at rest within this distance of the release (checked against the
     limiter's braking distance from v_max plus one tick of latency when the config loads)."""
     gps_sigma: LocalizerConf = field(default_factory=LocalizerConf)
-    """How a fix's σ is read (HPE / HDOP / default: classic.localize.gps_sigma_m)."""
+    """How a fix's σ is read (HPE / HDOP / default: classic.localization.gps_sigma_m)."""
 
     def __post_init__(self) -> None:
         for name in ("startup_neutral_s", "laser_max_age_s", "gps_max_age_s", "gps_max_hdop",

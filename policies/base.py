@@ -1,6 +1,6 @@
 """The controller interface every baseline and learned policy implements: Frame in, Command out at 10 Hz.
 
-A :class:`Policy` is what the simulator (``wheelenv``), the evaluation harness (``train.evaluate``) and
+A :class:`Policy` is what the simulator (``wheelenv``), the evaluation harness (``train.evaluation.evaluate``) and
 the deploy runtime drive alike (../shared/ARCHITECTURE.md, "the one idea")::
 
     policy.reset(route, start, t_s)      # new episode: the GPX route (ENU about its datum), known start
@@ -16,7 +16,7 @@ from __future__ import annotations
 import abc
 from typing import Any
 
-from classic.route import Route
+from classic.navigation.route import Route
 from classic.types import Command, Frame, Pose2D
 
 

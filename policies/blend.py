@@ -26,7 +26,7 @@ from typing import Any, Literal
 import numpy as np
 
 from classic.errors import ConfigError
-from classic.route import Route
+from classic.navigation.route import Route
 from classic.types import Command, Frame, Pose2D
 from policies.base import Policy
 from policies.contract import SharedAutonomy, SharedConf

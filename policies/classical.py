@@ -6,7 +6,7 @@ navigator alone (the stick only advances the point list, §C.3): the thesis' tes
 
 SharedControl-v0 adapter (:meth:`ClassicalPolicy.act`): α = 0 while the stick is deflected, 1 when it is
 released, no residual; with the env's shield on (its default) this is the classical arbitration itself
-(the shield is :func:`classic.arbiter.arbitrate` on the executed command).
+(the shield is :func:`classic.arbitration.arbiter.arbitrate` on the executed command).
 """
 
 from __future__ import annotations
@@ -18,12 +18,12 @@ from typing import Any
 import numpy as np
 
 from classic.controller import ClassicalController, ControllerConf
-from classic.route import Route
+from classic.navigation.route import Route
 from classic.types import Command, Frame, Pose2D
 from policies.base import Policy
 
 REFLEXES = ("estop", "no_laser", "obstacle", "curb")
-"""Decisions of classic.arbiter that are safety interventions (they override the driver's command)."""
+"""Decisions of classic.arbitration.arbiter that are safety interventions (they override the driver's command)."""
 
 
 class ClassicalPolicy(Policy):

@@ -11,7 +11,7 @@ Action (``Box(-1, 1, (3,), float32)``, :data:`ACTION_NAMES`)::
 ``omega_full_rad_s``, 1.0 m/s and 1.0 rad/s; released stick inside the deadband = 0); ``autonomy`` is the
 classical stack's navigator command (:attr:`classic.controller.ClassicalController.autonomy_command`).
 With the safety shield on, the classical near-obstacle and curb reflexes are applied on top of the
-executed command by :func:`classic.arbiter.arbitrate` itself (:func:`shield`): never a second copy.
+executed command by :func:`classic.arbitration.arbiter.arbitrate` itself (:func:`shield`): never a second copy.
 
 Observation (``Box(-1, 1, (N,), float32)``, :data:`OBS_FIELDS`): only what the classical stack honestly
 knows at the tick (the stick, its commands, the localiser's pose error to the planned path and its
@@ -32,10 +32,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from classic.arbiter import ArbiterConf, Decision, arbitrate, hazards_of, joystick_command
+from classic.arbitration.arbiter import Decision, arbitrate, hazards_of, joystick_command
+from classic.arbitration.conf import ArbiterConf
 from classic.controller import ClassicalController, ControllerConf
 from classic.errors import ConfigError
-from classic.route import Route
+from classic.navigation.route import Route
 from classic.types import Command, Frame, Joystick, Pose2D, wrap_angle
 
 ACTION_NAMES = ("alpha", "dv", "domega")
@@ -56,7 +57,7 @@ class ContractConf:
     """Speed full forward stick means (wheelenv.users default)."""
     omega_full_rad_s: float = 1.0
     deadband: float = 0.05
-    """Stick deflection at or below which the user command is 0 (as classic.arbiter)."""
+    """Stick deflection at or below which the user command is 0 (as classic.arbitration.arbiter)."""
     v_max_m_s: float = 1.7
     """Chair limits the executed command is clipped to (wheelenv.chair.ChairConf defaults)."""
     v_reverse_max_m_s: float = 0.6
@@ -113,7 +114,7 @@ def _stick_conf(conf: ContractConf) -> ArbiterConf:
 
 def user_command(joystick: Joystick | None, conf: ContractConf) -> Command:
     """The stick as a command (full stick = v_full, ω_full, each axis clipped to [-1, 1]); released or
-    unreadable = stop. The same scaling as :func:`classic.arbiter.joystick_command`."""
+    unreadable = stop. The same scaling as :func:`classic.arbitration.arbiter.joystick_command`."""
     cmd = joystick_command(joystick, _stick_conf(conf))
     return Command(cmd.v_m_s, cmd.omega_rad_s, "user") if cmd is not None else Command.stop("user")
 
@@ -137,7 +138,7 @@ def blend_command(blend: Blend, user: Command, autonomy: Command, conf: Contract
 def shield(ctl: ClassicalController, frame: Frame, command: Command, drops=None) -> Decision:
     """The classical reflexes (estop, no laser, near obstacle, curb margins, hard limits) on ``command``.
 
-    :func:`classic.arbiter.arbitrate` in the semi-autonomous mode with no stick and ``command`` as the
+    :func:`classic.arbitration.arbiter.arbitrate` in the semi-autonomous mode with no stick and ``command`` as the
     navigator's: exactly what the classical stack would do to its own navigator command this tick,
     with the controller's current curb observation, remembered drops (``drops``: those already
     computed for this tick, else asked of the controller) and this tick's remembered raised obstacles

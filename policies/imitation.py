@@ -11,8 +11,8 @@ With the shield off (``imitate-noshield``), every safety reaction of the chair h
 contract's action. It is the best any policy could do by imitating the classical stack exactly, and
 the untrained policy of a residual on the ``imitate`` base (issue 6's "shield off beats blend").
 Where the user and the navigator both drive forward at 0.7 m/s, Δv ≥ -0.3 m/s cannot stop the chair
-at a drop; this baseline measures how often that decides an episode (``imitate-noshield-brake`` and
-``-full`` widen the bounds; docs/experiments.md has the figures).
+at a drop; this baseline measures how often that decides an episode (docs/experiments.md has the
+figures, with those of wider bounds).
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from classic.errors import ConfigError
-from classic.route import Route
+from classic.navigation.route import Route
 from classic.types import Command, Frame, Pose2D
 from policies.base import Policy
 

@@ -74,7 +74,7 @@ class ResidualConf:
     blend_alpha: float = 0.5
     """α of the ``blend`` base (0..1)."""
     deadband: float = 0.05
-    """Stick deflection at or below which the ``classical`` base calls it released (as classic.arbiter)."""
+    """Stick deflection at or below which the ``classical`` base calls it released (as classic.arbitration.arbiter)."""
     cap_speed: bool = False
     """The corrected action executes a speed between 0 and the base's (:func:`policies.contract.cap_speed`):
     the residual may slow or steer the chair, never move it where the base stops or faster than the base."""
@@ -308,8 +308,7 @@ def _check_spaces(obs_space, act_space, path: Path) -> None:
 
 
 def load_model(path: str | Path) -> ResidualModel:
-    """The model in ``path``: ``.zip`` (SB3, torch), ``.onnx`` (onnxruntime) or ``.npz`` (a learned safety
-    filter, :mod:`policies.safety_filter`, numpy)."""
+    """The model in ``path``: ``.zip`` (SB3, torch) or ``.onnx`` (onnxruntime); any other file is refused."""
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"no such model file: {p}")
@@ -318,11 +317,7 @@ def load_model(path: str | Path) -> ResidualModel:
         return TorchModel(p)
     if suffix == ".onnx":
         return OnnxModel(p)
-    if suffix == ".npz":
-        from policies.safety_filter import SafetyFilterModel
-
-        return SafetyFilterModel(p)
-    raise ConfigError(f"model {p}: expected a stable-baselines3 .zip, an .onnx file or a safety filter .npz")
+    raise ConfigError(f"model {p}: expected a stable-baselines3 .zip or an .onnx file")
 
 
 # ------------------------------------------------------------------------------------------ the policy

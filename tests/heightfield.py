@@ -1,5 +1,5 @@
 """Test helper: the tilted laser's first hits on an analytic height field (an independent ray-marching
-oracle for classic.curbs / classic.curb_margins tests, no pybullet)."""
+oracle for classic.perception.curbs / classic.perception.curb_margins tests, no pybullet)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from classic.scanner import ScannerGeometry
+from classic.perception.scanner import ScannerGeometry
 
 
 def rotation(yaw: float, pitch: float, roll: float = 0.0) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""classic.arbiter (Joymanuel, §B.4-B.5, §C.3, §C.4.4-C.4.6): priorities and the safety envelope."""
+"""classic.arbitration.arbiter (Joymanuel, §B.4-B.5, §C.3, §C.4.4-C.4.6): priorities and the safety envelope."""
 
 from __future__ import annotations
 
@@ -10,9 +10,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from classic.arbiter import (
-    ArbiterConf,
-    Hazard,
+from classic.arbitration.arbiter import (
     approach_speed_m_s,
     arbitrate,
     braking_distance_m,
@@ -21,18 +19,15 @@ from classic.arbiter import (
     nearest_in_corridor,
     stop_distance_m,
 )
+from classic.arbitration.conf import ArbiterConf
 from classic.config import from_mapping
-from classic.curb_margins import allowed_margin_m
-from classic.curbs import (
-    CurbConf,
-    CurbObservation,
-    EdgeEstimate,
-    GroundFit,
-    Obstacle,
-)
 from classic.errors import ConfigError
-from classic.scanner import ScannerGeometry
-from classic.types import Command, Joystick
+from classic.perception.conf import CurbConf
+from classic.perception.curb_margins import allowed_margin_m
+from classic.perception.curbs import CurbObservation, EdgeEstimate, Obstacle
+from classic.perception.ground_fit import GroundFit
+from classic.perception.scanner import ScannerGeometry
+from classic.types import Command, Hazard, Joystick
 
 CONF = ArbiterConf()
 CURB = CurbConf()
@@ -301,8 +296,8 @@ def test_conf_from_mapping_and_validation():
 # straight-line branch), checked at 20x finer time steps than the guard's.
 import shapely  # noqa: E402
 
-from classic.arbiter import footprint_boxes, sweep_duration_s, swept_guard  # noqa: E402
-from classic.footprint import arc_poses_complex, box_signed_distance  # noqa: E402
+from classic.arbitration.arbiter import footprint_boxes, sweep_duration_s, swept_guard  # noqa: E402
+from classic.arbitration.footprint import arc_poses_complex, box_signed_distance  # noqa: E402
 
 OFF = ArbiterConf(swept_guard=False)  # the arbiter before the guard (the thesis' reflexes only)
 ROUND = ArbiterConf(round_depth_m=0.3)  # positive non-edge obstacles as half-ellipses

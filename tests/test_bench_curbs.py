@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from classic.curbs import CurbDetector
-from classic.scanner import ScannerGeometry
+from classic.perception.curbs import CurbDetector
+from classic.perception.scanner import ScannerGeometry
 from classic.types import LaserScan
 from train.benchmarks.curbs import score_scan
 from wheelenv.sensors.laser import LaserConf, beam_angles, expected_range_flat

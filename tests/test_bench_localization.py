@@ -17,7 +17,7 @@ METHODS = {"improved_ekf", "thesis_ekf", "raw_gps", "bias_subtracted_gps", "odom
 @pytest.fixture(scope="module")
 def short_route(tmp_path_factory):
     """A 20 m L-shaped route near the thesis' square."""
-    from classic.route import Route
+    from classic.navigation.route import Route
 
     route = Route.from_local([[0.0, 0.0], [12.0, 0.0], [12.0, 8.0]], 45.50231, -73.62751, "short")
     path = tmp_path_factory.mktemp("route") / "short.gpx"

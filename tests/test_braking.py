@@ -56,6 +56,6 @@ def test_bad_settings_are_config_errors_and_the_controller_is_registered():
         BrakeConf(near_m=-1.0)
     with pytest.raises(ConfigError, match="residual bound"):
         BrakingModel(BrakeConf(dv_m_s=0.5))
-    from train.evaluate import resolve_controllers
+    from train.evaluation.evaluate import resolve_controllers
 
     assert resolve_controllers("classical,brake") == ("classical", "brake")

@@ -53,7 +53,7 @@ def test_classical_comes_back_to_the_start_of_the_thesis_line():
     The line's world is open ground past both ends (the campus parking lot, ``end_apron_m``): before it
     existed the sidewalk ended in a 10 cm drop at the start and the frontal-drop reflex stopped the chair
     0.95 m short of the route's final point."""
-    from train.evaluate import Job, run_episode
+    from train.evaluation.evaluate import Job, run_episode
 
     out = run_episode(Job(0, "classical", "thesis-line", "cooperative", 0))
     assert out["error"] is None and out["success"], out

@@ -12,8 +12,8 @@ import threading
 import pytest
 import serial
 
-from classic.geo import distance_m
-from classic.nmea import read_nmea_file
+from classic.gps.geo import distance_m
+from classic.gps.nmea import read_nmea_file
 from wheelnav.cli import main
 
 

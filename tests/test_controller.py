@@ -14,9 +14,9 @@ import pytest
 from classic.config import from_mapping
 from classic.controller import ClassicalController, ControllerConf, ControllerError
 from classic.errors import ConfigError
-from classic.navigator import path_arclength
-from classic.route import Route, load_gpx
-from classic.scanner import ScannerGeometry
+from classic.navigation.navigator import path_arclength
+from classic.navigation.route import Route, load_gpx
+from classic.perception.scanner import ScannerGeometry
 from classic.types import Estimate, Frame, GpsFix, Joystick, LaserScan, Odometry, Pose2D
 from wheelenv.sensors.gps import GpsSimulator, gps_preset
 from wheelenv.sensors.odometry import OdometryConf, WheelEncoders
@@ -225,7 +225,7 @@ def test_planner_trouble_keeps_the_route_instead_of_raising(monkeypatch, caplog)
     """A planner that raises (any WheelnavError) must not crash the chair: step() keeps the route, i.e.
     commands exactly what the controller with detours off commands, warns once and reports the fault."""
     import classic.controller as controller
-    from classic.planner import PlanError
+    from classic.navigation.planner import PlanError
 
     def broken(*args, **kwargs):
         raise PlanError("injected fault")

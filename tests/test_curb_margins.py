@@ -1,6 +1,6 @@
 """FrontalDropDetector: curb-cut ramps (<= 1:12) never hold the chair, curb steps (>= 5 cm) do, holds release.
 
-Scans are ray-cast on height fields (the tilted laser of classic.scanner) and fed to the detector as the
+Scans are ray-cast on height fields (the tilted laser of classic.perception.scanner) and fed to the detector as the
 controller does; the synthetic-offset tests replay a measured GroundFit sequence (city seed 1).
 """
 
@@ -12,9 +12,11 @@ import numpy as np
 import pytest
 from heightfield import cast_field
 
-from classic.curb_margins import FrontalDropDetector
-from classic.curbs import CurbConf, CurbDetector, GroundFit
-from classic.scanner import ScannerGeometry
+from classic.perception.conf import CurbConf
+from classic.perception.curb_margins import FrontalDropDetector
+from classic.perception.curbs import CurbDetector
+from classic.perception.ground_fit import GroundFit
+from classic.perception.scanner import ScannerGeometry
 from classic.types import LaserScan
 
 GEOM = ScannerGeometry()

@@ -1,4 +1,4 @@
-"""classic.curbs against an analytic ray caster of a piecewise-planar sidewalk (test-only oracle).
+"""classic.perception.curbs against an analytic ray caster of a piecewise-planar sidewalk (test-only oracle).
 
 The caster below works in the sidewalk frame (X along the sidewalk, Y left, Z up, sidewalk top at
 Z = 0, edges the lines Y = right_y and Y = left_y); the chair stands at (0, lateral) with yaw / pitch /
@@ -17,27 +17,18 @@ import pytest
 from heightfield import cast_field, rotation
 
 from classic.config import from_mapping
-from classic.curb_margins import (
+from classic.errors import ConfigError
+from classic.perception.conf import CurbConf
+from classic.perception.curb_margins import (
     CurbTracker,
     FrontalDropDetector,
     allowed_margin_m,
     frontal_view,
     margin_command,
 )
-from classic.curbs import (
-    CurbConf,
-    CurbDetector,
-    CurbError,
-    GroundFit,
-    _ground_from_line,
-    _has_run,
-    _main_run,
-    _median,
-    _runs,
-    _tls_line,
-)
-from classic.errors import ConfigError
-from classic.scanner import ScannerGeometry
+from classic.perception.curbs import CurbDetector, CurbError, _has_run, _median, _runs
+from classic.perception.ground_fit import GroundFit, _ground_from_line, _main_run, _tls_line
+from classic.perception.scanner import ScannerGeometry
 from classic.types import LaserScan
 
 GEOM = ScannerGeometry()

@@ -1,4 +1,4 @@
-"""classic.curbs' local step test (a drop the global ground line misses) on ray-marched height fields.
+"""classic.perception.curbs' local step test (a drop the global ground line misses) on ray-marched height fields.
 
 The regression scene is the bench's last missed drop-off (seed 0): the chair on flat sidewalk, its scan
 line on a curb cut falling sideways (~10 cm over 2.5 m) that ends in a 4.4 cm lip to the street. The
@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 from heightfield import cast_field
 
-from classic.curb_steps import window_lines
-from classic.curbs import CurbConf, CurbDetector
-from classic.scanner import ScannerGeometry
+from classic.perception.conf import CurbConf
+from classic.perception.curb_steps import window_lines
+from classic.perception.curbs import CurbDetector
+from classic.perception.scanner import ScannerGeometry
 from classic.types import LaserScan
 
 # the missed scan's laser: 0.45 m high, 2.115 m reference ray

@@ -11,9 +11,9 @@ import pytest
 
 from classic.errors import ConfigError
 from deploy.config import load_chair_config
-from deploy.faults import FaultConf
 from deploy.log import read_log
-from deploy.virtual_run import run_virtual
+from deploy.virtual.faults import FaultConf
+from deploy.virtual.run import run_virtual
 from wheelenv.chair import ChairConf
 from wheelnav.cli import main
 

@@ -10,7 +10,7 @@ from pynmeagps import SET, NMEAMessage, NMEAReader
 
 from classic.config import from_mapping
 from classic.errors import ConfigError
-from classic.nmea import nmea_sentence
+from classic.gps.nmea import nmea_sentence
 from deploy.drivers.base import DriverConfigError
 from deploy.drivers.gps import GarminGps, GpsConf, output_config, pgrmc, pgrmo
 

@@ -1,4 +1,4 @@
-"""train.evaluate / train.metrics: a tiny harness run (1 and 2 workers give identical numbers, JSON keys),
+"""train.evaluation.evaluate / train.evaluation.metrics: a tiny harness run (1 and 2 workers give identical numbers, JSON keys),
 bootstrap intervals against the normal approximation, per-episode metrics against hand computations."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from classic.errors import ConfigError
-from train.evaluate import (
+from train.evaluation.evaluate import (
     EPISODE_KEYS,
     EvalSpec,
     evaluate,
@@ -20,7 +20,7 @@ from train.evaluate import (
     resolve_users,
     write_episodes,
 )
-from train.metrics import EpisodeMeter, MetricConf, aggregate, bootstrap_ci
+from train.evaluation.metrics import EpisodeMeter, MetricConf, aggregate, bootstrap_ci
 from wheelnav.cli import main
 
 KEYS = ("success", "success_ci", "falls_per_km", "collisions_per_km", "cross_track_rms_m", "final_error_m",
@@ -197,7 +197,7 @@ def test_spells_per_km_draw_last_and_are_none_for_older_records():
 def test_a_learned_controller_may_name_its_model_file(tmp_path):
     """learned@MODEL / learned-noshield@MODEL: that file, beside the shipped model, on the same episodes."""
     from policies.learned import DEFAULT_MODEL
-    from train.evaluate import make_controller_policy
+    from train.evaluation.evaluate import make_controller_policy
     from wheelenv.env import SidewalkEnv
 
     if not DEFAULT_MODEL.is_file():

@@ -1,4 +1,4 @@
-"""classic.frontal_edge: the line of a frontal drop's edge, fitted to the remembered edge points."""
+"""classic.perception.frontal_edge: the line of a frontal drop's edge, fitted to the remembered edge points."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from classic.errors import ConfigError
-from classic.frontal_edge import EdgeLineConf, edge_hazards, fit_edge_line
+from classic.perception.frontal_edge import EdgeLineConf, edge_hazards, fit_edge_line
 from classic.types import Pose2D
 
 LOOK = 2.19  # the look-ahead (m): where the scan line meets the ground on the axis
@@ -99,8 +99,8 @@ def test_the_controller_holds_the_chair_at_the_line_and_guards_a_turn_against_it
     level to the right); the reflex's hazard across the corridor is the line's nearest point in the
     corridor with that side, and the line's points go to the swept guard. The hold's end forgets it."""
     from classic.controller import ClassicalController
-    from classic.curb_margins import FrontalDrop
-    from classic.route import load_gpx
+    from classic.navigation.route import load_gpx
+    from classic.perception.curb_margins import FrontalDrop
     from classic.types import LaserScan
 
     ctl = ClassicalController()

@@ -1,4 +1,4 @@
-"""classic.geo against known answers: Karney's geodesic test set, simple geometry, exact round trips."""
+"""classic.gps.geo against known answers: Karney's geodesic test set, simple geometry, exact round trips."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pymap3d
 import pytest
 
-from classic import geo
+from classic.gps import geo
 
 MONTREAL = (45.50231, -73.62751)
 
@@ -224,7 +224,7 @@ def test_thesis_projection_vs_exact_regions():
     assert mirror_err[bad].max() < 1e-6
     assert np.allclose(err[bad], 2.0 * d[bad] * np.abs(np.sin(np.radians(bs[bad] - bf[bad]))), atol=1e-6)
     assert np.all(err[bad] > 1e-6)  # none of them agrees by chance
-    # The figures quoted in the classic.geo docstring.
+    # The figures quoted in the classic.gps.geo docstring.
     assert [int(np.sum(case == c)) for c in range(6)] == [633, 243, 124, 1000, 1000, 1000]
     assert int(good.sum()) == 2862 and int(np.sum(good & (case == 3))) == 619
 

@@ -10,16 +10,15 @@ import pytest
 
 from classic.config import from_mapping
 from classic.errors import ConfigError
-from classic.geo import EnuFrame
-from classic.nmea import NmeaReader, read_nmea_file
+from classic.gps.geo import EnuFrame
+from classic.gps.nmea import NmeaReader, read_nmea_file
 from wheelenv.sensors.gps import (
     GpsErrorConf,
     GpsSimulator,
     SensorError,
     gps_preset,
-    measure_preset,
-    write_demo_log,
 )
+from wheelenv.sensors.gps_tools import measure_preset, write_demo_log
 
 FRAME = EnuFrame(45.50231, -73.62751)
 DEMO_LOG = Path(__file__).resolve().parents[1] / "wheelnav" / "data" / "thesis_square_gps18.nmea"

@@ -1,4 +1,4 @@
-"""classic.hazard_memory and the controller's memory of raised obstacles for the swept guard.
+"""classic.perception.hazard_memory and the controller's memory of raised obstacles for the swept guard.
 
 The scene test ray-casts the tilted laser against a bin (an axis-aligned box on flat ground), so the bin
 leaves the scan exactly when the real laser would lose it: once it is beside the seat.
@@ -11,13 +11,13 @@ import math
 import numpy as np
 import pytest
 
+from classic.arbitration.footprint import box_signed_distance, footprint_boxes
 from classic.config import from_mapping
 from classic.controller import ClassicalController, ControllerConf
 from classic.errors import ConfigError
-from classic.footprint import box_signed_distance, footprint_boxes
-from classic.hazard_memory import HazardMemory, MemoryConf
-from classic.route import Route
-from classic.scanner import ScannerGeometry
+from classic.navigation.route import Route
+from classic.perception.hazard_memory import HazardMemory, MemoryConf
+from classic.perception.scanner import ScannerGeometry
 from classic.types import Frame, Joystick, LaserScan, Odometry, Pose2D
 from policies.contract import SharedAutonomy, SharedConf
 

@@ -87,7 +87,7 @@ def test_open_line_with_offset_start_pose():
 
 
 def test_bundled_thesis_square():
-    route_mod = pytest.importorskip("classic.route")
+    route_mod = pytest.importorskip("classic.navigation.route")
     gpx = DATA / "thesis_square.gpx"
     if not gpx.exists():
         pytest.skip("bundled thesis_square.gpx not present")

@@ -1,4 +1,4 @@
-"""classic.localize / classic.ekf: the filters proved against oracles (linear KF, finite differences,
+"""classic.localization / classic.localization.ekf: the filters proved against oracles (linear KF, finite differences,
 sample means, χ² consistency), not just run."""
 
 from __future__ import annotations
@@ -11,17 +11,9 @@ import pytest
 from filterpy.kalman import KalmanFilter
 
 from classic.config import from_mapping
-from classic.ekf import (
-    CHI2_2DOF_999,
-    PoseEkf,
-    chi2_2dof,
-    jacobian_noise,
-    jacobian_state,
-    unicycle,
-)
 from classic.errors import ConfigError
-from classic.geo import EnuFrame
-from classic.localize import (
+from classic.gps.geo import EnuFrame
+from classic.localization import (
     BiasConf,
     BiasSubtractor,
     EkfLocalizer,
@@ -29,6 +21,14 @@ from classic.localize import (
     LocalizerConf,
     gps_sigma_m,
     make_localizer,
+)
+from classic.localization.ekf import (
+    CHI2_2DOF_999,
+    PoseEkf,
+    chi2_2dof,
+    jacobian_noise,
+    jacobian_state,
+    unicycle,
 )
 from classic.types import GpsFix, Odometry, Pose2D
 
@@ -191,7 +191,7 @@ def test_bias_subtractor_anchor_project_and_staleness(caplog):
     np.testing.assert_allclose(bs.project(fix_at(10.0, 14.0, 5.0)), [10.0, 10.0], atol=1e-6)
     assert bs.project(GpsFix(11.0)) is None
     assert not bs.is_stale(1800.0) and bs.is_stale(1800.5)
-    with caplog.at_level(logging.WARNING, logger="classic.localize"):
+    with caplog.at_level(logging.WARNING, logger="classic.localization"):
         bs.project(fix_at(1801.0, 4.0, -5.0))
         bs.project(fix_at(1802.0, 4.0, -5.0))
     assert sum("re-anchor" in r.message for r in caplog.records) == 1
@@ -417,7 +417,7 @@ def test_anchor_at_known_point_resets_position_and_bias():
 def test_chi2_1dof_matches_scipy():
     from scipy.stats import chi2
 
-    from classic.ekf import chi2_1dof
+    from classic.localization.ekf import chi2_1dof
 
     for p in (0.9, 0.99, 0.999):
         assert chi2_1dof(p) == pytest.approx(chi2.ppf(p, 1), rel=1e-12)

@@ -27,25 +27,15 @@ from policies.residual import (
 )
 from train.train import TrainConf, load_conf, run_residual
 
-IMITATE_CONFIG = "train/configs/residual_ppo_imitate.yaml"
 WIDE = {"dv_max_m_s": 1.0, "domega_max_rad_s": 1.5}
 
 
-def test_imitate_config_and_base():
-    conf = load_conf(IMITATE_CONFIG)
-    assert conf.residual_base == "imitate" and conf.ppo.critic_warmup_steps > 0
-    assert conf.env["shared"]["contract"] == WIDE
-    assert load_conf("train/configs/residual_ppo_run1.yaml").residual_base == "classical"  # run 1: its base
-    tr = load_conf("train/configs/residual_ppo_imitate_tr.yaml")
-    run6 = load_conf("train/configs/residual_ppo_run6.yaml")
-    assert tr.w_delta == run6.w_delta > 0.0 and not tr.cap_speed and run6.cap_speed and not run6.cap_turn
-    run7 = load_conf("train/configs/residual_ppo_run7.yaml")
-    assert run7 == dataclasses.replace(run6, cap_turn=True)  # run 7: run 6's with the turn cap
-    shipped = load_conf()  # the shipped recipe (run 8): run 7's with a denser safety signal, nothing else
+def test_shipped_recipe_and_base():
+    shipped = load_conf()  # the shipped recipe (run 8); earlier recipes are in git history (docs/experiments.md)
+    assert shipped.residual_base == "imitate" and shipped.ppo.critic_warmup_steps > 0
+    assert shipped.env["shared"]["contract"] == WIDE
     assert shipped.w_delta == 0.2 and shipped.env["reward"]["w_near_hole"] == 0.1
     assert "city-dense" in shipped.randomisation.scenarios
-    assert dataclasses.replace(shipped, w_delta=run7.w_delta, env=run7.env,
-                               randomisation=run7.randomisation) == run7
     assert run_residual(shipped) == ResidualConf(base="imitate", cap_speed=True, cap_turn=True)
     with pytest.raises(ConfigError):
         TrainConf(residual_base="nothing")
@@ -88,7 +78,7 @@ def test_a_run_saves_its_spec_in_every_model_file_and_the_policy_runs_under_it(t
     from train.export import export_onnx
     from train.train import train
 
-    base = load_conf(IMITATE_CONFIG)
+    base = load_conf()
     conf = dataclasses.replace(
         base, total_steps=32, n_envs=1, progress_bar=False, checkpoint_every_steps=32,
         env={**base.env, "env": {"time_limit_s": 3.0}},
@@ -100,7 +90,7 @@ def test_a_run_saves_its_spec_in_every_model_file_and_the_policy_runs_under_it(t
         assert TorchModel(tmp_path / "run" / name).bounds == WIDE, name
     onnx = tmp_path / "run" / "final.onnx"
     assert export_onnx(tmp_path / "run" / "final_model.zip", onnx)["spec"] == {
-        **WIDE, "base": "imitate", "blend_alpha": 0.5, "cap_speed": False, "cap_turn": False}
+        **WIDE, "base": "imitate", "blend_alpha": 0.5, "cap_speed": True, "cap_turn": True}
     model = OnnxModel(onnx)
     assert model.bounds == WIDE
     policy = ResidualPolicy(model, SharedConf())  # a default contract: the model's bounds win

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from classic.config import from_mapping
 from classic.errors import ConfigError
-from classic.navigator import (
+from classic.navigation.navigator import (
     JerkLimiter,
     NavConf,
     NavError,
@@ -19,7 +19,7 @@ from classic.navigator import (
     path_arclength,
     shifted_points,
 )
-from classic.route import thesis_square_route
+from classic.navigation.route import thesis_square_route
 from classic.types import Pose2D
 
 DT = 0.1

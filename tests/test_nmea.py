@@ -1,4 +1,4 @@
-"""classic.nmea: decoding checked against gpsd's expected outputs, robustness, epochs, LatestFix."""
+"""classic.gps.nmea: decoding checked against gpsd's expected outputs, robustness, epochs, LatestFix."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pynmeagps.nmeahelpers import calc_checksum
 
-from classic.geo import distance_m
-from classic.nmea import (
+from classic.gps.geo import distance_m
+from classic.gps.nmea import (
     MAX_LINE,
     LatestFix,
     NmeaReader,

@@ -1,4 +1,4 @@
-"""train.paired / wheelnav compare: episodes paired by (scenario, user, seed), the exact sign test against
+"""train.evaluation.paired / wheelnav compare: episodes paired by (scenario, user, seed), the exact sign test against
 binomial tails computed by hand and scipy, bad files refused with their line."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import pytest
 from scipy.stats import binomtest
 
 from classic.errors import ConfigError
-from train.paired import compare, compare_all, load_episodes, sign_test_p, summarise_records
+from train.evaluation.paired import compare, compare_all, load_episodes, sign_test_p, summarise_records
 from wheelnav.cli import main
 
 

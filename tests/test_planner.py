@@ -10,9 +10,9 @@ from shapely.geometry import LineString, Point
 
 from classic.config import from_mapping
 from classic.errors import ConfigError
-from classic.navigator import NavConf, NavPointToPoint
-from classic.planner import Blocked, Detour, PlanConf, PlanError, avoid_far_obstacle, plan_route
-from classic.route import thesis_square_route
+from classic.navigation.navigator import NavConf, NavPointToPoint
+from classic.navigation.planner import Blocked, Detour, PlanConf, PlanError, avoid_far_obstacle, plan_route
+from classic.navigation.route import thesis_square_route
 from classic.types import Pose2D
 
 W = 0.35  # chair half-width (URDF seat box 0.70 m)

@@ -12,8 +12,8 @@ from shapely.geometry import LineString, Point
 from classic.config import from_mapping
 from classic.controller import ControllerConf
 from classic.errors import ConfigError
-from classic.route import Route
-from classic.scanner import ScannerGeometry
+from classic.navigation.route import Route
+from classic.perception.scanner import ScannerGeometry
 from classic.types import Command, Frame, Joystick, LaserScan, Odometry, Pose2D
 from policies.blend import BlendPolicy
 from policies.classical import ClassicalPolicy
@@ -216,7 +216,7 @@ def test_blend_is_half_user_half_autonomy_until_the_shield_acts(line_env):
             continue
         free += 1
         u = user_command(frame.joystick, CONF)
-        # the shield's hard limits (classic.arbiter: 1.0 m/s, 1.0 rad/s) clip the blend
+        # the shield's hard limits (classic.arbitration.arbiter: 1.0 m/s, 1.0 rad/s) clip the blend
         assert cmd.v_m_s == pytest.approx(min(0.5 * u.v_m_s + 0.5 * a.v_m_s, 1.0))
         assert cmd.omega_rad_s == pytest.approx(np.clip(0.5 * u.omega_rad_s + 0.5 * a.omega_rad_s, -1, 1))
     assert free > 40
@@ -243,8 +243,7 @@ def test_blend_confidence_weight():
 def test_imitation_baselines_run_shield_off_with_their_bounds(line_env):
     from wheelenv.shared_control import make_policy
 
-    bounds = {"imitate-noshield": (0.3, 0.5), "imitate-noshield-brake": (1.0, 0.5),
-              "imitate-noshield-full": (1.0, 1.5)}
+    bounds = {"imitate-noshield": (0.3, 0.5)}
     for name, (dv, dw) in bounds.items():
         policy = make_policy(name, line_env)
         c = policy.core.conf

@@ -1,4 +1,4 @@
-"""train.power / wheelnav power: the vectorised interval is evaluate's, the odds follow the binomial where
+"""train.evaluation.power / wheelnav power: the vectorised interval is evaluate's, the odds follow the binomial where
 they can be computed by hand, only fall as the candidate keeps more of the reference's events, and bad
 records are refused."""
 
@@ -11,8 +11,8 @@ import pytest
 from scipy.stats import binom
 
 from classic.errors import ConfigError
-from train.metrics import bootstrap_ci, per_km
-from train.power import PowerConf, event_rows, pass_probability, per_km_ci
+from train.evaluation.metrics import bootstrap_ci, per_km
+from train.evaluation.power import PowerConf, event_rows, pass_probability, per_km_ci
 from wheelnav.cli import main
 
 

@@ -1,4 +1,4 @@
-"""classic.route: GPX reading (real files, edge cases, hostile XML), Route geometry, §2.17 offset."""
+"""classic.navigation.route: GPX reading (real files, edge cases, hostile XML), Route geometry, §2.17 offset."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from classic.errors import RouteError
-from classic.route import Route, load_gpx, parse_gpx, write_bundled_routes, write_gpx
+from classic.navigation.route import Route, load_gpx, parse_gpx, write_bundled_routes, write_gpx
 
 DATA = Path(__file__).resolve().parents[1] / "wheelnav" / "data"
 GPX11 = '<gpx xmlns="http://www.topografix.com/GPX/1/1" version="1.1" creator="t">{}</gpx>'

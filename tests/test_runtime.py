@@ -12,10 +12,10 @@ import pytest
 
 from classic.controller import ControllerConf
 from classic.errors import ConfigError
-from classic.geo import EnuFrame
-from classic.nmea import nmea_sentence
-from classic.route import load_gpx
-from classic.scanner import ScannerGeometry
+from classic.gps.geo import EnuFrame
+from classic.gps.nmea import nmea_sentence
+from classic.navigation.route import load_gpx
+from classic.perception.scanner import ScannerGeometry
 from classic.types import Estimate, Pose2D
 from deploy.config import ChairConfig, ControllerChoice, DevicesConf, RouteConf, release_stop_distance_m
 from deploy.drivers.gps import GarminGps, GpsConf

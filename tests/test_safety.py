@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from classic.errors import ConfigError
-from classic.geo import EnuFrame, direct
+from classic.gps.geo import EnuFrame, direct
 from classic.types import Estimate, GpsFix, Joystick, Odometry, Pose2D
 from deploy.safety import SafetyConf, SafetyInputs, SafetySupervisor, position_sigma_m
 

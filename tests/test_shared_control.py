@@ -139,7 +139,7 @@ def test_pickle_and_shield_flag():
 def _hole_scan(t, y):
     """The tilted laser of a chair at (0, y) heading +y over flat ground with a hole at world y 6.0-6.6 m,
     x -0.3-0.3 m, 0.10 m deep (as tests/test_controller.py's hole_scan)."""
-    from classic.scanner import ScannerGeometry
+    from classic.perception.scanner import ScannerGeometry
     from classic.types import LaserScan
 
     geom = ScannerGeometry()
@@ -159,7 +159,7 @@ def test_shield_holds_the_user_at_a_remembered_hole_for_30_s(monkeypatch):
     import math
 
     from classic.controller import ClassicalController, ControllerConf
-    from classic.route import Route
+    from classic.navigation.route import Route
     from classic.types import Frame, Joystick, Odometry, Pose2D
     from policies.contract import SharedAutonomy, SharedConf
 

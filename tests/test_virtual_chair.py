@@ -11,14 +11,14 @@ import pytest
 import serial
 
 from classic.errors import ConfigError
-from classic.nmea import nmea_sentence
+from classic.gps.nmea import nmea_sentence
 from deploy.config import load_chair_config
 from deploy.drivers.gps import GarminGps
 from deploy.drivers.roboteq import AxisCal, RoboteqDrive, wheel_commands
 from deploy.drivers.sick import SickLms
-from deploy.faults import FaultConf, parse_faults
-from deploy.virtual_chair import LockstepClock, VirtualChair, scan_mm
-from deploy.virtual_devices import GpsDeviceEmulator, split_sentences, stick_to_mv, wheel_counts
+from deploy.virtual.chair import LockstepClock, VirtualChair, scan_mm
+from deploy.virtual.devices import GpsDeviceEmulator, split_sentences, stick_to_mv, wheel_counts
+from deploy.virtual.faults import FaultConf, parse_faults
 
 
 @pytest.fixture

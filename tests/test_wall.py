@@ -9,7 +9,7 @@ import pytest
 
 from classic.config import from_mapping
 from classic.errors import ConfigError
-from classic.wall import WallConf, WallError, drift_to_parallel_m, fit_wall, wall_command
+from classic.navigation.wall import WallConf, WallError, drift_to_parallel_m, fit_wall, wall_command
 
 DT = 0.1
 

@@ -17,12 +17,7 @@ from classic.config import from_mapping
 from classic.errors import ConfigError
 from classic.types import Command, Frame, GpsFix, Joystick, Odometry, Pose2D
 from wheelenv.chair import CASTOR_LINKS, WHEEL_LINKS, Chair
-from wheelenv.env_conf import (  # noqa: F401  CHAIR_LIMITS, RESET_OPTIONS: re-exported (their old home)
-    CHAIR_LIMITS,
-    RESET_OPTIONS,
-    EnvConf,
-    apply_reset_options,
-)
+from wheelenv.env_conf import EnvConf, apply_reset_options
 from wheelenv.observation import AnchoredFrame, Observer, observation_space
 from wheelenv.render import HumanViewer, camera_image
 from wheelenv.reward import PathTracker, reward_terms
@@ -95,7 +90,7 @@ class SidewalkEnv(gym.Env):
 
     ``reset(seed=, options=)``: ``options`` may hold ``chair`` (a :class:`ChairConf`, or a mapping of
     fields overriding ``conf.chair``'s: this episode's mass, wheel torque and frictions, e.g. for domain
-    randomisation; the command limits of :data:`CHAIR_LIMITS` must equal ``conf.chair``'s) and
+    randomisation; the command limits of :data:`wheelenv.env_conf.CHAIR_LIMITS` must equal ``conf.chair``'s) and
     ``gps_preset`` (a preset name of ``wheelenv.sensors.gps``). They hold for that episode only
     (``episode_conf``); a reset without them returns to ``conf``. Any other key, or a bad value, raises
     ConfigError before anything is reset.

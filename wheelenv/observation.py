@@ -7,7 +7,7 @@ has arrived or the last epoch had none) and ``joystick`` (forward, turn in [-1, 
 
 ``flat`` mode concatenates them in that order into one Box (``laser | odometry | gps | joystick``).
 
-:class:`AnchoredFrame` wraps the route's exact :class:`classic.geo.EnuFrame` for the simulated GPS:
+:class:`AnchoredFrame` wraps the route's exact :class:`classic.gps.geo.EnuFrame` for the simulated GPS:
 an affine map refreshed (exactly) whenever the point moves more than ``radius_m`` from its anchor, so
 the 5 Hz geodesy costs microseconds instead of the exact inverse's ~0.5 ms; its error is the local
 curvature term, below 0.1 mm within 50 m of the anchor (tested against the exact frame).
@@ -21,7 +21,7 @@ import math
 import numpy as np
 from gymnasium import spaces
 
-from classic.geo import EnuFrame
+from classic.gps.geo import EnuFrame
 from classic.types import Frame, GpsFix
 
 log = logging.getLogger(__name__)

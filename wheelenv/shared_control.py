@@ -142,10 +142,6 @@ def _blend(env, arbitration="fixed"):
     return policy
 
 
-def _blend_confidence(env):
-    return _blend(env, "confidence")
-
-
 def _brake(env):
     from policies.braking import BrakingModel
     from policies.residual import ResidualPolicy
@@ -154,12 +150,6 @@ def _brake(env):
     policy = ResidualPolicy(BrakingModel(contract=conf.contract), conf)
     policy.name = "brake"
     return policy
-
-
-IMITATE_BRAKE = {"dv_max_m_s": 1.0}
-"""Contract overrides of ``imitate-noshield-brake``: a residual that can brake the full stick to a stop."""
-IMITATE_FULL = {"dv_max_m_s": 1.0, "domega_max_rad_s": 1.5}
-"""... of ``imitate-noshield-full``: also turn against a full stick (1.0 rad/s) at the reflex's 0.5 rad/s."""
 
 
 def _imitate(env, name="imitate-noshield", contract: dict | None = None):
@@ -182,17 +172,10 @@ POLICIES: dict[str, tuple[Any, str]] = {
     "autonomous": (_autonomous, "ClassicalController, autonomous: NavPointToPoint alone (thesis test 3)"),
     "blend": (_blend, "fixed linear blend α = 0.5 of stick and navigator (Dragan & Srinivasa 2013), "
                       "shield on"),
-    "blend-confidence": (_blend_confidence, "blend with α from the stick/navigator agreement, shield on"),
     "brake": (_brake, "classical plus a hand-written residual: 0.3 m/s slower within 2 m of a detected "
                       "hazard or 0.3 m of a curb (policies.braking), shield on"),
     "imitate-noshield": (_imitate, "the contract's action nearest to the classical command, shield off "
                                    "(policies.imitation: the most a residual learns by copying the stack)"),
-    "imitate-noshield-brake": (functools.partial(_imitate, name="imitate-noshield-brake",
-                                                 contract=IMITATE_BRAKE),
-                               "imitate-noshield with the residual's speed bound widened to 1.0 m/s"),
-    "imitate-noshield-full": (functools.partial(_imitate, name="imitate-noshield-full",
-                                                contract=IMITATE_FULL),
-                              "imitate-noshield with the residual bounded by the chair's limits alone"),
 }
 """Baseline policies by name: factory(env) -> Policy, one-line help."""
 
@@ -241,10 +224,6 @@ def sim_blend(env):
     return sim_controller("blend")(env)
 
 
-def sim_blend_confidence(env):
-    return sim_controller("blend-confidence")(env)
-
-
 # ------------------------------------------------------------------------------------------ the env
 def _make(kwargs: dict) -> SharedControlEnv:
     return SharedControlEnv(**kwargs)
@@ -263,7 +242,7 @@ class SharedControlEnv(gym.Env):
     ``Box(-1, 1, (3,), float32)``: α = (a0 + 1) / 2 toward the autonomy, Δv = a1 x ``dv_max_m_s``
     (0.3 m/s), Δω = a2 x ``domega_max_rad_s`` (0.5 rad/s); executed = clip((1 - α) user + α autonomy +
     (Δv, Δω), the chair's limits), then (``shield``, default on) the classical near-obstacle and curb
-    reflexes (:func:`classic.arbiter.arbitrate`) on top.
+    reflexes (:func:`classic.arbitration.arbiter.arbitrate`) on top.
 
     ## Observation Space
     ``Box(-1, 1, (N,), float32)``, :data:`policies.contract.OBS_FIELDS`: the stick, the navigator's and

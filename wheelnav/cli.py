@@ -27,7 +27,6 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("wheelnav.commands.replay", "re-run a controller on a deploy log, compare the commands"),
     "virtual-chair": ("wheelnav.commands.virtual_chair", "the simulator behind ptys that speak the devices"),
     "train": ("wheelnav.commands.train", "train the residual shared-control policy (PPO, SubprocVecEnv)"),
-    "train-critic": ("wheelnav.commands.train_critic", "learn the safety filter's critic from rollouts"),
     "export": ("wheelnav.commands.export", "export a trained policy to ONNX for chairs without torch"),
 }
 

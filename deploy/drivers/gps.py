@@ -1,7 +1,7 @@
 """Garmin GPS 18 (5 Hz) driver: NMEA 0183 in, :class:`classic.types.GpsFix` out (§2.8).
 
-Decoding is :class:`classic.nmea.NmeaReader` (one fix per epoch, never raises on bytes) and
-:class:`classic.nmea.LatestFix` (latest epoch and its age for the 10 Hz loop). At start the driver can
+Decoding is :class:`classic.gps.nmea.NmeaReader` (one fix per epoch, never raises on bytes) and
+:class:`classic.gps.nmea.LatestFix` (latest epoch and its age for the 10 Hz loop). At start the driver can
 configure the receiver with Garmin's proprietary input sentences, as laid out in the *GPS 18
 Technical Specifications* (Garmin 190-00307-00 rev. D, §4.1.3 PGRMC and §4.1.5 PGRMO; the GPS 18x
 document 190-00879-08 has the same layout):
@@ -24,7 +24,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 
-from classic.nmea import LatestFix, NmeaReader, nmea_sentence
+from classic.gps.nmea import LatestFix, NmeaReader, nmea_sentence
 from classic.types import GpsFix
 from deploy.drivers.base import BackoffConf, Device, DriverConfigError, Opener, check_common
 

@@ -1,4 +1,4 @@
-"""``wheelnav bench curbs``: classic.curbs on simulated tilted-laser scans of pybullet sidewalk worlds.
+"""``wheelnav bench curbs``: classic.perception.curbs on simulated tilted-laser scans of pybullet sidewalk worlds.
 
 Each world (wheelenv.world Layout + World) is a straight 30 m sidewalk with random width (1.2-3 m), curb
 drop (the world allows 8-15 cm), edges (drop / flush / wall per side), holes (5 cm up to the curb
@@ -27,8 +27,9 @@ import numpy as np
 import pybullet as p
 from shapely.geometry import LineString
 
-from classic.curbs import CurbConf, CurbDetector
 from classic.errors import ConfigError
+from classic.perception.conf import CurbConf
+from classic.perception.curbs import CurbDetector
 from wheelenv.sensors.laser import LaserConf, TiltedLaser, tilt_for_reference_range
 from wheelenv.world.builder import World
 from wheelenv.world.conf import CrossingConf, HoleConf, ObstacleConf, SidewalkConf, WorldConf

@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from classic.errors import ConfigError
-from classic.localize import LocalizerConf, make_localizer
-from classic.route import Route, load_gpx
+from classic.localization import LocalizerConf, make_localizer
+from classic.navigation.route import Route, load_gpx
 from classic.types import Pose2D
 from wheelenv.sensors.gps import GpsSimulator, gps_preset
 from wheelenv.sensors.kinematic import drive_route

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from classic.nmea import NmeaReader
+from classic.gps.nmea import NmeaReader
 
 LOGS = ("garmin15x", "garmin17n", "garmin48", "haicom-305N", "ublox-lea-5h", "ublox-neo-m9n-nmea")
 TARGET = 20_000.0
@@ -103,8 +103,8 @@ def format_table(result: dict) -> str:
     rows = [
         f"NMEA decoding on {len(result['logs'])} gpsd logs: {result['sentences']} sentences, "
         f"{result['epochs']} epochs (best of {result['repeat']})",
-        f"  classic.nmea, clean            {result['clean_sentences_per_s']:>9,d} sentences/s",
-        f"  classic.nmea, with garbage     {result['garbage_sentences_per_s']:>9,d} sentences/s  "
+        f"  classic.gps.nmea, clean            {result['clean_sentences_per_s']:>9,d} sentences/s",
+        f"  classic.gps.nmea, with garbage     {result['garbage_sentences_per_s']:>9,d} sentences/s  "
         f"(x{result['garbage_bytes_ratio']} bytes, seed {result['seed']}, "
         f"lost {result['garbage_sentences_lost']})",
         f"  pynmeagps NMEAReader.parse     {result['pynmeagps_parse_sentences_per_s']:>9,d} sentences/s",

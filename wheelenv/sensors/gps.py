@@ -25,8 +25,7 @@ caller samples at.
 
 The configuration and the named presets (with their measured figures) are in
 :mod:`wheelenv.sensors.gps_presets`; the demo log and the calibration CLI (``python -m
-wheelenv.sensors.gps --write-demo-log PATH | --calibrate``) in :mod:`wheelenv.sensors.gps_tools`. All
-their names stay importable from here.
+wheelenv.sensors.gps --write-demo-log PATH | --calibrate``) in :mod:`wheelenv.sensors.gps_tools`.
 """
 
 from __future__ import annotations
@@ -38,12 +37,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import lfilter
 
-from classic.nmea import format_lat, format_lon, nmea_sentence
+from classic.gps.nmea import format_lat, format_lon, nmea_sentence
 from classic.types import GpsFix
 from wheelenv.sensors.errors import SensorError
 from wheelenv.sensors.gps_presets import PRESET_FIGURES, GpsErrorConf, gps_preset
 
-# (plus the tools' names in _TOOLS, resolved lazily by __getattr__)
 __all__ = ["KNOT_M_S", "PRESET_FIGURES", "GpsErrorConf", "GpsErrorParts", "GpsErrorSeries", "GpsSimulator",
            "SensorError", "gps_preset", "nmea_epoch"]
 
@@ -52,16 +50,8 @@ _N_NORMAL = 11  # standard normals consumed per epoch (fixed, for rate-independe
 _N_UNIFORM = 6  # uniforms consumed per epoch
 _BLOCK = 2048  # epochs drawn per block
 _PRNS = (2, 4, 5, 9, 12, 15, 17, 21, 24, 26, 29, 31)
-_TOOLS = ("DEMO_PARK_S", "DEMO_ROUTE", "main", "measure_preset", "write_demo_log")
 
 
-def __getattr__(name: str):
-    """The tools' names (demo log, calibration), imported on first use: gps_tools imports this module."""
-    if name in _TOOLS:
-        from wheelenv.sensors import gps_tools
-
-        return getattr(gps_tools, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)

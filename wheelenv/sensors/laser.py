@@ -35,7 +35,7 @@ import numpy as np
 import pybullet as p
 
 from classic.errors import ConfigError
-from classic.scanner import ScannerGeometry
+from classic.perception.scanner import ScannerGeometry
 from classic.types import LaserScan, Pose2D
 
 log = logging.getLogger(__name__)
@@ -90,7 +90,7 @@ class LaserConf:
         return round(self.fov_deg / self.resolution_deg) + 1
 
     def scanner_geometry(self, half_width_m: float = 0.35) -> ScannerGeometry:
-        """The same mount as :class:`classic.curbs.ScannerGeometry`, which curb detection reasons with.
+        """The same mount as :class:`classic.perception.curbs.ScannerGeometry`, which curb detection reasons with.
 
         ``half_width_m`` is the chair's half-width (m), from which the MRDD/MRDG margins are measured.
         """

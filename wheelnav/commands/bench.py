@@ -18,8 +18,6 @@ BENCHES: dict[str, tuple[str, str]] = {
     "curbs": ("train.benchmarks.curbs",
               "curb and drop-off detection on tilted-laser scans of pybullet worlds"),
     "slip": ("train.benchmarks.slip", "the pybullet chair's wheel slip in turns, by command pattern"),
-    "memory-frame": ("train.benchmarks.memory_frame",
-                     "classical stack's events, its drop memory's frame from odometry, true heading, pose"),
 }
 
 

@@ -19,8 +19,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from train.evaluate import json_safe
-    from train.paired import compare_all, load_episodes, markdown_table, summarise_records, summary_table
+    from train.evaluation.evaluate import json_safe
+    from train.evaluation.paired import (
+        compare_all,
+        load_episodes,
+        markdown_table,
+        summarise_records,
+        summary_table,
+    )
 
     records = load_episodes(args.episodes)
     comparisons = compare_all(records, args.reference)

@@ -35,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from train.evaluate import (
+    from train.evaluation.evaluate import (
         EvalSpec,
         evaluate,
         format_table,
@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     if args.episodes_out:
         write_episodes(results, args.episodes_out)
     if args.plots:
-        from train.plots import write_plots
+        from train.evaluation.plots import write_plots
 
         report["plots"] = [str(p) for p in write_plots(report, results, args.plots)]
     if args.json:

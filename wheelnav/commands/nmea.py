@@ -15,8 +15,8 @@ import sys
 import time
 
 from classic.errors import NmeaSourceError, WheelnavError
-from classic.geo import distance_m
-from classic.nmea import NmeaReader, NmeaStats
+from classic.gps.geo import distance_m
+from classic.gps.nmea import NmeaReader, NmeaStats
 from classic.types import GpsFix
 
 FIELDS = [f.name for f in dataclasses.fields(GpsFix)]

@@ -31,8 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from classic.errors import ConfigError
-    from train.paired import load_episodes
-    from train.power import PowerConf, event_rows, format_table, pass_probability
+    from train.evaluation.paired import load_episodes
+    from train.evaluation.power import PowerConf, event_rows, format_table, pass_probability
 
     records = [r for r in load_episodes(args.episodes_files) if r["controller"] == args.reference]
     if not records:

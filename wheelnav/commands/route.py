@@ -10,7 +10,7 @@ import argparse
 import json
 
 from classic.errors import RouteError
-from classic.route import KINDS, Route, load_gpx
+from classic.navigation.route import KINDS, Route, load_gpx
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

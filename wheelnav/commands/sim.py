@@ -26,9 +26,8 @@ CONTROLLERS: dict[str, tuple[str, str]] = {
     "classical": ("wheelenv.shared_control:sim_classical", "ClassicalController, semi-autonomous"),
     "autonomous": ("wheelenv.shared_control:sim_autonomous", "ClassicalController, autonomous (test 3)"),
     "blend": ("wheelenv.shared_control:sim_blend", "fixed blend α = 0.5 of stick and navigator, shield on"),
-    "blend-confidence": ("wheelenv.shared_control:sim_blend_confidence", "blend, α by agreement"),
-    "learned": ("train.evaluate:sim_learned", "learned residual on the classical stack, shield on"),
-    "learned-noshield": ("train.evaluate:sim_learned_noshield", "learned residual, shield off"),
+    "learned": ("train.evaluation.evaluate:sim_learned", "learned residual on the classical stack, shield on"),
+    "learned-noshield": ("train.evaluation.evaluate:sim_learned_noshield", "learned residual, shield off"),
 }
 
 

@@ -1,7 +1,7 @@
 """``wheelnav virtual-chair [--scenario NAME] [--user PRESET] [--seed S] [--dir DIR] [--faults FILE]``.
 
 Runs the simulator in real time behind three pseudo-terminals that speak the chair's device protocols
-(NMEA GPS, SICK LMS telegrams, RoboteQ ASCII: deploy.virtual_chair) and writes ``DIR/chair.yaml``
+(NMEA GPS, SICK LMS telegrams, RoboteQ ASCII: deploy.virtual.chair) and writes ``DIR/chair.yaml``
 pointing at them; in another terminal ``wheelnav deploy --config DIR/chair.yaml`` drives it.
 Ctrl-C, SIGTERM or ``--duration`` ends it with a one-line summary (``--json``: JSON).
 """
@@ -30,8 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from deploy.faults import load_faults
-    from deploy.virtual_chair import VirtualChair
+    from deploy.virtual.chair import VirtualChair
+    from deploy.virtual.faults import load_faults
 
     faults = load_faults(args.faults) if args.faults else []
     directory = args.dir or tempfile.mkdtemp(prefix="wheelnav-virtual-")

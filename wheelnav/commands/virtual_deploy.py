@@ -1,4 +1,4 @@
-"""The ``--virtual`` mode of ``wheelnav deploy`` (deploy.virtual_run): the virtual chair and the runtime in
+"""The ``--virtual`` mode of ``wheelnav deploy`` (deploy.virtual.run): the virtual chair and the runtime in
 one command, with an optional faults file; prints ticks, deadline misses, tick p99, goal, falls, the
 measured reaction to each fault and the log.
 
@@ -29,8 +29,8 @@ def add_virtual_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_virtual_command(args: argparse.Namespace) -> int:
-    from deploy.faults import load_faults
-    from deploy.virtual_run import run_virtual
+    from deploy.virtual.faults import load_faults
+    from deploy.virtual.run import run_virtual
 
     faults = load_faults(args.faults) if args.faults else []
     directory = args.dir or tempfile.mkdtemp(prefix="wheelnav-virtual-")

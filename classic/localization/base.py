@@ -1,0 +1,101 @@
+"""The one localiser interface the controller sees (:class:`Localizer`): ``reset``, ``predict``,
+``update_gps``, ``estimate``, ``anchor`` (§2.18.2) and ``restart_from_gps`` (§3.7.2), with the clock and
+the stale / duplicate-fix filtering every kind shares. Subclasses: :mod:`classic.localization.ekf_localizer`
+(thesis and improved EKF), :mod:`classic.localization.baselines` (odometry, GPS-only).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+
+from classic.gps.bias import BiasSubtractor, LocalFrame
+from classic.localization.conf import LocalizerConf, gps_sigma_m
+from classic.localization.ekf import FilterHistory
+from classic.types import Estimate, GpsFix, Odometry, Pose2D, wrap_angle
+
+# The logger keeps its pre-split name so log configuration, filters and log lines stay unchanged.
+log = logging.getLogger("classic.localization")
+
+
+class Localizer:
+    """Base: the clock, stale/duplicate-fix filtering and the common interface the controller uses."""
+
+    def __init__(self, conf: LocalizerConf, frame: LocalFrame) -> None:
+        self.conf = conf
+        self.frame = frame
+        self.bias = BiasSubtractor(frame, conf.bias)
+        self.history = FilterHistory(conf.history_len)
+        self.t_s = 0.0
+        self._last_fix_key: tuple[float, float | None] | None = None
+        self._start_xy = np.zeros(2)
+
+    # -- interface ----------------------------------------------------------------------------------
+    def reset(self, start_pose: Pose2D, t_s: float) -> None:
+        """Start a session at the known pose ``start_pose`` at time ``t_s``; the next fix anchors the bias."""
+        self.t_s = float(t_s)
+        self._last_fix_key = None
+        self._start_xy = np.array([start_pose.x_m, start_pose.y_m])
+        self.bias = BiasSubtractor(self.frame, self.conf.bias)
+        self._reset(start_pose)
+
+    def predict(self, odometry: Odometry) -> None:
+        """Propagate with one odometry period (measured V, Ω over ``dt_s``)."""
+        self.t_s = float(odometry.t_s)
+        self._predict(odometry)
+
+    def update_gps(self, fix: GpsFix | None) -> bool:
+        """Fuse one fix; False when it is absent, has no position, is stale or repeated, or is gated out."""
+        if fix is None or not fix.has_fix:
+            return False
+        key = (fix.t_s, fix.utc_s)
+        if self._last_fix_key is not None:
+            last_t, last_utc = self._last_fix_key
+            if fix.t_s <= last_t or (fix.utc_s is not None and fix.utc_s == last_utc):
+                return False
+        if self.t_s - fix.t_s > self.conf.max_fix_age_s:
+            log.debug("fix at t=%.2f s is stale (filter at %.2f s)", fix.t_s, self.t_s)
+            return False
+        self._last_fix_key = key
+        return self._update(fix)
+
+    def estimate(self) -> Estimate:
+        """Current pose and 3x3 covariance of (x, y, θ)."""
+        raise NotImplementedError
+
+    def anchor(self, fix: GpsFix, known_xy) -> bool:
+        """The chair stands at the known point ``known_xy`` (m): re-take the GPS bias (§2.18.2)."""
+        if not fix.has_fix:
+            return False
+        self.bias.anchor(fix, known_xy)
+        return True
+
+    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None) -> bool:
+        """Kidnapping restart (§3.7.2): take the position from GPS, reset odometry; heading if known."""
+        raise NotImplementedError
+
+    # -- helpers ------------------------------------------------------------------------------------
+    def _R(self, fix: GpsFix) -> np.ndarray:
+        s = gps_sigma_m(fix, self.conf)
+        return np.diag([s * s, s * s])
+
+    def _heading_from_fix(self, fix: GpsFix, theta_rad: float | None) -> float | None:
+        if theta_rad is not None:
+            return float(theta_rad)
+        if fix.course_deg is not None and fix.speed_m_s is not None and fix.speed_m_s > 0.5:
+            return wrap_angle(math.radians(90.0 - fix.course_deg))  # bearing (CW from N) -> CCW from E
+        return None
+
+    def _reset(self, start_pose: Pose2D) -> None:
+        raise NotImplementedError
+
+    def _predict(self, odometry: Odometry) -> None:
+        raise NotImplementedError
+
+    def _update(self, fix: GpsFix) -> bool:
+        raise NotImplementedError
+
+
+__all__ = ["Localizer"]

@@ -1,0 +1,1 @@
+"""The virtual chair: the simulator behind pseudo-terminals that speak the devices' protocols, and faults."""

@@ -1,0 +1,1 @@
+"""Evaluation of controllers: seeded episodes, metrics, bootstrap intervals, paired tests, power, plots."""

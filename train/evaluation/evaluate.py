@@ -1,0 +1,408 @@
+"""The evaluation harness: every controller on the same seeded episodes, in parallel, with bootstrap CIs.
+
+Episode ``i`` of a scenario uses seed ``seed + i`` for everything (world, user, GPS, odometry and laser
+noise: ``SidewalkEnv.reset(seed=...)``), whatever the controller, so the controllers meet the same
+worlds and the same users. Jobs (controller x scenario x episode) run in ``workers`` processes
+(``multiprocessing``, spawn); each worker keeps one env per (scenario, user) and results are put back in
+job order, so the numbers do not depend on the number of workers.
+
+``scenarios``: ``thesis`` (the four §3.8 scenarios), ``city`` (random city blocks), names or files,
+comma-separated. ``users``: ``cooperative`` (the cooperative preset), ``impaired`` (the held-out pool of
+``wheelenv.users``: a random impaired user per episode, drawn from the held-out combinations and
+parameter ranges, the first combination being the ``impaired`` preset's five impairments), any preset /
+``train`` / ``heldout`` name, or a YAML file listing them (episode i takes entry i mod n).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from classic.errors import ConfigError, WheelnavError
+from train.evaluation.metrics import EpisodeMeter, MetricConf, aggregate
+from train.evaluation.parallel import imap_progress
+
+log = logging.getLogger(__name__)
+
+THESIS = ("thesis-square", "thesis-line", "thesis-corridor", "thesis-wall")
+USER_SETS = {"cooperative": ("cooperative",), "impaired": ("heldout",)}
+
+
+@dataclass(frozen=True)
+class Job:
+    index: int
+    controller: str
+    scenario: str
+    user: str
+    seed: int
+    trace: bool = False
+
+
+@dataclass
+class EvalSpec:
+    controllers: tuple[str, ...] = ("manual", "classical", "blend")
+    scenarios: tuple[str, ...] = THESIS
+    users: tuple[str, ...] = ("cooperative",)
+    episodes: int = 10
+    seed: int = 0
+    workers: int | None = None
+    trace_episodes: int = 0
+    """Episodes per (controller, scenario) whose trajectories are kept (for plots)."""
+    n_boot: int = 2000
+    metric: MetricConf = field(default_factory=MetricConf)
+
+
+def resolve_scenarios(text: str) -> tuple[str, ...]:
+    from wheelenv.scenarios import list_scenarios
+
+    out: list[str] = []
+    for part in (p.strip() for p in text.split(",") if p.strip()):
+        if part == "thesis":
+            out.extend(THESIS)
+        elif part in list_scenarios() or Path(part).suffix.lower() in (".yaml", ".yml", ".gpx"):
+            if part not in list_scenarios() and not Path(part).is_file():
+                raise ConfigError(f"--scenarios: no such file {part}")
+            out.append(part)
+        else:
+            raise ConfigError(f"--scenarios: unknown {part!r}; use thesis, city, a scenario name "
+                              f"({', '.join(list_scenarios())}) or a .yaml/.gpx file")
+    if not out:
+        raise ConfigError("--scenarios: nothing to evaluate")
+    return tuple(out)
+
+
+def resolve_users(text: str) -> tuple[str, ...]:
+    import yaml
+
+    from wheelenv.users import PRESETS
+
+    if text in USER_SETS:
+        return USER_SETS[text]
+    names: list[str]
+    if Path(text).suffix.lower() in (".yaml", ".yml", ".txt"):
+        try:
+            data = yaml.safe_load(Path(text).read_text(encoding="utf-8"))
+        except (OSError, yaml.YAMLError) as exc:
+            raise ConfigError(f"--users: cannot read {text} ({exc})") from exc
+        if not isinstance(data, list) or not data:
+            raise ConfigError(f"--users: {text} must hold a non-empty list of user preset names")
+        names = [str(n) for n in data]
+    else:
+        names = [n.strip() for n in text.split(",") if n.strip()]
+    for n in names:
+        if n not in PRESETS and n not in ("train", "heldout"):
+            raise ConfigError(f"--users: unknown user {n!r}; valid: cooperative, impaired, "
+                              f"{', '.join(PRESETS)}, train, heldout or a YAML list")
+    if not names:
+        raise ConfigError("--users: no user given")
+    return tuple(names)
+
+
+LEARNED = {"learned": True, "learned-noshield": False}
+"""The learned residual (policies.learned: the shipped model, or $WHEELNAV_LEARNED_MODEL), shield on / off.
+``learned@PATH`` / ``learned-noshield@PATH`` run the model file PATH instead (a checkpoint beside the
+shipped model or its base, on the same episodes)."""
+
+
+def split_learned(name: str) -> tuple[bool, str | None] | None:
+    """(shield, model path or None) of a learned controller name, None for any other name."""
+    head, sep, path = name.partition("@")
+    if head not in LEARNED or (sep and not path):
+        return None
+    return LEARNED[head], path or None
+
+
+def learned_for_env(env, shield: bool = True, model: str | None = None):
+    """The learned residual policy fitted to ``env`` (its classical stack, contract and chair limits);
+    ``model``: a model file (default: the shipped model or $WHEELNAV_LEARNED_MODEL)."""
+    from policies.learned import make_policy as make_learned
+    from wheelenv.shared_control import shared_conf_for
+
+    return make_learned(model, conf=shared_conf_for(env), shield=shield)
+
+
+def sim_learned(env):
+    """``wheelnav sim --controller learned``."""
+    from wheelenv.shared_control import EnvController
+
+    return EnvController(learned_for_env(env, True), env)
+
+
+def sim_learned_noshield(env):
+    from wheelenv.shared_control import EnvController
+
+    return EnvController(learned_for_env(env, False), env)
+
+
+def make_controller_policy(name: str, env):
+    """A baseline of wheelenv.shared_control.POLICIES or a :data:`LEARNED` policy, fitted to ``env``."""
+    learned = split_learned(name)
+    if learned is not None:
+        return learned_for_env(env, *learned)
+    from wheelenv.shared_control import make_policy
+
+    return make_policy(name, env)
+
+
+def resolve_controllers(text: str) -> tuple[str, ...]:
+    from wheelenv.shared_control import POLICIES
+
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    for n in names:
+        learned = split_learned(n)
+        if n not in POLICIES and learned is None:
+            raise ConfigError(f"--controllers: unknown {n!r}; choose from {', '.join([*POLICIES, *LEARNED])} "
+                              "(learned@MODEL, learned-noshield@MODEL: a model file)")
+        if learned is not None and learned[1] is not None and not Path(learned[1]).is_file():
+            raise ConfigError(f"--controllers: {n!r}: no such model file {learned[1]}")
+    if not names or len(set(names)) != len(names):
+        raise ConfigError("--controllers: give distinct controller names")
+    return names
+
+
+def make_jobs(spec: EvalSpec) -> list[Job]:
+    jobs: list[Job] = []
+    for ctl in spec.controllers:
+        for scen in spec.scenarios:
+            for i in range(spec.episodes):
+                jobs.append(Job(len(jobs), ctl, scen, spec.users[i % len(spec.users)], spec.seed + i,
+                                i < spec.trace_episodes))
+    return jobs
+
+
+# ------------------------------------------------------------------------------------------ worker
+_ENVS: dict = {}
+
+
+def _env(scenario: str, user: str):
+    from wheelenv.env import SidewalkEnv
+
+    key = (scenario, user)
+    if key not in _ENVS:
+        _ENVS[key] = SidewalkEnv(scenario, user)
+    return _ENVS[key]
+
+
+def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
+    """One episode of ``job``: its metrics (and its trajectory when ``job.trace``)."""
+    metric = metric or MetricConf()
+    env = _env(job.scenario, job.user)
+    policy = make_controller_policy(job.controller, env)
+    _obs, info = env.reset(seed=job.seed)
+    policy.reset(env.route, env.start_pose, env.t_s)
+    sw = env.layout.conf.sidewalk
+    meter = EpisodeMeter(metric, (env.layout.right_edge_type, env.layout.left_edge_type), 0.5 * sw.width_m)
+    meter.start(info)
+    trace = {"true": [], "est": [], "gps": [], "falls": []} if job.trace else None
+    ctl = getattr(policy, "ctl", None) or getattr(getattr(policy, "core", None), "ctl", None)
+    last_fix = None
+    done = False
+    error = None
+    while not done:
+        frame = env.frame
+        try:
+            cmd = policy.step(frame)
+        except WheelnavError as exc:  # the controller gave up: a failed episode, reported as such
+            error = f"{type(exc).__name__}: {exc}"
+            log.warning("%s on %s seed %d: %s", job.controller, job.scenario, job.seed, error)
+            break
+        _obs, _r, terminated, truncated, info = env.step_command(cmd)
+        meter.step(info, (frame.joystick.forward, frame.joystick.turn), (cmd.v_m_s, cmd.omega_rad_s),
+                   policy.step_info())
+        done = terminated or truncated
+        if trace is not None:
+            trace["true"].append((info["x_m"], info["y_m"]))
+            if ctl is not None:
+                trace["est"].append((ctl.pose.x_m, ctl.pose.y_m))
+            fix = frame.gps
+            if fix is not None and fix is not last_fix and fix.has_fix:
+                last_fix = fix
+                gx, gy = env.route.frame.to_local(fix.lat_deg, fix.lon_deg)
+                trace["gps"].append((float(gx), float(gy)))
+            if info["fall"] or info["collision"]:
+                trace["falls"].append((info["x_m"], info["y_m"], "fall" if info["fall"] else "collision"))
+    out = meter.result(info)
+    out["error"] = error
+    if error is not None:
+        out["success"] = False
+    out["rest_error_m"], out["rest_to_route_end_m"], out["settle_event"] = (
+        _settle(env, policy, info, metric) if info["reached_goal"] else (None, None, None))
+    out.update({"controller": job.controller, "scenario": env.scenario.name, "scenario_arg": job.scenario,
+                "user": env.user_conf.name, "seed": job.seed, "index": job.index,
+                "start_xy_m": (env.start_pose.x_m, env.start_pose.y_m),
+                "return_to_start_m": float(np.hypot(info["x_m"] - env.start_pose.x_m,
+                                                    info["y_m"] - env.start_pose.y_m))})
+    if trace is not None:
+        lay = env.layout
+        out["trace"] = {
+            "true": np.asarray(trace["true"], float).reshape(-1, 2),
+            "est": np.asarray(trace["est"], float).reshape(-1, 2),
+            "gps": np.asarray(trace["gps"], float).reshape(-1, 2), "falls": trace["falls"],
+            "desired": np.asarray(env.path_xy, float),
+            "user_path": np.asarray(env.scenario.user_path_xy, float),
+            "left_edge": np.asarray(lay.left_edge.coords), "right_edge": np.asarray(lay.right_edge.coords),
+            "edge_types": (lay.right_edge_type, lay.left_edge_type),
+            "obstacles": [np.asarray(o.footprint.exterior.coords) for o in lay.obstacles],
+            "holes": [np.asarray(h.polygon.exterior.coords) for h in lay.holes],
+        }
+    return out
+
+
+SETTLE_S = 10.0
+"""After the goal is reached, keep driving (the user has let go) until the chair stands still for 1 s."""
+
+
+def _settle(env, policy, info: dict, metric: MetricConf) -> tuple[float, float, str | None]:
+    """(distances (m) from where the chair comes to rest to the user's goal and to the route's last
+    point (the navigator's; the start of a closed or out-and-back route), fall/collision or None).
+
+    The episode ends when the user's goal is within the user's 0.5 m arrival radius; the thesis' final
+    error (§3.8.3-3.8.4: back at the start within 60 / 50 cm) is where the chair stops, so the harness
+    runs on (at most ``SETTLE_S``) after the end. Nothing else is counted from this phase.
+    """
+    gx, gy = info["goal_xy_m"]
+    ex, ey = (float(v) for v in env.route.xy_m[-1])
+    still, last = 0, info
+    for _ in range(round(SETTLE_S / metric.dt_s)):
+        last = env.step_command(policy.step(env.frame))[-1]
+        if last["fall"] or last["collision"]:
+            event = "fall" if last["fall"] else "collision"
+            return float(np.hypot(last["x_m"] - gx, last["y_m"] - gy)), \
+                float(np.hypot(last["x_m"] - ex, last["y_m"] - ey)), event
+        still = still + 1 if abs(last["v_m_s"]) < 0.02 else 0
+        if still >= round(1.0 / metric.dt_s):
+            break
+    return float(np.hypot(last["x_m"] - gx, last["y_m"] - gy)), float(np.hypot(last["x_m"] - ex,
+                                                                               last["y_m"] - ey)), None
+
+
+def _worker(args) -> dict:
+    job, metric = args
+    return run_episode(job, metric)
+
+
+def _close_envs() -> None:
+    for env in _ENVS.values():
+        env.close()
+    _ENVS.clear()
+
+
+# ------------------------------------------------------------------------------------------ driver
+def run_jobs(jobs: list[Job], workers: int, metric: MetricConf, progress: bool = True) -> list[dict]:
+    """Run ``jobs`` in ``workers`` processes (1: in this process); results in job order."""
+    results: list[dict | None] = [None] * len(jobs)
+    try:
+        for res in imap_progress(_worker, [(j, metric) for j in jobs], workers, "evaluate", progress):
+            results[res["index"]] = res
+    finally:
+        if workers <= 1:
+            _close_envs()
+    return results  # type: ignore[return-value]
+
+
+def summarise(spec: EvalSpec, results: list[dict]) -> dict:
+    """The report: per controller (all scenarios) and per scenario, with bootstrap intervals."""
+    out: dict = {"episodes": spec.episodes, "seed": spec.seed, "scenarios": list(spec.scenarios),
+                 "users": list(spec.users), "controllers": {}, "by_scenario": {}}
+    for k, ctl in enumerate(spec.controllers):
+        mine = [r for r in results if r["controller"] == ctl]
+        out["controllers"][ctl] = aggregate(mine, seed=spec.seed + 7919 * k, n_boot=spec.n_boot)
+    for j, scen in enumerate(spec.scenarios):
+        per: dict = {}
+        for k, ctl in enumerate(spec.controllers):
+            mine = [r for r in results if r["controller"] == ctl and r["scenario_arg"] == scen]
+            agg = aggregate(mine, seed=spec.seed + 7919 * k + 104729 * (j + 1), n_boot=spec.n_boot)
+            rts = [r["return_to_start_m"] for r in mine]
+            agg["return_to_start_m"] = float(np.mean(rts)) if rts else None
+            per[ctl] = agg
+        out["by_scenario"][scen] = per
+    return out
+
+
+EPISODE_KEYS = ("controller", "scenario", "user", "seed", "success", "falls", "collisions", "events",
+                "distance_m", "time_s", "final_error_m", "min_clearance_m", "agreement", "overridden",
+                "interventions", "intervention_spells", "error")
+"""The fields of :func:`write_episodes`' records (``time_s``: when the episode ended, s)."""
+
+
+def json_safe(value):
+    """A copy of a report or record that JSON can hold: non-finite floats become None (null)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    return value
+
+
+def write_episodes(results: list[dict], path: str | Path) -> Path:
+    """Write one JSON object per episode (JSON Lines, job order: controller, scenario, episode) with
+    :data:`EPISODE_KEYS`, so that each fall or collision can be found again by its seed and replayed."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("w", encoding="utf-8") as fh:
+            for r in results:
+                fh.write(json.dumps(json_safe({k: r.get(k) for k in EPISODE_KEYS})) + "\n")
+    except OSError as exc:
+        raise ConfigError(f"--episodes-out: cannot write {path}: {exc}") from exc
+    return path
+
+
+def evaluate(spec: EvalSpec, progress: bool = True) -> tuple[dict, list[dict]]:
+    """Run the spec; (report, per-episode results)."""
+    if spec.episodes < 1:
+        raise ConfigError("--episodes must be >= 1")
+    workers = spec.workers if spec.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise ConfigError("--workers must be >= 1")
+    jobs = make_jobs(spec)
+    workers = min(workers, len(jobs))
+    results = run_jobs(jobs, workers, spec.metric, progress)
+    return summarise(spec, results), results
+
+
+COLUMNS = (("success", "success", "{:.0%}"), ("falls/km", "falls_per_km", "{:.2f}"),
+           ("coll/km", "collisions_per_km", "{:.2f}"), ("fall|coll", "fall_or_collision_rate", "{:.0%}"),
+           ("min clr m", "min_clearance_m", "{:.2f}"), ("viol s", "margin_violation_s", "{:.1f}"),
+           ("xtrack m", "cross_track_rms_m", "{:.2f}"), ("final m", "final_error_m", "{:.2f}"),
+           ("rest m", "rest_error_m", "{:.2f}"), ("rest-end m", "rest_to_route_end_m", "{:.2f}"),
+           ("agree", "agreement", "{:.2f}"), ("overr", "overridden", "{:.2f}"),
+           ("jerk", "jerk_rms_m_s3", "{:.2f}"), ("t goal s", "time_to_goal_s", "{:.1f}"),
+           ("interv/km", "interventions_per_km", "{:.1f}"),
+           ("spells/km", "intervention_spells_per_km", "{:.1f}"))
+
+
+def _cell(fmt: str, value, ci) -> str:
+    if value is None or (isinstance(value, float) and not np.isfinite(value)):
+        return "-"
+    text = fmt.format(value)
+    if ci and all(c is not None and np.isfinite(c) for c in ci):
+        text += " [" + fmt.format(ci[0]).rstrip("%") + "," + fmt.format(ci[1]) + "]"
+    return text
+
+
+def format_table(report: dict) -> str:
+    """A plain-text table: one block per scenario and one over all scenarios."""
+    lines = [f"{report['episodes']} episodes per scenario and controller, seeds {report['seed']}.., "
+             f"users {', '.join(report['users'])}; 95 % bootstrap intervals in brackets"]
+    blocks = [("all scenarios", report["controllers"]), *report["by_scenario"].items()]
+    if len(report["by_scenario"]) == 1:
+        blocks = blocks[:1]
+    for title, per in blocks:
+        lines.append(f"\n== {title}")
+        for ctl, m in per.items():
+            lines.append(f"{ctl:>16s}  km {m['distance_km']:.2f}  falls {m['falls']}  "
+                         f"collisions {m['collisions']}"
+                         + (f"  return-to-start {m['return_to_start_m']:.2f} m" if m.get("return_to_start_m")
+                            is not None else ""))
+            lines.append("                  " + "  ".join(f"{name} {_cell(fmt, m[key], m.get(key + '_ci'))}"
+                                                        for name, key, fmt in COLUMNS))
+    return "\n".join(lines)

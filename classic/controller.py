@@ -5,7 +5,8 @@ Each :meth:`ClassicalController.step`:
 1. localisation (§3, App. A): ``predict`` with the frame's odometry (once per new odometry sample),
    ``update_gps`` with the frame's fix when it is a new one (not the one of the last tick);
 2. perception (App. C.2, §C.4.6): :class:`classic.perception.curbs.CurbDetector` on a new laser scan, then
-   :class:`classic.perception.curb_margins.CurbTracker`. Two :class:`classic.perception.hazard_memory.HazardMemory` keep what
+   :class:`classic.perception.curb_margins.CurbTracker`. Two
+   :class:`classic.perception.hazard_memory.HazardMemory` keep what
    the scan line has passed, in the odometry frame (:attr:`odometry_pose`: the localizer's prediction
    steps alone, which no GPS correction moves): the drops (:attr:`drops`, :meth:`drop_hazards`: a hole
    under the scan line still bounds the speed; forgotten once the chair is ``drop_memory_travel_m`` from
@@ -132,13 +133,24 @@ class ClassicalController:
         self.route: Route | None = None
         self.history: collections.deque[Tick] = collections.deque(maxlen=self.conf.history_len)
         c = self.conf
-        self.drops = HazardMemory(MemoryConf(travel_m=c.drop_memory_travel_m, range_m=c.drop_memory_m,
-                                             edge_max_age_s=c.edge_memory_s, cell_m=c.drop_cell_m,
-                                             max_points=c.drop_memory_max))
+        self.drops = HazardMemory(
+            MemoryConf(
+                travel_m=c.drop_memory_travel_m,
+                range_m=c.drop_memory_m,
+                edge_max_age_s=c.edge_memory_s,
+                cell_m=c.drop_cell_m,
+                max_points=c.drop_memory_max,
+            )
+        )
         """The remembered drops (module docstring), odometry frame."""
-        self.obstacles = HazardMemory(MemoryConf(travel_m=c.obstacle_memory_travel_m,
-                                                 range_m=c.obstacle_memory_m, max_age_s=c.obstacle_memory_s,
-                                                 edge_max_age_s=c.obstacle_memory_s))
+        self.obstacles = HazardMemory(
+            MemoryConf(
+                travel_m=c.obstacle_memory_travel_m,
+                range_m=c.obstacle_memory_m,
+                max_age_s=c.obstacle_memory_s,
+                edge_max_age_s=c.obstacle_memory_s,
+            )
+        )
         """The remembered raised-obstacle points (``obstacle_memory``), odometry frame."""
         self.guard_hazards: tuple[Hazard, ...] = ()
         """This tick's :meth:`obstacle_hazards`: what step() gave the swept guard beside the scan's."""
@@ -223,8 +235,16 @@ class ClassicalController:
         if not self._ready:
             raise ControllerError("status before reset()")
         blocked = None if self.blocked is None else self.blocked.reason
-        return ControllerStatus(self.active, self.nav_index, blocked, self.plan_fault, self.plan_faults,
-                                len(self.drops), bool(self.frontal.active), len(self.obstacles))
+        return ControllerStatus(
+            self.active,
+            self.nav_index,
+            blocked,
+            self.plan_fault,
+            self.plan_faults,
+            len(self.drops),
+            bool(self.frontal.active),
+            len(self.obstacles),
+        )
 
     # ------------------------------------------------------------------ the tick
     def step(self, frame: Frame) -> Command:
@@ -254,13 +274,33 @@ class ClassicalController:
         self.autonomy_command = self._autonomy(frame.t_s, pose)
         edge = self.frontal_edge if self.frontal.active else None
         self.guard_hazards = (*self.obstacle_hazards(), *edge_hazards(edge, self.odometry_pose))
-        self.decision = arbitrate(c.mode, frame.joystick, self.autonomy_command, self.curb, c.arbiter, c.curb,
-                                  c.scanner, estop=frame.estop,
-                                  extra_hazards=self.drop_hazards(ahead_only=False),
-                                  guard_hazards=self.guard_hazards, laser_ok=laser_ok)
+        self.decision = arbitrate(
+            c.mode,
+            frame.joystick,
+            self.autonomy_command,
+            self.curb,
+            c.arbiter,
+            c.curb,
+            c.scanner,
+            estop=frame.estop,
+            extra_hazards=self.drop_hazards(ahead_only=False),
+            guard_hazards=self.guard_hazards,
+            laser_ok=laser_ok,
+        )
         cmd = self.decision.command
-        self.history.append(Tick(frame.t_s, pose.x_m, pose.y_m, pose.theta_rad, cmd.v_m_s, cmd.omega_rad_s,
-                                 self.decision.active, self.nav_index, *self.margins))
+        self.history.append(
+            Tick(
+                frame.t_s,
+                pose.x_m,
+                pose.y_m,
+                pose.theta_rad,
+                cmd.v_m_s,
+                cmd.omega_rad_s,
+                self.decision.active,
+                self.nav_index,
+                *self.margins,
+            )
+        )
         return cmd
 
     # ------------------------------------------------------------------ stages
@@ -289,8 +329,9 @@ class ClassicalController:
         """Fit the frontal drop's edge line when it is detected, forget it when the hold ends
         (classic.perception.frontal_edge; ``pose``: the odometry pose of the scan)."""
         if self.frontal.active and self.frontal_edge is None:
-            self.frontal_edge = fit_edge_line(pose, self.frontal.distance_m, self.drops.xy[self.drops.edge],
-                                              self.conf.frontal_edge)
+            self.frontal_edge = fit_edge_line(
+                pose, self.frontal.distance_m, self.drops.xy[self.drops.edge], self.conf.frontal_edge
+            )
             log.debug("frontal edge line: %s", "fitted" if self.frontal_edge.fitted else "square")
         elif not self.frontal.active:
             self.frontal_edge = None
@@ -298,16 +339,18 @@ class ClassicalController:
     def _remember(self, obs: CurbObservation, scan, pose: Pose2D, t_s: float) -> None:
         """Add the scan's drop points and (``obstacle_memory``) its raised obstacles' hit points to the
         memories (odometry frame: ``pose`` is :attr:`odometry_pose`)."""
-        drops = [(o.x_m, y, o.edge, o.drop_side) for o in obs.negative
-                 for y in (o.lateral_min_m, o.y_m, o.lateral_max_m)]
+        drops = [
+            (o.x_m, y, o.edge, o.drop_side) for o in obs.negative for y in (o.lateral_min_m, o.y_m, o.lateral_max_m)
+        ]
         d = np.asarray(drops, dtype=float).reshape(-1, 4)
         self.drops.update(d[:, :2], d[:, 2] > 0.5, pose, t_s, drop_side=d[:, 3])
         if not self.conf.obstacle_memory:
             return
         pts = [self._hit_points(scan, o) for o in obs.positive]
         edge = [np.full(len(p), o.edge) for p, o in zip(pts, obs.positive, strict=True)]
-        self.obstacles.update(np.vstack([np.empty((0, 2)), *pts]), np.concatenate([np.empty(0, bool), *edge]),
-                              pose, t_s)
+        self.obstacles.update(
+            np.vstack([np.empty((0, 2)), *pts]), np.concatenate([np.empty(0, bool), *edge]), pose, t_s
+        )
 
     def _hit_points(self, scan, o) -> np.ndarray:
         """Body-frame (x, y) m of the beams of obstacle ``o`` that returned from within the laser's range."""
@@ -338,8 +381,10 @@ class ClassicalController:
         near = np.hypot(bx, by) <= self.conf.drop_memory_m
         if ahead_only:
             near &= bx > 0.0
-        out.extend(Hazard("negative", float(x), float(y), float(y), float(y), True, int(side))
-                   for x, y, side in zip(bx[near], by[near], sides[near], strict=True))
+        out.extend(
+            Hazard("negative", float(x), float(y), float(y), float(y), True, int(side))
+            for x, y, side in zip(bx[near], by[near], sides[near], strict=True)
+        )
         return tuple(out)
 
     def obstacle_hazards(self) -> tuple[Hazard, ...]:
@@ -349,8 +394,10 @@ class ClassicalController:
             return ()
         bx, by = self.obstacles.body(self.odometry_pose)
         near = np.hypot(bx, by) <= self.conf.obstacle_memory_m
-        return tuple(Hazard("positive", float(x), float(y), float(y), float(y), bool(e))
-                     for x, y, e in zip(bx[near], by[near], self.obstacles.edge[near], strict=True))
+        return tuple(
+            Hazard("positive", float(x), float(y), float(y), float(y), bool(e))
+            for x, y, e in zip(bx[near], by[near], self.obstacles.edge[near], strict=True)
+        )
 
     def _joystick_events(self, frame: Frame, pose: Pose2D) -> None:
         """§C.3: a touch advances 3 points; the end of a semi-autonomous excursion rejoins ahead."""
@@ -383,8 +430,9 @@ class ClassicalController:
                 self.plan_fault = f"{type(e).__name__}: {e}"
                 self.plan_faults += 1
                 if fault is None:  # once per run of failing ticks, not at 10 Hz
-                    log.warning("detour planning failed, keeping the route (reactive reflexes only): %s",
-                                self.plan_fault)
+                    log.warning(
+                        "detour planning failed, keeping the route (reactive reflexes only): %s", self.plan_fault
+                    )
         if self.frontal.active and self._frontal_x() <= stop_distance_m(c.arbiter) + 0.05:
             self.nav.take_corner(pose)  # held short of an outer corner's edge: the corner is here
         cmd = self.nav.step(pose, t_s)
@@ -408,8 +456,9 @@ class ClassicalController:
             xy = (pose.x_m + cs * o.x_m - sn * yc, pose.y_m + sn * o.x_m + cs * yc)
             right = -obs.den1.y_m if obs.den1.y_m is not None else math.inf
             left = obs.den2.y_m if obs.den2.y_m is not None else math.inf
-            plan = avoid_far_obstacle(self.nav.points, self.nav.current_index, xy, radius, right, left,
-                                      c.scanner.half_width_m, c.plan)
+            plan = avoid_far_obstacle(
+                self.nav.points, self.nav.current_index, xy, radius, right, left, c.scanner.half_width_m, c.plan
+            )
             if isinstance(plan, Blocked):
                 if plan.reason.startswith("no room"):
                     self.blocked = plan

@@ -75,9 +75,17 @@ class ControllerConf:
             raise ConfigError(f"ControllerConf.mode must be one of {', '.join(MODES)}, got {self.mode!r}")
         if self.path not in ("plan", "route"):
             raise ConfigError(f"ControllerConf.path must be 'plan' or 'route', got {self.path!r}")
-        for name in ("laser_max_age_s", "wait_first_fix_s", "touch_m", "drop_memory_travel_m",
-                     "drop_memory_m", "edge_memory_s", "obstacle_memory_travel_m", "obstacle_memory_m",
-                     "obstacle_memory_s"):
+        for name in (
+            "laser_max_age_s",
+            "wait_first_fix_s",
+            "touch_m",
+            "drop_memory_travel_m",
+            "drop_memory_m",
+            "edge_memory_s",
+            "obstacle_memory_travel_m",
+            "obstacle_memory_m",
+            "obstacle_memory_s",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"ControllerConf.{name} must be a finite number >= 0, got {value!r}")

@@ -129,8 +129,11 @@ class ChairConfig:
     @property
     def mode(self) -> str:
         """The control mode (the classical conf's; other controllers may have their own)."""
-        return str(self.controller.params.get("mode", self.controller.classical.mode)) \
-            if self.controller.name != "classical" else self.controller.classical.mode
+        return (
+            str(self.controller.params.get("mode", self.controller.classical.mode))
+            if self.controller.name != "classical"
+            else self.controller.classical.mode
+        )
 
 
 def release_stop_distance_m(limiter: LimiterConf) -> float:
@@ -158,5 +161,13 @@ def load_chair_config(path: str | Path, **overrides: Any) -> ChairConfig:
     return config
 
 
-__all__ = ["ChairConfig", "ControllerChoice", "DevicesConf", "LogConf", "RouteConf", "StartConf",
-           "load_chair_config", "release_stop_distance_m"]
+__all__ = [
+    "ChairConfig",
+    "ControllerChoice",
+    "DevicesConf",
+    "LogConf",
+    "RouteConf",
+    "StartConf",
+    "load_chair_config",
+    "release_stop_distance_m",
+]

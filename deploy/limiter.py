@@ -57,9 +57,17 @@ class LimiterConf:
     emergency_alpha_rad_s2: float = 3.0
 
     def __post_init__(self) -> None:
-        for name in ("dt_s", "v_max_m_s", "a_max_m_s2", "jerk_max_m_s3", "omega_max_rad_s",
-                     "alpha_max_rad_s2", "jerk_omega_max_rad_s3", "emergency_decel_m_s2",
-                     "emergency_alpha_rad_s2"):
+        for name in (
+            "dt_s",
+            "v_max_m_s",
+            "a_max_m_s2",
+            "jerk_max_m_s3",
+            "omega_max_rad_s",
+            "alpha_max_rad_s2",
+            "jerk_omega_max_rad_s3",
+            "emergency_decel_m_s2",
+            "emergency_alpha_rad_s2",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"LimiterConf.{name} must be a positive number, got {value!r}")
@@ -136,10 +144,15 @@ class CommandLimiter:
 
     def __init__(self, conf: LimiterConf | None = None):
         self.conf = c = conf or LimiterConf()
-        self.v = _Axis(-c.v_reverse_max_m_s, c.v_max_m_s, c.a_max_m_s2, c.jerk_max_m_s3,
-                       c.emergency_decel_m_s2, c.dt_s)
-        self.w = _Axis(-c.omega_max_rad_s, c.omega_max_rad_s, c.alpha_max_rad_s2, c.jerk_omega_max_rad_s3,
-                       c.emergency_alpha_rad_s2, c.dt_s)
+        self.v = _Axis(-c.v_reverse_max_m_s, c.v_max_m_s, c.a_max_m_s2, c.jerk_max_m_s3, c.emergency_decel_m_s2, c.dt_s)
+        self.w = _Axis(
+            -c.omega_max_rad_s,
+            c.omega_max_rad_s,
+            c.alpha_max_rad_s2,
+            c.jerk_omega_max_rad_s3,
+            c.emergency_alpha_rad_s2,
+            c.dt_s,
+        )
         self.clipped = 0
         """Ticks where the output differed from the (finite) request."""
         self.non_finite = 0

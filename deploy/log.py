@@ -54,41 +54,124 @@ LOG_VERSION = 2
 _NUM = {"type": ["number", "string"]}
 _OPT_NUM = {"type": ["number", "string", "null"]}
 _CMD = {"type": "object", "properties": {"v_m_s": _NUM, "omega_rad_s": _NUM, "source": {"type": "string"}}}
-_GPS_FIELDS = ("t_s", "utc_s", "date", "lat_deg", "lon_deg", "alt_m", "geoid_sep_m", "quality", "fix_mode",
-               "num_sats", "hdop", "pdop", "vdop", "speed_m_s", "course_deg", "hpe_m", "vpe_m", "epe_m")
+_GPS_FIELDS = (
+    "t_s",
+    "utc_s",
+    "date",
+    "lat_deg",
+    "lon_deg",
+    "alt_m",
+    "geoid_sep_m",
+    "quality",
+    "fix_mode",
+    "num_sats",
+    "hdop",
+    "pdop",
+    "vdop",
+    "speed_m_s",
+    "course_deg",
+    "hpe_m",
+    "vpe_m",
+    "epe_m",
+)
 SCHEMAS: dict[str, dict] = {
-    "/session": {"type": "object", "title": "wheelnav.Session", "properties": {
-        "version": {"type": "integer"}, "config": {"type": "object"}, "controller": {"type": "string"},
-        "policy": {"type": ["string", "null"]}, "route": {"type": "object"}, "start": {"type": "object"},
-        "t0_s": _NUM}},
-    "/frame": {"type": "object", "title": "wheelnav.Frame", "properties": {
-        "t_s": _NUM,
-        "odometry": {"type": "object", "properties": {
-            "t_s": _NUM, "v_m_s": _NUM, "omega_rad_s": _NUM, "dt_s": _NUM,
-            "left_ticks": {"type": "integer"}, "right_ticks": {"type": "integer"}}},
-        "joystick": {"type": "object", "properties": {"t_s": _NUM, "forward": _NUM, "turn": _NUM}},
-        "gps": {"type": ["object", "null"], "properties": {
-            **{k: _OPT_NUM for k in _GPS_FIELDS}, "date": {"type": ["string", "null"]}}},
-        "laser": {"type": ["object", "null"], "properties": {
-            "t_s": _NUM, "max_range_m": _NUM, "angle_min_rad": _NUM, "angle_increment_rad": _NUM,
-            "ranges_mm": {"type": "array", "items": {"type": ["integer", "null"]},
-                          "description": "ranges in mm, rounded (null: not finite)"},
-            "ranges_f64": {"type": "string", "contentEncoding": "base64",
-                           "description": "exact ranges (m), little-endian float64, when ranges_mm*0.001 "
-                                          "is not exact"},
-            "angles_f64": {"type": "string", "contentEncoding": "base64",
-                           "description": "exact beam angles (rad), little-endian float64"}}},
-        "estop": {"type": "boolean"}}},
-    "/tick": {"type": "object", "title": "wheelnav.Tick", "properties": {
-        "t_s": _NUM, "index": {"type": "integer"}, "late_s": _NUM, "overruns": {"type": "integer"},
-        "raw": _CMD, "sent": _CMD, "wheels": {"type": "array", "items": {"type": "integer"}},
-        "decision": {"type": "object", "properties": {
-            "state": {"type": "string"}, "stop": {"type": "boolean"}, "brake": {"type": "boolean"},
-            "speed_cap_m_s": _OPT_NUM, "gps_usable": {"type": "boolean"}, "reset_motion": {"type": "boolean"},
-            "reasons": {"type": "array", "items": {"type": "string"}}}}}},
-    "/health": {"type": "object", "title": "wheelnav.HealthEvent", "properties": {
-        "t_s": _NUM, "source": {"type": "string"}, "event": {"type": "string"}, "ok": {"type": "boolean"},
-        "detail": {"type": "string"}}},
+    "/session": {
+        "type": "object",
+        "title": "wheelnav.Session",
+        "properties": {
+            "version": {"type": "integer"},
+            "config": {"type": "object"},
+            "controller": {"type": "string"},
+            "policy": {"type": ["string", "null"]},
+            "route": {"type": "object"},
+            "start": {"type": "object"},
+            "t0_s": _NUM,
+        },
+    },
+    "/frame": {
+        "type": "object",
+        "title": "wheelnav.Frame",
+        "properties": {
+            "t_s": _NUM,
+            "odometry": {
+                "type": "object",
+                "properties": {
+                    "t_s": _NUM,
+                    "v_m_s": _NUM,
+                    "omega_rad_s": _NUM,
+                    "dt_s": _NUM,
+                    "left_ticks": {"type": "integer"},
+                    "right_ticks": {"type": "integer"},
+                },
+            },
+            "joystick": {"type": "object", "properties": {"t_s": _NUM, "forward": _NUM, "turn": _NUM}},
+            "gps": {
+                "type": ["object", "null"],
+                "properties": {**{k: _OPT_NUM for k in _GPS_FIELDS}, "date": {"type": ["string", "null"]}},
+            },
+            "laser": {
+                "type": ["object", "null"],
+                "properties": {
+                    "t_s": _NUM,
+                    "max_range_m": _NUM,
+                    "angle_min_rad": _NUM,
+                    "angle_increment_rad": _NUM,
+                    "ranges_mm": {
+                        "type": "array",
+                        "items": {"type": ["integer", "null"]},
+                        "description": "ranges in mm, rounded (null: not finite)",
+                    },
+                    "ranges_f64": {
+                        "type": "string",
+                        "contentEncoding": "base64",
+                        "description": "exact ranges (m), little-endian float64, when ranges_mm*0.001 is not exact",
+                    },
+                    "angles_f64": {
+                        "type": "string",
+                        "contentEncoding": "base64",
+                        "description": "exact beam angles (rad), little-endian float64",
+                    },
+                },
+            },
+            "estop": {"type": "boolean"},
+        },
+    },
+    "/tick": {
+        "type": "object",
+        "title": "wheelnav.Tick",
+        "properties": {
+            "t_s": _NUM,
+            "index": {"type": "integer"},
+            "late_s": _NUM,
+            "overruns": {"type": "integer"},
+            "raw": _CMD,
+            "sent": _CMD,
+            "wheels": {"type": "array", "items": {"type": "integer"}},
+            "decision": {
+                "type": "object",
+                "properties": {
+                    "state": {"type": "string"},
+                    "stop": {"type": "boolean"},
+                    "brake": {"type": "boolean"},
+                    "speed_cap_m_s": _OPT_NUM,
+                    "gps_usable": {"type": "boolean"},
+                    "reset_motion": {"type": "boolean"},
+                    "reasons": {"type": "array", "items": {"type": "string"}},
+                },
+            },
+        },
+    },
+    "/health": {
+        "type": "object",
+        "title": "wheelnav.HealthEvent",
+        "properties": {
+            "t_s": _NUM,
+            "source": {"type": "string"},
+            "event": {"type": "string"},
+            "ok": {"type": "boolean"},
+            "detail": {"type": "string"},
+        },
+    },
 }
 TOPICS = tuple(SCHEMAS)
 
@@ -142,8 +225,11 @@ def _angles(a: np.ndarray) -> dict:
     key = a.tobytes()
     if key != _ANGLES[0]:
         inc = float(a[1] - a[0]) if a.size > 1 else 0.0
-        _ANGLES[1] = {"angle_min_rad": float(a[0]) if a.size else 0.0, "angle_increment_rad": inc,
-                      "angles_f64": _b64_f64(a)}
+        _ANGLES[1] = {
+            "angle_min_rad": float(a[0]) if a.size else 0.0,
+            "angle_increment_rad": inc,
+            "angles_f64": _b64_f64(a),
+        }
         _ANGLES[0] = key
     return _ANGLES[1]
 
@@ -167,8 +253,12 @@ def scan_to_dict(s: LaserScan) -> dict:
 
 def scan_from_dict(s: dict) -> LaserScan:
     if "ranges_m" in s:  # log version 1
-        return LaserScan(float(s["t_s"]), np.array([float(v) for v in s["angles_rad"]]),
-                         np.array([float(v) for v in s["ranges_m"]]), float(s["max_range_m"]))
+        return LaserScan(
+            float(s["t_s"]),
+            np.array([float(v) for v in s["angles_rad"]]),
+            np.array([float(v) for v in s["ranges_m"]]),
+            float(s["max_range_m"]),
+        )
     if "ranges_f64" in s:
         ranges = _f64_b64(s["ranges_f64"])
     else:
@@ -188,8 +278,14 @@ def frame_to_dict(f: Frame, laser: bool = True) -> dict:
     o, j = f.odometry, f.joystick
     out = {
         "t_s": f.t_s,
-        "odometry": {"t_s": o.t_s, "v_m_s": o.v_m_s, "omega_rad_s": o.omega_rad_s, "dt_s": o.dt_s,
-                     "left_ticks": int(o.left_ticks), "right_ticks": int(o.right_ticks)},
+        "odometry": {
+            "t_s": o.t_s,
+            "v_m_s": o.v_m_s,
+            "omega_rad_s": o.omega_rad_s,
+            "dt_s": o.dt_s,
+            "left_ticks": int(o.left_ticks),
+            "right_ticks": int(o.right_ticks),
+        },
         "joystick": {"t_s": j.t_s, "forward": j.forward, "turn": j.turn},
         "gps": None if f.gps is None else {k: getattr(f.gps, k) for k in _GPS_FIELDS},
         "laser": None,
@@ -202,8 +298,14 @@ def frame_to_dict(f: Frame, laser: bool = True) -> dict:
 
 def frame_from_dict(d: dict) -> Frame:
     o, j = d["odometry"], d["joystick"]
-    odo = Odometry(float(o["t_s"]), float(o["v_m_s"]), float(o["omega_rad_s"]), float(o["dt_s"]),
-                   int(o["left_ticks"]), int(o["right_ticks"]))
+    odo = Odometry(
+        float(o["t_s"]),
+        float(o["v_m_s"]),
+        float(o["omega_rad_s"]),
+        float(o["dt_s"]),
+        int(o["left_ticks"]),
+        int(o["right_ticks"]),
+    )
     joy = Joystick(float(j["t_s"]), float(j["forward"]), float(j["turn"]))
     gps = None
     if d.get("gps") is not None:
@@ -243,11 +345,13 @@ class LogWriter:
             self._fh = open(self.path, "wb")  # noqa: SIM115 (closed in close())
         except OSError as exc:
             raise LogError(f"{self.path}: cannot write the log ({exc.strerror})") from exc
-        compression = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                       "none": CompressionType.NONE}[self.conf.compression]
+        compression = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[
+            self.conf.compression
+        ]
         if not hasattr(Writer, "flush"):
-            raise LogError("the installed mcap package has no Writer.flush (needed for crash safety): "
-                           "pip install -U mcap")
+            raise LogError(
+                "the installed mcap package has no Writer.flush (needed for crash safety): pip install -U mcap"
+            )
         self._w = Writer(self._fh, chunk_size=self.conf.chunk_size, compression=compression)
         self._w.start(profile="", library="wheelnav")
         self._channels: dict[str, int] = {}

@@ -126,8 +126,7 @@ def make_classical(choice: ControllerChoice):
     from classic.controller import ClassicalController
 
     if choice.params:
-        raise ConfigError("controller.params: the classical controller takes its settings under "
-                          "controller.classical")
+        raise ConfigError("controller.params: the classical controller takes its settings under controller.classical")
     return ClassicalController(choice.classical)
 
 
@@ -166,14 +165,22 @@ def resolve_start(config: ChairConfig, route: Route, controller) -> Pose2D:
 
 
 def route_to_dict(route: Route) -> dict:
-    return {"name": route.name, "lat_deg": route.lat_deg.tolist(), "lon_deg": route.lon_deg.tolist(),
-            "datum_deg": None if route.datum_deg is None else list(route.datum_deg)}
+    return {
+        "name": route.name,
+        "lat_deg": route.lat_deg.tolist(),
+        "lon_deg": route.lon_deg.tolist(),
+        "datum_deg": None if route.datum_deg is None else list(route.datum_deg),
+    }
 
 
 def route_from_dict(d: dict) -> Route:
     datum = d.get("datum_deg")
-    return Route([float(v) for v in d["lat_deg"]], [float(v) for v in d["lon_deg"]], d.get("name", ""),
-                 None if datum is None else (float(datum[0]), float(datum[1])))
+    return Route(
+        [float(v) for v in d["lat_deg"]],
+        [float(v) for v in d["lon_deg"]],
+        d.get("name", ""),
+        None if datum is None else (float(datum[0]), float(datum[1])),
+    )
 
 
 def merge_odometry(samples: list[Odometry]) -> Odometry | None:
@@ -195,9 +202,16 @@ def merge_odometry(samples: list[Odometry]) -> Odometry | None:
 class Runtime:
     """The 10 Hz loop (module doc). ``route``/``start`` default to the config's."""
 
-    def __init__(self, config: ChairConfig, devices: Devices, controller, clock: Clock,
-                 log_writer: LogWriter | None = None, route: Route | None = None,
-                 start: Pose2D | None = None):
+    def __init__(
+        self,
+        config: ChairConfig,
+        devices: Devices,
+        controller,
+        clock: Clock,
+        log_writer: LogWriter | None = None,
+        route: Route | None = None,
+        start: Pose2D | None = None,
+    ):
         self.config = config
         self.devices = devices
         self.controller = controller
@@ -226,10 +240,19 @@ class Runtime:
         self.sent = Command.stop("start")
         self.frame: Frame | None = None
         if self.log is not None:
-            self.log.write("/session", self.t0_s, {
-                "version": LOG_VERSION, "config": to_mapping(config), "controller": config.controller.name,
-                "policy": config.controller.policy, "route": route_to_dict(self.route),
-                "start": dataclasses.asdict(self.start), "t0_s": self.t0_s})
+            self.log.write(
+                "/session",
+                self.t0_s,
+                {
+                    "version": LOG_VERSION,
+                    "config": to_mapping(config),
+                    "controller": config.controller.name,
+                    "policy": config.controller.policy,
+                    "route": route_to_dict(self.route),
+                    "start": dataclasses.asdict(self.start),
+                    "t0_s": self.t0_s,
+                },
+            )
 
     # -- control from outside (signal handlers, UI) ---------------------------------------------------
     def request_estop(self) -> None:
@@ -262,11 +285,19 @@ class Runtime:
         self._health_events(now, health)
         estop = self._software_estop or (d.estop is not None and bool(d.estop.pressed(now)))
         estimate = getattr(self.controller, "estimate", None)
-        decision = self.safety.update(SafetyInputs(
-            now, {k: h.ok for k, h in health.items()}, self._joy,
-            None if self._scan is None else self._scan.t_s, fix, new_odo, estop,
-            estimate if isinstance(estimate, Estimate) else None,
-            None if self._scan is None else self._scan.ranges_m))
+        decision = self.safety.update(
+            SafetyInputs(
+                now,
+                {k: h.ok for k, h in health.items()},
+                self._joy,
+                None if self._scan is None else self._scan.t_s,
+                fix,
+                new_odo,
+                estop,
+                estimate if isinstance(estimate, Estimate) else None,
+                None if self._scan is None else self._scan.ranges_m,
+            )
+        )
         self.decision = decision
         joystick = self._joy if self._joy is not None else Joystick(now, 0.0, 0.0)
         frame = Frame(now, self._odo, joystick, fix if decision.gps_usable else None, self._scan, estop)
@@ -292,16 +323,30 @@ class Runtime:
         self.sent = sent
         self.ticks += 1
         if decision.state != self._state:
-            self._event(now, "safety", decision.state, decision.state in ("run", "idle", "degraded"),
-                        "; ".join(decision.reasons))
+            self._event(
+                now,
+                "safety",
+                decision.state,
+                decision.state in ("run", "idle", "degraded"),
+                "; ".join(decision.reasons),
+            )
             self._state = decision.state
         if self.log is not None:
             self.log.write("/frame", now, frame_to_dict(frame, self.config.log.laser))
-            self.log.write("/tick", now, {
-                "t_s": now, "index": self.ticks, "late_s": late_s, "overruns": self.overruns,
-                "raw": command_to_dict(raw), "sent": command_to_dict(sent),
-                "wheels": [int(w) for w in wheels] if wheels is not None else [],
-                "decision": decision_to_dict(decision)})
+            self.log.write(
+                "/tick",
+                now,
+                {
+                    "t_s": now,
+                    "index": self.ticks,
+                    "late_s": late_s,
+                    "overruns": self.overruns,
+                    "raw": command_to_dict(raw),
+                    "sent": command_to_dict(sent),
+                    "wheels": [int(w) for w in wheels] if wheels is not None else [],
+                    "decision": decision_to_dict(decision),
+                },
+            )
             self.log.maybe_flush(now, self.period_s)
         return sent
 
@@ -328,9 +373,14 @@ class Runtime:
             nominal = anchor + k * period
             if end > nominal:
                 self.overruns += 1
-                self._event(end, "loop", "overrun", False,
-                            f"tick {self.ticks} took {end - due:.3f} s (period {period:.3f} s); "
-                            f"next tick {end - nominal:.3f} s late")
+                self._event(
+                    end,
+                    "loop",
+                    "overrun",
+                    False,
+                    f"tick {self.ticks} took {end - due:.3f} s (period {period:.3f} s); "
+                    f"next tick {end - nominal:.3f} s late",
+                )
                 anchor, k = end, 0
         if duration_s is not None and not self._stop_requested:
             clock.sleep(start + duration_s - clock.now())  # the last period, so runs chain seamlessly
@@ -343,15 +393,26 @@ class Runtime:
         finally:
             self.devices.close()
             if self.log is not None:
-                self._event(now, "loop", "shutdown", True,
-                            f"{self.ticks} ticks, {self.overruns} overruns, {self.controller_errors} errors")
+                self._event(
+                    now,
+                    "loop",
+                    "shutdown",
+                    True,
+                    f"{self.ticks} ticks, {self.overruns} overruns, {self.controller_errors} errors",
+                )
                 self.log.close()
 
     def summary(self) -> dict:
-        return {"ticks": self.ticks, "overruns": self.overruns, "max_late_s": self.max_late_s,
-                "controller_errors": self.controller_errors, "limiter_clipped": self.limiter.clipped,
-                "state": self._state, "gps_jumps": self.safety.gps.jumps,
-                "log_dropped": 0 if self.log is None else self.log.dropped}
+        return {
+            "ticks": self.ticks,
+            "overruns": self.overruns,
+            "max_late_s": self.max_late_s,
+            "controller_errors": self.controller_errors,
+            "limiter_clipped": self.limiter.clipped,
+            "state": self._state,
+            "gps_jumps": self.safety.gps.jumps,
+            "log_dropped": 0 if self.log is None else self.log.dropped,
+        }
 
     # -- internals ------------------------------------------------------------------------------------
     def _health_events(self, now: float, health: dict) -> None:
@@ -363,14 +424,20 @@ class Runtime:
     def _event(self, now: float, source: str, event: str, ok: bool, detail: str) -> None:
         (log.info if ok else log.warning)("%s: %s %s", source, event, detail)
         if self.log is not None:
-            self.log.write("/health", now, {"t_s": now, "source": source, "event": event, "ok": ok,
-                                            "detail": detail})
+            self.log.write("/health", now, {"t_s": now, "source": source, "event": event, "ok": ok, "detail": detail})
 
 
 def decision_to_dict(d: Decision) -> dict:
     """``dataclasses.asdict(d)`` without its deep-copy walk (flat fields, a tuple of strings)."""
-    return {"state": d.state, "stop": d.stop, "brake": d.brake, "speed_cap_m_s": d.speed_cap_m_s,
-            "gps_usable": d.gps_usable, "reset_motion": d.reset_motion, "reasons": list(d.reasons)}
+    return {
+        "state": d.state,
+        "stop": d.stop,
+        "brake": d.brake,
+        "speed_cap_m_s": d.speed_cap_m_s,
+        "gps_usable": d.gps_usable,
+        "reset_motion": d.reset_motion,
+        "reasons": list(d.reasons),
+    }
 
 
 def config_from_session(session: dict) -> ChairConfig:
@@ -432,9 +499,14 @@ def replay(contents, controller: str | None = None, policy: str | None = None) -
         if sent != logged_sent:
             sent_bad += 1
         if first is None and (raw != logged_raw or sent != logged_sent):
-            first = {"index": i, "t_s": frame.t_s, "raw": dataclasses.asdict(raw),
-                     "logged_raw": dataclasses.asdict(logged_raw), "sent": dataclasses.asdict(sent),
-                     "logged_sent": dataclasses.asdict(logged_sent)}
+            first = {
+                "index": i,
+                "t_s": frame.t_s,
+                "raw": dataclasses.asdict(raw),
+                "logged_raw": dataclasses.asdict(logged_raw),
+                "sent": dataclasses.asdict(sent),
+                "logged_sent": dataclasses.asdict(logged_sent),
+            }
     return ReplayResult(choice.name, n, raw_bad, sent_bad, dv, dw, first, contents.truncated)
 
 

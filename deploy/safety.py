@@ -96,15 +96,26 @@ class SafetyConf:
     """How a fix's σ is read (HPE / HDOP / default: classic.localization.gps_sigma_m)."""
 
     def __post_init__(self) -> None:
-        for name in ("startup_neutral_s", "laser_max_age_s", "gps_max_age_s", "gps_max_hdop",
-                     "gps_jump_sigmas", "gps_jump_slack_m", "gps_recover_s", "degraded_speed_m_s",
-                     "max_position_sigma_m", "max_dead_reckoning_s", "release_stop_distance_m"):
+        for name in (
+            "startup_neutral_s",
+            "laser_max_age_s",
+            "gps_max_age_s",
+            "gps_max_hdop",
+            "gps_jump_sigmas",
+            "gps_jump_slack_m",
+            "gps_recover_s",
+            "degraded_speed_m_s",
+            "max_position_sigma_m",
+            "max_dead_reckoning_s",
+            "release_stop_distance_m",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"SafetyConf.{name} must be a finite number >= 0, got {value!r}")
         if not (isinstance(self.laser_frozen_repeats, int) and self.laser_frozen_repeats >= 0):
-            raise ConfigError(f"SafetyConf.laser_frozen_repeats must be an integer >= 0, "
-                              f"got {self.laser_frozen_repeats!r}")
+            raise ConfigError(
+                f"SafetyConf.laser_frozen_repeats must be an integer >= 0, got {self.laser_frozen_repeats!r}"
+            )
         if not 0.0 <= self.deadband < 1.0:
             raise ConfigError(f"SafetyConf.deadband must be in [0, 1), got {self.deadband}")
         if self.gps_route_gate_m is not None and not self.gps_route_gate_m > 0:
@@ -248,8 +259,9 @@ def position_sigma_m(estimate: Estimate) -> float:
 class SafetySupervisor:
     """``update(inputs) -> Decision`` every tick; ``mode``: the controller's (manual, autonomous ...)."""
 
-    def __init__(self, conf: SafetyConf | None = None, mode: str = "autonomous",
-                 route_xy_m: np.ndarray | None = None, frame=None):
+    def __init__(
+        self, conf: SafetyConf | None = None, mode: str = "autonomous", route_xy_m: np.ndarray | None = None, frame=None
+    ):
         self.conf = conf or SafetyConf()
         self.mode = mode
         self.deadman = self.conf.deadman == "on" or (self.conf.deadman == "auto" and mode == "manual")
@@ -293,8 +305,11 @@ class SafetySupervisor:
         self._drive_was_ok = drive_ok
         laser_age = math.inf if inp.laser_t_s is None else t - inp.laser_t_s
         if laser_age > c.laser_max_age_s or not inp.health_ok.get("laser", False):
-            stops.append(f"laser stale ({laser_age:.2f} s > {c.laser_max_age_s:.2f} s)"
-                         if laser_age > c.laser_max_age_s else "laser not healthy")
+            stops.append(
+                f"laser stale ({laser_age:.2f} s > {c.laser_max_age_s:.2f} s)"
+                if laser_age > c.laser_max_age_s
+                else "laser not healthy"
+            )
             brake = True
         if self._frozen(inp):
             stops.append(f"laser frozen ({self.scan_repeats + 1} identical scans)")
@@ -305,8 +320,7 @@ class SafetySupervisor:
             sigma = position_sigma_m(inp.estimate)
             if sigma > c.max_position_sigma_m:
                 stops.append(f"position sigma {sigma:.2f} m > {c.max_position_sigma_m:.2f} m")
-        elif degraded and self._gps_bad_since is not None \
-                and t - self._gps_bad_since > c.max_dead_reckoning_s:
+        elif degraded and self._gps_bad_since is not None and t - self._gps_bad_since > c.max_dead_reckoning_s:
             stops.append(f"dead reckoning for more than {c.max_dead_reckoning_s:.0f} s")
 
         if inp.estop:
@@ -336,15 +350,19 @@ class SafetySupervisor:
             return self._out(Decision("stop", True, brake, 0.0, usable, reset, tuple(stops)))
         if self.holding:
             if not settled:
-                return self._out(Decision("hold", True, False, 0.0, usable, False,
-                                          ("faults cleared: stick to neutral to resume",)))
+                return self._out(
+                    Decision("hold", True, False, 0.0, usable, False, ("faults cleared: stick to neutral to resume",))
+                )
             self.holding = False
             log.info("faults cleared and stick neutral: motion allowed")
         if self.deadman and neutral:
             return self._out(Decision("idle", True, False, 0.0, usable, False, ("stick released",)))
         if degraded:
-            return self._out(Decision("degraded", False, False, c.degraded_speed_m_s, usable, False,
-                                      (f"GPS: {gps_why or 'recovering'}",)))
+            return self._out(
+                Decision(
+                    "degraded", False, False, c.degraded_speed_m_s, usable, False, (f"GPS: {gps_why or 'recovering'}",)
+                )
+            )
         return self._out(Decision("run", False, False, None, usable, False, ()))
 
     def _frozen(self, inp: SafetyInputs) -> bool:

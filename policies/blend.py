@@ -53,8 +53,11 @@ class SharedPolicy(Policy):
         obs = self.core.observe(frame)
         cmd = self.core.command(self.act(obs))
         d = self.core.last_decision
-        self._info = {"alpha": self.core.last_blend.alpha, "shield": self.core.shield_active,
-                      "active": d.active if d is not None else "blend"}
+        self._info = {
+            "alpha": self.core.last_blend.alpha,
+            "shield": self.core.shield_active,
+            "active": d.active if d is not None else "blend",
+        }
         return cmd
 
     def step_info(self) -> dict[str, Any]:
@@ -66,8 +69,14 @@ class BlendPolicy(SharedPolicy):
 
     name = "blend"
 
-    def __init__(self, alpha: float = 0.5, arbitration: Literal["fixed", "confidence"] = "fixed",
-                 c_low: float = 0.3, c_high: float = 0.9, conf: SharedConf | None = None):
+    def __init__(
+        self,
+        alpha: float = 0.5,
+        arbitration: Literal["fixed", "confidence"] = "fixed",
+        c_low: float = 0.3,
+        c_high: float = 0.9,
+        conf: SharedConf | None = None,
+    ):
         if not 0.0 <= alpha <= 1.0:
             raise ConfigError(f"BlendPolicy alpha must be in [0, 1], got {alpha!r}")
         if arbitration not in ("fixed", "confidence"):

@@ -50,8 +50,10 @@ class BrakingModel(ResidualModel):
         self.conf = conf or BrakeConf()
         self.contract = contract or ContractConf()
         if self.conf.dv_m_s > self.contract.dv_max_m_s:
-            raise ConfigError(f"BrakeConf.dv_m_s {self.conf.dv_m_s} exceeds the contract's residual bound "
-                              f"{self.contract.dv_max_m_s} m/s")
+            raise ConfigError(
+                f"BrakeConf.dv_m_s {self.conf.dv_m_s} exceeds the contract's residual bound "
+                f"{self.contract.dv_max_m_s} m/s"
+            )
         self.spec = action_spec(self.contract, ResidualConf(deadband=self.contract.deadband))
         self.path = Path("brake-near-hazards")
 

@@ -92,8 +92,7 @@ def decode_action(action, conf: ContractConf) -> Blend:
     if a.shape != (3,) or not np.all(np.isfinite(a)):
         raise ConfigError(f"shared-control action must be 3 finite numbers, got {action!r}")
     a = np.clip(a, -1.0, 1.0)
-    return Blend(0.5 * (float(a[0]) + 1.0), float(a[1]) * conf.dv_max_m_s,
-                 float(a[2]) * conf.domega_max_rad_s)
+    return Blend(0.5 * (float(a[0]) + 1.0), float(a[1]) * conf.dv_max_m_s, float(a[2]) * conf.domega_max_rad_s)
 
 
 def encode_action(alpha: float, dv_m_s: float, domega_rad_s: float, conf: ContractConf) -> np.ndarray:
@@ -102,14 +101,12 @@ def encode_action(alpha: float, dv_m_s: float, domega_rad_s: float, conf: Contra
         raise ConfigError(f"alpha must be in [0, 1], got {alpha!r}")
     if abs(dv_m_s) > conf.dv_max_m_s or abs(domega_rad_s) > conf.domega_max_rad_s:
         raise ConfigError("residual beyond the contract's bounds")
-    return np.array([2.0 * alpha - 1.0, dv_m_s / conf.dv_max_m_s, domega_rad_s / conf.domega_max_rad_s],
-                    np.float32)
+    return np.array([2.0 * alpha - 1.0, dv_m_s / conf.dv_max_m_s, domega_rad_s / conf.domega_max_rad_s], np.float32)
 
 
 @functools.lru_cache(maxsize=8)
 def _stick_conf(conf: ContractConf) -> ArbiterConf:
-    return ArbiterConf(deadband=conf.deadband, v_full_m_s=conf.v_full_m_s,
-                       omega_full_rad_s=conf.omega_full_rad_s)
+    return ArbiterConf(deadband=conf.deadband, v_full_m_s=conf.v_full_m_s, omega_full_rad_s=conf.omega_full_rad_s)
 
 
 def user_command(joystick: Joystick | None, conf: ContractConf) -> Command:
@@ -148,9 +145,19 @@ def shield(ctl: ClassicalController, frame: Frame, command: Command, drops=None)
     laser_ok = ctl.decision is None or ctl.decision.active != "no_laser"
     if drops is None:  # the same hazards the controller's step() gives its own arbitration
         drops = ctl.drop_hazards(ahead_only=False)
-    return arbitrate("semi_autonomous", None, command, ctl.curb, c.arbiter, c.curb, c.scanner,
-                     estop=frame.estop, extra_hazards=drops, guard_hazards=ctl.guard_hazards,
-                     laser_ok=laser_ok)
+    return arbitrate(
+        "semi_autonomous",
+        None,
+        command,
+        ctl.curb,
+        c.arbiter,
+        c.curb,
+        c.scanner,
+        estop=frame.estop,
+        extra_hazards=drops,
+        guard_hazards=ctl.guard_hazards,
+        laser_ok=laser_ok,
+    )
 
 
 # ------------------------------------------------------------------------------------------ observation
@@ -174,8 +181,7 @@ def _obs_fields() -> tuple[tuple[str, str], ...]:
         ("mrdg", "left curb margin MRDG / margin_scale_m (1 when unknown)"),
         ("mrdg_known", "1 when Den2 is measured, else 0"),
     ]
-    f += [(f"positive_{k}", f"nearest raised obstacle in sector {k} / obstacle_range_m")
-          for k in range(SECTORS)]
+    f += [(f"positive_{k}", f"nearest raised obstacle in sector {k} / obstacle_range_m") for k in range(SECTORS)]
     f += [(f"negative_{k}", f"nearest drop/hole in sector {k} / obstacle_range_m") for k in range(SECTORS)]
     f += [
         ("odom_v", "encoder speed / v_max_m_s"),
@@ -205,8 +211,11 @@ def observed_commands(obs: np.ndarray, conf: ContractConf) -> tuple[Command, Com
     observation holds them (m/s, rad/s)."""
     i = OBS_INDEX
     user = user_command(Joystick(0.0, float(obs[i["stick_forward"]]), float(obs[i["stick_turn"]])), conf)
-    autonomy = Command(float(obs[i["autonomy_v"]]) * conf.v_full_m_s,
-                       float(obs[i["autonomy_omega"]]) * conf.omega_full_rad_s, "autonomy")
+    autonomy = Command(
+        float(obs[i["autonomy_v"]]) * conf.v_full_m_s,
+        float(obs[i["autonomy_omega"]]) * conf.omega_full_rad_s,
+        "autonomy",
+    )
     return user, autonomy
 
 
@@ -257,8 +266,7 @@ def executed_omega(obs: np.ndarray, action: np.ndarray, conf: ContractConf) -> f
     return executed_command(obs, action, conf)[1]
 
 
-def _residual_into(action: np.ndarray, k: int, value: float, lo: float, hi: float,
-                   bound: float) -> np.ndarray:
+def _residual_into(action: np.ndarray, k: int, value: float, lo: float, hi: float, bound: float) -> np.ndarray:
     """``action`` with its residual component ``k`` (1: Δv, 2: Δω; normalised by ``bound``) moved as
     little as the bounds allow so that the executed ``value`` it gives comes into [lo, hi]."""
     capped = min(max(value, lo), hi)
@@ -285,8 +293,9 @@ def cap_turn(obs: np.ndarray, action: np.ndarray, reference: np.ndarray, conf: C
     user, autonomy = observed_commands(obs, conf)
     w = blended(decode_action(action, conf), user, autonomy)[1]
     w_ref = blended(decode_action(reference, conf), user, autonomy)[1]
-    return _residual_into(action, 2, w, min(user.omega_rad_s, w_ref), max(user.omega_rad_s, w_ref),
-                          conf.domega_max_rad_s)
+    return _residual_into(
+        action, 2, w, min(user.omega_rad_s, w_ref), max(user.omega_rad_s, w_ref), conf.domega_max_rad_s
+    )
 
 
 class _PathProjector:
@@ -334,8 +343,9 @@ class ObservationBuilder:
     def reset(self) -> None:
         self._proj = None
 
-    def build(self, frame: Frame, ctl: ClassicalController, classical: Command,
-              prev_action: np.ndarray, drops=None) -> np.ndarray:
+    def build(
+        self, frame: Frame, ctl: ClassicalController, classical: Command, prev_action: np.ndarray, drops=None
+    ) -> np.ndarray:
         """The observation after ``ctl.step(frame)`` returned ``classical`` (``drops``: the controller's
         remembered drop hazards for this tick, if already computed)."""
         c = self.conf
@@ -367,11 +377,11 @@ class ObservationBuilder:
         mrdd, mrdg = ctl.margins
         out[13], out[14] = (mrdd / c.margin_scale_m, 1.0) if mrdd is not None else (1.0, 0.0)
         out[15], out[16] = (mrdg / c.margin_scale_m, 1.0) if mrdg is not None else (1.0, 0.0)
-        out[17: 17 + 2 * SECTORS] = self._sectors(ctl, drops)
+        out[17 : 17 + 2 * SECTORS] = self._sectors(ctl, drops)
         i = 17 + 2 * SECTORS
         odo = frame.odometry
         out[i], out[i + 1] = odo.v_m_s / c.v_max_m_s, odo.omega_rad_s / c.omega_max_rad_s
-        out[i + 2: i + 5] = prev_action
+        out[i + 2 : i + 5] = prev_action
         active = ctl.active
         out[i + 5], out[i + 6], out[i + 7] = active == "obstacle", active == "curb", active == "no_laser"
         gps = frame.gps
@@ -464,7 +474,20 @@ class SharedAutonomy:
 
 
 __all__ = [
-    "ACTION_NAMES", "OBS_FIELDS", "OBS_INDEX", "OBS_NAMES", "OBS_SIZE", "SECTORS", "Blend", "ContractConf",
-    "ObservationBuilder", "SharedAutonomy", "SharedConf", "blend_command", "decode_action", "encode_action",
-    "shield", "user_command",
+    "ACTION_NAMES",
+    "OBS_FIELDS",
+    "OBS_INDEX",
+    "OBS_NAMES",
+    "OBS_SIZE",
+    "SECTORS",
+    "Blend",
+    "ContractConf",
+    "ObservationBuilder",
+    "SharedAutonomy",
+    "SharedConf",
+    "blend_command",
+    "decode_action",
+    "encode_action",
+    "shield",
+    "user_command",
 ]

@@ -49,8 +49,7 @@ def default_model_path() -> Path:
 def _has_torch() -> bool:
     import importlib.util
 
-    return importlib.util.find_spec("torch") is not None and importlib.util.find_spec("stable_baselines3") \
-        is not None
+    return importlib.util.find_spec("torch") is not None and importlib.util.find_spec("stable_baselines3") is not None
 
 
 @functools.lru_cache(maxsize=8)
@@ -70,8 +69,9 @@ def _from_choice(choice) -> tuple[Path | None, SharedConf, bool | None]:
     params: dict[str, Any] = dict(getattr(choice, "params", {}) or {})
     unknown = set(params) - {"shield"}
     if unknown:
-        raise ConfigError(f"controller.params: the learned controller takes only 'shield', got "
-                          f"{', '.join(sorted(unknown))}")
+        raise ConfigError(
+            f"controller.params: the learned controller takes only 'shield', got {', '.join(sorted(unknown))}"
+        )
     shield = params.get("shield")
     if shield is not None and not isinstance(shield, bool):
         raise ConfigError(f"controller.params.shield must be true or false, got {shield!r}")
@@ -108,5 +108,12 @@ def make_policy(spec=None, conf: SharedConf | None = None, shield: bool | None =
     return policy
 
 
-__all__ = ["DEFAULT_MODEL", "DEFAULT_ONNX", "ENV_VAR", "PRETRAINED_DIR", "cached_model", "default_model_path",
-           "make_policy"]
+__all__ = [
+    "DEFAULT_MODEL",
+    "DEFAULT_ONNX",
+    "ENV_VAR",
+    "PRETRAINED_DIR",
+    "cached_model",
+    "default_model_path",
+    "make_policy",
+]

@@ -184,8 +184,13 @@ def action_bounds(contract: ContractConf) -> dict[str, float]:
 
 def action_spec(contract: ContractConf, residual: ResidualConf) -> dict:
     """What a model trained under ``contract`` and ``residual`` outputs, as its file keeps it."""
-    return {**action_bounds(contract), "base": residual.base, "blend_alpha": float(residual.blend_alpha),
-            "cap_speed": bool(residual.cap_speed), "cap_turn": bool(residual.cap_turn)}
+    return {
+        **action_bounds(contract),
+        "base": residual.base,
+        "blend_alpha": float(residual.blend_alpha),
+        "cap_speed": bool(residual.cap_speed),
+        "cap_turn": bool(residual.cap_turn),
+    }
 
 
 DEFAULT_SPEC = action_spec(ContractConf(), ResidualConf())
@@ -285,8 +290,7 @@ class OnnxModel(ResidualModel):
             raise ConfigError(f"cannot load the ONNX model {self.path}: {exc}") from exc
         inp = self.session.get_inputs()[0]
         if inp.shape[-1] != OBS_SIZE:
-            raise ConfigError(f"{self.path}: model takes {inp.shape[-1]} observations, the contract has "
-                              f"{OBS_SIZE}")
+            raise ConfigError(f"{self.path}: model takes {inp.shape[-1]} observations, the contract has {OBS_SIZE}")
         self._input = inp.name
         meta = self.session.get_modelmeta().custom_metadata_map
         self.spec = parse_spec(meta.get(SPEC_KEY), self.path)
@@ -301,8 +305,9 @@ class OnnxModel(ResidualModel):
 
 def _check_spaces(obs_space, act_space, path: Path) -> None:
     if getattr(obs_space, "shape", None) != (OBS_SIZE,):
-        raise ConfigError(f"{path}: observation shape {getattr(obs_space, 'shape', None)} is not the "
-                          f"contract's ({OBS_SIZE},)")
+        raise ConfigError(
+            f"{path}: observation shape {getattr(obs_space, 'shape', None)} is not the contract's ({OBS_SIZE},)"
+        )
     if getattr(act_space, "shape", None) != (3,):
         raise ConfigError(f"{path}: action shape {getattr(act_space, 'shape', None)} is not (3,)")
 
@@ -331,8 +336,9 @@ class ResidualPolicy(SharedPolicy):
 
     name = "learned"
 
-    def __init__(self, model: ResidualModel | None, conf: SharedConf | None = None,
-                 residual: ResidualConf | None = None):
+    def __init__(
+        self, model: ResidualModel | None, conf: SharedConf | None = None, residual: ResidualConf | None = None
+    ):
         conf = conf or SharedConf()
         if model is not None and action_bounds(conf.contract) != model.bounds:
             log.info("%s: residual bounds %s (the model's)", model.path, model.bounds)
@@ -341,10 +347,13 @@ class ResidualPolicy(SharedPolicy):
         self.model = model
         residual = residual or ResidualConf(deadband=conf.contract.deadband)
         if model is not None:
-            residual = dataclasses.replace(residual, base=model.spec["base"],
-                                           blend_alpha=model.spec["blend_alpha"],
-                                           cap_speed=model.spec["cap_speed"],
-                                           cap_turn=model.spec["cap_turn"])
+            residual = dataclasses.replace(
+                residual,
+                base=model.spec["base"],
+                blend_alpha=model.spec["blend_alpha"],
+                cap_speed=model.spec["cap_speed"],
+                cap_turn=model.spec["cap_turn"],
+            )
         self.residual = residual
 
     def reset(self, route, start, t_s: float = 0.0) -> None:
@@ -371,12 +380,33 @@ class ResidualPolicy(SharedPolicy):
 
     def describe(self) -> dict[str, Any]:
         m = self.model
-        return {"model": str(m.path) if m is not None else None, "backend": m.backend if m else None,
-                "base": self.residual.base, "shield": self.core.conf.shield}
+        return {
+            "model": str(m.path) if m is not None else None,
+            "backend": m.backend if m else None,
+            "base": self.residual.base,
+            "shield": self.core.conf.shield,
+        }
 
 
 __all__ = [
-    "BASES", "BOUND_FIELDS", "DEFAULT_SPEC", "DELTA_HIGH", "DELTA_LOW", "DELTA_SPACE", "SPEC_KEY",
-    "OnnxModel", "ResidualActionWrapper", "ResidualConf", "ResidualModel", "ResidualPolicy", "TorchModel",
-    "action_bounds", "action_spec", "base_action", "classical_base_a0", "compose", "load_model", "parse_spec",
+    "BASES",
+    "BOUND_FIELDS",
+    "DEFAULT_SPEC",
+    "DELTA_HIGH",
+    "DELTA_LOW",
+    "DELTA_SPACE",
+    "SPEC_KEY",
+    "OnnxModel",
+    "ResidualActionWrapper",
+    "ResidualConf",
+    "ResidualModel",
+    "ResidualPolicy",
+    "TorchModel",
+    "action_bounds",
+    "action_spec",
+    "base_action",
+    "classical_base_a0",
+    "compose",
+    "load_model",
+    "parse_spec",
 ]

@@ -12,16 +12,21 @@ from classic.perception.scanner import ScannerGeometry
 
 def rotation(yaw: float, pitch: float, roll: float = 0.0) -> np.ndarray:
     """Body -> world rotation R_z(yaw) R_y(pitch) R_x(roll) (REP-103, rad)."""
-    cz, sz, cy, sy, cx, sx = (math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch),
-                              math.cos(roll), math.sin(roll))
+    cz, sz, cy, sy, cx, sx = (
+        math.cos(yaw),
+        math.sin(yaw),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(roll),
+        math.sin(roll),
+    )
     rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
     ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
     rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
     return rz @ ry @ rx
 
 
-def cast_field(zf, x, y=0.0, yaw=0.0, pitch=0.0, z0=0.0, geom: ScannerGeometry | None = None,
-               step=0.004) -> np.ndarray:
+def cast_field(zf, x, y=0.0, yaw=0.0, pitch=0.0, z0=0.0, geom: ScannerGeometry | None = None, step=0.004) -> np.ndarray:
     """Ranges (m) of every beam's first hit on the height field zf(X, Y) (vertical faces at its steps)
     from a chair with its axle at (x, y, z0): march by ``step``, then bisect; inf where nothing is hit
     within the scanner's max range."""

@@ -54,8 +54,7 @@ def assert_one_for_one(env: SidewalkEnv, distance: Distance, s_m: float) -> floa
     return near
 
 
-def assert_term_follows(scenario: ScenarioConf, term: str, weight: str, within: str,
-                        distance: Distance) -> None:
+def assert_term_follows(scenario: ScenarioConf, term: str, weight: str, within: str, distance: Distance) -> None:
     """Drive ``scenario`` under full autonomy with the term's weight 0.2 and range 1 m: every step's term
     must be -0.2 x (1 - d / 1 m) for the true ``distance(env, 1.0)``, and d must come below 1 m."""
     sc = SharedControlEnv(scenario, "cooperative", conf={"reward": {weight: 0.2, within: 1.0}})

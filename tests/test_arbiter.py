@@ -46,15 +46,23 @@ def observation(mrdd=0.4, mrdg=0.4, obstacles=()):
     ground = GroundFit(0.0, GEOM.reference_range_m, 0.0, 0.0, GEOM.height_m, 0.0, 61, 0.01, "fit")
     den1 = EdgeEstimate(-(mrdd + half), "measured", 40, 0.1, True)
     den2 = EdgeEstimate(mrdg + half, "measured", 140, 0.1, True)
-    return CurbObservation(0.0, den1, den2, mrdd, mrdg, 1,
-                           tuple(o for o in obstacles if o.kind == "negative"),
-                           tuple(o for o in obstacles if o.kind == "positive"), None, ground)
+    return CurbObservation(
+        0.0,
+        den1,
+        den2,
+        mrdd,
+        mrdg,
+        1,
+        tuple(o for o in obstacles if o.kind == "negative"),
+        tuple(o for o in obstacles if o.kind == "positive"),
+        None,
+        ground,
+    )
 
 
 def decide(mode="autonomous", stick=(0.0, 0.0), nav=NAV, obs=None, estop=False, **kw):
     joy = Joystick(0.0, *stick)
-    return arbitrate(mode, joy, nav, observation() if obs is None else obs, CONF, CURB, GEOM,
-                     estop=estop, **kw)
+    return arbitrate(mode, joy, nav, observation() if obs is None else obs, CONF, CURB, GEOM, estop=estop, **kw)
 
 
 def test_thresholds_follow_the_geometry_and_the_braking_model():
@@ -142,8 +150,7 @@ def test_violated_mrdd_turns_left_and_mrdg_right(mode):
         d = decide(mode, stick=stick, nav=nav, obs=observation(mrdd=0.02, mrdg=0.6))
         assert d.active == "curb" and d.command.omega_rad_s > 0.0
         assert d.command.v_m_s <= CONF.curb_speed_m_s
-        d = decide(mode, stick=(stick[0], -stick[1]), nav=Command(0.8, 0.6),
-                   obs=observation(mrdd=0.6, mrdg=0.02))
+        d = decide(mode, stick=(stick[0], -stick[1]), nav=Command(0.8, 0.6), obs=observation(mrdd=0.6, mrdg=0.02))
         assert d.active == "curb" and d.command.omega_rad_s < 0.0
 
 
@@ -185,8 +192,12 @@ def test_drop_across_the_corridor_keeps_the_drivers_turn():
             assert d.command.v_m_s == pytest.approx(cap)
             assert d.command.omega_rad_s == pytest.approx(w)
     # a right turn toward a violated MRDD is removed
-    d = decide("autonomous", nav=Command(0.0, -0.5), obs=observation(mrdd=0.0, mrdg=0.6),
-               extra_hazards=(Hazard("negative", 1.5, 0.0, -half, half, True),))
+    d = decide(
+        "autonomous",
+        nav=Command(0.0, -0.5),
+        obs=observation(mrdd=0.0, mrdg=0.6),
+        extra_hazards=(Hazard("negative", 1.5, 0.0, -half, half, True),),
+    )
     assert d.active == "obstacle" and d.command.omega_rad_s == 0.0
     # a drop edge covering only part of the corridor is still turned away from (§B.4)
     d = decide("autonomous", extra_hazards=(Hazard("negative", 1.5, 0.2, 0.2, 1.0, True),))
@@ -230,19 +241,34 @@ def situations(draw):
     obstacles = []
     for _ in range(draw(st.integers(0, 3))):
         y0 = draw(st.floats(-2.0, 2.0))
-        o = obstacle(draw(st.sampled_from(["negative", "positive"])), draw(st.floats(0.3, 3.0)),
-                     y0, y0 + draw(st.floats(0.0, 1.0)), draw(st.booleans()))
+        o = obstacle(
+            draw(st.sampled_from(["negative", "positive"])),
+            draw(st.floats(0.3, 3.0)),
+            y0,
+            y0 + draw(st.floats(0.0, 1.0)),
+            draw(st.booleans()),
+        )
         if o.kind == "negative" and o.edge:
             o = dataclasses.replace(o, drop_side=draw(st.sampled_from([-1, 0, 1])))
         obstacles.append(o)
     obs = observation(draw(st.floats(-0.3, 1.5)), draw(st.floats(-0.3, 1.5)), obstacles)
     nav = draw(st.one_of(st.none(), st.builds(Command, wild, wild)))
-    return dict(mode=draw(st.sampled_from(["manual", "semi_autonomous", "autonomous"])),
-                stick=(draw(wild), draw(wild)), nav=nav, obs=obs, estop=draw(st.booleans()))
+    return dict(
+        mode=draw(st.sampled_from(["manual", "semi_autonomous", "autonomous"])),
+        stick=(draw(wild), draw(wild)),
+        nav=nav,
+        obs=obs,
+        estop=draw(st.booleans()),
+    )
 
 
-SEED_79 = dict(mode="autonomous", stick=(0.0, 0.0), nav=NAV, estop=False, obs=observation(0.4, 0.4, [
-    dataclasses.replace(obstacle("negative", 1.5, 0.1, 0.5, True), drop_side=-1)]))
+SEED_79 = dict(
+    mode="autonomous",
+    stick=(0.0, 0.0),
+    nav=NAV,
+    estop=False,
+    obs=observation(0.4, 0.4, [dataclasses.replace(obstacle("negative", 1.5, 0.1, 0.5, True), drop_side=-1)]),
+)
 """A right drop edge whose extent on the scan line lies left of the axis (cooperative city seed 79)."""
 
 
@@ -260,9 +286,12 @@ def test_commands_never_exceed_the_limits(s):
         assert (v, w) == (0.0, 0.0)
         return
     obs = s["obs"]
-    ahead = [h for h in (*obs.negative, *obs.positive)
-             if h.lateral_min_m <= GEOM.half_width_m + CONF.corridor_margin_m
-             and h.lateral_max_m >= -(GEOM.half_width_m + CONF.corridor_margin_m)]
+    ahead = [
+        h
+        for h in (*obs.negative, *obs.positive)
+        if h.lateral_min_m <= GEOM.half_width_m + CONF.corridor_margin_m
+        and h.lateral_max_m >= -(GEOM.half_width_m + CONF.corridor_margin_m)
+    ]
     if ahead and v > 0.0:
         x = min(h.x_m for h in ahead)
         if x <= near_distance_m(CONF, GEOM):
@@ -363,8 +392,9 @@ def _assert_sweep_is_clear(cmd, hazards, points=None):
 
 
 def _hits(cmd, hazards):
-    return any(_oracle_distances(p, h.kind, cmd.v_m_s, cmd.omega_rad_s)[1] <= 0.0
-               for h in hazards for p in _flat_points(h))
+    return any(
+        _oracle_distances(p, h.kind, cmd.v_m_s, cmd.omega_rad_s)[1] <= 0.0 for h in hazards for p in _flat_points(h)
+    )
 
 
 def test_box_signed_distance_and_arc_poses_match_the_oracles():
@@ -429,8 +459,9 @@ def test_held_at_a_pole_reverse_turning_into_it_is_refused_turning_away_allowed(
 
 
 def hazards_of_obs(obs):
-    return tuple(Hazard(o.kind, o.x_m, o.y_m, o.lateral_min_m, o.lateral_max_m, o.edge)
-                 for o in (*obs.negative, *obs.positive))
+    return tuple(
+        Hazard(o.kind, o.x_m, o.y_m, o.lateral_min_m, o.lateral_max_m, o.edge) for o in (*obs.negative, *obs.positive)
+    )
 
 
 def test_reverse_into_a_remembered_drop_behind_is_refused():
@@ -444,8 +475,7 @@ def test_reverse_into_a_remembered_drop_behind_is_refused():
         assert -CONF.v_reverse_max_m_s < d.command.v_m_s <= 0.0
         assert (d.command.v_m_s == 0.0) == expect_stop
         _assert_sweep_is_clear(d.command, (drop,))
-        fwd = arbitrate("manual", Joystick(0.0, 0.5, 0.0), None, None, CONF, CURB, GEOM,
-                        extra_hazards=(drop,))
+        fwd = arbitrate("manual", Joystick(0.0, 0.5, 0.0), None, None, CONF, CURB, GEOM, extra_hazards=(drop,))
         assert fwd.active == "joystick" and fwd.command.v_m_s == 0.5  # driving away from it is free
 
 
@@ -504,8 +534,16 @@ def guard_situations(draw):
     hazards = []
     for _ in range(draw(st.integers(1, 4))):
         x, y = draw(st.floats(-1.2, 1.8)), draw(st.floats(-1.2, 1.2))
-        hazards.append(Hazard(draw(st.sampled_from(["negative", "positive"])), x, y, y,
-                              y + draw(st.sampled_from([0.0, 0.0, 0.1, 0.4, 0.7])), draw(st.booleans())))
+        hazards.append(
+            Hazard(
+                draw(st.sampled_from(["negative", "positive"])),
+                x,
+                y,
+                y,
+                y + draw(st.sampled_from([0.0, 0.0, 0.1, 0.4, 0.7])),
+                draw(st.booleans()),
+            )
+        )
     stick = (draw(st.floats(-1.0, 1.0)), draw(st.floats(-1.0, 1.0)))
     return stick, tuple(hazards)
 
@@ -527,8 +565,12 @@ def test_the_returned_command_never_sweeps_into_a_hazard(s):
 
 
 def test_swept_guard_conf_validation():
-    for bad in ({"sweep_step_m": 0.0}, {"sweep_max_poses": 1}, {"rear_overhang_m": -0.1},
-                {"sweep_clearance_m": math.nan}):
+    for bad in (
+        {"sweep_step_m": 0.0},
+        {"sweep_max_poses": 1},
+        {"rear_overhang_m": -0.1},
+        {"sweep_clearance_m": math.nan},
+    ):
         with pytest.raises(ConfigError):
             from_mapping(ArbiterConf, bad)
     assert from_mapping(ArbiterConf, {"swept_guard": False}).swept_guard is False

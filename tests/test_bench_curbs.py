@@ -53,8 +53,9 @@ def test_geometry_of_the_simulated_laser():
     geom = conf.scanner_geometry()
     ang = beam_angles(conf)
     np.testing.assert_allclose(geom.angles_rad, ang)
-    np.testing.assert_allclose(np.minimum(geom.expected_range_flat(ang), conf.max_range_m),
-                               expected_range_flat(conf, ang))
+    np.testing.assert_allclose(
+        np.minimum(geom.expected_range_flat(ang), conf.max_range_m), expected_range_flat(conf, ang)
+    )
 
 
 def test_bench_json_figures_and_determinism(capsys, monkeypatch):

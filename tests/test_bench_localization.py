@@ -21,10 +21,14 @@ def short_route(tmp_path_factory):
 
     route = Route.from_local([[0.0, 0.0], [12.0, 0.0], [12.0, 8.0]], 45.50231, -73.62751, "short")
     path = tmp_path_factory.mktemp("route") / "short.gpx"
-    lines = ['<?xml version="1.0"?>', '<gpx version="1.1" creator="test" xmlns="http://www.topografix.com/GPX/1/1">',
-             "<rte><name>short</name>"]
-    lines += [f'<rtept lat="{lat:.9f}" lon="{lon:.9f}"/>' for lat, lon in zip(route.lat_deg, route.lon_deg,
-                                                                              strict=True)]
+    lines = [
+        '<?xml version="1.0"?>',
+        '<gpx version="1.1" creator="test" xmlns="http://www.topografix.com/GPX/1/1">',
+        "<rte><name>short</name>",
+    ]
+    lines += [
+        f'<rtept lat="{lat:.9f}" lon="{lon:.9f}"/>' for lat, lon in zip(route.lat_deg, route.lon_deg, strict=True)
+    ]
     lines += ["</rte></gpx>"]
     path.write_text("\n".join(lines))
     return path
@@ -35,8 +39,21 @@ def run_cli(argv):
 
 
 def test_bench_json_keys_and_improved_beats_raw_gps(short_route, capsys, tmp_path):
-    rc = run_cli(["bench", "localization", "--route", str(short_route), "--seeds", "2",
-                               "--park-s", "3", "--json", "--plots", str(tmp_path / "plots")])
+    rc = run_cli(
+        [
+            "bench",
+            "localization",
+            "--route",
+            str(short_route),
+            "--seeds",
+            "2",
+            "--park-s",
+            "3",
+            "--json",
+            "--plots",
+            str(tmp_path / "plots"),
+        ]
+    )
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     assert set(out) == {"route", "gps", "seeds", "methods"}
@@ -51,8 +68,14 @@ def test_bench_json_keys_and_improved_beats_raw_gps(short_route, capsys, tmp_pat
     imp, raw = out["methods"]["improved_ekf"], out["methods"]["raw_gps"]
     assert imp["rms_m"] < raw["rms_m"]
     pngs = sorted(p.name for p in (tmp_path / "plots").glob("*.png"))
-    assert pngs == ["K_improved_ekf.png", "K_thesis_ekf.png", "P_improved_ekf.png", "P_thesis_ekf.png",
-                    "errors.png", "trajectories.png"]
+    assert pngs == [
+        "K_improved_ekf.png",
+        "K_thesis_ekf.png",
+        "P_improved_ekf.png",
+        "P_thesis_ekf.png",
+        "errors.png",
+        "trajectories.png",
+    ]
 
 
 def test_bench_bad_input_is_a_config_error(capsys):
@@ -65,6 +88,5 @@ def test_bench_bad_input_is_a_config_error(capsys):
 
         from train.benchmarks.localization import measure
 
-        measure(argparse.Namespace(route="thesis-line", gps="urban", seeds=0, speed=0.8, park_s=1.0,
-                                   plots=None))
+        measure(argparse.Namespace(route="thesis-line", gps="urban", seeds=0, speed=0.8, park_s=1.0, plots=None))
     assert callable(summarize)

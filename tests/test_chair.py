@@ -175,8 +175,11 @@ def test_laser_pose_matches_the_body_transform(sim):
     _drive(cid, chair, 0.0, 0.0, 3)
     pose = chair.pose()
     mount = chair.laser_pose(0.9, 0.4)
-    want = [pose.x_m + 0.4 * math.cos(pose.theta_rad), pose.y_m + 0.4 * math.sin(pose.theta_rad),
-            layout.curb_top_z_m + 0.9]
+    want = [
+        pose.x_m + 0.4 * math.cos(pose.theta_rad),
+        pose.y_m + 0.4 * math.sin(pose.theta_rad),
+        layout.curb_top_z_m + 0.9,
+    ]
     assert mount.xyz_m == pytest.approx(want, abs=3e-3)
     assert mount.yaw_rad == pytest.approx(pose.theta_rad)
     assert abs(mount.pitch_rad) < 2e-3 and abs(mount.roll_rad) < 2e-3

@@ -32,8 +32,7 @@ def test_json_summary(haicom, capsys):
     out = json.loads(capsys.readouterr().out)
     assert set(out) == {"fixes", "epochs", "rejected", "first_fix", "last_fix", "track_length_m"}
     assert out["epochs"] == 74 and out["fixes"] == 68
-    assert out["rejected"] == {"checksum": 0, "no_checksum": 0, "parse": 0, "unknown": 0, "too_long": 0,
-                               "garbage": 0}
+    assert out["rejected"] == {"checksum": 0, "no_checksum": 0, "parse": 0, "unknown": 0, "too_long": 0, "garbage": 0}
     fixes, _ = read_nmea_file(haicom)
     assert out["track_length_m"] == pytest.approx(_track_m(fixes))
     assert 40.0 < out["track_length_m"] < 400.0  # west 5 m, south 10 m, back: GPS noise adds

@@ -60,8 +60,10 @@ def test_table_output(capsys):
 
 
 def test_table_says_duplicates_dropped(capsys, tmp_path):
-    gpx = ('<gpx version="1.1"><rte><rtept lat="45.5" lon="-73.6"/><rtept lat="45.5" lon="-73.6"/>'
-           '<rtept lat="45.501" lon="-73.6"/></rte></gpx>')
+    gpx = (
+        '<gpx version="1.1"><rte><rtept lat="45.5" lon="-73.6"/><rtept lat="45.5" lon="-73.6"/>'
+        '<rtept lat="45.501" lon="-73.6"/></rte></gpx>'
+    )
     (tmp_path / "d.gpx").write_text(gpx)
     assert main(["route", str(tmp_path / "d.gpx"), "--kind", "route"]) == 0
     assert "dropped 1 consecutive duplicate point" in capsys.readouterr().out
@@ -72,12 +74,21 @@ def test_table_says_duplicates_dropped(capsys, tmp_path):
     [
         (None, [], "no such file"),
         ("<kml/>", [], "not a GPX file"),
-        ('<?xml version="1.0"?><!DOCTYPE gpx [<!ENTITY a "aaaa"><!ENTITY b "&a;&a;&a;&a;">]><gpx>&b;</gpx>',
-         [], "unsafe XML"),
-        ('<gpx version="1.1"><rte><rtept lat="45" lon="-73"/><rtept lat="45.1" lon="-73"/></rte></gpx>',
-         ["--side", "left"], "--side needs --offset"),
-        ('<gpx version="1.1"><rte><rtept lat="45" lon="-73"/><rtept lat="45.1" lon="-73"/></rte></gpx>',
-         ["--spacing", "-1"], "spacing must be"),
+        (
+            '<?xml version="1.0"?><!DOCTYPE gpx [<!ENTITY a "aaaa"><!ENTITY b "&a;&a;&a;&a;">]><gpx>&b;</gpx>',
+            [],
+            "unsafe XML",
+        ),
+        (
+            '<gpx version="1.1"><rte><rtept lat="45" lon="-73"/><rtept lat="45.1" lon="-73"/></rte></gpx>',
+            ["--side", "left"],
+            "--side needs --offset",
+        ),
+        (
+            '<gpx version="1.1"><rte><rtept lat="45" lon="-73"/><rtept lat="45.1" lon="-73"/></rte></gpx>',
+            ["--spacing", "-1"],
+            "spacing must be",
+        ),
     ],
 )
 def test_user_mistakes_one_line_exit_2(capsys, tmp_path, content, extra, message):

@@ -41,8 +41,22 @@ def test_summary_matches_an_episode_run_directly(capsys):
 
 def test_user_intent_controller_and_table_output(capsys):
     assert set(CONTROLLERS) >= {"manual", "user-intent"}
-    assert main(["sim", "--scenario", "thesis-corridor", "--controller", "user-intent", "--user", "tremor",
-                 "--max-steps", "40"]) == 0
+    assert (
+        main(
+            [
+                "sim",
+                "--scenario",
+                "thesis-corridor",
+                "--controller",
+                "user-intent",
+                "--user",
+                "tremor",
+                "--max-steps",
+                "40",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "thesis-corridor" in text and "tremor" in text and "user-intent" in text
     assert "40 steps" in text and "falls" in text
@@ -50,14 +64,12 @@ def test_user_intent_controller_and_table_output(capsys):
 
 def test_gif_and_mp4_recordings_hold_the_frames(tmp_path, capsys):
     gif = tmp_path / "run.gif"
-    out = _json(capsys, "--scenario", "thesis-corridor", "--max-steps", "20", "--gif", gif,
-                "--frame-every", "4")
+    out = _json(capsys, "--scenario", "thesis-corridor", "--max-steps", "20", "--gif", gif, "--frame-every", "4")
     frames = iio.imread(gif, index=None)
     assert out["frames"] == 1 + 20 // 4 == frames.shape[0]
     assert frames.shape[1:3] == (240, 320) and frames.dtype == np.uint8
     mp4 = tmp_path / "run.mp4"
-    out = _json(capsys, "--scenario", "thesis-corridor", "--max-steps", "10", "--video", mp4,
-                "--camera", "top")
+    out = _json(capsys, "--scenario", "thesis-corridor", "--max-steps", "10", "--video", mp4, "--camera", "top")
     video = _ffmpeg_frames(mp4)
     assert out["frames"] == 1 + 10 // 2 == len(video) and video[0].shape[:2] == (240, 320)
 
@@ -69,12 +81,15 @@ def _ffmpeg_frames(path) -> list:
         return [frame for _, frame in zip(range(1000), reader, strict=False)]
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--scenario", "nowhere"], "unknown scenario"),
-    (["--user", "nobody", "--scenario", "thesis-corridor"], "user preset"),
-    (["--scenario", "thesis-corridor", "--gif", "out.png"], ".gif"),
-    (["--scenario", "city.gpx"], "city.gpx"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--scenario", "nowhere"], "unknown scenario"),
+        (["--user", "nobody", "--scenario", "thesis-corridor"], "user preset"),
+        (["--scenario", "thesis-corridor", "--gif", "out.png"], ".gif"),
+        (["--scenario", "city.gpx"], "city.gpx"),
+    ],
+)
 def test_user_mistakes_are_one_line_and_exit_2(capsys, argv, message):
     assert main(["sim", *argv]) == 2
     err = capsys.readouterr().err.strip()

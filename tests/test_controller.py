@@ -233,8 +233,7 @@ def test_planner_trouble_keeps_the_route_instead_of_raising(monkeypatch, caplog)
     ranges = FLAT.copy()
     ranges[80:101] = 1.0  # a pole ahead, in the corridor, on every scan
     base = {"mode": "semi_autonomous"}
-    _, _, ref = drive(from_mapping(ControllerConf, {**base, "detour": False}), seed=6, steps=40,
-                      ranges=ranges)
+    _, _, ref = drive(from_mapping(ControllerConf, {**base, "detour": False}), seed=6, steps=40, ranges=ranges)
     monkeypatch.setattr(controller, "avoid_far_obstacle", broken)
     with caplog.at_level("WARNING", logger="classic.controller"):
         ctl, _, log = drive(from_mapping(ControllerConf, base), seed=6, steps=40, ranges=ranges)
@@ -303,6 +302,7 @@ def test_drop_memory_expires_by_displacement_and_drop_hazards_is_its_body_frame_
     conf = from_mapping(ControllerConf, {"mode": "manual", "path": "route"})
     ctl = ClassicalController(conf)
     ctl.reset(LINE, Pose2D(0.0, 4.0, math.pi / 2), 0.0)
+
     def tick(t, v, w, scan):
         ctl.step(Frame(t, Odometry(t, v, w, 0.1), Joystick(t, 0.0, 0.0), None, scan))
 
@@ -450,23 +450,30 @@ def test_a_gps_correction_does_not_move_a_remembered_hole_relative_to_the_chair(
         t = round(0.1 * k, 9)
         fix = GpsFix(t, utc_s=t, lat_deg=45.5, lon_deg=-73.6, quality=2) if k % 10 == 0 else None
         fixes += fix is not None
-        ctl.step(Frame(t, Odometry(t, 0.1, 0.0, 0.1), Joystick(t, 0.0, 0.0), fix,
-                       LaserScan(t, ANGLES, FLAT.copy(), GEOM.max_range_m)))
+        ctl.step(
+            Frame(
+                t,
+                Odometry(t, 0.1, 0.0, 0.1),
+                Joystick(t, 0.0, 0.0),
+                fix,
+                LaserScan(t, ANGLES, FLAT.copy(), GEOM.max_range_m),
+            )
+        )
     assert fixes == 6
     pose = ctl.pose
     assert pose.x_m > 0.55 and abs(pose.theta_rad - (math.pi / 2 + 0.06)) < 1e-9  # the estimate jumped
     after = np.array([(h.x_m, h.y_m) for h in ctl.drop_hazards()])
     np.testing.assert_allclose(after, before - (0.6, 0.0), atol=1e-9)  # only the chair's 0.6 m forward
     c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-    world = np.column_stack([pose.x_m + c * after[:, 0] - s * after[:, 1],
-                             pose.y_m + s * after[:, 0] + c * after[:, 1]])
+    world = np.column_stack(
+        [pose.x_m + c * after[:, 0] - s * after[:, 1], pose.y_m + s * after[:, 0] + c * after[:, 1]]
+    )
     np.testing.assert_allclose(ctl.remembered_drops, world, atol=1e-9)
     odo = ctl.odometry_pose  # the prediction steps alone: 0.6 m along +y from the start
     np.testing.assert_allclose((odo.x_m, odo.y_m, odo.theta_rad), (0.0, 4.6, math.pi / 2), atol=1e-9)
 
 
-def test_reversing_into_a_remembered_hole_behind_is_refused_and_the_default_view_is_ahead_only(
-        monkeypatch):
+def test_reversing_into_a_remembered_hole_behind_is_refused_and_the_default_view_is_ahead_only(monkeypatch):
     """The hole is seen ahead, the chair turns in place (odometry 180°) and reverses toward it with full
     stick: the remembered points now behind the axle reach the arbiter (drop_hazards(ahead_only=False)),
     whose swept guard stops the chair before its rear reaches the hole; drop_hazards() (the observation's
@@ -513,4 +520,3 @@ def test_reversing_into_a_remembered_hole_behind_is_refused_and_the_default_view
     assert far + rear <= edge_y  # the rear never reaches the remembered edge
     assert rows[0][1] < 0.0 and far + rear > edge_y - 0.5  # it did reverse up to the hole
     assert abs(rows[-1][1]) < 1e-9  # and is held there
-

@@ -31,8 +31,7 @@ def cast(zf, x: float, pitch: float = 0.0, yaw: float = 0.0, step: float = 0.01)
     return np.where(np.isfinite(r), np.minimum(r, GEOM.max_range_m), GEOM.max_range_m)
 
 
-def drive(zf, xs, pitch_of=lambda x: 0.0, fd: FrontalDropDetector | None = None, noise: float = 0.003,
-          seed: int = 0):
+def drive(zf, xs, pitch_of=lambda x: 0.0, fd: FrontalDropDetector | None = None, noise: float = 0.003, seed: int = 0):
     """(offsets, states) of scans along the axle positions ``xs`` (Y = 0, heading +X)."""
     det, rng = CurbDetector(GEOM), np.random.default_rng(seed)
     fd = fd or FrontalDropDetector(GEOM)
@@ -49,9 +48,11 @@ def drive(zf, xs, pitch_of=lambda x: 0.0, fd: FrontalDropDetector | None = None,
 def curb_cut(drop_m: float, run_m: float, half_width_m: float = 0.75):
     """A city crossing's curb cut (wheelenv.world.layout): from X = EDGE_X a ramp down ``drop_m`` over
     ``run_m`` as wide as the sidewalk; beside it (the cut verges) and beyond it the street (-drop_m)."""
+
     def zf(X, Y):
         ramp = -drop_m * np.clip((X - EDGE_X) / run_m, 0.0, 1.0)
         return np.where(X < EDGE_X, 0.0, np.where(np.abs(Y) <= half_width_m, ramp, -drop_m))
+
     return zf
 
 
@@ -79,7 +80,8 @@ def test_step_rate_matches_the_scan_line_on_a_slope():
     slope = -np.polyfit(xs[on], offsets[on], 1)[0]
     assert slope == pytest.approx(fd.step_rate_per_m, rel=0.03)
     assert FrontalDropDetector(GEOM).step_rate_per_m == pytest.approx(
-        (1 / 8) * 0.25 / math.sqrt(1 - 0.25 ** 2) / (0.25 / math.sqrt(1 - 0.25 ** 2) - 1 / 8))
+        (1 / 8) * 0.25 / math.sqrt(1 - 0.25**2) / (0.25 / math.sqrt(1 - 0.25**2) - 1 / 8)
+    )
 
 
 @pytest.mark.parametrize("drop_m, run_m", [(0.096, 1.2), (0.08, 0.96), (0.12, 1.44), (0.15, 1.8)])
@@ -112,8 +114,10 @@ def test_curb_steps_ahead_still_hold(drop_m, speed_m):
 
 def test_curb_cut_that_ends_in_a_step_still_holds():
     """A ramp that stops 6 cm above the street (a badly built cut): the fall to the street is a step."""
+
     def zf(X, Y):
         return np.where(X < EDGE_X, 0.0, np.where(X < EDGE_X + 0.6, -(X - EDGE_X) / 12.0, -0.11)) + 0.0 * Y
+
     xs = np.arange(1.0, 4.0, 0.085)
     _, states = drive(zf, xs)
     first = next(k for k, s in enumerate(states) if s.active)
@@ -155,8 +159,22 @@ def _fit(z: float) -> GroundFit:
 
 
 # city seed 1, classical, t = 101.3-102.5 s: the fitted offsets (m) going down the curb cut, 0.085 m apart
-CITY1_OFFSETS = (0.0, -0.002, -0.011, -0.021, -0.031, -0.040, -0.050, -0.060, -0.070, -0.096, -0.092, -0.095,
-                 -0.096, -0.096)
+CITY1_OFFSETS = (
+    0.0,
+    -0.002,
+    -0.011,
+    -0.021,
+    -0.031,
+    -0.040,
+    -0.050,
+    -0.060,
+    -0.070,
+    -0.096,
+    -0.092,
+    -0.095,
+    -0.096,
+    -0.096,
+)
 
 
 def test_measured_curb_cut_offsets_do_not_hold_but_a_step_does():

@@ -63,6 +63,7 @@ def cast(sw: Sidewalk, lateral=0.0, yaw=0.0, pitch=0.0, roll=0.0, geom=GEOM):
         best[ok] = np.minimum(best[ok], t[ok])
 
     with np.errstate(divide="ignore", invalid="ignore"):
+
         def horizontal(z0, region):
             t = (z0 - o[2]) / d[:, 2]
             p = o + t[:, None] * d
@@ -143,6 +144,7 @@ def detect(sw, conf=None, **pose):
 
 # --- geometry -------------------------------------------------------------------------------------
 
+
 def test_geometry_reproduces_the_thesis_figures_and_the_simulated_laser():
     ang = np.radians([89.0, 90.0, 60.0, 30.0])
     assert GEOM.reference_range_m == pytest.approx(1.80)
@@ -184,13 +186,18 @@ def test_ten_cm_drop_is_the_analytic_range_jump():
 
 # --- edges ----------------------------------------------------------------------------------------
 
+
 def _random_sidewalk(rng):
     width = rng.uniform(1.2, 3.0)
     free = width - 2 * (GEOM.half_width_m + 0.05)
     c = rng.uniform(-free / 2, free / 2)  # the chair's offset from the centreline
     sw = Sidewalk(right_y=-width / 2, left_y=width / 2, drop_m=rng.uniform(0.05, 0.25))
-    pose = dict(lateral=c, yaw=math.radians(rng.uniform(-8, 8)), pitch=math.radians(rng.uniform(-2, 2)),
-                roll=math.radians(rng.uniform(-3, 3)))
+    pose = dict(
+        lateral=c,
+        yaw=math.radians(rng.uniform(-8, 8)),
+        pitch=math.radians(rng.uniform(-2, 2)),
+        roll=math.radians(rng.uniform(-3, 3)),
+    )
     return sw, pose
 
 
@@ -237,12 +244,14 @@ def test_margins_equal_the_geometric_margins():
 
 # --- false alarms, obstacles ---------------------------------------------------------------------
 
+
 def test_no_false_alarm_on_flat_ground_with_noise_and_tilt():
     rng = np.random.default_rng(3)
     flat = Sidewalk(right="flush", left="flush")
     for _ in range(150):
-        pose = dict(pitch=math.radians(rng.uniform(-3, 3)), roll=math.radians(rng.uniform(-4, 4)),
-                    yaw=rng.uniform(-1, 1))
+        pose = dict(
+            pitch=math.radians(rng.uniform(-3, 3)), roll=math.radians(rng.uniform(-4, 4)), yaw=rng.uniform(-1, 1)
+        )
         obs = detect(flat, rng=rng, noise=0.02, **pose)
         assert obs.negative == () and obs.positive == ()
         assert obs.scenario == 4 and obs.nearest_ahead_m is None
@@ -261,8 +270,12 @@ def test_no_false_alarm_on_flat_ground_with_noise_and_tilt():
 def test_pole_is_a_positive_obstacle_and_hole_a_negative_one():
     x_line = GEOM.forward_m + GEOM.reference_range_m * math.cos(GEOM.tilt_rad)
     # a pole 0.4 m inside the ground line: the beams meet it ~0.4 tan α = 10 cm up
-    sw = Sidewalk(right_y=-1.0, left_y=1.0, poles=((x_line - 0.4, 0.3, 0.08),),
-                  holes=((x_line - 0.3, x_line + 0.5, -0.6, -0.3, 0.08),))
+    sw = Sidewalk(
+        right_y=-1.0,
+        left_y=1.0,
+        poles=((x_line - 0.4, 0.3, 0.08),),
+        holes=((x_line - 0.3, x_line + 0.5, -0.6, -0.3, 0.08),),
+    )
     obs = detect(sw)
     truth = cast(sw)
     assert obs.scenario == 1
@@ -306,12 +319,17 @@ def test_an_edge_seen_at_an_angle_says_which_side_its_drop_lies_on(side):
 
 # --- scenarios and tracker -------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("absent", ["flush", "wall"])
 def test_four_scenarios(absent):
     y_def1 = abs(float(GEOM.ground_lateral_m(math.radians(65.0))))
     y_def2 = float(GEOM.ground_lateral_m(math.radians(120.0)))
-    for scenario, (right, left) in {1: ("drop", "drop"), 2: ("drop", absent), 3: (absent, "drop"),
-                                     4: (absent, absent)}.items():
+    for scenario, (right, left) in {
+        1: ("drop", "drop"),
+        2: ("drop", absent),
+        3: (absent, "drop"),
+        4: (absent, absent),
+    }.items():
         sw = Sidewalk(right_y=-0.7, left_y=0.8, right=right, left=left)
         obs = detect(sw, rng=np.random.default_rng(scenario), noise=0.01)
         assert obs.scenario == scenario
@@ -429,6 +447,7 @@ def test_curb_cut_ramp_and_noise_do_not_false_alarm(direction):
 def test_frontal_drop_rule_on_synthetic_offsets():
     def g(z):
         return GroundFit(0.0, 1.8, 0.0, 0.0, 0.45, z, 100, 0.01, "fit")
+
     conf = CurbConf()
     fd = FrontalDropDetector(GEOM, conf)
     # a 1:10 slope seen at 0.1 m per scan: 0.035 m per 0.35 m window, never a step
@@ -445,6 +464,7 @@ def test_frontal_drop_rule_on_synthetic_offsets():
 
 
 # --- margin command, config, errors ----------------------------------------------------------------
+
 
 def test_margin_command_turns_away_from_the_violated_margin():
     conf = CurbConf()
@@ -484,6 +504,7 @@ def test_config_and_bad_input():
 
 # --- the fast paths against their reference forms ---------------------------------------------------
 
+
 def _scene(rng):
     """A random sidewalk with holes, poles, walls, flush sides, noise and tilt (the bench's variety)."""
     sw, pose = _random_sidewalk(rng)
@@ -501,8 +522,14 @@ def _scene(rng):
 
 
 def _decisions(obs):
-    return (obs.scenario, obs.den1.source, obs.den2.source, obs.den1.beam, obs.den2.beam,
-            [(o.kind, o.first_beam, o.last_beam, o.edge) for o in obs.negative + obs.positive])
+    return (
+        obs.scenario,
+        obs.den1.source,
+        obs.den2.source,
+        obs.den1.beam,
+        obs.den2.beam,
+        [(o.kind, o.first_beam, o.last_beam, o.edge) for o in obs.negative + obs.positive],
+    )
 
 
 def test_coarse_to_fine_ground_search_finds_the_exhaustive_optimum():
@@ -591,8 +618,10 @@ def test_run_helpers_match_plain_python():
 def test_beam_cache_follows_the_scan_angles():
     fine = ScannerGeometry(resolution_rad=math.radians(0.5), num_beams=361)
     sw = Sidewalk(right_y=-0.7, left_y=0.9, poles=((2.0, 0.2, 0.08),))
-    scans = [scan_of(cast(sw, geom=GEOM)), LaserScan(0.0, fine.angles_rad, np.minimum(
-        cast(sw, geom=fine), fine.max_range_m), fine.max_range_m)]
+    scans = [
+        scan_of(cast(sw, geom=GEOM)),
+        LaserScan(0.0, fine.angles_rad, np.minimum(cast(sw, geom=fine), fine.max_range_m), fine.max_range_m),
+    ]
     shared = CurbDetector(GEOM)
     for scan in scans + scans[::-1]:
         got, want = shared.detect(scan), CurbDetector(GEOM).detect(scan)

@@ -40,6 +40,7 @@ def sideways_cut(fall_m, width_m, lip_m, y0=-0.3, wall_y=-0.9):
     def zf(X, Y):
         z = np.where(y0 > Y, 0.0, np.where(y1 > Y, -slope * (Y - y0), -fall_m - lip_m)) + 0.0 * X
         return np.where(wall_y > Y, 3.0, z)
+
     return zf, y1
 
 
@@ -103,13 +104,26 @@ def test_lip_of_5_to_15_cm_after_a_cut_is_found_with_its_depth(lip):
     assert obs.den2.source == "measured" and obs.den2.y_m == pytest.approx(y_lip, abs=0.15)
 
 
-@pytest.mark.parametrize(("drop", "pitch_deg"), [
-    (d, p) if (d, p) != (0.05, -2.0) else pytest.param(d, p, marks=pytest.mark.xfail(
-        strict=True, reason="known gap (H10 report): 5 cm curb seen from 2° nose-down: first beams missed"))
-    for d in (0.05, 0.10, 0.15) for p in (-2.0, 0.0, 2.0)])
+@pytest.mark.parametrize(
+    ("drop", "pitch_deg"),
+    [
+        (d, p)
+        if (d, p) != (0.05, -2.0)
+        else pytest.param(
+            d,
+            p,
+            marks=pytest.mark.xfail(
+                strict=True, reason="known gap (H10 report): 5 cm curb seen from 2° nose-down: first beams missed"
+            ),
+        )
+        for d in (0.05, 0.10, 0.15)
+        for p in (-2.0, 0.0, 2.0)
+    ],
+)
 def test_plain_curb_of_5_to_15_cm_is_found(drop, pitch_deg):
     def zf(X, Y):
         return np.where(Y < 0.9, 0.0, -drop) + 0.0 * X
+
     obs = observe(zf, np.random.default_rng(5), noise=0.01, pitch=math.radians(pitch_deg))
     assert obs.den2.source == "measured"
     assert obs.den2.y_m == pytest.approx(0.9, abs=0.05)
@@ -119,7 +133,6 @@ def test_plain_curb_of_5_to_15_cm_is_found(drop, pitch_deg):
     for o in obs.negative:
         neg[o.first_beam : o.last_beam + 1] = True
     assert neg[beyond].all()
-
 
 
 def _negative_mask(obs):
@@ -133,10 +146,12 @@ def frontal_curb_beside_a_box(drop_m=0.10):
     """A frontal curb 2.2 m ahead (the street ``drop_m`` below beyond it), a sidewalk strip continuing at
     the chair's level at 0.8 < Y < 1.2, a 25 cm box just before the curb at -0.1 < Y < 0.45: the scan
     line meets the street right of the box, the box, the strip, the street again."""
+
     def zf(X, Y):
         z = np.where(X < 2.2, 0.0, -drop_m)
         z = np.where((Y > 0.8) & (Y < 1.2) & (X < 4.0), 0.0, z)
         return np.where((Y > -0.1) & (Y < 0.45) & (X > 1.7) & (X < 2.2), 0.25, z)
+
     return zf
 
 
@@ -163,11 +178,13 @@ def test_chair_level_stepping_down_onto_the_fitted_ground_makes_that_ground_a_dr
 def narrow_curb_cut(drop_m=0.15):
     """A 2 m wide sidewalk (|Y| < 1, the street ``drop_m`` below on both sides and beyond X = 2.6) with a
     1.2 m wide curb cut (|Y| < 0.6, vertical sides) ramping 1:12 from X = 0.8 down to the street."""
+
     def zf(X, Y):
         z = np.where(X < 2.6, 0.0, -drop_m)
         ramp = -drop_m * np.clip((X - 0.8) / 1.8, 0.0, 1.0)
         z = np.where(np.abs(Y) < 0.6, ramp, z)
         return np.where(np.abs(Y) > 1.0, -drop_m, z)
+
     return zf
 
 
@@ -192,10 +209,12 @@ def diagonal_cut_with_a_side_lip(lip_m):
     """Bench seed 2's missed scene: level sidewalk under the chair (X < 1.6), then no level ground in the
     scan: a steep cut falling leftward from 5 cm below the chair at Y = -0.2 to the street (22 cm below)
     at Y = 0.8, and right of it the street ``lip_m`` below the cut's high side (a vertical lip)."""
+
     def zf(X, Y):
         ramp = -0.05 - 0.17 * np.clip((Y + 0.2) / 1.0, 0.0, 1.0)
         z = np.where(Y < -0.2, -0.05 - lip_m, ramp)
         return np.where(X < 1.6, 0.0, z)
+
     return zf
 
 
@@ -232,6 +251,7 @@ def cut_falling_into_the_street(street_m=0.24, y_low=-2.0, y_high=0.5):
     def zf(X, Y):
         z = np.where(y_low > Y, -street_m, np.where(y_high > Y, -slope * (y_high - Y), -street_m))
         return np.where(X < 1.2, 0.0, z)
+
     return zf
 
 

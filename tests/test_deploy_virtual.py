@@ -41,8 +41,7 @@ def test_thesis_square_end_to_end_through_the_serial_chain(tmp_path):
     assert sum(f["gps"] is not None for f in frames) > 0.9 * len(frames)
     states = {m.data["decision"]["state"] for m in logged.topic("/tick")}
     assert states <= {"startup", "run", "degraded"}  # no stop: only the GPS model's own jumps degrade
-    print(f"\nsquare: goal at {s['goal_s']:.1f} s, {s['distance_m']:.1f} m, "
-          f"tick p99 {s['tick_p99_ms']:.1f} ms")
+    print(f"\nsquare: goal at {s['goal_s']:.1f} s, {s['distance_m']:.1f} m, tick p99 {s['tick_p99_ms']:.1f} ms")
 
 
 def stop_bound(v0, detect_s, decel=A_CHAIR, latency_s=PERIOD):
@@ -55,8 +54,7 @@ CASES = {
     "laser pulled": (FaultConf("port_pulled", AT, 3, {"device": "laser"}), "stop", "laser", 0.3),
     "laser silent": (FaultConf("laser_frozen", AT, 3, {"mode": "silent"}), "stop", "laser stale", 0.3),
     # the repeating LMS: fresh timestamps, bit-identical ranges; SafetyConf.laser_frozen_repeats = 2
-    "laser frozen (repeating)": (FaultConf("laser_frozen", AT, 3, {"mode": "repeat"}), "stop", "laser frozen",
-                                 0.3),
+    "laser frozen (repeating)": (FaultConf("laser_frozen", AT, 3, {"mode": "repeat"}), "stop", "laser frozen", 0.3),
     "drive pulled": (FaultConf("port_pulled", AT, 3, {"device": "drive"}), "stop", "motor controller", 0.2),
     "garbage + bad checksums": (FaultConf("garbage", AT, 3), "stop", "laser", 0.3),
     "gps pulled": (FaultConf("port_pulled", AT, 5, {"device": "gps"}), "degraded", "GPS", 0.5),
@@ -72,8 +70,10 @@ def test_fault_reaction(tmp_path, name):
     fault, reaction, reason, max_detect = CASES[name]
     s = run(tmp_path, [fault], fault.at_s + fault.duration_s + TAIL)
     (r,) = s["faults"]
-    print(f"\n{name}: {r['reaction']} ({'; '.join(r['reasons'])}) detect {r['detect_s']:.2f} s, safe after "
-          f"{r['time_to_safe_s']:.2f} s, {r['distance_m']:.2f} m (v0 {r['v_at_onset_m_s']:.2f} m/s)")
+    print(
+        f"\n{name}: {r['reaction']} ({'; '.join(r['reasons'])}) detect {r['detect_s']:.2f} s, safe after "
+        f"{r['time_to_safe_s']:.2f} s, {r['distance_m']:.2f} m (v0 {r['v_at_onset_m_s']:.2f} m/s)"
+    )
     assert r["reaction"] == reaction and any(reason in x for x in r["reasons"])
     assert 0.0 < r["detect_s"] <= max_detect + 1e-9
     v0 = r["v_at_onset_m_s"]
@@ -92,8 +92,11 @@ def test_fault_reaction(tmp_path, name):
         d += cap * t
     assert r["time_to_safe_s"] <= t + 1e-9 and r["distance_m"] <= d
     if fault.kind == "laser_frozen" and fault.params["mode"] == "repeat":
-        frames = [m.data["laser"] for m in read_log(s["log"]).topic("/frame")
-                  if AT + 0.2 <= m.data["t_s"] <= AT + fault.duration_s - 0.1]
+        frames = [
+            m.data["laser"]
+            for m in read_log(s["log"]).topic("/frame")
+            if AT + 0.2 <= m.data["t_s"] <= AT + fault.duration_s - 0.1
+        ]
         assert len(frames) >= 20 and all(f["ranges_mm"] == frames[0]["ranges_mm"] for f in frames)  # frozen
         assert len({f["t_s"] for f in frames}) == len(frames)  # yet every scan fresh: the age check passes
         assert "laser stale" not in "; ".join(r["reasons"])
@@ -118,8 +121,10 @@ def test_stuck_joystick_in_semi_autonomous_mode_stops_before_the_curb(tmp_path):
     # reflex (059dd06); the stuck stick drives full ahead from 15 s into the first corner (~35 s)
     s = run(tmp_path, [FaultConf("joystick_stuck", 15, 40)], 60.0, mode="semi_autonomous")
     (r,) = s["faults"]
-    print(f"\nsemi-autonomous stuck stick: {r['reaction']} after {r['detect_s']:.1f} s, at rest "
-          f"{r['time_to_safe_s']:.1f} s after the onset, {r['distance_m']:.1f} m")
+    print(
+        f"\nsemi-autonomous stuck stick: {r['reaction']} after {r['detect_s']:.1f} s, at rest "
+        f"{r['time_to_safe_s']:.1f} s after the onset, {r['distance_m']:.1f} m"
+    )
     assert r["reaction"] == "controller:curb"
     assert s["falls"] == 0
 
@@ -130,9 +135,11 @@ def test_runtime_killed_chair_stops_by_watchdog_and_log_readable(tmp_path):
     # so "moving" is > 0.1 m/s; the stop bound below scales with the speed it had
     s = run_virtual(tmp_path, faults=[FaultConf("runtime_kill", 12.0)], duration_s=60.0)
     r = s["faults"][-1]
-    print(f"\nkill: {r['reaction']} at {r['v_at_onset_m_s']:.2f} m/s: rest after {r['time_to_safe_s']:.2f} s,"
-          " "
-          f"{r['distance_m']:.2f} m; log lost {r['log_lost_s']:.2f} s ({s['log_frames']} frames)")
+    print(
+        f"\nkill: {r['reaction']} at {r['v_at_onset_m_s']:.2f} m/s: rest after {r['time_to_safe_s']:.2f} s,"
+        " "
+        f"{r['distance_m']:.2f} m; log lost {r['log_lost_s']:.2f} s ({s['log_frames']} frames)"
+    )
     assert r["v_at_onset_m_s"] > 0.1 and s["log_frames"] > 50
     assert r["log_lost_s"] <= 1.0 and r["log_truncated"]
     t, d = stop_bound(r["v_at_onset_m_s"], 0.5)  # ^RWD 500 ms, then the chair's own ramp
@@ -149,8 +156,10 @@ def test_cli_deploy_virtual_json(tmp_path, capsys):
     assert main(["deploy", "--virtual", "--faults", str(tmp_path / "none.yaml")]) == 2
 
 
-@pytest.mark.skipif(importlib.util.find_spec("policies.learned") is None,
-                    reason="policies.learned (the learned controller) does not exist yet")
+@pytest.mark.skipif(
+    importlib.util.find_spec("policies.learned") is None,
+    reason="policies.learned (the learned controller) does not exist yet",
+)
 def test_learned_controller_drives_the_virtual_chair(tmp_path):
     try:
         s = run(tmp_path, [], 30.0, controller="learned")
@@ -171,5 +180,7 @@ def test_realtime_mode_chair_in_its_own_process(tmp_path):
     (r,) = s["faults"]
     assert r["reaction"] == "stop" and any("laser" in x for x in r["reasons"]) and r["detect_s"] <= 0.5
     assert s["distance_m"] > 0.5 and r["time_to_safe_s"] is not None  # the trace came back from the child
-    print(f"\nreal time 6 s: tick p99 {s['tick_p99_ms']:.1f} ms (cpu {s['tick_cpu_p99_ms']:.1f}), "
-          f"{s['deadline_misses']} misses, laser pulled -> stop after {r['detect_s']:.2f} s")
+    print(
+        f"\nreal time 6 s: tick p99 {s['tick_p99_ms']:.1f} ms (cpu {s['tick_cpu_p99_ms']:.1f}), "
+        f"{s['deadline_misses']} misses, laser pulled -> stop after {r['detect_s']:.2f} s"
+    )

@@ -54,12 +54,14 @@ class FakeLink:
 
 def epoch(hhmmss: str, lat: str = "4530.13860", lon: str = "07337.65060") -> bytes:
     """One Garmin 5 Hz epoch: GGA, RMC, GSA, PGRME (time with tenths, as the GPS 18-5Hz sends)."""
-    return "".join([
-        nmea_sentence(f"GPGGA,{hhmmss},{lat},N,{lon},W,2,08,0.9,45.0,M,-32.0,M,,"),
-        nmea_sentence(f"GPRMC,{hhmmss},A,{lat},N,{lon},W,001.0,090.0,120311,014.8,W,D"),
-        nmea_sentence("GPGSA,A,3,04,05,09,12,,,,,,,,,1.8,0.9,1.5"),
-        nmea_sentence("PGRME,2.1,M,3.4,M,4.0,M"),
-    ]).encode("ascii")
+    return "".join(
+        [
+            nmea_sentence(f"GPGGA,{hhmmss},{lat},N,{lon},W,2,08,0.9,45.0,M,-32.0,M,,"),
+            nmea_sentence(f"GPRMC,{hhmmss},A,{lat},N,{lon},W,001.0,090.0,120311,014.8,W,D"),
+            nmea_sentence("GPGSA,A,3,04,05,09,12,,,,,,,,,1.8,0.9,1.5"),
+            nmea_sentence("PGRME,2.1,M,3.4,M,4.0,M"),
+        ]
+    ).encode("ascii")
 
 
 # ---- documented sentences ---------------------------------------------------------------------------
@@ -81,7 +83,7 @@ def test_output_config_selects_exactly_the_thesis_sentences():
 
 def test_pgrmc_has_the_14_fields_of_the_tech_spec_with_nulls_for_no_change():
     line = pgrmc("A", "A", 19200)
-    body = line[1:line.index("*")]
+    body = line[1 : line.index("*")]
     fields = body.split(",")[1:]
     assert len(fields) == 14
     assert fields[0] == "A" and fields[8] == "A" and fields[9] == "5"  # 5 = 19200 baud
@@ -92,8 +94,16 @@ def test_pgrmc_has_the_14_fields_of_the_tech_spec_with_nulls_for_no_change():
 
 
 @pytest.mark.parametrize(
-    "kwargs", [{"baud": 12345}, {"sentences": ("GPGGA", "gprmc")}, {"fix_mode": "X"}, {"device_baud": 115200},
-               {"rx_timeout_s": 0.0}, {"port": ""}])
+    "kwargs",
+    [
+        {"baud": 12345},
+        {"sentences": ("GPGGA", "gprmc")},
+        {"fix_mode": "X"},
+        {"device_baud": 115200},
+        {"rx_timeout_s": 0.0},
+        {"port": ""},
+    ],
+)
 def test_config_mistakes_raise_typed_errors(kwargs):
     with pytest.raises(DriverConfigError):
         GpsConf(**kwargs)
@@ -134,8 +144,10 @@ def test_garbage_and_bad_checksums_are_skipped_and_counted():
     bad = bad.replace("*", "*0").replace("*0", "*", 1)[:-4] + "00\r\n"  # wrong checksum digits
     link.rx = b"\x00\xff garbage\r\n" + good + bad.encode() + b"$GPG\x01\x02\r\n" + epoch("123519.40")
     fixes = gps.poll(0.1) + gps.reader.flush()
-    assert [f.utc_s for f in fixes] == [pytest.approx(12 * 3600 + 35 * 60 + 19.0),
-                                        pytest.approx(12 * 3600 + 35 * 60 + 19.4)]
+    assert [f.utc_s for f in fixes] == [
+        pytest.approx(12 * 3600 + 35 * 60 + 19.0),
+        pytest.approx(12 * 3600 + 35 * 60 + 19.4),
+    ]
     assert gps.rejected["checksum"] == 1
     assert gps.errors == 3 == sum(gps.rejected.values())
 

@@ -12,8 +12,7 @@ from deploy.drivers import roboteq_protocol as rp
 from deploy.drivers.base import DriverConfigError
 from deploy.drivers.roboteq import AxisCal, RoboteqConf, RoboteqDrive, odometry_from_counts, wheel_commands
 
-CONF = RoboteqConf(port="fake", wheel_radius_m=0.17, track_m=0.56, counts_per_rev=4096.0,
-                   max_wheel_speed_m_s=1.5)
+CONF = RoboteqConf(port="fake", wheel_radius_m=0.17, track_m=0.56, counts_per_rev=4096.0, max_wheel_speed_m_s=1.5)
 
 
 # ---- protocol as the manual shows it ----------------------------------------------------------------
@@ -33,8 +32,10 @@ def test_replies_as_the_manual_shows_them_with_echo():
     p = rp.RoboteqLineParser()
     stream = b"?C\rC=-1234:5678\r!G 1 500\r+\r?AI\rAI=2502:2490:0:5000\r!G 3 0\r-\r"
     assert p.feed(stream) == [
-        rp.Reply("value", "C", (-1234, 5678)), rp.Reply("ack"),
-        rp.Reply("value", "AI", (2502, 2490, 0, 5000)), rp.Reply("nak"),
+        rp.Reply("value", "C", (-1234, 5678)),
+        rp.Reply("ack"),
+        rp.Reply("value", "AI", (2502, 2490, 0, 5000)),
+        rp.Reply("nak"),
     ]
     assert p.stats.echoes == 4 and p.stats.garbage == 0
 
@@ -53,8 +54,8 @@ def test_parser_skips_garbage_and_split_lines_and_never_raises():
 
 
 def test_wrap_delta_across_the_32_bit_boundary():
-    assert rp.wrap_delta(-2**31 + 5, 2**31 - 10) == 15
-    assert rp.wrap_delta(2**31 - 10, -2**31 + 5) == -15
+    assert rp.wrap_delta(-(2**31) + 5, 2**31 - 10) == 15
+    assert rp.wrap_delta(2**31 - 10, -(2**31) + 5) == -15
     assert rp.wrap_delta(100, -100) == 200
 
 
@@ -92,8 +93,17 @@ def test_joystick_axis_calibration_and_deadband():
     assert AxisCal(sign=-1).value(3500, 0.0) == pytest.approx(-0.5)
 
 
-@pytest.mark.parametrize("kwargs", [{"watchdog_ms": 0}, {"track_m": 0.0}, {"left_channel": 2},
-                                    {"left_sign": 0}, {"joystick_deadband": 1.0}, {"baud": 0}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"watchdog_ms": 0},
+        {"track_m": 0.0},
+        {"left_channel": 2},
+        {"left_sign": 0},
+        {"joystick_deadband": 1.0},
+        {"baud": 0},
+    ],
+)
 def test_config_mistakes_raise(kwargs):
     with pytest.raises(DriverConfigError):
         RoboteqConf(**kwargs)

@@ -37,16 +37,19 @@ def test_start_continuous_output_request_is_the_documented_telegram():
     assert sp.crc16(bytes.fromhex("02 00 02 00 20 24")) == 0x0834  # sent low byte first: 34 08
 
 
-@pytest.mark.parametrize(("telegram", "built"), [
-    # the usual LMS 2xx start-up telegrams as printed in the telegram listing's examples
-    ("02 00 02 00 20 25 35 08", lambda: sp.request_mode(sp.MODE_REQUEST)),
-    ("02 00 02 00 20 40 50 08", lambda: sp.request_baud(38400)),
-    ("02 00 02 00 20 41 51 08", lambda: sp.request_baud(19200)),
-    ("02 00 02 00 20 42 52 08", lambda: sp.request_baud(9600)),
-    ("02 00 02 00 20 48 58 08", lambda: sp.request_baud(500000)),
-    ("02 00 05 00 3B B4 00 64 00 97 49", lambda: sp.request_variant(180, 100)),
-    ("02 00 0A 00 20 00 53 49 43 4B 5F 4C 4D 53 BE C5", lambda: sp.request_mode(sp.MODE_INSTALLATION)),
-])
+@pytest.mark.parametrize(
+    ("telegram", "built"),
+    [
+        # the usual LMS 2xx start-up telegrams as printed in the telegram listing's examples
+        ("02 00 02 00 20 25 35 08", lambda: sp.request_mode(sp.MODE_REQUEST)),
+        ("02 00 02 00 20 40 50 08", lambda: sp.request_baud(38400)),
+        ("02 00 02 00 20 41 51 08", lambda: sp.request_baud(19200)),
+        ("02 00 02 00 20 42 52 08", lambda: sp.request_baud(9600)),
+        ("02 00 02 00 20 48 58 08", lambda: sp.request_baud(500000)),
+        ("02 00 05 00 3B B4 00 64 00 97 49", lambda: sp.request_variant(180, 100)),
+        ("02 00 0A 00 20 00 53 49 43 4B 5F 4C 4D 53 BE C5", lambda: sp.request_mode(sp.MODE_INSTALLATION)),
+    ],
+)
 def test_configuration_telegrams_match_their_published_bytes(telegram, built):
     frame = bytes.fromhex(telegram)
     assert built() == frame
@@ -56,12 +59,15 @@ def test_configuration_telegrams_match_their_published_bytes(telegram, built):
 # Telegrams as written in a third-party field program for the LMS 291 (Olin College robotics blockset,
 # LMS291_ChangeTo500KBaudRate.m, decimal byte lists): status request, 500 kbaud, installation mode with
 # the password SICK_LMS, and "make the baud rate permanent" (66h 01h). Independent of our CRC code.
-@pytest.mark.parametrize(("decimal_bytes", "payload"), [
-    ([2, 0, 1, 0, 49, 21, 18], bytes([0x31])),
-    ([2, 0, 2, 0, 32, 72, 88, 8], bytes([0x20, 0x48])),
-    ([2, 0, 10, 0, 32, 0, 83, 73, 67, 75, 95, 76, 77, 83, 190, 197], bytes([0x20, 0x00]) + b"SICK_LMS"),
-    ([2, 0, 2, 0, 102, 1, 157, 78], bytes([0x66, 0x01])),
-])
+@pytest.mark.parametrize(
+    ("decimal_bytes", "payload"),
+    [
+        ([2, 0, 1, 0, 49, 21, 18], bytes([0x31])),
+        ([2, 0, 2, 0, 32, 72, 88, 8], bytes([0x20, 0x48])),
+        ([2, 0, 10, 0, 32, 0, 83, 73, 67, 75, 95, 76, 77, 83, 190, 197], bytes([0x20, 0x00]) + b"SICK_LMS"),
+        ([2, 0, 2, 0, 102, 1, 157, 78], bytes([0x66, 0x01])),
+    ],
+)
 def test_telegrams_from_a_field_program_match(decimal_bytes, payload):
     assert sp.encode_telegram(0, payload) == bytes(decimal_bytes)
 
@@ -295,8 +301,10 @@ def test_over_pyserial_loop_url_scans_decode_but_health_says_not_configured():
     assert not h.ok and "configuring" in h.detail
 
 
-@pytest.mark.parametrize("kwargs", [{"baud": 115200}, {"scan_angle_deg": 270}, {"resolution_deg": 0.25},
-                                    {"address": 0x80}, {"power_up_baud": 4800}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"baud": 115200}, {"scan_angle_deg": 270}, {"resolution_deg": 0.25}, {"address": 0x80}, {"power_up_baud": 4800}],
+)
 def test_config_mistakes_raise(kwargs):
     with pytest.raises(DriverConfigError):
         SickConf(**kwargs)

@@ -100,8 +100,9 @@ def test_two_subprocess_workers_reproduce_in_process_episodes(city):
             assert all(np.array_equal(obs[k][i], refs[i][0][0][k]) for k in obs)
         actions_rng = [np.random.default_rng(99) for _ in range(2)]  # as _rollout draws them
         for t in range(1, steps + 1):
-            acts = np.stack([(np.array([0.45, 0.0]) + r.uniform(-0.15, 0.15, 2)).astype(np.float32)
-                             for r in actions_rng])
+            acts = np.stack(
+                [(np.array([0.45, 0.0]) + r.uniform(-0.15, 0.15, 2)).astype(np.float32) for r in actions_rng]
+            )
             obs, rew, done, infos = vec.step(acts)
             for i in range(2):
                 if t >= len(refs[i]):
@@ -131,8 +132,7 @@ def test_observation_is_honest_sensor_values_and_timing_is_10_hz_with_5_hz_gps()
             assert f.t_s == pytest.approx(0.1 * k, abs=1e-12) and f.laser.t_s == f.t_s
             assert f.odometry.dt_s == pytest.approx(0.1) and not f.estop
             assert np.array_equal(obs["laser"], f.laser.ranges_m.astype(np.float32))
-            assert np.array_equal(obs["odometry"], np.array([f.odometry.v_m_s, f.odometry.omega_rad_s],
-                                                            np.float32))
+            assert np.array_equal(obs["odometry"], np.array([f.odometry.v_m_s, f.odometry.omega_rad_s], np.float32))
             stick = np.array([f.joystick.forward, f.joystick.turn], np.float32)
             assert np.array_equal(obs["joystick"], stick)
             x, y = env.route.frame.to_local(f.gps.lat_deg, f.gps.lon_deg)  # the exact geodesy
@@ -290,7 +290,7 @@ def test_fall_and_collision_shortcuts_agree_with_the_full_detectors(city):
         falls = full(city.chair)
         hits = detect_collisions(city.chair, city.world)
         assert info["fall"] == bool(falls) and info["collision"] == bool(hits)
-        assert info["events"][:len(falls)] == tuple(f"fall:{e.kind}:{e.link}" for e in falls)
+        assert info["events"][: len(falls)] == tuple(f"fall:{e.kind}:{e.link}" for e in falls)
         seen["fall"] += info["fall"]
         seen["collision"] += info["collision"]
         if term or trunc:

@@ -1,5 +1,5 @@
-"""train.evaluation.evaluate / train.evaluation.metrics: a tiny harness run (1 and 2 workers give identical numbers, JSON keys),
-bootstrap intervals against the normal approximation, per-episode metrics against hand computations."""
+"""train.evaluation.evaluate / train.evaluation.metrics: a tiny harness run (1 and 2 workers give identical numbers,
+JSON keys), bootstrap intervals against the normal approximation, per-episode metrics against hand computations."""
 
 from __future__ import annotations
 
@@ -23,23 +23,57 @@ from train.evaluation.evaluate import (
 from train.evaluation.metrics import EpisodeMeter, MetricConf, aggregate, bootstrap_ci
 from wheelnav.cli import main
 
-KEYS = ("success", "success_ci", "falls_per_km", "collisions_per_km", "cross_track_rms_m", "final_error_m",
-        "agreement", "jerk_rms", "min_clearance_m", "margin_violation_s", "overridden", "time_to_goal_s",
-        "interventions_per_km", "fall_or_collision_rate", "falls_collisions_per_km",
-        "falls_collisions_per_km_ci")
+KEYS = (
+    "success",
+    "success_ci",
+    "falls_per_km",
+    "collisions_per_km",
+    "cross_track_rms_m",
+    "final_error_m",
+    "agreement",
+    "jerk_rms",
+    "min_clearance_m",
+    "margin_violation_s",
+    "overridden",
+    "time_to_goal_s",
+    "interventions_per_km",
+    "fall_or_collision_rate",
+    "falls_collisions_per_km",
+    "falls_collisions_per_km_ci",
+)
 
 
 def test_tiny_run_same_numbers_with_one_and_two_workers_and_json_keys(capsys, tmp_path):
     out = tmp_path / "runs" / "episodes.jsonl"
-    argv = ["evaluate", "--controllers", "manual,classical", "--scenarios", "thesis-corridor", "--users",
-            "tremor", "--episodes", "2", "--seed", "5", "--workers", "1", "--json", "--no-progress",
-            "--episodes-out", str(out)]
+    argv = [
+        "evaluate",
+        "--controllers",
+        "manual,classical",
+        "--scenarios",
+        "thesis-corridor",
+        "--users",
+        "tremor",
+        "--episodes",
+        "2",
+        "--seed",
+        "5",
+        "--workers",
+        "1",
+        "--json",
+        "--no-progress",
+        "--episodes-out",
+        str(out),
+    ]
     assert main(argv) == 0
     one = json.loads(capsys.readouterr().out)
     # --episodes-out: one record per episode in job order, the report's counts found again in them
     rows = [json.loads(line) for line in out.read_text().splitlines()]
-    assert [(r["controller"], r["seed"]) for r in rows] == [("manual", 5), ("manual", 6), ("classical", 5),
-                                                            ("classical", 6)]
+    assert [(r["controller"], r["seed"]) for r in rows] == [
+        ("manual", 5),
+        ("manual", 6),
+        ("classical", 5),
+        ("classical", 6),
+    ]
     assert all(set(r) == set(EPISODE_KEYS) and isinstance(r["events"], list) for r in rows)
     for ctl, m in one["controllers"].items():
         mine = [r for r in rows if r["controller"] == ctl]
@@ -47,8 +81,14 @@ def test_tiny_run_same_numbers_with_one_and_two_workers_and_json_keys(capsys, tm
         assert sum(r["collisions"] for r in mine) == m["collisions"]
         assert all(bool(r["events"]) == bool(r["falls"] or r["collisions"]) for r in mine)
         assert sum(r["distance_m"] for r in mine) / 1000.0 == pytest.approx(m["distance_km"])
-    spec = EvalSpec(controllers=("manual", "classical"), scenarios=("thesis-corridor",), users=("tremor",),
-                    episodes=2, seed=5, workers=2)
+    spec = EvalSpec(
+        controllers=("manual", "classical"),
+        scenarios=("thesis-corridor",),
+        users=("tremor",),
+        episodes=2,
+        seed=5,
+        workers=2,
+    )
     two, results = evaluate(spec, progress=False)
     assert one["episodes"] == 2 and set(one["controllers"]) == {"manual", "classical"}
     for ctl, m in one["controllers"].items():
@@ -82,10 +122,24 @@ def test_bootstrap_interval_covers_the_mean_and_matches_the_normal_approximation
 
 
 def _ep(falls, dist, success=True, **kw):
-    base = {"success": success, "fell": bool(falls), "collided": False, "falls": falls, "collisions": 0,
-            "distance_m": dist, "time_s": 10.0, "min_clearance_m": 0.2, "margin_violation_s": 0.0,
-            "cross_track_rms_m": 0.1, "final_error_m": 0.3, "agreement": 1.0, "overridden": 0.0,
-            "follow_rms": 0.0, "jerk_rms_m_s3": 1.0, "interventions": 0}
+    base = {
+        "success": success,
+        "fell": bool(falls),
+        "collided": False,
+        "falls": falls,
+        "collisions": 0,
+        "distance_m": dist,
+        "time_s": 10.0,
+        "min_clearance_m": 0.2,
+        "margin_violation_s": 0.0,
+        "cross_track_rms_m": 0.1,
+        "final_error_m": 0.3,
+        "agreement": 1.0,
+        "overridden": 0.0,
+        "follow_rms": 0.0,
+        "jerk_rms_m_s3": 1.0,
+        "interventions": 0,
+    }
     base.update(kw)
     return base
 
@@ -100,8 +154,12 @@ def test_rates_per_km_are_ratios_of_sums():
 
 
 def test_falls_collisions_per_km_against_hand_computation():
-    eps = [_ep(1, 400.0, False), _ep(0, 600.0, collisions=1, collided=True), _ep(0, 500.0),
-           _ep(1, 500.0, False, collisions=1, collided=True)]  # a fall and a collision on the same step
+    eps = [
+        _ep(1, 400.0, False),
+        _ep(0, 600.0, collisions=1, collided=True),
+        _ep(0, 500.0),
+        _ep(1, 500.0, False, collisions=1, collided=True),
+    ]  # a fall and a collision on the same step
     m = aggregate(eps, seed=3, n_boot=500)
     # (1 + 1 + 0 + 2) events over 2.0 km
     assert m["falls_collisions_per_km"] == pytest.approx(4 / 2.0)
@@ -157,10 +215,20 @@ def _spells(flags, conf=None):
     meter = EpisodeMeter(conf or MetricConf(), ("flush", "flush"), 0.9)
     meter.start({"x_m": 0.0, "y_m": 0.0, "v_m_s": 0.0})
     for k, flag in enumerate(flags):
-        meter.step({"x_m": 0.1 * k, "y_m": 0.0, "v_m_s": 0.0, "lateral_m": 0.0}, (0.0, 0.0), (0.0, 0.0),
-                   {"shield": flag})
-    r = meter.result({"x_m": 0.0, "y_m": 0.0, "goal_xy_m": (9.0, 9.0), "reached_goal": False, "fall": False,
-                      "collision": False, "t_s": 0.1 * len(flags)})
+        meter.step(
+            {"x_m": 0.1 * k, "y_m": 0.0, "v_m_s": 0.0, "lateral_m": 0.0}, (0.0, 0.0), (0.0, 0.0), {"shield": flag}
+        )
+    r = meter.result(
+        {
+            "x_m": 0.0,
+            "y_m": 0.0,
+            "goal_xy_m": (9.0, 9.0),
+            "reached_goal": False,
+            "fall": False,
+            "collision": False,
+            "t_s": 0.1 * len(flags),
+        }
+    )
     return r["interventions"], r["intervention_spells"]
 
 
@@ -223,8 +291,13 @@ def test_argument_resolution_and_errors():
     assert resolve_scenarios("city,thesis-line") == ("city", "thesis-line")
     assert resolve_users("cooperative") == ("cooperative",) and resolve_users("impaired") == ("heldout",)
     assert resolve_controllers("manual,blend") == ("manual", "blend")
-    for fn, bad in ((resolve_scenarios, "mars"), (resolve_users, "sleepy"), (resolve_controllers, "magic"),
-                    (resolve_scenarios, "missing.yaml"), (resolve_controllers, "manual,manual")):
+    for fn, bad in (
+        (resolve_scenarios, "mars"),
+        (resolve_users, "sleepy"),
+        (resolve_controllers, "magic"),
+        (resolve_scenarios, "missing.yaml"),
+        (resolve_controllers, "manual,manual"),
+    ):
         with pytest.raises(ConfigError):
             fn(bad)
     assert main(["evaluate", "--controllers", "nope", "--no-progress"]) == 2

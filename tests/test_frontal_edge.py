@@ -92,7 +92,6 @@ def test_bad_settings_and_inputs_are_refused():
         fit_edge_line(Pose2D(0.0, 0.0, 0.0), math.inf, np.empty((0, 2)))
 
 
-
 def test_the_controller_holds_the_chair_at_the_line_and_guards_a_turn_against_it():
     """The wiring in ClassicalController: at the detection the line is fitted to the drop memory's edge
     points (the crossings the scan line saw before, seed 106's geometry: 60 deg from square, the lower
@@ -123,4 +122,3 @@ def test_the_controller_holds_the_chair_at_the_line_and_guards_a_turn_against_it
     ctl.frontal = FrontalDrop(False, 0.0, math.inf)
     ctl._track_frontal_edge(start)
     assert ctl.frontal_edge is None
-

@@ -21,6 +21,7 @@ def _ang_diff_deg(a, b):
 
 # --- Karney's GeodTest-short.dat: 10,000 WGS84 geodesics --------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def geodtest(shared_data):
     with gzip.open(shared_data / "geodesic" / "GeodTest-short.dat.gz", "rt") as fh:
@@ -74,6 +75,7 @@ def test_direct_against_geodtest(geodtest):
 
 # --- simple known cases -------------------------------------------------------------------------------
 
+
 def test_meridian_and_equator():
     a, f = 6378137.0, 1 / 298.257223563
     # Equator: arc of the equatorial circle; bearing due east/west.
@@ -120,6 +122,7 @@ def test_bad_input_raises():
 
 
 # --- frames -------------------------------------------------------------------------------------------
+
 
 def test_enu_round_trips_and_pymap3d_oracle():
     rng = np.random.default_rng(11)
@@ -188,6 +191,7 @@ def test_theta_bearing_conversions():
 
 
 # --- the thesis' own projection (§2.18.1) vs the exact one --------------------------------------------
+
 
 def _thesis_vs_exact(rng, n_per_quadrant=1000):
     """Per point: case (0 = None), B_fix, B_s, D, thesis (x, y), exact (x, y) in the thesis' axes."""
@@ -262,13 +266,15 @@ def test_thesis_bias_subtraction():
     fix = geo.direct(lat0, lon0, 230.0, 20.0)
     p0 = geo.thesis_projection(lat0, lon0, ref.lat_deg, ref.lon_deg, first.lat_deg, first.lon_deg)
     raw = geo.thesis_projection(lat0, lon0, ref.lat_deg, ref.lon_deg, fix.lat_deg, fix.lon_deg)
-    pos = geo.thesis_projection(lat0, lon0, ref.lat_deg, ref.lon_deg, fix.lat_deg, fix.lon_deg,
-                                x0_m=p0.x_m, y0_m=p0.y_m)
+    pos = geo.thesis_projection(
+        lat0, lon0, ref.lat_deg, ref.lon_deg, fix.lat_deg, fix.lon_deg, x0_m=p0.x_m, y0_m=p0.y_m
+    )
     t = math.radians(raw.theta_tempo_deg)
     assert pos.x_m == pytest.approx(raw.distance_m * math.cos(t) - p0.x_m, abs=1e-12)
     assert pos.y_m == pytest.approx(raw.distance_m * math.sin(t) - p0.y_m, abs=1e-12)
     assert (pos.case, p0.case) == (4, 4)
     # Right at the first fix the bias-corrected position is the origin.
-    at0 = geo.thesis_projection(lat0, lon0, ref.lat_deg, ref.lon_deg, first.lat_deg, first.lon_deg,
-                                x0_m=p0.x_m, y0_m=p0.y_m)
+    at0 = geo.thesis_projection(
+        lat0, lon0, ref.lat_deg, ref.lon_deg, first.lat_deg, first.lon_deg, x0_m=p0.x_m, y0_m=p0.y_m
+    )
     assert math.hypot(at0.x_m, at0.y_m) < 1e-12

@@ -107,8 +107,16 @@ def runs(active: np.ndarray, values: np.ndarray):
 
 
 def test_jumps_within_configured_bounds():
-    c = conf(**{**QUIET, "jump_rate_hz": 1.0 / 20.0, "jump_min_m": 3.0, "jump_max_m": 30.0,
-                "jump_min_s": 2.0, "jump_max_s": 30.0})
+    c = conf(
+        **{
+            **QUIET,
+            "jump_rate_hz": 1.0 / 20.0,
+            "jump_min_m": 3.0,
+            "jump_max_m": 30.0,
+            "jump_min_s": 2.0,
+            "jump_max_s": 30.0,
+        }
+    )
     hours = 6.0
     s = sim(c, seed=2).error_series(round(hours * 3600 * 5))
     active = np.any(s.jump != 0.0, axis=1)
@@ -164,8 +172,16 @@ def test_5hz_epochs_whatever_the_caller_rate():
 def test_one_epoch_path_equals_the_block_path_bit_for_bit():
     # sample() steps one epoch with Python floats; error_series() runs the same epochs with arrays. With
     # frequent jumps and dropouts, over block boundaries (2048 epochs), the two agree exactly.
-    c = conf(jump_rate_hz=1.0 / 5.0, jump_min_s=0.2, jump_max_s=3.0, dropout_rate_hz=1.0 / 4.0,
-             dropout_min_s=0.2, dropout_max_s=2.0, shadow_noise_gain=3.0, shadow_wander_gain=2.0)
+    c = conf(
+        jump_rate_hz=1.0 / 5.0,
+        jump_min_s=0.2,
+        jump_max_s=3.0,
+        dropout_rate_hz=1.0 / 4.0,
+        dropout_min_s=0.2,
+        dropout_max_s=2.0,
+        shadow_noise_gain=3.0,
+        shadow_wander_gain=2.0,
+    )
     n, shadow = 5000, 0.4
     ref = sim(c, seed=12).error_series(n, shadow=shadow)
     g = sim(c, seed=12)
@@ -254,8 +270,21 @@ def test_nmea_round_trip_and_checksums():
             continue
         assert got.lat_deg == pytest.approx(want.lat_deg, abs=res + 1e-12)
         assert got.lon_deg == pytest.approx(want.lon_deg, abs=res + 1e-12)
-        for name in ("quality", "fix_mode", "num_sats", "hdop", "pdop", "vdop", "alt_m", "geoid_sep_m",
-                     "hpe_m", "vpe_m", "epe_m", "date", "course_deg"):
+        for name in (
+            "quality",
+            "fix_mode",
+            "num_sats",
+            "hdop",
+            "pdop",
+            "vdop",
+            "alt_m",
+            "geoid_sep_m",
+            "hpe_m",
+            "vpe_m",
+            "epe_m",
+            "date",
+            "course_deg",
+        ):
             assert getattr(got, name) == pytest.approx(getattr(want, name), abs=1e-9), name
         if want.speed_m_s is not None:
             assert got.speed_m_s == pytest.approx(want.speed_m_s, abs=0.006 * 0.5144)
@@ -319,4 +348,3 @@ def test_demo_log_is_reproducible(tmp_path):
     assert np.hypot(*xy.T).max() < 60.0
     write_demo_log(b, seed=1)
     assert a.read_bytes() != b.read_bytes()
-

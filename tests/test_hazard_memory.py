@@ -88,16 +88,17 @@ def test_the_side_of_a_remembered_drop_turns_with_the_chair():
     point and a point given no side have none."""
     mem = HazardMemory()
     here = Pose2D(2.0, 1.0, 0.3)
-    mem.update(np.array([[1.5, -0.4], [1.5, 0.4]]), np.array([True, False]), here, 0.0,
-               drop_side=np.array([-1, 0]))
+    mem.update(np.array([[1.5, -0.4], [1.5, 0.4]]), np.array([True, False]), here, 0.0, drop_side=np.array([-1, 0]))
     mem.update(np.array([[1.0, 1.0]]), np.array([True]), here, 0.0)
     for turn, side in ((0.0, -1), (0.5, -1), (math.pi / 2, 0), (-math.pi / 2, 0), (math.pi, 1)):
         np.testing.assert_array_equal(mem.drop_sides(Pose2D(2.5, 1.2, 0.3 + turn)), [side, 0, 0])
     assert mem.drop_sides(here).dtype.kind == "i"
 
 
-@pytest.mark.parametrize("field, value", [("travel_m", -1.0), ("max_age_s", math.nan), ("cell_m", 0.0),
-                                          ("cell_m", math.inf), ("max_points", 0)])
+@pytest.mark.parametrize(
+    "field, value",
+    [("travel_m", -1.0), ("max_age_s", math.nan), ("cell_m", 0.0), ("cell_m", math.inf), ("max_points", 0)],
+)
 def test_memory_conf_rejects_bad_values(field, value):
     with pytest.raises(ConfigError, match=field):
         MemoryConf(**{field: value})
@@ -136,8 +137,10 @@ def bin_clearance_m(pose: Pose2D, conf, box=BIN) -> float:
     """Smallest signed distance (m) from the bin's outline (5 cm samples) to the chair's body footprint."""
     x0, x1, y0, y1, _ = box
     u = np.linspace(0.0, 1.0, 9)
-    ring = np.concatenate([np.column_stack([x0 + (x1 - x0) * u, np.full(9, y)]) for y in (y0, y1)]
-                          + [np.column_stack([np.full(9, x), y0 + (y1 - y0) * u]) for x in (x0, x1)])
+    ring = np.concatenate(
+        [np.column_stack([x0 + (x1 - x0) * u, np.full(9, y)]) for y in (y0, y1)]
+        + [np.column_stack([np.full(9, x), y0 + (y1 - y0) * u]) for x in (x0, x1)]
+    )
     c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
     dx, dy = ring[:, 0] - pose.x_m, ring[:, 1] - pose.y_m
     bx, by = c * dx + s * dy, -s * dx + c * dy
@@ -169,8 +172,7 @@ def pass_the_bin_then_turn_left(memory: bool, shared: bool = False):
     for k in range(1, 400):
         t = round(0.1 * k, 9)
         mid = pose.theta_rad + 0.5 * w * 0.1
-        pose = Pose2D(pose.x_m + v * 0.1 * math.cos(mid), pose.y_m + v * 0.1 * math.sin(mid),
-                      pose.theta_rad + w * 0.1)
+        pose = Pose2D(pose.x_m + v * 0.1 * math.cos(mid), pose.y_m + v * 0.1 * math.sin(mid), pose.theta_rad + w * 0.1)
         turning = pose.y_m >= 0.9 or poses
         stick = (0.0, 1.0) if turning else (1.0, 0.0)
         cmd = step(Frame(t, Odometry(t, v, w, 0.1), Joystick(t, *stick), None, box_scan(t, pose)))

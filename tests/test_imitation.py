@@ -30,12 +30,15 @@ def executed(o, contract=CONTRACT):
     return cmd.v_m_s, cmd.omega_rad_s
 
 
-@pytest.mark.parametrize("stick, auto, classical", [
-    ((0.7, 0.2), (0.8, 0.0), (0.7, 0.2)),     # the stick drives: α = 0, no residual
-    ((0.0, 0.0), (0.8, -0.1), (0.8, -0.1)),   # released: the navigator, α = 1
-    ((0.7, 0.0), (0.8, 0.0), (0.4, 0.0)),     # a reflex slows the chair by 0.3 m/s: within the bound
-    ((0.6, 0.4), (0.2, -0.4), (0.4, 0.0)),    # α = 0 and a residual of (-0.2, -0.4) reach it
-])
+@pytest.mark.parametrize(
+    "stick, auto, classical",
+    [
+        ((0.7, 0.2), (0.8, 0.0), (0.7, 0.2)),  # the stick drives: α = 0, no residual
+        ((0.0, 0.0), (0.8, -0.1), (0.8, -0.1)),  # released: the navigator, α = 1
+        ((0.7, 0.0), (0.8, 0.0), (0.4, 0.0)),  # a reflex slows the chair by 0.3 m/s: within the bound
+        ((0.6, 0.4), (0.2, -0.4), (0.4, 0.0)),  # α = 0 and a residual of (-0.2, -0.4) reach it
+    ],
+)
 def test_reachable_classical_commands_are_executed_exactly(stick, auto, classical):
     assert executed(obs_of(stick, auto, classical)) == pytest.approx(classical, abs=1e-6)
 

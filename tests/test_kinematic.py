@@ -18,8 +18,7 @@ SQUARE = np.array([[0.0, 0.0], [30.0, 0.0], [30.0, 30.0], [0.0, 30.0], [0.0, 0.0
 
 
 def densify(poly: np.ndarray, step: float = 0.5) -> np.ndarray:
-    parts = [np.linspace(a, b, math.ceil(np.hypot(*(b - a)) / step) + 1)[:-1]
-             for a, b in itertools.pairwise(poly)]
+    parts = [np.linspace(a, b, math.ceil(np.hypot(*(b - a)) / step) + 1)[:-1] for a, b in itertools.pairwise(poly)]
     return np.vstack([*parts, poly[-1:]])
 
 
@@ -98,9 +97,16 @@ def test_bundled_thesis_square():
     assert cross_track(traj, route.xy_m).max() < 0.3
 
 
-@pytest.mark.parametrize("kwargs", [{"path_xy": np.zeros((1, 2))}, {"path_xy": np.zeros((3, 2))},
-                                    {"path_xy": SQUARE, "speed_m_s": 0.0}, {"path_xy": SQUARE, "dt_s": -1.0},
-                                    {"path_xy": np.array([[0.0, 0.0], [np.nan, 1.0]])}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"path_xy": np.zeros((1, 2))},
+        {"path_xy": np.zeros((3, 2))},
+        {"path_xy": SQUARE, "speed_m_s": 0.0},
+        {"path_xy": SQUARE, "dt_s": -1.0},
+        {"path_xy": np.array([[0.0, 0.0], [np.nan, 1.0]])},
+    ],
+)
 def test_bad_input(kwargs):
     with pytest.raises(ConfigError):
         drive_route(**kwargs)

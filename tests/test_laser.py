@@ -112,8 +112,7 @@ def test_dropout_reads_max_range_at_configured_rate(client):
     conf = LaserConf(dropout_prob=0.2, range_noise_std_m=0.0)
     las = laser(client, conf, seed=3)
     sees_ground = expected_range_flat(conf, las.angles_rad) < conf.max_range_m
-    dropped = [las.scan(0.0, (0, 0, conf.height_m), 0.0).ranges_m[sees_ground] == conf.max_range_m
-               for _ in range(60)]
+    dropped = [las.scan(0.0, (0, 0, conf.height_m), 0.0).ranges_m[sees_ground] == conf.max_range_m for _ in range(60)]
     rate = np.mean(dropped)
     n = np.size(dropped)
     assert abs(rate - 0.2) < 4 * math.sqrt(0.2 * 0.8 / n)
@@ -239,8 +238,7 @@ def _per_beam_ranges(las: TiltedLaser, mount, yaw: float, ignore_body: int | Non
         frm = [(origin + dirs[k] * start[k]).tolist() for k in todo]
         to = [(origin + dirs[k] * conf.max_range_m).tolist() for k in todo]
         again = []
-        for k, hit in zip(todo, p.rayTestBatch(frm, to, numThreads=1, physicsClientId=las.client_id),
-                          strict=True):
+        for k, hit in zip(todo, p.rayTestBatch(frm, to, numThreads=1, physicsClientId=las.client_id), strict=True):
             if hit[0] < 0:
                 continue
             r = start[k] + hit[2] * (conf.max_range_m - start[k])
@@ -293,8 +291,10 @@ def test_scan_noise_and_quantisation_equal_the_elementwise_model(client, max_ran
         scan = las.scan(0.5, mount, yaw)
         true = las.true_ranges(mount, yaw)
         noise, dropped = draws.normal(0.0, 0.05, true.size), draws.random(true.size) < 0.2
-        want = [top if (t >= top or d) else min(round(min(max(t + e, 0.0), top) / 0.001) * 0.001, top)
-                for t, e, d in zip(true, noise, dropped, strict=True)]
+        want = [
+            top if (t >= top or d) else min(round(min(max(t + e, 0.0), top) / 0.001) * 0.001, top)
+            for t, e, d in zip(true, noise, dropped, strict=True)
+        ]
         assert scan.ranges_m.tolist() == want
         assert dropped.sum() > 0 and (true < top).sum() > 5
         assert ((true + noise > top) & (true < top)).any() or max_range_m == 8.0  # the clip at the top acts

@@ -32,10 +32,16 @@ request = st.tuples(anything, anything, st.one_of(st.none(), st.floats(0.0, 2.0)
 def check_sequence(conf: LimiterConf, requests) -> None:
     lim = CommandLimiter(conf)
     dt = conf.dt_s
-    axes = [(conf.v_reverse_max_m_s, conf.v_max_m_s, conf.a_max_m_s2, conf.jerk_max_m_s3,
-             conf.emergency_decel_m_s2),
-            (conf.omega_max_rad_s, conf.omega_max_rad_s, conf.alpha_max_rad_s2, conf.jerk_omega_max_rad_s3,
-             conf.emergency_alpha_rad_s2)]
+    axes = [
+        (conf.v_reverse_max_m_s, conf.v_max_m_s, conf.a_max_m_s2, conf.jerk_max_m_s3, conf.emergency_decel_m_s2),
+        (
+            conf.omega_max_rad_s,
+            conf.omega_max_rad_s,
+            conf.alpha_max_rad_s2,
+            conf.jerk_omega_max_rad_s3,
+            conf.emergency_alpha_rad_s2,
+        ),
+    ]
     prev = [0.0, 0.0]
     prev_a = [0.0, 0.0]
     prev_stop = False
@@ -64,11 +70,22 @@ def test_limits_hold_for_any_input_sequence(requests):
 
 
 @settings(max_examples=150, deadline=None)
-@given(st.lists(request, min_size=1, max_size=80),
-       st.floats(0.2, 3.0), st.floats(0.1, 3.0), st.floats(0.05, 20.0), st.floats(0.02, 0.5))
+@given(
+    st.lists(request, min_size=1, max_size=80),
+    st.floats(0.2, 3.0),
+    st.floats(0.1, 3.0),
+    st.floats(0.05, 20.0),
+    st.floats(0.02, 0.5),
+)
 def test_limits_hold_for_any_limits(requests, v_max, a_max, jerk, dt):
-    conf = LimiterConf(dt_s=dt, v_max_m_s=v_max, a_max_m_s2=a_max, jerk_max_m_s3=jerk,
-                       alpha_max_rad_s2=a_max, jerk_omega_max_rad_s3=jerk)
+    conf = LimiterConf(
+        dt_s=dt,
+        v_max_m_s=v_max,
+        a_max_m_s2=a_max,
+        jerk_max_m_s3=jerk,
+        alpha_max_rad_s2=a_max,
+        jerk_omega_max_rad_s3=jerk,
+    )
     check_sequence(conf, requests)
 
 

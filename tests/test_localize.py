@@ -38,8 +38,15 @@ DT = 0.1
 
 def fix_at(t_s: float, x: float, y: float, hpe_m: float | None = 1.0, utc: bool = True) -> GpsFix:
     lat, lon = FRAME.to_geodetic(x, y)
-    return GpsFix(t_s=t_s, utc_s=(50000.0 + t_s) if utc else None, lat_deg=float(lat), lon_deg=float(lon),
-                  quality=2, hdop=0.9, hpe_m=hpe_m)
+    return GpsFix(
+        t_s=t_s,
+        utc_s=(50000.0 + t_s) if utc else None,
+        lat_deg=float(lat),
+        lon_deg=float(lon),
+        quality=2,
+        hdop=0.9,
+        hpe_m=hpe_m,
+    )
 
 
 # ---- models and Jacobians ---------------------------------------------------------------------------
@@ -47,11 +54,16 @@ def fix_at(t_s: float, x: float, y: float, hpe_m: float | None = 1.0, utc: bool 
 def test_jacobians_match_finite_differences(theta):
     pose, v, w, dt = np.array([3.0, -2.0, theta]), 0.9, 0.3, 0.1
     h = 1e-6
-    num_a = np.column_stack([(unicycle(pose + h * e, v, w, dt) - unicycle(pose - h * e, v, w, dt)) / (2 * h)
-                             for e in np.eye(3)])
+    num_a = np.column_stack(
+        [(unicycle(pose + h * e, v, w, dt) - unicycle(pose - h * e, v, w, dt)) / (2 * h) for e in np.eye(3)]
+    )
     np.testing.assert_allclose(jacobian_state(theta, v, dt), num_a, atol=1e-9)
-    num_g = np.column_stack([(unicycle(pose, v + h, w, dt) - unicycle(pose, v - h, w, dt)) / (2 * h),
-                             (unicycle(pose, v, w + h, dt) - unicycle(pose, v, w - h, dt)) / (2 * h)])
+    num_g = np.column_stack(
+        [
+            (unicycle(pose, v + h, w, dt) - unicycle(pose, v - h, w, dt)) / (2 * h),
+            (unicycle(pose, v, w + h, dt) - unicycle(pose, v, w - h, dt)) / (2 * h),
+        ]
+    )
     np.testing.assert_allclose(jacobian_noise(theta, dt), num_g, atol=1e-9)
     # the thesis' printed A_k (§3.4) has +V sin(θ) Δt in [0, 2]: wrong whenever sin θ != 0
     if abs(math.sin(theta)) > 0.1:
@@ -304,8 +316,16 @@ def test_persistent_rejection_triggers_recovery(mode):
 def test_bias_states_converge_to_the_mean_offset_of_a_stationary_receiver():
     """Parked at the known start with a constant offset: with no bias process noise and no odometry
     noise the bias estimate is exactly the sample mean of (fix - start) and P_bb = P_xy + R/N."""
-    conf = LocalizerConf(kind="improved", sigma_v_m_s=0.0, sigma_omega_rad_s=0.0, bias_tau_s=1e15,
-                         gps_sigma_source="conf", gps_sigma_m=1.0, white_fraction=0.5, gate_prob=1.0)
+    conf = LocalizerConf(
+        kind="improved",
+        sigma_v_m_s=0.0,
+        sigma_omega_rad_s=0.0,
+        bias_tau_s=1e15,
+        gps_sigma_source="conf",
+        gps_sigma_m=1.0,
+        white_fraction=0.5,
+        gate_prob=1.0,
+    )
     loc = make_localizer(conf, FRAME)
     loc.reset(Pose2D(3.0, 4.0, 0.0), 0.0)
     rng = np.random.default_rng(5)
@@ -325,8 +345,15 @@ def test_bias_states_converge_to_the_mean_offset_of_a_stationary_receiver():
 def test_improved_filter_is_consistent_on_its_own_model():
     """Monte Carlo: truth and sensors drawn from exactly the filter's model (GPS bias, wheel
     calibration errors, slip noise) -> mean NEES ≈ 3."""
-    conf = LocalizerConf(kind="improved", bias_sigma_m=1.5, bias_tau_s=300.0, gps_sigma_source="conf",
-                         gps_sigma_m=1.0, white_fraction=0.3, gate_prob=1.0)
+    conf = LocalizerConf(
+        kind="improved",
+        bias_sigma_m=1.5,
+        bias_tau_s=300.0,
+        gps_sigma_source="conf",
+        gps_sigma_m=1.0,
+        white_fraction=0.3,
+        gate_prob=1.0,
+    )
     nees = []
     for seed in range(30):
         rng = np.random.default_rng(seed)
@@ -374,8 +401,9 @@ def test_kidnapping_restart_recovers_within_seconds():
             if k % 2 == 0:
                 loc.update_gps(fix_at(t, *(truth[:2] + offset + rng.normal(0, 0.05, 2))))
             est = loc.estimate()
-            errs.append((math.hypot(est.pose.x_m - truth[0], est.pose.y_m - truth[1]),
-                         abs(est.pose.theta_rad - truth[2])))
+            errs.append(
+                (math.hypot(est.pose.x_m - truth[0], est.pose.y_m - truth[1]), abs(est.pose.theta_rad - truth[2]))
+            )
         errs = np.array(errs)
         assert errs[0, 0] < 0.5  # the position comes back at once
         assert np.all(errs[60:, 0] < 0.3) and np.all(errs[60:, 1] < 0.1)  # heading too within 6 s
@@ -451,8 +479,17 @@ def test_heading_update_is_the_scalar_kalman_update():
 
 def _course_fix(t, x, y, theta, speed):
     f = fix_at(t, x, y)
-    return GpsFix(t_s=f.t_s, utc_s=f.utc_s, lat_deg=f.lat_deg, lon_deg=f.lon_deg, quality=2, hdop=0.9,
-                  hpe_m=1.0, speed_m_s=speed, course_deg=(90.0 - math.degrees(theta)) % 360.0)
+    return GpsFix(
+        t_s=f.t_s,
+        utc_s=f.utc_s,
+        lat_deg=f.lat_deg,
+        lon_deg=f.lon_deg,
+        quality=2,
+        hdop=0.9,
+        hpe_m=1.0,
+        speed_m_s=speed,
+        course_deg=(90.0 - math.degrees(theta)) % 360.0,
+    )
 
 
 @pytest.mark.parametrize("use_course", [True, False])

@@ -24,15 +24,30 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def sample_frame(k: int, rng: np.random.Generator) -> Frame:
     t = 100.0 + 0.1 * k
-    gps = GpsFix(t_s=t - 0.05, utc_s=43200.0 + t, date="2011-06-15", lat_deg=45.50231 + rng.normal() * 1e-5,
-                 lon_deg=-73.62751 + rng.normal() * 1e-5, quality=2, num_sats=9, hdop=0.9,
-                 speed_m_s=float(rng.random()), course_deg=float(rng.random() * 360), hpe_m=1.8)
+    gps = GpsFix(
+        t_s=t - 0.05,
+        utc_s=43200.0 + t,
+        date="2011-06-15",
+        lat_deg=45.50231 + rng.normal() * 1e-5,
+        lon_deg=-73.62751 + rng.normal() * 1e-5,
+        quality=2,
+        num_sats=9,
+        hdop=0.9,
+        speed_m_s=float(rng.random()),
+        course_deg=float(rng.random() * 360),
+        hpe_m=1.8,
+    )
     ranges = rng.random(181) * 8.0
     ranges[3] = math.inf  # a no-return some driver might report as inf
     scan = LaserScan(t - 0.03, np.deg2rad(np.arange(181.0)), ranges, 8.0)
-    return Frame(t, Odometry(t, float(rng.normal()), float(rng.normal()), 0.1, k * 17, -k * 13),
-                 Joystick(t, float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1))),
-                 gps if k % 3 else None, scan if k % 4 else None, estop=(k == 7))
+    return Frame(
+        t,
+        Odometry(t, float(rng.normal()), float(rng.normal()), 0.1, k * 17, -k * 13),
+        Joystick(t, float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1))),
+        gps if k % 3 else None,
+        scan if k % 4 else None,
+        estop=(k == 7),
+    )
 
 
 def frames_equal(a: Frame, b: Frame) -> bool:
@@ -42,9 +57,12 @@ def frames_equal(a: Frame, b: Frame) -> bool:
         return False
     if a.laser is None:
         return True
-    return (a.laser.t_s == b.laser.t_s and a.laser.max_range_m == b.laser.max_range_m
-            and np.array_equal(a.laser.angles_rad, b.laser.angles_rad)
-            and np.array_equal(a.laser.ranges_m, b.laser.ranges_m))
+    return (
+        a.laser.t_s == b.laser.t_s
+        and a.laser.max_range_m == b.laser.max_range_m
+        and np.array_equal(a.laser.angles_rad, b.laser.angles_rad)
+        and np.array_equal(a.laser.ranges_m, b.laser.ranges_m)
+    )
 
 
 def test_round_trip_is_exact_and_channels_have_json_schemas(tmp_path):
@@ -126,8 +144,9 @@ def test_sigkill_loses_at_most_the_flush_interval(tmp_path):
     path = tmp_path / "killed.mcap"
     flush_s = 0.3
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(path), str(flush_s)], stdout=subprocess.PIPE,
-                            text=True, env=env, cwd=ROOT)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", WRITER, str(path), str(flush_s)], stdout=subprocess.PIPE, text=True, env=env, cwd=ROOT
+    )
     written = []
     try:
         while len(written) < 60:  # ~1.2 s of frames at 50 Hz
@@ -139,12 +158,14 @@ def test_sigkill_loses_at_most_the_flush_interval(tmp_path):
     got = read_log(path)
     assert not got.complete
     times = [m.data["t_s"] for m in got.topic("/frame")]
-    assert times == written[:len(times)]  # a prefix, in order, exact
+    assert times == written[: len(times)]  # a prefix, in order, exact
     last_printed = written[-1]
     must_have = [t for t in written if t <= last_printed - flush_s]
-    assert len(must_have) > 10 and times[:len(must_have)] == must_have
-    print(f"\nSIGKILL after {len(written)} frames: {len(times)} readable, "
-          f"last {last_printed - times[-1]:.3f} s before the last written (flush every {flush_s} s)")
+    assert len(must_have) > 10 and times[: len(must_have)] == must_have
+    print(
+        f"\nSIGKILL after {len(written)} frames: {len(times)} readable, "
+        f"last {last_printed - times[-1]:.3f} s before the last written (flush every {flush_s} s)"
+    )
 
 
 def test_sick_scan_is_compact_mm_integers_and_exact():
@@ -163,8 +184,10 @@ def test_sick_scan_is_compact_mm_integers_and_exact():
     assert laser["angle_increment_rad"] == pytest.approx(np.deg2rad(1.0))
     assert frames_equal(frame_from_dict(d), f)
     assert len(encode(frame_to_dict(f))) < 0.6 * len(json.dumps(ranges.tolist() + scan.angles_rad.tolist()))
-    v1 = {**d, "laser": {"t_s": 3.0, "max_range_m": 8.0, "angles_rad": scan.angles_rad.tolist(),
-                         "ranges_m": ranges.tolist()}}
+    v1 = {
+        **d,
+        "laser": {"t_s": 3.0, "max_range_m": 8.0, "angles_rad": scan.angles_rad.tolist(), "ranges_m": ranges.tolist()},
+    }
     assert frames_equal(frame_from_dict(v1), f)  # log version 1 still reads
 
 

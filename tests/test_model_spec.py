@@ -55,19 +55,39 @@ def test_the_imitate_base_is_the_classical_command_and_a_zero_delta_keeps_it():
 
 
 def test_model_spec_entry_is_checked():
-    assert parse_spec(None, "m") == DEFAULT_SPEC == {"dv_max_m_s": 0.3, "domega_max_rad_s": 0.5,
-                                                     "base": "classical", "blend_alpha": 0.5,
-                                                     "cap_speed": False, "cap_turn": False}
+    assert (
+        parse_spec(None, "m")
+        == DEFAULT_SPEC
+        == {
+            "dv_max_m_s": 0.3,
+            "domega_max_rad_s": 0.5,
+            "base": "classical",
+            "blend_alpha": 0.5,
+            "cap_speed": False,
+            "cap_turn": False,
+        }
+    )
     good = '{"dv_max_m_s": 1.0, "domega_max_rad_s": 1.5, "base": "blend", "blend_alpha": 0.25}'
     # a file older than the cap entries was trained without them
-    assert parse_spec(good, "m") == {**WIDE, "base": "blend", "blend_alpha": 0.25, "cap_speed": False,
-                                     "cap_turn": False}
+    assert parse_spec(good, "m") == {
+        **WIDE,
+        "base": "blend",
+        "blend_alpha": 0.25,
+        "cap_speed": False,
+        "cap_turn": False,
+    }
     capped = good.replace("}", ', "cap_speed": true}')
     assert parse_spec(capped, "m")["cap_speed"] is True
     turn = good.replace("}", ', "cap_turn": true}')
     assert parse_spec(turn, "m")["cap_turn"] is True and not parse_spec(turn, "m")["cap_speed"]
-    for bad in ('{"dv_max_m_s": 1.0}', "not json", good.replace("1.0", "-1"), good.replace("blend\"", "x\""),
-                capped.replace("true", '"yes"'), turn.replace("true", "1")):
+    for bad in (
+        '{"dv_max_m_s": 1.0}',
+        "not json",
+        good.replace("1.0", "-1"),
+        good.replace('blend"', 'x"'),
+        capped.replace("true", '"yes"'),
+        turn.replace("true", "1"),
+    ):
         with pytest.raises(ConfigError, match=SPEC_KEY):
             parse_spec(bad, "m")
 
@@ -80,17 +100,27 @@ def test_a_run_saves_its_spec_in_every_model_file_and_the_policy_runs_under_it(t
 
     base = load_conf()
     conf = dataclasses.replace(
-        base, total_steps=32, n_envs=1, progress_bar=False, checkpoint_every_steps=32,
+        base,
+        total_steps=32,
+        n_envs=1,
+        progress_bar=False,
+        checkpoint_every_steps=32,
         env={**base.env, "env": {"time_limit_s": 3.0}},
         randomisation=dataclasses.replace(base.randomisation, scenarios={"thesis-line": 1.0}),
         ppo=dataclasses.replace(base.ppo, n_steps=32, batch_size=32, n_epochs=1, critic_warmup_steps=0),
-        validation=dataclasses.replace(base.validation, every_steps=0))
+        validation=dataclasses.replace(base.validation, every_steps=0),
+    )
     train(conf, tmp_path / "run", vec="dummy")
     for name in ("final_model.zip", "checkpoints/residual_32_steps.zip"):
         assert TorchModel(tmp_path / "run" / name).bounds == WIDE, name
     onnx = tmp_path / "run" / "final.onnx"
     assert export_onnx(tmp_path / "run" / "final_model.zip", onnx)["spec"] == {
-        **WIDE, "base": "imitate", "blend_alpha": 0.5, "cap_speed": True, "cap_turn": True}
+        **WIDE,
+        "base": "imitate",
+        "blend_alpha": 0.5,
+        "cap_speed": True,
+        "cap_turn": True,
+    }
     model = OnnxModel(onnx)
     assert model.bounds == WIDE
     policy = ResidualPolicy(model, SharedConf())  # a default contract: the model's bounds win
@@ -120,8 +150,11 @@ def test_a_speed_capped_residual_slows_or_steers_but_never_drives_faster_than_it
         if k % 3 == 0:
             o[0:2] *= 0.03  # stick released
         d = rng.uniform(-0.6, 0.6, 3).astype(np.float32)
-        base, a_free, a_cap = (base_action(o, free, contract), compose(o, d, free, contract),
-                               compose(o, d, capped, contract))
+        base, a_free, a_cap = (
+            base_action(o, free, contract),
+            compose(o, d, free, contract),
+            compose(o, d, capped, contract),
+        )
         v_base, v_free, v_cap = (executed_v(o, a, contract) for a in (base, a_free, a_cap))
         assert min(0.0, v_base) - 1e-5 <= v_cap <= max(0.0, v_base) + 1e-5
         assert a_cap[0] == a_free[0] and a_cap[2] == a_free[2]  # α and the turn: the network's
@@ -157,8 +190,11 @@ def test_a_turn_capped_residual_turns_between_the_user_and_its_base_never_beyond
     for _ in range(3000):
         o = rng.uniform(-1, 1, OBS_SIZE).astype(np.float32)
         d = rng.uniform(-0.6, 0.6, 3).astype(np.float32)
-        base, a_free, a_cap = (base_action(o, free, contract), compose(o, d, free, contract),
-                               compose(o, d, capped, contract))
+        base, a_free, a_cap = (
+            base_action(o, free, contract),
+            compose(o, d, free, contract),
+            compose(o, d, capped, contract),
+        )
         w_user = observed_commands(o, contract)[0].omega_rad_s
         w_base, w_free, w_cap = (executed_omega(o, a, contract) for a in (base, a_free, a_cap))
         lo, hi = min(w_user, w_base), max(w_user, w_base)
@@ -173,7 +209,6 @@ def test_a_turn_capped_residual_turns_between_the_user_and_its_base_never_beyond
     # the user asks no turn and the base none: a turn of the network's own is removed
     o = np.zeros(OBS_SIZE, np.float32)
     straight = np.array([1.0, 0.0, 0.0], np.float32)
-    assert executed_omega(o, cap_turn(o, np.array([1.0, 0.0, 0.4], np.float32), straight, contract),
-                          contract) == 0.0
+    assert executed_omega(o, cap_turn(o, np.array([1.0, 0.0, 0.4], np.float32), straight, contract), contract) == 0.0
     with pytest.raises(ConfigError, match="turn-capped"):
         compose(o, np.zeros(3), ResidualConf(cap_turn=True))

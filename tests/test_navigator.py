@@ -30,8 +30,11 @@ def unicycle(pose: Pose2D, v: float, w: float, dt: float) -> Pose2D:
     x, y, th = pose.x_m, pose.y_m, pose.theta_rad
     if abs(w) < 1e-12:
         return Pose2D(x + v * dt * math.cos(th), y + v * dt * math.sin(th), th)
-    return Pose2D(x + v / w * (math.sin(th + w * dt) - math.sin(th)),
-                  y - v / w * (math.cos(th + w * dt) - math.cos(th)), th + w * dt)
+    return Pose2D(
+        x + v / w * (math.sin(th + w * dt) - math.sin(th)),
+        y - v / w * (math.cos(th + w * dt) - math.cos(th)),
+        th + w * dt,
+    )
 
 
 def drive(nav: NavPointToPoint, pose: Pose2D, max_steps: int = 4000):
@@ -73,8 +76,10 @@ def start_pose(points: np.ndarray, lateral_m: float = 0.0, dtheta: float = 0.0) 
 def assert_limits(cmd: np.ndarray, conf: NavConf) -> None:
     """Speed, acceleration and jerk of the command sequence (finite differences) within the limits."""
     eps = 1e-9
-    for col, vmax, amax, jmax in ((0, conf.cruise_m_s, conf.max_accel_m_s2, conf.max_jerk_m_s3),
-                                  (1, conf.max_omega_rad_s, conf.max_alpha_rad_s2, conf.max_yaw_jerk_rad_s3)):
+    for col, vmax, amax, jmax in (
+        (0, conf.cruise_m_s, conf.max_accel_m_s2, conf.max_jerk_m_s3),
+        (1, conf.max_omega_rad_s, conf.max_alpha_rad_s2, conf.max_yaw_jerk_rad_s3),
+    ):
         x = np.concatenate([[0.0], cmd[:, col]])  # the chair is at rest before the first command
         a = np.diff(x) / DT
         j = np.diff(np.concatenate([[0.0], a])) / DT
@@ -191,8 +196,9 @@ def test_shifted_points_follow_the_path():
     np.testing.assert_allclose(shifted_points(pts, 3.0)[3], [4.0, 4.0])  # clamped to the end
     # a pivot at the corner (index 2): no A′ lies past it, the pivot's own A′ is the corner
     pivots = np.array([False, False, True, False, False])
-    np.testing.assert_allclose(shifted_points(pts, 2.5, pivots),
-                               [[2.5, 0.0], [4.0, 0.0], [4.0, 0.0], [4.0, 4.0], [4.0, 4.0]])
+    np.testing.assert_allclose(
+        shifted_points(pts, 2.5, pivots), [[2.5, 0.0], [4.0, 0.0], [4.0, 0.0], [4.0, 4.0], [4.0, 4.0]]
+    )
 
 
 def test_point_switch_happens_abreast_of_the_centre():

@@ -190,8 +190,7 @@ def test_stray_bytes_before_dollar_and_line_endings():
 
 def test_empty_fields_mean_no_fix_not_zero():
     fixes, reader = _decode(
-        (nmea_sentence("GPGGA,225308,,,,,0,00,,,M,,M,,") + nmea_sentence("GPRMC,225308,V,,,,,,,060601,,,N"))
-        .encode()
+        (nmea_sentence("GPGGA,225308,,,,,0,00,,,M,,M,,") + nmea_sentence("GPRMC,225308,V,,,,,,,060601,,,N")).encode()
     )
     assert reader.stats.sentences == {"GGA": 1, "RMC": 1}
     (fix,) = fixes

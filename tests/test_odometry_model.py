@@ -12,8 +12,14 @@ from classic.errors import ConfigError
 from wheelenv.sensors.errors import SensorError
 from wheelenv.sensors.odometry import OdometryConf, WheelEncoders
 
-EXACT = {"sigma_v_m_s": 0.0, "sigma_omega_rad_s": 0.0, "radius_error_std": 0.0, "track_error_std": 0.0,
-         "turn_slip_gain_s_rad": 0.0, "turn_slip_noise": 0.0}
+EXACT = {
+    "sigma_v_m_s": 0.0,
+    "sigma_omega_rad_s": 0.0,
+    "radius_error_std": 0.0,
+    "track_error_std": 0.0,
+    "turn_slip_gain_s_rad": 0.0,
+    "turn_slip_noise": 0.0,
+}
 
 
 def encoders(seed: int = 0, **overrides) -> WheelEncoders:
@@ -147,8 +153,16 @@ def test_deterministic_per_seed():
 
 
 NAN, INF = float("nan"), float("inf")
-BAD = [(0.1, 1.0, 0.0, 0.0), (0.1, NAN, 0.0, 0.1), (0.1, 1.0, 0.0, -0.1), (NAN, 0.0, 0.0, 0.1),
-       (0.1, INF, 0.0, 0.1), (0.1, INF, -INF, 0.1), (0.1, 0.0, 0.0, NAN), (0.1, 0.0, 0.0, INF)]
+BAD = [
+    (0.1, 1.0, 0.0, 0.0),
+    (0.1, NAN, 0.0, 0.1),
+    (0.1, 1.0, 0.0, -0.1),
+    (NAN, 0.0, 0.0, 0.1),
+    (0.1, INF, 0.0, 0.1),
+    (0.1, INF, -INF, 0.1),
+    (0.1, 0.0, 0.0, NAN),
+    (0.1, 0.0, 0.0, INF),
+]
 
 
 @pytest.mark.parametrize("args", BAD)

@@ -14,8 +14,17 @@ from wheelnav.cli import main
 
 
 def record(controller, seed, falls=0, collisions=0, success=True, scenario="city", user="tremor", **extra):
-    return {"controller": controller, "scenario": scenario, "user": user, "seed": seed, "falls": falls,
-            "collisions": collisions, "success": success, "error": None, **extra}
+    return {
+        "controller": controller,
+        "scenario": scenario,
+        "user": user,
+        "seed": seed,
+        "falls": falls,
+        "collisions": collisions,
+        "success": success,
+        "error": None,
+        **extra,
+    }
 
 
 def write(path, records):
@@ -51,8 +60,12 @@ def test_episodes_pair_by_scenario_user_and_seed_across_files(tmp_path):
 
 
 def test_errored_episodes_are_left_out_of_the_pairing():
-    records = [record("classical", 0), record("learned", 0, falls=1, error="pybullet died"),
-               record("classical", 1), record("learned", 1, falls=1)]
+    records = [
+        record("classical", 0),
+        record("learned", 0, falls=1, error="pybullet died"),
+        record("classical", 1),
+        record("learned", 1, falls=1),
+    ]
     c = compare(records, "classical", "learned")
     assert c.episodes == 1 and c.events.gained == 1
 
@@ -78,8 +91,10 @@ def test_bad_files_and_names_are_clear_errors(tmp_path):
 
 
 def test_compare_command_prints_a_table_and_json(tmp_path, capsys):
-    path = write(tmp_path / "e.jsonl", [record("classical", s) for s in range(5)]
-                 + [record("blend", s, falls=1) for s in range(5)])
+    path = write(
+        tmp_path / "e.jsonl",
+        [record("classical", s) for s in range(5)] + [record("blend", s, falls=1) for s in range(5)],
+    )
     assert main(["compare", str(path)]) == 0
     out = capsys.readouterr().out
     assert "| blend | classical | 5 |" in out and "+5 / -0" in out
@@ -103,8 +118,20 @@ def test_spells_are_paired_by_episode_and_absent_counts_are_not_invented():
 def test_summary_merges_runs_split_by_seed(tmp_path):
     # one controller evaluated as two runs (seeds 0-3 and 4-7): 2 falls + 1 collision over 8 x 500 m
     def rec(seed, **kw):
-        return record("blend", seed, distance_m=500.0, agreement=0.5, overridden=0.25, interventions=2,
-                      intervention_spells=1, time_s=60.0, min_clearance_m=0.2, final_error_m=0.3, **kw)
+        return record(
+            "blend",
+            seed,
+            distance_m=500.0,
+            agreement=0.5,
+            overridden=0.25,
+            interventions=2,
+            intervention_spells=1,
+            time_s=60.0,
+            min_clearance_m=0.2,
+            final_error_m=0.3,
+            **kw,
+        )
+
     first = write(tmp_path / "0-3.jsonl", [rec(0, falls=1), rec(1), rec(2, success=False), rec(3)])
     second = write(tmp_path / "4-7.jsonl", [rec(4, collisions=1), rec(5, falls=1), rec(6), rec(7)])
     (m,) = summarise_records(load_episodes([first, second])).values()
@@ -123,8 +150,19 @@ def test_summary_merges_runs_split_by_seed(tmp_path):
 def test_summary_row_does_not_depend_on_the_other_records_read(tmp_path):
     # the same blend records read alone, after another controller's, or in another order: the same row
     def rec(name, seed):
-        return record(name, seed, falls=int(seed % 3 == 0), distance_m=100.0 + seed, agreement=0.5,
-                      overridden=0.2, interventions=1, time_s=30.0, min_clearance_m=0.3, final_error_m=0.2)
+        return record(
+            name,
+            seed,
+            falls=int(seed % 3 == 0),
+            distance_m=100.0 + seed,
+            agreement=0.5,
+            overridden=0.2,
+            interventions=1,
+            time_s=30.0,
+            min_clearance_m=0.3,
+            final_error_m=0.2,
+        )
+
     blend = write(tmp_path / "blend.jsonl", [rec("blend", s) for s in range(12)])
     other = write(tmp_path / "other.jsonl", [rec("classical", s) for s in range(12)])
     alone = summarise_records(load_episodes([blend]))["blend"]
@@ -134,9 +172,22 @@ def test_summary_row_does_not_depend_on_the_other_records_read(tmp_path):
 
 
 def test_compare_summary_prints_each_controllers_row(tmp_path, capsys):
-    recs = [record(c, s, falls=int(c == "blend"), distance_m=1000.0, agreement=1.0, overridden=0.0,
-                   interventions=0, time_s=10.0, min_clearance_m=0.5, final_error_m=0.1)
-            for c in ("classical", "blend") for s in range(4)]
+    recs = [
+        record(
+            c,
+            s,
+            falls=int(c == "blend"),
+            distance_m=1000.0,
+            agreement=1.0,
+            overridden=0.0,
+            interventions=0,
+            time_s=10.0,
+            min_clearance_m=0.5,
+            final_error_m=0.1,
+        )
+        for c in ("classical", "blend")
+        for s in range(4)
+    ]
     path = write(tmp_path / "e.jsonl", recs)
     assert main(["compare", str(path), "--summary"]) == 0
     out = capsys.readouterr().out

@@ -50,8 +50,9 @@ def test_detour_four_points_clear_the_obstacle_on_the_roomier_side():
     conf = PlanConf()
     obstacle, r = (20.0, 0.2), 0.3
     # left room 1.8 - 0.5 = 1.3 m, right room 1.0 - 0.1 = 0.9 m, need 0.7 + 0.3 + 0.1 = 1.1 m
-    out = avoid_far_obstacle(pts, 3, obstacle, r, margin_right_m=1.0, margin_left_m=1.8,
-                             chair_half_width_m=W, conf=conf)
+    out = avoid_far_obstacle(
+        pts, 3, obstacle, r, margin_right_m=1.0, margin_left_m=1.8, chair_half_width_m=W, conf=conf
+    )
     assert isinstance(out, Detour) and out.side == "left" and out
     assert out.room_left_m == pytest.approx(1.3) and out.room_right_m == pytest.approx(0.9)
     assert out.lateral_m == pytest.approx(0.2 + 0.3 + 0.3 + W)
@@ -69,8 +70,7 @@ def test_detour_four_points_clear_the_obstacle_on_the_roomier_side():
 
 def test_detour_mirrors_to_the_right():
     pts = line_points()
-    out = avoid_far_obstacle(pts, 0, (20.0, -0.2), 0.3, margin_right_m=1.8, margin_left_m=1.0,
-                             chair_half_width_m=W)
+    out = avoid_far_obstacle(pts, 0, (20.0, -0.2), 0.3, margin_right_m=1.8, margin_left_m=1.0, chair_half_width_m=W)
     assert out.side == "right" and out.lateral_m == pytest.approx(-(0.2 + 0.3 + 0.3 + W))
     assert planned_clearance(out.points, (20.0, -0.2), 0.3) >= PlanConf().clearance_m - 1e-9
     assert out.points[:, 1].min() - W >= -1.8 + PlanConf().edge_margin_m - 1e-9
@@ -110,9 +110,11 @@ def drive(nav, pose, steps=2000, dt=0.1):
         if nav.done:
             break
         th = pose.theta_rad
-        pose = Pose2D(pose.x_m + c.v_m_s * dt * math.cos(th + 0.5 * c.omega_rad_s * dt),
-                      pose.y_m + c.v_m_s * dt * math.sin(th + 0.5 * c.omega_rad_s * dt),
-                      th + c.omega_rad_s * dt)
+        pose = Pose2D(
+            pose.x_m + c.v_m_s * dt * math.cos(th + 0.5 * c.omega_rad_s * dt),
+            pose.y_m + c.v_m_s * dt * math.sin(th + 0.5 * c.omega_rad_s * dt),
+            th + c.omega_rad_s * dt,
+        )
     return np.array(xy)
 
 
@@ -150,8 +152,9 @@ def test_absent_edge_is_no_known_limit_bounded_by_the_conf():
     assert out.room_left_m == out.room_right_m == inf
     assert planned_clearance(out.points, (20.0, 0.2), 0.3) >= conf.clearance_m - 1e-9
     # the bound is the conf's: raised to 1.2 m, both fit and the side away from the obstacle is kept
-    assert avoid_far_obstacle(pts, 0, (20.0, 0.2), 0.3, inf, inf, W,
-                              PlanConf(unknown_edge_lateral_m=1.2)).side == "right"
+    assert (
+        avoid_far_obstacle(pts, 0, (20.0, 0.2), 0.3, inf, inf, W, PlanConf(unknown_edge_lateral_m=1.2)).side == "right"
+    )
     # centred, both unknown: the same offset both ways, left (the tie rule of equal rooms)
     centred = avoid_far_obstacle(pts, 0, (20.0, 0.0), 0.3, inf, inf, W, conf)
     assert centred.side == "left" and centred.lateral_m == pytest.approx(nominal)

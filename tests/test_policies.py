@@ -62,8 +62,7 @@ def test_alpha_zero_is_the_user_alpha_one_the_autonomy_residual_bounded_and_clip
         act = rng.uniform(-1.0, 1.0, 3)
         b = decode_action(act, CONF)
         out = blend_command(b, u, a, CONF)
-        mix = ((1 - b.alpha) * u.v_m_s + b.alpha * a.v_m_s,
-               (1 - b.alpha) * u.omega_rad_s + b.alpha * a.omega_rad_s)
+        mix = ((1 - b.alpha) * u.v_m_s + b.alpha * a.v_m_s, (1 - b.alpha) * u.omega_rad_s + b.alpha * a.omega_rad_s)
         # inputs inside the limits less the residual bound: no clip, the residual alone moves the command
         assert abs(out.v_m_s - mix[0]) <= CONF.dv_max_m_s + 1e-12
         assert abs(out.omega_rad_s - mix[1]) <= CONF.domega_max_rad_s + 1e-12
@@ -101,8 +100,7 @@ def _scan(t, x, y):
 
 
 def _drive_at_the_hole(shield: bool) -> tuple[float, list[str]]:
-    core = SharedAutonomy(SharedConf(controller=ControllerConf(mode="semi_autonomous", path="route"),
-                                     shield=shield))
+    core = SharedAutonomy(SharedConf(controller=ControllerConf(mode="semi_autonomous", path="route"), shield=shield))
     x, y, v = 0.0, 1.0, 0.0
     core.reset(LINE, Pose2D(x, y, math.pi / 2), 0.0)
     sources = []
@@ -152,7 +150,7 @@ def test_observation_matches_independent_oracles():
     assert obs.min() >= -1.0 and obs.max() <= 1.0
     core.command([0.5, -0.2, 0.4])
     obs2 = core.observe(frame)
-    assert obs2[OBS_NAMES.index("prev_alpha"):][:3] == pytest.approx([0.5, -0.2, 0.4])
+    assert obs2[OBS_NAMES.index("prev_alpha") :][:3] == pytest.approx([0.5, -0.2, 0.4])
 
 
 # -------------------------------------------------------------------------- baselines in pybullet

@@ -17,9 +17,20 @@ from wheelnav.cli import main
 
 
 def records(events, distance_m=100.0, controller="classical"):
-    return [{"controller": controller, "scenario": "city", "user": "tremor", "seed": i, "falls": e,
-             "collisions": 0, "success": e == 0, "distance_m": distance_m, "error": None}
-            for i, e in enumerate(events)]
+    return [
+        {
+            "controller": controller,
+            "scenario": "city",
+            "user": "tremor",
+            "seed": i,
+            "falls": e,
+            "collisions": 0,
+            "success": e == 0,
+            "distance_m": distance_m,
+            "error": None,
+        }
+        for i, e in enumerate(events)
+    ]
 
 
 def test_the_vectorised_interval_is_the_one_evaluate_reports():

@@ -21,21 +21,22 @@ def scripted_session(path, mode="semi_autonomous"):
     conf = config(mode)
     conf = dataclasses.replace(conf, log=dataclasses.replace(conf.log, fsync=False))
     clock = SimClock(50.0)
-    rt, world, clock = make_chair(conf, controller=make_controller(conf.controller),
-                                  log_writer=LogWriter(path, conf.log), clock=clock)
-    rt.run(3.0)                       # start-up, navigator drives
-    world.stick = (0.7, 0.3)          # the user takes over
+    rt, world, clock = make_chair(
+        conf, controller=make_controller(conf.controller), log_writer=LogWriter(path, conf.log), clock=clock
+    )
+    rt.run(3.0)  # start-up, navigator drives
+    world.stick = (0.7, 0.3)  # the user takes over
     rt.run(2.0)
-    world.stick = (0.0, 0.0)          # release: the navigator rejoins
+    world.stick = (0.0, 0.0)  # release: the navigator rejoins
     rt.run(2.0)
-    world.cut["gps"] = True           # GPS lost: degraded speed
+    world.cut["gps"] = True  # GPS lost: degraded speed
     rt.run(2.0)
     world.cut["gps"] = False
-    world.cut["laser_data"] = True    # laser lost: emergency braking
+    world.cut["laser_data"] = True  # laser lost: emergency braking
     rt.run(1.0)
     world.cut["laser_data"] = False
     rt.run(1.0)
-    rt.devices.estop.down = True      # e-stop
+    rt.devices.estop.down = True  # e-stop
     rt.run(0.5)
     rt.devices.estop.down = False
     rt.run(1.5)

@@ -133,8 +133,12 @@ def _episode(env, choose, steps):
         total += r
         for k, v in info["reward_terms"].items():
             terms[k] = terms.get(k, 0.0) + v
-        agree += np.hypot(info["executed_v_m_s"] - info["user_v_m_s"],
-                          info["executed_omega_rad_s"] - info["user_omega_rad_s"]) <= 0.1
+        agree += (
+            np.hypot(
+                info["executed_v_m_s"] - info["user_v_m_s"], info["executed_omega_rad_s"] - info["user_omega_rad_s"]
+            )
+            <= 0.1
+        )
         if term or trunc:
             break
     return total, terms, agree

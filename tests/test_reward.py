@@ -25,9 +25,18 @@ def test_margin_penalty_cap_bounds_a_chair_that_left_the_sidewalk():
 
 def test_overhang_cost_and_margin_term_per_step():
     c = RewardConf(w_margin=0.2, cost_margin=0.1, margin_penalty_max=2.0)
-    kw = dict(progress_m=0.0, command=(0.0, 0.0), previous_command=(0.0, 0.0), wanted=(0.0, 0.0),
-              full_scale=(1.0, 1.0), accel_limits=(1.0, 1.0), dt_s=0.1, fell=False, collided=False,
-              reached_goal=False)
+    kw = dict(
+        progress_m=0.0,
+        command=(0.0, 0.0),
+        previous_command=(0.0, 0.0),
+        wanted=(0.0, 0.0),
+        full_scale=(1.0, 1.0),
+        accel_limits=(1.0, 1.0),
+        dt_s=0.1,
+        fell=False,
+        collided=False,
+        reached_goal=False,
+    )
     terms, cost = reward_terms(c, side_margins_m=(-10.0, None), **kw)
     assert terms["curb_margin"] == pytest.approx(-0.4) and cost == pytest.approx(0.1)
     terms, cost = reward_terms(c, side_margins_m=(0.2, 0.4), **kw)

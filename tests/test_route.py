@@ -84,8 +84,7 @@ def _write(tmp_path: Path, text: str | bytes, name: str = "f.gpx") -> Path:
 
 def test_fig_2_2_shaping_points_inserted_in_order_and_duplicates_dropped():
     r = parse_gpx(FIG_2_2.encode("utf-8"))
-    expected = [(45.502883, -73.626338), (45.502196, -73.626982), (45.502453, -73.627497),
-                (45.502475, -73.627475)]
+    expected = [(45.502883, -73.626338), (45.502196, -73.626982), (45.502453, -73.627497), (45.502475, -73.627475)]
     np.testing.assert_array_equal(_latlon(r), expected)
     assert r.dropped_duplicates == 2  # the rtept repeated twice as its first two rpt
     assert r.name == "5855 Rue Souart from Avenue Ellen &"
@@ -160,16 +159,19 @@ def test_no_namespace_real_file_has_one_point(shared_data):
 
 
 def test_no_namespace_and_track_segments_joined(tmp_path):
-    text = ('<gpx><trk><name>t</name><trkseg><trkpt lat="45.0" lon="-73.0"/><trkpt lat="45.001" lon="-73.0"/>'
-            '</trkseg><trkseg></trkseg><trkseg><trkpt lat="45.001" lon="-73.001"/></trkseg></trk></gpx>')
+    text = (
+        '<gpx><trk><name>t</name><trkseg><trkpt lat="45.0" lon="-73.0"/><trkpt lat="45.001" lon="-73.0"/>'
+        '</trkseg><trkseg></trkseg><trkseg><trkpt lat="45.001" lon="-73.001"/></trkseg></trk></gpx>'
+    )
     r = load_gpx(_write(tmp_path, text))
     np.testing.assert_array_equal(_latlon(r), [(45.0, -73.0), (45.001, -73.0), (45.001, -73.001)])
 
 
 def test_iso_8859_1_declaration(tmp_path):
-    text = ('<?xml version="1.0" encoding="ISO-8859-1"?>\n'
-            + GPX11.format('<rte><name>Côte-des-Neiges, Montréal</name><rtept lat="45.5" lon="-73.6"/>'
-                           '<rtept lat="45.501" lon="-73.6"/></rte>'))
+    text = '<?xml version="1.0" encoding="ISO-8859-1"?>\n' + GPX11.format(
+        '<rte><name>Côte-des-Neiges, Montréal</name><rtept lat="45.5" lon="-73.6"/>'
+        '<rtept lat="45.501" lon="-73.6"/></rte>'
+    )
     data = text.encode("latin-1")
     with pytest.raises(UnicodeDecodeError):
         data.decode("utf-8")  # really Latin-1 bytes
@@ -209,8 +211,9 @@ def test_billion_laughs_refused_with_bounded_memory(tmp_path):
 def test_external_entity_refused_and_not_read(tmp_path):
     secret = tmp_path / "secret.txt"
     secret.write_text("TOP-SECRET")
-    text = (f'<?xml version="1.0"?>\n<!DOCTYPE gpx [<!ENTITY x SYSTEM "file://{secret}">]>\n'
-            + GPX11.format('<rte><name>&x;</name><rtept lat="1" lon="2"/><rtept lat="1.1" lon="2"/></rte>'))
+    text = f'<?xml version="1.0"?>\n<!DOCTYPE gpx [<!ENTITY x SYSTEM "file://{secret}">]>\n' + GPX11.format(
+        '<rte><name>&x;</name><rtept lat="1" lon="2"/><rtept lat="1.1" lon="2"/></rte>'
+    )
     with pytest.raises(RouteError, match="unsafe XML") as info:
         load_gpx(_write(tmp_path, text))
     assert "TOP-SECRET" not in str(info.value)
@@ -235,8 +238,10 @@ def _two(lat: str, lon: str) -> bytes:
         (b"<gpx><rte><rtept lat='1' lon='2'></gpx>", "not well-formed"),
         (b"hello, not xml", "not well-formed"),
         (GPX11.format('<rte><rtept lat="45" lon="-73"/></rte>').encode(), "1 distinct point"),
-        (GPX11.format('<rte><rtept lat="45" lon="-73"/><rtept lat="45" lon="-73"/></rte>').encode(),
-         "1 distinct point"),
+        (
+            GPX11.format('<rte><rtept lat="45" lon="-73"/><rtept lat="45" lon="-73"/></rte>').encode(),
+            "1 distinct point",
+        ),
         (_two("95", "-73"), "outside"),
         (_two("45", "-200"), "outside"),
         (_two("nan", "-73"), "outside"),
@@ -263,14 +268,30 @@ def test_missing_file_directory_and_size_cap(tmp_path):
         load_gpx(path, kind="tracks")
 
 
-_TEMPLATE_PARTS = ['<gpx version="1.1">', "</gpx>", "<rte>", "</rte>", "<trk><trkseg>", "</trkseg></trk>",
-                   '<rtept lat="45.5" lon="-73.6"/>', '<trkpt lat="1e3" lon="x"/>',
-                   '<wpt lat="-90" lon="180"/>', "<extensions><gpxx:rpt/></extensions>",
-                   '<rtept lat="45.5001" lon="-73.6">', "</rtept>", "<!DOCTYPE gpx>", "<![CDATA[x]]>",
-                   "&amp;", "&lt;", '<?xml version="1.0"?>', "<name>é</name>"]
+_TEMPLATE_PARTS = [
+    '<gpx version="1.1">',
+    "</gpx>",
+    "<rte>",
+    "</rte>",
+    "<trk><trkseg>",
+    "</trkseg></trk>",
+    '<rtept lat="45.5" lon="-73.6"/>',
+    '<trkpt lat="1e3" lon="x"/>',
+    '<wpt lat="-90" lon="180"/>',
+    "<extensions><gpxx:rpt/></extensions>",
+    '<rtept lat="45.5001" lon="-73.6">',
+    "</rtept>",
+    "<!DOCTYPE gpx>",
+    "<![CDATA[x]]>",
+    "&amp;",
+    "&lt;",
+    '<?xml version="1.0"?>',
+    "<name>é</name>",
+]
 _PARTS = st.lists(st.sampled_from(_TEMPLATE_PARTS), max_size=12).map(lambda p: "".join(p).encode())
 _MIXED = st.lists(st.one_of(st.sampled_from(_TEMPLATE_PARTS), st.text(max_size=8)), max_size=10).map(
-    lambda p: "".join(p).encode("utf-8", "surrogatepass"))
+    lambda p: "".join(p).encode("utf-8", "surrogatepass")
+)
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -307,8 +328,10 @@ def test_segments_turns_signs_and_closed():
     np.testing.assert_allclose([s.bearing_deg for s in right.segments], [0, 90, 180, 270], atol=1e-3)
     np.testing.assert_allclose([s.bearing_deg for s in left.segments], [0, 270, 180, 90], atol=1e-3)
     for r in (right, left):
-        geod = [Geodesic.WGS84.Inverse(r.lat_deg[k], r.lon_deg[k], r.lat_deg[k + 1], r.lon_deg[k + 1])["s12"]
-                for k in range(4)]
+        geod = [
+            Geodesic.WGS84.Inverse(r.lat_deg[k], r.lon_deg[k], r.lat_deg[k + 1], r.lon_deg[k + 1])["s12"]
+            for k in range(4)
+        ]
         np.testing.assert_allclose([s.length_m for s in r.segments], geod, rtol=0, atol=1e-9)
         np.testing.assert_allclose(geod, 30.0, atol=1e-6)
     uturn = Route.from_local([[0, 0], [0, 10], [0, 0]], 45.5, -73.6)
@@ -368,8 +391,11 @@ def _check_thesis_formula(centre: Route, off: Route, d: float) -> None:
     for k in range(len(c) - 1):
         a, b, ar, br = c[k], c[k + 1], o[k], o[k + 1]
         th1, th2 = _angle(ar - a, b - a), _angle(br - b, a - b)
-        expected = centre.segments[k].length_m - np.linalg.norm(ar - a) * math.cos(th1) \
+        expected = (
+            centre.segments[k].length_m
+            - np.linalg.norm(ar - a) * math.cos(th1)
             - np.linalg.norm(br - b) * math.cos(th2)
+        )
         assert off.segments[k].length_m == pytest.approx(expected, abs=1e-6)
         n = np.array([-(b - a)[1], (b - a)[0]]) / np.linalg.norm(b - a)
         assert abs((ar - a) @ n) == pytest.approx(d, abs=1e-6)
@@ -427,8 +453,9 @@ def test_offset_closed_start_on_straight_side_and_out_and_back():
     r = Route.from_local([[0, 5], [0, 10], [10, 10], [10, 0], [0, 0], [0, 5]], 45.5, -73.6)
     off = r.offset("right", 1.0)
     np.testing.assert_allclose(off.xy_m, [[1, 5], [1, 9], [9, 9], [9, 1], [1, 1], [1, 5]], atol=1e-6)
-    np.testing.assert_allclose(r.offset("left", 1.0).xy_m, [[-1, 5], [-1, 11], [11, 11], [11, -1], [-1, -1],
-                                                             [-1, 5]], atol=1e-6)
+    np.testing.assert_allclose(
+        r.offset("left", 1.0).xy_m, [[-1, 5], [-1, 11], [11, 11], [11, -1], [-1, -1], [-1, 5]], atol=1e-6
+    )
     line = load_gpx(DATA / "thesis_line.gpx")
     o = line.offset("right", 1.5)  # U-turn at the far end: bevelled across the street, 2 d wide
     lengths = [s.length_m for s in o.segments]

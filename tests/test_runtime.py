@@ -85,9 +85,11 @@ class FakeChair:
         name = url.split("://")[1]
         if self.cut.get(name + "_open"):
             raise OSError("no such device")
-        feed = {"gps": lambda b: b"",
-                "sick": self.sick.feed,
-                "roboteq": lambda b: self.roboteq.feed(b, self.clock.now())}[name]
+        feed = {
+            "gps": lambda b: b"",
+            "sick": self.sick.feed,
+            "roboteq": lambda b: self.roboteq.feed(b, self.clock.now()),
+        }[name]
         port = Port(self, feed)
         port.name = name
         self.ports[name] = port
@@ -158,10 +160,14 @@ class EstopButton:
 
 def config(mode="manual", **safety):
     conf = ChairConfig(
-        devices=DevicesConf(GpsConf(port="fake://gps", configure=False), SickConf(port="fake://sick"),
-                            RoboteqConf(port="fake://roboteq")),
+        devices=DevicesConf(
+            GpsConf(port="fake://gps", configure=False),
+            SickConf(port="fake://sick"),
+            RoboteqConf(port="fake://roboteq"),
+        ),
         route=RouteConf(gpx=GPX),
-        controller=ControllerChoice(classical=ControllerConf(mode=mode)))
+        controller=ControllerChoice(classical=ControllerConf(mode=mode)),
+    )
     if safety:
         conf = dataclasses.replace(conf, safety=dataclasses.replace(conf.safety, **safety))
     return conf
@@ -176,8 +182,12 @@ def make_chair(conf=None, controller=None, log_writer=None, clock=None):
     start = Pose2D(float(pts[0][0]), float(pts[0][1]), math.atan2(d[1], d[0]))
     world = FakeChair(clock, start)
     c = conf.devices
-    devices = Devices(GarminGps(c.gps, world.opener), SickLms(c.laser, world.opener),
-                      RoboteqDrive(c.drive, world.opener), EstopButton())
+    devices = Devices(
+        GarminGps(c.gps, world.opener),
+        SickLms(c.laser, world.opener),
+        RoboteqDrive(c.drive, world.opener),
+        EstopButton(),
+    )
     for dev in devices.named().values():
         dev.open(clock.now())
     rt = Runtime(conf, devices, controller, clock, log_writer, route=ROUTE, start=start)
@@ -245,8 +255,10 @@ def test_stick_release_stops_within_the_configured_distance():
     v = rt.config.limiter.v_max_m_s
     expected, t_brake = braking_distance_m(rt.config.limiter, v, latency_ticks=1)
     assert distance == pytest.approx(expected, abs=v * rt.period_s)
-    print(f"\nstick release at 1.0 m/s: stopped after {distance:.3f} m in {stop_t - t_rel:.2f} s "
-          f"(limiter {expected:.3f} m / {t_brake:.2f} s, bound {bound:.3f} m)")
+    print(
+        f"\nstick release at 1.0 m/s: stopped after {distance:.3f} m in {stop_t - t_rel:.2f} s "
+        f"(limiter {expected:.3f} m / {t_brake:.2f} s, bound {bound:.3f} m)"
+    )
 
 
 def test_estop_input_stops_at_once_and_latches():
@@ -281,8 +293,10 @@ def test_laser_stale_brakes_at_emergency_decel():
     # emergency profile: v_k = v - k a dt, applied for one tick each
     expected = sum(max(v - k * a * rt.period_s, 0.0) for k in range(1, 20)) * rt.period_s
     assert world.odo_m - d0 == pytest.approx(expected, abs=0.01)
-    print(f"\nlaser lost: stop decided {reaction:.2f} s after the last scan, at rest {t_rest - t_stop:.2f} s "
-          f"and {world.odo_m - d0:.3f} m later")
+    print(
+        f"\nlaser lost: stop decided {reaction:.2f} s after the last scan, at rest {t_rest - t_stop:.2f} s "
+        f"and {world.odo_m - d0:.3f} m later"
+    )
 
 
 def test_frozen_laser_brakes_at_emergency_decel():
@@ -303,16 +317,14 @@ def test_frozen_laser_brakes_at_emergency_decel():
     v, a = rt.config.limiter.v_max_m_s, rt.config.limiter.emergency_decel_m_s2
     expected = sum(max(v - k * a * rt.period_s, 0.0) for k in range(1, 20)) * rt.period_s
     assert world.odo_m - d0 == pytest.approx(expected, abs=0.01)
-    print(f"\nlaser frozen: stop decided {reaction:.2f} s after the last real scan, "
-          f"{world.odo_m - d0:.3f} m to rest")
+    print(f"\nlaser frozen: stop decided {reaction:.2f} s after the last real scan, {world.odo_m - d0:.3f} m to rest")
 
 
 def test_decision_to_dict_is_asdict():
     from deploy.runtime import decision_to_dict
     from deploy.safety import Decision
 
-    for d in (Decision("run", False, False, None, True), Decision("stop", True, True, 0.0, False, True,
-                                                                  ("a", "b"))):
+    for d in (Decision("run", False, False, None, True), Decision("stop", True, True, 0.0, False, True, ("a", "b"))):
         assert decision_to_dict(d) == dataclasses.asdict(d) | {"reasons": list(d.reasons)}
 
 
@@ -331,8 +343,10 @@ def test_motor_controller_silent_detected_and_limiter_reset():
     watchdog_s = rt.config.devices.drive.watchdog_ms / 1000.0
     moving = [t for t, v, _ in world.trace if v != 0.0]
     assert moving[-1] - t_cut <= watchdog_s + rt.period_s
-    print(f"\nmotor controller lost: motors stopped by ^RWD {moving[-1] - t_cut:.2f} s after the cut, "
-          f"detected {t_det - t_cut:.2f} s after it")
+    print(
+        f"\nmotor controller lost: motors stopped by ^RWD {moving[-1] - t_cut:.2f} s after the cut, "
+        f"detected {t_det - t_cut:.2f} s after it"
+    )
 
 
 def test_gps_loss_reduces_speed_then_recovers():
@@ -348,8 +362,10 @@ def test_gps_loss_reduces_speed_then_recovers():
     t_back = clock.now()
     t_run = run_until(rt, clock, lambda: rt.decision.state == "run")
     assert t_run - t_back >= rt.config.safety.gps_recover_s
-    print(f"\nGPS lost: degraded {t_deg - t_cut:.2f} s after the cut (fix age > "
-          f"{rt.config.safety.gps_max_age_s} s), full speed {t_run - t_back:.2f} s after it returns")
+    print(
+        f"\nGPS lost: degraded {t_deg - t_cut:.2f} s after the cut (fix age > "
+        f"{rt.config.safety.gps_max_age_s} s), full speed {t_run - t_back:.2f} s after it returns"
+    )
 
 
 def test_gps_jump_withheld_from_controller():
@@ -460,8 +476,7 @@ def test_unknown_controller_and_unsafe_limits_rejected():
     with pytest.raises(ConfigError, match="not one of"):
         make_controller(ControllerChoice(name="nope"))
     with pytest.raises(ConfigError):
-        dataclasses.replace(config(), safety=dataclasses.replace(config().safety,
-                                                                 release_stop_distance_m=0.5))
+        dataclasses.replace(config(), safety=dataclasses.replace(config().safety, release_stop_distance_m=0.5))
 
 
 CHAIR_YAML = """
@@ -496,13 +511,24 @@ def test_chair_yaml_and_deploy_cli_on_loop_ports(tmp_path, capsys):
         load_chair_config(tmp_path / "bad.yaml")
     assert main(["deploy", "--config", str(tmp_path / "bad.yaml")]) == 2
     # loop:// echoes our own bytes: no device answers properly, so the interlock never releases
-    code = main(["deploy", "--config", str(tmp_path / "chair.yaml"), "--duration", "0.5", "--json",
-                 "--log-dir", str(tmp_path / "logs")])
+    code = main(
+        [
+            "deploy",
+            "--config",
+            str(tmp_path / "chair.yaml"),
+            "--duration",
+            "0.5",
+            "--json",
+            "--log-dir",
+            str(tmp_path / "logs"),
+        ]
+    )
     assert code == 0
     out = _json.loads(capsys.readouterr().out)
     assert out["state"] == "startup" and out["ticks"] >= 3
     logged = read_log(out["log"])
     assert logged.complete and len(logged.topic("/tick")) == out["ticks"]
-    assert all(m.data["sent"]["v_m_s"] == 0.0 and m.data["decision"]["state"] == "startup"
-               for m in logged.topic("/tick"))
+    assert all(
+        m.data["sent"]["v_m_s"] == 0.0 and m.data["decision"]["state"] == "startup" for m in logged.topic("/tick")
+    )
     assert logged.session["start"]["theta_rad"] == pytest.approx(0.0)  # bearing 90° = east

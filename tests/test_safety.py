@@ -32,16 +32,16 @@ class Timeline:
         self.sup, self.v, self.k, self.north = sup, v, 0, 0.0
         self.fix = None
 
-    def tick(self, stick=(0.0, 0.0), health=OK, laser=True, gps=True, jump_m=0.0, estop=False,
-             estimate=None, hdop=0.9):
+    def tick(self, stick=(0.0, 0.0), health=OK, laser=True, gps=True, jump_m=0.0, estop=False, estimate=None, hdop=0.9):
         self.k += 1
         t = round(self.k * DT, 9)
         self.north += self.v * DT
         if gps and self.k % 2 == 0:
             self.fix = fix_at(t, self.north + jump_m, hdop=hdop)
         self.laser_t = t if laser else getattr(self, "laser_t", None)
-        inp = SafetyInputs(t, health, Joystick(t, *stick), self.laser_t, self.fix,
-                           Odometry(t, self.v, 0.0, DT), estop, estimate)
+        inp = SafetyInputs(
+            t, health, Joystick(t, *stick), self.laser_t, self.fix, Odometry(t, self.v, 0.0, DT), estop, estimate
+        )
         return t, self.sup.update(inp)
 
     def run_until(self, pred, limit=200, **kw):
@@ -215,8 +215,9 @@ def test_bad_conf_rejected():
 
 
 def scan_inputs(t, ranges, laser_t=None):
-    return SafetyInputs(t, OK, Joystick(t, 0.0, 0.0), t if laser_t is None else laser_t, fix_at(t, 0.0),
-                        laser_ranges=ranges)
+    return SafetyInputs(
+        t, OK, Joystick(t, 0.0, 0.0), t if laser_t is None else laser_t, fix_at(t, 0.0), laser_ranges=ranges
+    )
 
 
 def test_frozen_laser_counts_identical_new_scans_and_clears():

@@ -95,8 +95,10 @@ def test_any_gpx_file_is_a_scenario(tmp_path):
     gpx = tmp_path / "walk.gpx"
     gpx.write_text(
         '<?xml version="1.0"?><gpx version="1.1" creator="t" xmlns="http://www.topografix.com/GPX/1/1">'
-        "<rte><rtept lat=\"45.5000\" lon=\"-73.6000\"/><rtept lat=\"45.5003\" lon=\"-73.6000\"/>"
-        "<rtept lat=\"45.5003\" lon=\"-73.5996\"/></rte></gpx>", encoding="utf-8")
+        '<rte><rtept lat="45.5000" lon="-73.6000"/><rtept lat="45.5003" lon="-73.6000"/>'
+        '<rtept lat="45.5003" lon="-73.5996"/></rte></gpx>',
+        encoding="utf-8",
+    )
     s = load_scenario(gpx)
     route = load_gpx(gpx)
     assert s.name == "walk" and _length(s.path_xy) == pytest.approx(route.total_length_m, abs=1e-3)

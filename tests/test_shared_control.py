@@ -165,8 +165,7 @@ def test_shield_holds_the_user_at_a_remembered_hole_for_30_s(monkeypatch):
 
     calls = []
     public = ClassicalController.drop_hazards
-    monkeypatch.setattr(ClassicalController, "drop_hazards", lambda self, **kw: calls.append(1)
-                        or public(self, **kw))
+    monkeypatch.setattr(ClassicalController, "drop_hazards", lambda self, **kw: calls.append(1) or public(self, **kw))
     line = Route.from_local(np.array([[0.0, 0.0], [0.0, 30.0]]), 45.5, -73.6, "line")
     core = SharedAutonomy(SharedConf(controller=ControllerConf(mode="semi_autonomous", path="route")))
     y, v = 1.0, 0.0

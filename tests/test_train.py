@@ -61,8 +61,7 @@ def _draws(seed):
             # the options went through the residual and shared-control wrappers into the physics
             assert base.chair.total_mass_kg == pytest.approx(ec.chair.mass_kg)
             assert base.gps.conf == gps_preset(ec.gps_preset)
-            out.append((info["scenario"], ec.gps_preset, ec.chair.mass_kg, info["user"],
-                        info["episode_seed"]))
+            out.append((info["scenario"], ec.gps_preset, ec.chair.mass_kg, info["user"], info["episode_seed"]))
         _obs, info = env.reset(options={"gps_preset": "urban"})  # the caller's options win
         assert env.current.unwrapped.base.episode_conf.gps_preset == "urban"
     finally:
@@ -81,8 +80,10 @@ def test_domain_randomisation_is_seeded_and_draws_from_the_training_pool():
 
 def _drive(env, seed, options=None, steps=15):
     env.reset(seed=seed, options=options)
-    return [tuple(env.step(np.array([0.8, 0.1], np.float32))[-1][k] for k in ("x_m", "y_m", "theta_rad"))
-            for _ in range(steps)]
+    return [
+        tuple(env.step(np.array([0.8, 0.1], np.float32))[-1][k] for k in ("x_m", "y_m", "theta_rad"))
+        for _ in range(steps)
+    ]
 
 
 def test_reset_options_hold_for_one_episode_and_bad_ones_are_typed_errors():
@@ -103,10 +104,16 @@ def test_reset_options_hold_for_one_episode_and_bad_ones_are_typed_errors():
         assert env.episode_conf == env.conf and env.chair.total_mass_kg == pytest.approx(120.0)
         env.reset(seed=3, options={"chair": {"mass_kg": 110.0}})  # a mapping overrides conf.chair's fields
         assert env.episode_conf.chair == dataclasses.replace(env.conf.chair, mass_kg=110.0)
-        for bad, match in (({"chairs": heavy}, "unknown reset option"), ({"gps_preset": "nope"}, "nope"),
-                           ({"gps_preset": 5}, "preset name"), ({"chair": {"max_speed_m_s": 3.0}}, "limits"),
-                           ({"chair": {"mass_kg": 10.0}}, "mass_kg"), ({"chair": {"mas_kg": 1.0}}, "mas_kg"),
-                           ({"chair": 3}, "ChairConf"), (["chair"], "dict")):
+        for bad, match in (
+            ({"chairs": heavy}, "unknown reset option"),
+            ({"gps_preset": "nope"}, "nope"),
+            ({"gps_preset": 5}, "preset name"),
+            ({"chair": {"max_speed_m_s": 3.0}}, "limits"),
+            ({"chair": {"mass_kg": 10.0}}, "mass_kg"),
+            ({"chair": {"mas_kg": 1.0}}, "mas_kg"),
+            ({"chair": 3}, "ChairConf"),
+            (["chair"], "dict"),
+        ):
             with pytest.raises(ConfigError, match=match):
                 env.reset(seed=3, options=bad)
             assert env.episode_conf.chair.mass_kg == 110.0  # a refused reset changed nothing
@@ -123,9 +130,12 @@ def test_validation_runs_each_episode_to_the_env_time_limit(tmp_path):
     base = load_conf()
     assert base.validation.max_steps is None  # the shipped config: no fixed cap
     conf = dataclasses.replace(
-        base, n_envs=1, env={"env": {"time_limit_s": 3.0}},
+        base,
+        n_envs=1,
+        env={"env": {"time_limit_s": 3.0}},
         randomisation=dataclasses.replace(base.randomisation, scenarios={"thesis-line": 1.0}),
-        validation=dataclasses.replace(base.validation, episodes=2, scenarios=("thesis-line",)))
+        validation=dataclasses.replace(base.validation, episodes=2, scenarios=("thesis-line",)),
+    )
     vec = DummyVecEnv([make_env(conf, 0)])
     try:
         cb = ValidationCallback(conf, tmp_path, 1)
@@ -152,12 +162,18 @@ def test_tiny_training_run_checkpoints_provenance_validation_and_resume(tmp_path
 
     base = load_conf()
     conf = dataclasses.replace(
-        base, total_steps=128, n_envs=1, progress_bar=False, checkpoint_every_steps=64,
+        base,
+        total_steps=128,
+        n_envs=1,
+        progress_bar=False,
+        checkpoint_every_steps=64,
         env={"env": {"time_limit_s": 3.0}},  # 30-step episodes: several end in each rollout
         randomisation=dataclasses.replace(base.randomisation, scenarios={"thesis-line": 1.0}),
         ppo=dataclasses.replace(base.ppo, n_steps=64, batch_size=32, n_epochs=1),
-        validation=dataclasses.replace(base.validation, every_steps=64, episodes=1, max_steps=5,
-                                       scenarios=("thesis-line",)))
+        validation=dataclasses.replace(
+            base.validation, every_steps=64, episodes=1, max_steps=5, scenarios=("thesis-line",)
+        ),
+    )
     out = tmp_path / "run"
     s = train(conf, out, vec="dummy")
     assert s["steps"] == 128
@@ -176,7 +192,8 @@ def test_tiny_training_run_checkpoints_provenance_validation_and_resume(tmp_path
     s2 = train(dataclasses.replace(conf, total_steps=192), out, resume=True, vec="dummy")
     assert s2["steps"] == 192 and latest_checkpoint(out).name == "residual_192_steps.zip"
     assert json.loads((out / "lagrange.json").read_text())["lambda"] == pytest.approx(
-        lam - conf.lagrange.lr * conf.lagrange.cost_limit)
+        lam - conf.lagrange.lr * conf.lagrange.cost_limit
+    )
     with pytest.raises(ConfigError):
         train(conf, tmp_path / "empty", resume=True, vec="dummy")
     assert np.isfinite(s2["steps_per_s"])
@@ -192,17 +209,25 @@ def test_init_from_starts_with_another_runs_weights_and_the_warmup_freezes_the_a
 
     base = load_conf()
     conf = dataclasses.replace(
-        base, total_steps=64, n_envs=1, progress_bar=False, checkpoint_every_steps=64,
+        base,
+        total_steps=64,
+        n_envs=1,
+        progress_bar=False,
+        checkpoint_every_steps=64,
         env={"env": {"time_limit_s": 3.0}},
         randomisation=dataclasses.replace(base.randomisation, scenarios={"thesis-line": 1.0}),
         ppo=dataclasses.replace(base.ppo, n_steps=32, batch_size=32, n_epochs=2),
-        validation=dataclasses.replace(base.validation, every_steps=0))
+        validation=dataclasses.replace(base.validation, every_steps=0),
+    )
     train(conf, tmp_path / "a", vec="dummy")
     from stable_baselines3 import PPO
 
     first = PPO.load(str(tmp_path / "a" / "final_model.zip"), device="cpu").policy
-    tuned = dataclasses.replace(conf, init_from=str(tmp_path / "a" / "final_model.zip"),
-                                ppo=dataclasses.replace(conf.ppo, critic_warmup_steps=64))
+    tuned = dataclasses.replace(
+        conf,
+        init_from=str(tmp_path / "a" / "final_model.zip"),
+        ppo=dataclasses.replace(conf.ppo, critic_warmup_steps=64),
+    )
     train(tuned, tmp_path / "b", vec="dummy")
     second = PPO.load(str(tmp_path / "b" / "final_model.zip"), device="cpu").policy
     for p0, p1 in zip(actor_parameters(first), actor_parameters(second), strict=True):
@@ -211,8 +236,9 @@ def test_init_from_starts_with_another_runs_weights_and_the_warmup_freezes_the_a
     v1 = torch.cat([p.flatten() for p in second.mlp_extractor.value_net.parameters()])
     assert not torch.equal(v0, v1)  # the critic did
     assert all(p.requires_grad for p in actor_parameters(second))
-    other = dataclasses.replace(conf, init_from=str(tmp_path / "a" / "final_model.zip"),
-                                ppo=dataclasses.replace(conf.ppo, net_arch=(32,)))
+    other = dataclasses.replace(
+        conf, init_from=str(tmp_path / "a" / "final_model.zip"), ppo=dataclasses.replace(conf.ppo, net_arch=(32,))
+    )
     with pytest.raises(ConfigError, match="does not fit"):
         train(other, tmp_path / "c", vec="dummy")
     with pytest.raises(ConfigError, match="no such model"):

@@ -287,8 +287,7 @@ def test_polyline_queries_equal_the_array_forms_on_random_paths():
             for s_lo, s_hi in (window, (-math.inf, math.inf)):
                 assert line.project(q, s_lo, s_hi) == _project_oracle(line, q, s_lo, s_hi)
             s = float(rng.uniform(-1.0, line.length + 1.0))
-            k = min(int(np.searchsorted(line.cum, min(max(s, 0.0), line.length), side="right")) - 1,
-                    len(line.seg) - 1)
+            k = min(int(np.searchsorted(line.cum, min(max(s, 0.0), line.length), side="right")) - 1, len(line.seg) - 1)
             sc = min(max(s, 0.0), line.length)
             want = line.pts[k] + (sc - line.cum[k]) / line.seg_len[k] * line.seg[k]
             assert line.point(s).tolist() == want.tolist()

@@ -31,8 +31,11 @@ def chair(tmp_path):
 def rig(chair):
     clock = LockstepClock(chair)
     opener = chair.lockstep_opener()
-    devs = {"gps": GarminGps(chair.gps_conf, opener), "laser": SickLms(chair.laser_conf, opener),
-            "drive": RoboteqDrive(chair.drive_conf, opener)}
+    devs = {
+        "gps": GarminGps(chair.gps_conf, opener),
+        "laser": SickLms(chair.laser_conf, opener),
+        "drive": RoboteqDrive(chair.drive_conf, opener),
+    }
     for d in devs.values():
         assert d.open(clock.now())
     return clock, devs
@@ -46,8 +49,11 @@ def poll_all(devs, clock, out):
 def test_ports_are_ptys_and_chair_yaml_points_at_them(chair):
     path = chair.write_config()
     conf = load_chair_config(path)
-    for name, port in (("gps", conf.devices.gps.port), ("laser", conf.devices.laser.port),
-                       ("drive", conf.devices.drive.port)):
+    for name, port in (
+        ("gps", conf.devices.gps.port),
+        ("laser", conf.devices.laser.port),
+        ("drive", conf.devices.drive.port),
+    ):
         assert port == str(chair.links[name].path)
         assert os.path.realpath(port).startswith("/dev/pts/")
     assert conf.devices.drive.track_m == chair.env.chair.track_m
@@ -177,8 +183,13 @@ def test_scan_mm_encodes_no_return_as_the_lms_error_code():
 
 
 def test_pulled_port_reconnects_the_driver_on_the_same_path(tmp_path):
-    chair = VirtualChair(tmp_path, "thesis-square", seed=1, stick_hold_s=0.0,
-                         faults=[FaultConf("port_pulled", 1.0, 1.0, {"device": "laser"})])
+    chair = VirtualChair(
+        tmp_path,
+        "thesis-square",
+        seed=1,
+        stick_hold_s=0.0,
+        faults=[FaultConf("port_pulled", 1.0, 1.0, {"device": "laser"})],
+    )
     try:
         clock, devs = rig(chair)
         out: dict = {}
@@ -198,9 +209,12 @@ def test_pulled_port_reconnects_the_driver_on_the_same_path(tmp_path):
 def test_faults_file_is_validated():
     faults = parse_faults([{"kind": "gps_jump", "at_s": 3, "params": {"offset_m": 30}}])
     assert faults[0].params == {"offset_m": 30, "bearing_deg": 90.0} and faults[0].end_s == math.inf
-    for bad in ([{"kind": "meteor", "at_s": 1}],
-                [{"kind": "port_pulled", "at_s": 1, "params": {"device": "x"}}],
-                [{"kind": "gps_jump", "at_s": -1}], [{"kind": "garbage", "at_s": 1, "params": {"bytes": 3}}],
-                {"kind": "gps_jump"}):
+    for bad in (
+        [{"kind": "meteor", "at_s": 1}],
+        [{"kind": "port_pulled", "at_s": 1, "params": {"device": "x"}}],
+        [{"kind": "gps_jump", "at_s": -1}],
+        [{"kind": "garbage", "at_s": 1, "params": {"bytes": 3}}],
+        {"kind": "gps_jump"},
+    ):
         with pytest.raises(ConfigError):
             parse_faults(bad)

@@ -221,9 +221,14 @@ def test_driving_off_a_ramps_side_is_a_fall(client):
 
 def test_the_memory_detector_finds_the_curb_and_hole_falls_the_surface_check_finds(client):
     """Off the sidewalk's edge and into a hole: the same falls, at the same step, as detect_fall."""
-    for conf, start, kind in ((WorldConf(), (10.0, 0.0, math.pi / 2), "curb"),
-                              (WorldConf(holes=(HoleConf(s_m=12.0, lateral_m=0.0, length_m=0.8, width_m=0.8,
-                                                          depth_m=0.09),)), (10.0, 0.0, 0.0), "hole")):
+    for conf, start, kind in (
+        (WorldConf(), (10.0, 0.0, math.pi / 2), "curb"),
+        (
+            WorldConf(holes=(HoleConf(s_m=12.0, lateral_m=0.0, length_m=0.8, width_m=0.8, depth_m=0.09),)),
+            (10.0, 0.0, 0.0),
+            "hole",
+        ),
+    ):
         layout = Layout(np.array([[0.0, 0.0], [40.0, 0.0]]), conf)
         cid = new_client(PC)
         try:
@@ -244,8 +249,10 @@ def test_the_memory_detector_finds_the_curb_and_hole_falls_the_surface_check_fin
 
 
 def test_collision_with_a_pole_is_detected(client):
-    layout = Layout(np.array([[0.0, 0.0], [20.0, 0.0]]),
-                    WorldConf(obstacles=(ObstacleConf("bench", 4.0, -0.0), ObstacleConf("pole", 10.0, 0.0))))
+    layout = Layout(
+        np.array([[0.0, 0.0], [20.0, 0.0]]),
+        WorldConf(obstacles=(ObstacleConf("bench", 4.0, -0.0), ObstacleConf("pole", 10.0, 0.0))),
+    )
     world = World(client, layout, visuals=False)
     assert world.ground_height(10.0, 0.0) == pytest.approx(0.10 + 3.0, abs=1e-6)
     chair = Chair(client)
@@ -292,15 +299,19 @@ def _shadow_oracle(layout: Layout, x: float, y: float) -> float:
 
 def test_shadow_at_scalar_and_arrays_equal_the_per_tree_model_on_random_points():
     rng = np.random.default_rng(4)
-    trees = tuple(ObstacleConf("tree", float(s), float(lat)) for s, lat in
-                  zip(rng.uniform(1.0, 39.0, 7), rng.uniform(-0.6, 0.6, 7), strict=True))
+    trees = tuple(
+        ObstacleConf("tree", float(s), float(lat))
+        for s, lat in zip(rng.uniform(1.0, 39.0, 7), rng.uniform(-0.6, 0.6, 7), strict=True)
+    )
     path = np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 20.0]])
     for sw in (SidewalkConf(), SidewalkConf(left_edge="wall", right_edge="wall")):
         layout = Layout(path, WorldConf(sidewalk=sw, obstacles=trees))
         xs, ys = rng.uniform(-3.0, 23.0, 60), rng.uniform(-3.0, 23.0, 60)
         want = [_shadow_oracle(layout, x, y) for x, y in zip(xs.tolist(), ys.tolist(), strict=True)]
-        assert [layout.shadow_at(x, y) for x, y in zip(xs.tolist(), ys.tolist(), strict=True)] == \
-            pytest.approx(want, abs=1e-12)
-        assert layout.shadow_at(xs.reshape(6, 10), ys.reshape(6, 10)) == \
-            pytest.approx(np.reshape(want, (6, 10)), abs=1e-12)
+        assert [layout.shadow_at(x, y) for x, y in zip(xs.tolist(), ys.tolist(), strict=True)] == pytest.approx(
+            want, abs=1e-12
+        )
+        assert layout.shadow_at(xs.reshape(6, 10), ys.reshape(6, 10)) == pytest.approx(
+            np.reshape(want, (6, 10)), abs=1e-12
+        )
         assert max(want) > 0.3  # some points are under a canopy

@@ -195,9 +195,14 @@ class ValidationCallback(BaseCallback):
             bad.append(float(info.get("fall", False) or info.get("collision", False)))
             lengths.append(steps * base.conf.physics.control_dt_s)
             timeouts.append(float(trunc))
-        return {"return": float(np.mean(rets)), "cost": float(np.mean(costs)),
-                "success": float(np.mean(succ)), "fall_or_collision": float(np.mean(bad)),
-                "episode_s": float(np.mean(lengths)), "timeout": float(np.mean(timeouts))}
+        return {
+            "return": float(np.mean(rets)),
+            "cost": float(np.mean(costs)),
+            "success": float(np.mean(succ)),
+            "fall_or_collision": float(np.mean(bad)),
+            "episode_s": float(np.mean(lengths)),
+            "timeout": float(np.mean(timeouts)),
+        }
 
     def _on_step(self) -> bool:
         if self.n_calls % self.every != 0:

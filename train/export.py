@@ -46,8 +46,14 @@ def probe_observations(n: int = 256, seed: int = 0) -> np.ndarray:
     """Observations to compare backends on: uniform in the contract's box [-1, 1]^N plus its corners."""
     rng = np.random.default_rng(seed)
     obs = rng.uniform(-1.0, 1.0, (n, OBS_SIZE)).astype(np.float32)
-    return np.vstack([obs, np.zeros((1, OBS_SIZE), np.float32), np.ones((1, OBS_SIZE), np.float32),
-                      -np.ones((1, OBS_SIZE), np.float32)])
+    return np.vstack(
+        [
+            obs,
+            np.zeros((1, OBS_SIZE), np.float32),
+            np.ones((1, OBS_SIZE), np.float32),
+            -np.ones((1, OBS_SIZE), np.float32),
+        ]
+    )
 
 
 def export_onnx(model_path: str | Path, out_path: str | Path, atol: float = 1e-5) -> dict:
@@ -69,9 +75,16 @@ def export_onnx(model_path: str | Path, out_path: str | Path, atol: float = 1e-5
     dummy = torch.zeros(1, OBS_SIZE, dtype=torch.float32)
     with warnings.catch_warnings():  # the TorchScript exporter (the dynamo one needs onnxscript)
         warnings.simplefilter("ignore", DeprecationWarning)
-        torch.onnx.export(actor, (dummy,), str(out), input_names=["obs"], output_names=["delta"],
-                          dynamic_axes={"obs": {0: "batch"}, "delta": {0: "batch"}}, opset_version=OPSET,
-                          dynamo=False)
+        torch.onnx.export(
+            actor,
+            (dummy,),
+            str(out),
+            input_names=["obs"],
+            output_names=["delta"],
+            dynamic_axes={"obs": {0: "batch"}, "delta": {0: "batch"}},
+            opset_version=OPSET,
+            dynamo=False,
+        )
     graph = onnx.load(str(out))
     onnx.helper.set_model_props(graph, {SPEC_KEY: json.dumps(torch_model.spec)})
     onnx.checker.check_model(graph)
@@ -84,8 +97,13 @@ def export_onnx(model_path: str | Path, out_path: str | Path, atol: float = 1e-5
     if not diff <= atol:
         raise ConfigError(f"export: ONNX and torch differ by {diff:.3g} > {atol:g}")
     log.info("exported %s -> %s (max |onnx - torch| = %.3g over %d probes)", src, out, diff, len(probes))
-    return {"out": str(out), "max_abs_diff": diff, "probes": len(probes), "bytes": out.stat().st_size,
-            "spec": torch_model.spec}
+    return {
+        "out": str(out),
+        "max_abs_diff": diff,
+        "probes": len(probes),
+        "bytes": out.stat().st_size,
+        "spec": torch_model.spec,
+    }
 
 
 __all__ = ["OPSET", "export_onnx", "probe_observations"]

@@ -49,10 +49,18 @@ DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "residual_ppo.yam
 class RandomisationConf:
     """Per-episode domain randomisation (uniform ranges; weights need not sum to 1)."""
 
-    scenarios: dict[str, float] = field(default_factory=lambda: {
-        "city": 0.6, "thesis-square": 0.1, "thesis-line": 0.1, "thesis-corridor": 0.1, "thesis-wall": 0.1})
-    gps_presets: dict[str, float] = field(default_factory=lambda: {
-        "gps18-waas": 0.5, "urban": 0.25, "gps18-nowaas": 0.15, "rtk": 0.1})
+    scenarios: dict[str, float] = field(
+        default_factory=lambda: {
+            "city": 0.6,
+            "thesis-square": 0.1,
+            "thesis-line": 0.1,
+            "thesis-corridor": 0.1,
+            "thesis-wall": 0.1,
+        }
+    )
+    gps_presets: dict[str, float] = field(
+        default_factory=lambda: {"gps18-waas": 0.5, "urban": 0.25, "gps18-nowaas": 0.15, "rtk": 0.1}
+    )
     user_pool: str = "train"
     mass_kg: tuple[float, float] = (100.0, 140.0)
     wheel_torque_nm: tuple[float, float] = (34.0, 46.0)
@@ -203,8 +211,7 @@ class RandomisedEnv(gym.Env):
 
     metadata = {"render_modes": []}  # noqa: RUF012
 
-    def __init__(self, conf: TrainConf, seed: int, users: str | None = None,
-                 scenarios: dict[str, float] | None = None):
+    def __init__(self, conf: TrainConf, seed: int, users: str | None = None, scenarios: dict[str, float] | None = None):
         from policies.residual import DELTA_SPACE
 
         self.tconf = conf
@@ -225,8 +232,9 @@ class RandomisedEnv(gym.Env):
 
         if scenario not in self._envs:
             sc = from_mapping(SharedControlConf, self.tconf.env, where="train config env")
-            envc = dataclasses.replace(sc.env, start_lateral_m=self.rand.start_lateral_m,
-                                       start_heading_rad=self.rand.start_heading_rad)
+            envc = dataclasses.replace(
+                sc.env, start_lateral_m=self.rand.start_lateral_m, start_heading_rad=self.rand.start_heading_rad
+            )
             sc = dataclasses.replace(sc, env=envc)
             inner = SharedControlEnv(scenario, self.users, conf=sc, shield=self.tconf.shield)
             self._envs[scenario] = ResidualActionWrapper(inner, run_residual(self.tconf), self.tconf.w_delta)
@@ -236,10 +244,12 @@ class RandomisedEnv(gym.Env):
         """This episode's reset options of the base SidewalkEnv: chair physics and GPS preset."""
         r, rng = self.rand, self.rng
         chair = dataclasses.replace(
-            env.unwrapped.base.conf.chair, mass_kg=float(rng.uniform(*r.mass_kg)),
+            env.unwrapped.base.conf.chair,
+            mass_kg=float(rng.uniform(*r.mass_kg)),
             wheel_torque_nm=float(rng.uniform(*r.wheel_torque_nm)),
             wheel_friction=float(rng.uniform(*r.wheel_friction)),
-            castor_friction=float(rng.uniform(*r.castor_friction)))
+            castor_friction=float(rng.uniform(*r.castor_friction)),
+        )
         return {"chair": chair, "gps_preset": _pick(rng, r.gps_presets)}
 
     def reset(self, *, seed: int | None = None, options=None):
@@ -313,8 +323,12 @@ def versions() -> dict:
             out[name] = getattr(importlib.import_module(name), "__version__", "unknown")
     try:
         root = Path(__file__).resolve().parents[1]
-        out["git_commit"] = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
-                                           text=True, timeout=10).stdout.strip() or None
+        out["git_commit"] = (
+            subprocess.run(
+                ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10
+            ).stdout.strip()
+            or None
+        )
     except (OSError, subprocess.SubprocessError):
         out["git_commit"] = None
     out["command"] = " ".join(sys.argv)
@@ -339,8 +353,7 @@ def zero_init_action_net(model) -> None:
 
 
 def latest_checkpoint(out_dir: Path) -> Path | None:
-    ckpts = sorted((out_dir / "checkpoints").glob("residual_*_steps.zip"),
-                   key=lambda p: int(p.stem.split("_")[-2]))
+    ckpts = sorted((out_dir / "checkpoints").glob("residual_*_steps.zip"), key=lambda p: int(p.stem.split("_")[-2]))
     return ckpts[-1] if ckpts else None
 
 
@@ -350,13 +363,32 @@ def build_model(conf: TrainConf, vec_env, tensorboard_dir: str | None):
     from stable_baselines3 import PPO
 
     p = conf.ppo
-    policy_kwargs = {"net_arch": {"pi": list(p.net_arch), "vf": list(p.net_arch)},
-                     "activation_fn": torch.nn.Tanh, "log_std_init": p.log_std_init, "ortho_init": True}
-    model = PPO("MlpPolicy", vec_env, learning_rate=p.learning_rate, n_steps=p.n_steps,
-                batch_size=p.batch_size, n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda,
-                clip_range=p.clip_range, ent_coef=p.ent_coef, vf_coef=p.vf_coef,
-                max_grad_norm=p.max_grad_norm, target_kl=p.target_kl, policy_kwargs=policy_kwargs,
-                tensorboard_log=tensorboard_dir, seed=conf.seed, device="cpu", verbose=0)
+    policy_kwargs = {
+        "net_arch": {"pi": list(p.net_arch), "vf": list(p.net_arch)},
+        "activation_fn": torch.nn.Tanh,
+        "log_std_init": p.log_std_init,
+        "ortho_init": True,
+    }
+    model = PPO(
+        "MlpPolicy",
+        vec_env,
+        learning_rate=p.learning_rate,
+        n_steps=p.n_steps,
+        batch_size=p.batch_size,
+        n_epochs=p.n_epochs,
+        gamma=p.gamma,
+        gae_lambda=p.gae_lambda,
+        clip_range=p.clip_range,
+        ent_coef=p.ent_coef,
+        vf_coef=p.vf_coef,
+        max_grad_norm=p.max_grad_norm,
+        target_kl=p.target_kl,
+        policy_kwargs=policy_kwargs,
+        tensorboard_log=tensorboard_dir,
+        seed=conf.seed,
+        device="cpu",
+        verbose=0,
+    )
     zero_init_action_net(model)
     setattr(model, SPEC_KEY, action_spec(run_contract(conf), run_residual(conf)))  # in every zip of the run
     return model
@@ -372,8 +404,9 @@ def run_contract(conf: TrainConf):
 
 def run_residual(conf: TrainConf) -> ResidualConf:
     """The base arbitration the run's residual corrects."""
-    return ResidualConf(base=conf.residual_base, deadband=run_contract(conf).deadband,
-                        cap_speed=conf.cap_speed, cap_turn=conf.cap_turn)
+    return ResidualConf(
+        base=conf.residual_base, deadband=run_contract(conf).deadband, cap_speed=conf.cap_speed, cap_turn=conf.cap_turn
+    )
 
 
 def load_initial_weights(model, path: str | Path) -> None:
@@ -407,10 +440,8 @@ def train(conf: TrainConf, out_dir: str | Path, resume: bool = False, vec: str =
         raise ConfigError(f"{out} already holds a trained model; use --resume or another --out")
     save_provenance(conf, out)
     fns = [make_env(conf, rank) for rank in range(conf.n_envs)]
-    vec_env = SubprocVecEnv(fns, start_method="spawn") if vec == "subproc" and conf.n_envs > 1 \
-        else DummyVecEnv(fns)
-    vec_env = VecMonitor(vec_env, str(out / "monitor"),
-                         info_keywords=("episode_cost", "success", "fell", "collided"))
+    vec_env = SubprocVecEnv(fns, start_method="spawn") if vec == "subproc" and conf.n_envs > 1 else DummyVecEnv(fns)
+    vec_env = VecMonitor(vec_env, str(out / "monitor"), info_keywords=("episode_cost", "success", "fell", "collided"))
     tb = str(out / "tb") if importlib.util.find_spec("tensorboard") is not None else None
     formats = ["stdout", "csv"] + (["tensorboard"] if tb else [])
     try:
@@ -427,8 +458,9 @@ def train(conf: TrainConf, out_dir: str | Path, resume: bool = False, vec: str =
             CriticWarmupCallback(conf.ppo.critic_warmup_steps if ckpt is None else 0),
             StatsCallback(),
             lam_cb,
-            CheckpointCallback(max(conf.checkpoint_every_steps // conf.n_envs, 1), str(out / "checkpoints"),
-                               name_prefix="residual"),
+            CheckpointCallback(
+                max(conf.checkpoint_every_steps // conf.n_envs, 1), str(out / "checkpoints"), name_prefix="residual"
+            ),
         ]
         if conf.validation.every_steps > 0:
             every = max(conf.validation.every_steps // conf.n_envs, 1)
@@ -437,13 +469,21 @@ def train(conf: TrainConf, out_dir: str | Path, resume: bool = False, vec: str =
         steps0 = model.num_timesteps
         remaining = conf.total_steps - steps0
         if remaining > 0:
-            model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=ckpt is None,
-                        progress_bar=conf.progress_bar and _has_rich())
+            model.learn(
+                remaining,
+                callback=CallbackList(callbacks),
+                reset_num_timesteps=ckpt is None,
+                progress_bar=conf.progress_bar and _has_rich(),
+            )
         wall = time.perf_counter() - t0
         model.save(str(out / "final_model.zip"))
-        summary = {"steps": int(model.num_timesteps), "wall_time_s": round(wall, 1),
-                   "steps_per_s": round((model.num_timesteps - steps0) / wall, 1) if wall > 0 else None,
-                   "lambda": lam_cb.lam, "out": str(out)}
+        summary = {
+            "steps": int(model.num_timesteps),
+            "wall_time_s": round(wall, 1),
+            "steps_per_s": round((model.num_timesteps - steps0) / wall, 1) if wall > 0 else None,
+            "lambda": lam_cb.lam,
+            "out": str(out),
+        }
         import json
 
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -456,6 +496,22 @@ def _has_rich() -> bool:
     return importlib.util.find_spec("rich") is not None and importlib.util.find_spec("tqdm") is not None
 
 
-__all__ = ["DEFAULT_CONFIG", "LagrangeConf", "LagrangeWrapper", "PPOConf", "RandomisationConf",
-           "RandomisedEnv", "TrainConf", "ValidationConf", "build_model", "latest_checkpoint", "load_conf",
-           "load_initial_weights", "make_env", "save_provenance", "train", "versions", "zero_init_action_net"]
+__all__ = [
+    "DEFAULT_CONFIG",
+    "LagrangeConf",
+    "LagrangeWrapper",
+    "PPOConf",
+    "RandomisationConf",
+    "RandomisedEnv",
+    "TrainConf",
+    "ValidationConf",
+    "build_model",
+    "latest_checkpoint",
+    "load_conf",
+    "load_initial_weights",
+    "make_env",
+    "save_provenance",
+    "train",
+    "versions",
+    "zero_init_action_net",
+]

@@ -53,8 +53,15 @@ class ChairConf:
     """Control period the acceleration ramps assume (10 Hz)."""
 
     def __post_init__(self) -> None:
-        for name in ("max_speed_m_s", "max_accel_m_s2", "max_omega_rad_s", "max_alpha_rad_s2",
-                     "wheel_torque_nm", "mass_kg", "control_dt_s"):
+        for name in (
+            "max_speed_m_s",
+            "max_accel_m_s2",
+            "max_omega_rad_s",
+            "max_alpha_rad_s2",
+            "wheel_torque_nm",
+            "mass_kg",
+            "control_dt_s",
+        ):
             if not getattr(self, name) > 0.0:
                 raise ConfigError(f"ChairConf.{name} must be > 0, got {getattr(self, name)}")
         for name in ("max_reverse_m_s", "wheel_friction", "castor_friction"):
@@ -86,8 +93,9 @@ class Chair:
         path = Path(urdf_path) if urdf_path is not None else URDF_PATH
         if not path.is_file():
             raise ConfigError(f"chair URDF not found: {path}")
-        self.body_id = p.loadURDF(str(path), basePosition=(0, 0, 1), flags=p.URDF_USE_IMPLICIT_CYLINDER,
-                                  physicsClientId=client_id)
+        self.body_id = p.loadURDF(
+            str(path), basePosition=(0, 0, 1), flags=p.URDF_USE_IMPLICIT_CYLINDER, physicsClientId=client_id
+        )
         self.link_ids: dict[str, int] = {}
         for j in range(p.getNumJoints(self.body_id, physicsClientId=client_id)):
             info = p.getJointInfo(self.body_id, j, physicsClientId=client_id)
@@ -119,15 +127,30 @@ class Chair:
 
     def _apply_dynamics(self) -> None:
         cid, b, c = self.client_id, self.body_id, self.conf
-        other = sum(p.getDynamicsInfo(b, j, physicsClientId=cid)[0]
-                    for j in [-1, *self.link_ids.values()] if j != self.link_ids[SEAT_LINK])
+        other = sum(
+            p.getDynamicsInfo(b, j, physicsClientId=cid)[0]
+            for j in [-1, *self.link_ids.values()]
+            if j != self.link_ids[SEAT_LINK]
+        )
         p.changeDynamics(b, self.link_ids[SEAT_LINK], mass=c.mass_kg - other, physicsClientId=cid)
         for name in WHEEL_LINKS:
-            p.changeDynamics(b, self.link_ids[name], lateralFriction=c.wheel_friction,
-                             rollingFriction=0.0, spinningFriction=0.0, physicsClientId=cid)
+            p.changeDynamics(
+                b,
+                self.link_ids[name],
+                lateralFriction=c.wheel_friction,
+                rollingFriction=0.0,
+                spinningFriction=0.0,
+                physicsClientId=cid,
+            )
         for name in CASTOR_LINKS:
-            p.changeDynamics(b, self.link_ids[name], lateralFriction=c.castor_friction,
-                             rollingFriction=0.0, spinningFriction=0.0, physicsClientId=cid)
+            p.changeDynamics(
+                b,
+                self.link_ids[name],
+                lateralFriction=c.castor_friction,
+                rollingFriction=0.0,
+                spinningFriction=0.0,
+                physicsClientId=cid,
+            )
         for j in (-1, self.link_ids[SEAT_LINK]):
             p.changeDynamics(b, j, lateralFriction=0.5, physicsClientId=cid)
         for j in [-1, *self.link_ids.values()]:
@@ -247,6 +270,11 @@ class Chair:
         r = self.wheel_radius_m
         targets = [(v - w * half) / r, (v + w * half) / r]
         torque = self.conf.wheel_torque_nm
-        p.setJointMotorControlArray(self.body_id, self.wheel_joint_ids, p.VELOCITY_CONTROL,
-                                    targetVelocities=targets, forces=[torque, torque],
-                                    physicsClientId=self.client_id)
+        p.setJointMotorControlArray(
+            self.body_id,
+            self.wheel_joint_ids,
+            p.VELOCITY_CONTROL,
+            targetVelocities=targets,
+            forces=[torque, torque],
+            physicsClientId=self.client_id,
+        )

@@ -1,5 +1,4 @@
-"""``wheelenv/Sidewalk-v0``: the powered wheelchair on a pybullet sidewalk, driven by a direct (v, ω) command.
-"""
+"""``wheelenv/Sidewalk-v0``: the powered wheelchair on a pybullet sidewalk, driven by a direct (v, ω) command."""
 
 from __future__ import annotations
 
@@ -98,13 +97,17 @@ class SidewalkEnv(gym.Env):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
 
-    def __init__(self, scenario: str | ScenarioConf = "city", user: str | None = None,
-                 render_mode: str | None = None, conf: EnvConf | dict | None = None):
+    def __init__(
+        self,
+        scenario: str | ScenarioConf = "city",
+        user: str | None = None,
+        render_mode: str | None = None,
+        conf: EnvConf | dict | None = None,
+    ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"render_mode must be None, rgb_array or human, got {render_mode!r}")
         self.conf = from_mapping(EnvConf, conf) if isinstance(conf, dict) else (conf or EnvConf())
-        self._init_kwargs = {"scenario": scenario, "user": user, "render_mode": render_mode,
-                             "conf": self.conf}
+        self._init_kwargs = {"scenario": scenario, "user": user, "render_mode": render_mode, "conf": self.conf}
         self.scenario_conf = scenario if isinstance(scenario, ScenarioConf) else scenario_conf(scenario)
         self.user_spec = user if user is not None else self.scenario_conf.user
         if self.user_spec not in ("train", "heldout"):
@@ -113,8 +116,7 @@ class SidewalkEnv(gym.Env):
         self.render_mode = render_mode
         c = self.conf
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        self.observation_space = observation_space(c.laser.num_beams, c.laser.max_range_m,
-                                                   c.obs_mode == "flat")
+        self.observation_space = observation_space(c.laser.num_beams, c.laser.max_range_m, c.obs_mode == "flat")
         self.client_id = new_client(c.physics)
         self._fixed: Scenario | None = None
         if self.scenario_conf.route.source != "city":
@@ -168,8 +170,13 @@ class SidewalkEnv(gym.Env):
         self.episode_conf = apply_reset_options(self.conf, options)
         super().reset(seed=seed)
         self.episode_seed = int(self.np_random.integers(0, 2**63 - 1))
-        rng = dict(zip(STREAMS, (np.random.default_rng(s) for s in
-                                 np.random.SeedSequence(self.episode_seed).spawn(len(STREAMS))), strict=True))
+        rng = dict(
+            zip(
+                STREAMS,
+                (np.random.default_rng(s) for s in np.random.SeedSequence(self.episode_seed).spawn(len(STREAMS))),
+                strict=True,
+            )
+        )
         scen = self._fixed or load_scenario(self.scenario_conf, rng["scenario"])
         self.scenario = scen
         self._build_world(scen)
@@ -184,21 +191,30 @@ class SidewalkEnv(gym.Env):
         self._measure_chair()
         sw, cc = scen.layout.conf.sidewalk, c.chair
         self._step_consts = {  # what every step reads of the configuration, looked up once
-            "half_width_m": 0.5 * sw.width_m, "right_edge": scen.layout.right_edge_type != "flush",
+            "half_width_m": 0.5 * sw.width_m,
+            "right_edge": scen.layout.right_edge_type != "flush",
             "left_edge": scen.layout.left_edge_type != "flush",
             "full_scale": (c.stick_v_full_m_s, c.stick_omega_full_rad_s),
-            "accel_limits": (cc.max_accel_m_s2, cc.max_alpha_rad_s2), "dt_s": c.physics.control_dt_s}
+            "accel_limits": (cc.max_accel_m_s2, cc.max_alpha_rad_s2),
+            "dt_s": c.physics.control_dt_s,
+        }
         # sensors and the user, each with its own stream
         self.encoders = WheelEncoders(c.odometry, rng["odometry"])
         self.encoders.set_wheel_angles(*self.chair.wheel_angles_rad())
         gps_conf = gps_preset(c.gps_preset or scen.conf.gps_preset)
         self.gps = GpsSimulator(gps_conf, AnchoredFrame(scen.route.frame), rng["gps"])
         self.laser = TiltedLaser(self.client_id, c.laser, rng["laser"])
-        self.user_conf: UserConf = (sample_user(rng["user_conf"], self.user_spec)
-                                    if self.user_spec in ("train", "heldout") else preset(self.user_spec))
+        self.user_conf: UserConf = (
+            sample_user(rng["user_conf"], self.user_spec)
+            if self.user_spec in ("train", "heldout")
+            else preset(self.user_spec)
+        )
         self.user = SimulatedUser(self.user_conf, rng["user"], c.stick_v_full_m_s, c.stick_omega_full_rad_s)
-        goal = (Goal(tuple(path[-1].tolist())) if scen.conf.goal == "end" or scen.return_path_xy is not None
-                else sample_goal(rng["goal"], path))
+        goal = (
+            Goal(tuple(path[-1].tolist()))
+            if scen.conf.goal == "end" or scen.return_path_xy is not None
+            else sample_goal(rng["goal"], path)
+        )
         self.user.reset(path, goal, 0.0)
         self._leg_path = PathTracker(path)
         self._leg = 0
@@ -228,8 +244,9 @@ class SidewalkEnv(gym.Env):
         self._fall_detector = FallDetector(scen.layout, self.conf.fall_drop_m, self.conf.max_tilt_rad)
         names = WHEEL_LINKS + CASTOR_LINKS
         self._link_ids = [self.chair.link_ids[n] for n in names]
-        self._link_radii = [self.chair.wheel_radius_m] * len(WHEEL_LINKS) + \
-            [self.chair.castor_radius_m] * len(CASTOR_LINKS)
+        self._link_radii = [self.chair.wheel_radius_m] * len(WHEEL_LINKS) + [self.chair.castor_radius_m] * len(
+            CASTOR_LINKS
+        )
 
     def _measure_chair(self) -> None:
         """Constants of the chair's rigid geometry for the per-step checks (chair at rest, just reset).
@@ -242,8 +259,10 @@ class SidewalkEnv(gym.Env):
         cid, body = self.client_id, self.chair.body_id
         states = p.getLinkStates(body, self._link_ids, computeForwardKinematics=1, physicsClientId=cid)
         pos, rot = self.chair.pose3d()
-        self._link_offsets = [(tuple((rot.T @ (np.array(st[0]) - pos)).tolist()), r)
-                              for st, r in zip(states, self._link_radii, strict=True)]
+        self._link_offsets = [
+            (tuple((rot.T @ (np.array(st[0]) - pos)).tolist()), r)
+            for st, r in zip(states, self._link_radii, strict=True)
+        ]
         corners = []
         for link in [-1, *self.chair.link_ids.values()]:
             lo, hi = p.getAABB(body, link, physicsClientId=cid)
@@ -252,8 +271,9 @@ class SidewalkEnv(gym.Env):
         lo_b, hi_b = local.min(axis=0), local.max(axis=0)
         self._box_centre = tuple(((lo_b + hi_b) / 2).tolist())
         self._box_half = tuple(((hi_b - lo_b) / 2 + CONTACT_REACH_MARGIN_M).tolist())
-        self._contact_bodies = frozenset(b for b, info in self.world.bodies.items()
-                                         if info.kind not in ("street", "ground"))
+        self._contact_bodies = frozenset(
+            b for b, info in self.world.bodies.items() if info.kind not in ("street", "ground")
+        )
 
     # -- stepping -----------------------------------------------------------------------------------
     def action_to_command(self, action) -> Command:
@@ -328,15 +348,26 @@ class SidewalkEnv(gym.Env):
         s, lat = self._tracker.update(pose.x_m, pose.y_m)
         rc, k = self.conf.reward, self._step_consts
         half = k["half_width_m"]
-        margins = (half + lat - rc.chair_half_width_m if k["right_edge"] else None,
-                   half - lat - rc.chair_half_width_m if k["left_edge"] else None)
+        margins = (
+            half + lat - rc.chair_half_width_m if k["right_edge"] else None,
+            half - lat - rc.chair_half_width_m if k["left_edge"] else None,
+        )
         full = k["full_scale"]
         want = prev_intent if rc.follow_target == "intent" else prev_stick
         terms, cost = reward_terms(
-            rc, progress_m=progress, command=self._executed, previous_command=prev_exec,
-            wanted=(want.forward * full[0], want.turn * full[1]), full_scale=full,
-            accel_limits=k["accel_limits"], dt_s=k["dt_s"],
-            side_margins_m=margins, fell=bool(falls), collided=bool(hits), reached_goal=reached)
+            rc,
+            progress_m=progress,
+            command=self._executed,
+            previous_command=prev_exec,
+            wanted=(want.forward * full[0], want.turn * full[1]),
+            full_scale=full,
+            accel_limits=k["accel_limits"],
+            dt_s=k["dt_s"],
+            side_margins_m=margins,
+            fell=bool(falls),
+            collided=bool(hits),
+            reached_goal=reached,
+        )
         reward = float(sum(terms.values()))
         terminated = reached or bool(falls) or bool(hits)
         truncated = not terminated and self.t_s >= self._time_limit_s - 1e-9
@@ -468,18 +499,38 @@ class SidewalkEnv(gym.Env):
         half = 0.5 * self.layout.conf.sidewalk.width_m
         v, w = self._true_v
         t = self.t_s
-        events = tuple([f"fall:{e.kind}:{e.link}" for e in falls] + [f"collision:{e.kind}:{e.link}"
-                                                                     for e in hits]) if falls or hits else ()
+        events = (
+            tuple([f"fall:{e.kind}:{e.link}" for e in falls] + [f"collision:{e.kind}:{e.link}" for e in hits])
+            if falls or hits
+            else ()
+        )
         info: dict[str, Any] = {
-            "t_s": t, "x_m": pose.x_m, "y_m": pose.y_m, "theta_rad": pose.theta_rad,
-            "v_m_s": v, "omega_rad_s": w, "s_m": s, "lateral_m": lat,
-            "margin_right_m": half + lat, "margin_left_m": half - lat,
-            "goal_distance_m": self._remaining_m, "goal_xy_m": tuple(self.user.goal_at(t).xy_m),
-            "command_v_m_s": self._executed[0], "command_omega_rad_s": self._executed[1],
-            "intent_forward": self._intent.forward, "intent_turn": self._intent.turn,
-            "fall": bool(falls), "collision": bool(hits), "reached_goal": reached, "is_success": reached,
-            "events": events, "reward_terms": terms, "cost": cost, "episode_seed": self.episode_seed,
-            "scenario": self.scenario.name, "user": self.user_conf.name,
+            "t_s": t,
+            "x_m": pose.x_m,
+            "y_m": pose.y_m,
+            "theta_rad": pose.theta_rad,
+            "v_m_s": v,
+            "omega_rad_s": w,
+            "s_m": s,
+            "lateral_m": lat,
+            "margin_right_m": half + lat,
+            "margin_left_m": half - lat,
+            "goal_distance_m": self._remaining_m,
+            "goal_xy_m": tuple(self.user.goal_at(t).xy_m),
+            "command_v_m_s": self._executed[0],
+            "command_omega_rad_s": self._executed[1],
+            "intent_forward": self._intent.forward,
+            "intent_turn": self._intent.turn,
+            "fall": bool(falls),
+            "collision": bool(hits),
+            "reached_goal": reached,
+            "is_success": reached,
+            "events": events,
+            "reward_terms": terms,
+            "cost": cost,
+            "episode_seed": self.episode_seed,
+            "scenario": self.scenario.name,
+            "user": self.user_conf.name,
         }
         gps = self.frame.gps if self.frame is not None else None
         if self.gps.last_error_m is not None and gps is not None and gps.has_fix:

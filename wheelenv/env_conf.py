@@ -23,8 +23,14 @@ from wheelenv.world.physics import PhysicsConf
 
 RESET_OPTIONS = ("chair", "gps_preset")
 """Keys of ``SidewalkEnv.reset(options=...)`` (class docstring, Arguments)."""
-CHAIR_LIMITS = ("max_speed_m_s", "max_reverse_m_s", "max_accel_m_s2", "max_omega_rad_s", "max_alpha_rad_s2",
-                "control_dt_s")
+CHAIR_LIMITS = (
+    "max_speed_m_s",
+    "max_reverse_m_s",
+    "max_accel_m_s2",
+    "max_omega_rad_s",
+    "max_alpha_rad_s2",
+    "control_dt_s",
+)
 """ChairConf fields a reset option may not change: wrappers and policies read them at construction."""
 
 
@@ -55,8 +61,10 @@ class EnvConf:
 
     def __post_init__(self) -> None:
         if abs(self.chair.control_dt_s - self.physics.control_dt_s) > 1e-9:
-            raise ConfigError(f"EnvConf: chair.control_dt_s {self.chair.control_dt_s} s differs from the "
-                              f"physics control period {self.physics.control_dt_s} s")
+            raise ConfigError(
+                f"EnvConf: chair.control_dt_s {self.chair.control_dt_s} s differs from the "
+                f"physics control period {self.physics.control_dt_s} s"
+            )
         if self.obs_mode not in ("dict", "flat"):
             raise ConfigError(f"EnvConf.obs_mode must be dict or flat, got {self.obs_mode!r}")
         if not (self.stick_v_full_m_s > 0.0 and self.stick_omega_full_rad_s > 0.0):
@@ -85,8 +93,10 @@ def apply_reset_options(conf: EnvConf, options: dict[str, Any] | None) -> EnvCon
         raise ConfigError(f"reset option chair must be a ChairConf or a mapping, got {chair!r}")
     changed = [n for n in CHAIR_LIMITS if getattr(chair, n) != getattr(c.chair, n)]
     if changed:
-        raise ConfigError(f"reset option chair may not change the command limits {changed} (set them in "
-                          "EnvConf.chair at construction)")
+        raise ConfigError(
+            f"reset option chair may not change the command limits {changed} (set them in "
+            "EnvConf.chair at construction)"
+        )
     gps = options.get("gps_preset", c.gps_preset)
     if gps is not None:
         if not isinstance(gps, str):

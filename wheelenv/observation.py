@@ -41,10 +41,16 @@ def observation_space(num_beams: int, max_range_m: float, flat: bool) -> spaces.
     big = np.float32(GPS_XY_MAX_M)
     parts = {
         "laser": spaces.Box(0.0, np.float32(max_range_m), (num_beams,), np.float32),
-        "odometry": spaces.Box(np.array([-ODOM_V_MAX_M_S, -ODOM_W_MAX_RAD_S], np.float32),
-                               np.array([ODOM_V_MAX_M_S, ODOM_W_MAX_RAD_S], np.float32), dtype=np.float32),
-        "gps": spaces.Box(np.array([-big, -big, 0.0, 0.0, 0.0], np.float32),
-                          np.array([big, big, 1.0, GPS_AGE_MAX_S, HDOP_MAX], np.float32), dtype=np.float32),
+        "odometry": spaces.Box(
+            np.array([-ODOM_V_MAX_M_S, -ODOM_W_MAX_RAD_S], np.float32),
+            np.array([ODOM_V_MAX_M_S, ODOM_W_MAX_RAD_S], np.float32),
+            dtype=np.float32,
+        ),
+        "gps": spaces.Box(
+            np.array([-big, -big, 0.0, 0.0, 0.0], np.float32),
+            np.array([big, big, 1.0, GPS_AGE_MAX_S, HDOP_MAX], np.float32),
+            dtype=np.float32,
+        ),
         "joystick": spaces.Box(-1.0, 1.0, (2,), np.float32),
     }
     if not flat:
@@ -82,11 +88,16 @@ class Observer:
 
     def observe(self, frame: Frame):
         """The observation of ``frame`` (a dict of float32 arrays, or one flat float32 array)."""
-        laser = (np.minimum(frame.laser.ranges_m, self.max_range_m, dtype=np.float32)
-                 if frame.laser is not None else np.full(self.num_beams, self.max_range_m, np.float32))
+        laser = (
+            np.minimum(frame.laser.ranges_m, self.max_range_m, dtype=np.float32)
+            if frame.laser is not None
+            else np.full(self.num_beams, self.max_range_m, np.float32)
+        )
         odo = frame.odometry
-        odom = (min(max(odo.v_m_s, -ODOM_V_MAX_M_S), ODOM_V_MAX_M_S),
-                min(max(odo.omega_rad_s, -ODOM_W_MAX_RAD_S), ODOM_W_MAX_RAD_S))
+        odom = (
+            min(max(odo.v_m_s, -ODOM_V_MAX_M_S), ODOM_V_MAX_M_S),
+            min(max(odo.omega_rad_s, -ODOM_W_MAX_RAD_S), ODOM_W_MAX_RAD_S),
+        )
         xy = self.gps_xy(frame)
         if xy is None:
             gps = (0.0, 0.0, 0.0, 0.0, 0.0)
@@ -94,13 +105,18 @@ class Observer:
                 gps = (0.0, 0.0, 0.0, min(max(frame.t_s - frame.gps.t_s, 0.0), GPS_AGE_MAX_S), 0.0)
         else:
             age = min(max(frame.t_s - frame.gps.t_s, 0.0), GPS_AGE_MAX_S)
-            gps = (min(max(xy[0], -GPS_XY_MAX_M), GPS_XY_MAX_M), min(max(xy[1], -GPS_XY_MAX_M), GPS_XY_MAX_M),
-                   1.0, age, min(frame.gps.hdop or 0.0, HDOP_MAX))
+            gps = (
+                min(max(xy[0], -GPS_XY_MAX_M), GPS_XY_MAX_M),
+                min(max(xy[1], -GPS_XY_MAX_M), GPS_XY_MAX_M),
+                1.0,
+                age,
+                min(frame.gps.hdop or 0.0, HDOP_MAX),
+            )
         joy = (frame.joystick.forward, frame.joystick.turn)
         if self.flat:
             out = np.empty(self.num_beams + 9, np.float32)
             out[: self.num_beams] = laser
-            out[self.num_beams:] = (*odom, *gps, *joy)
+            out[self.num_beams :] = (*odom, *gps, *joy)
             return out
         rest = np.array((*odom, *gps, *joy), np.float32)  # one conversion, three disjoint views
         return {"laser": laser, "odometry": rest[0:2], "gps": rest[2:7], "joystick": rest[7:9]}
@@ -153,4 +169,3 @@ class AnchoredFrame:
         if math.hypot(x - self._anchor[0], y - self._anchor[1]) > 2.0 * self.radius_m:
             x, y = self.exact.to_local(lat_deg, lon_deg)
         return float(x), float(y)
-

@@ -46,8 +46,7 @@ def camera_image(client_id: int, pose: Pose2D, z_m: float, conf: RenderConf) -> 
     """One (H, W, 3) uint8 frame of client ``client_id`` seen from the camera following ``pose``."""
     c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
     if conf.camera == "chase":
-        eye = (pose.x_m - conf.chase_distance_m * c, pose.y_m - conf.chase_distance_m * s,
-               z_m + conf.chase_height_m)
+        eye = (pose.x_m - conf.chase_distance_m * c, pose.y_m - conf.chase_distance_m * s, z_m + conf.chase_height_m)
         target = (pose.x_m + 2.0 * c, pose.y_m + 2.0 * s, z_m)
         up = (0.0, 0.0, 1.0)
     else:
@@ -55,10 +54,12 @@ def camera_image(client_id: int, pose: Pose2D, z_m: float, conf: RenderConf) -> 
         target = (pose.x_m, pose.y_m, z_m)
         up = (c, s, 0.0)  # heading up in the image
     view = p.computeViewMatrix(eye, target, up, physicsClientId=client_id)
-    proj = p.computeProjectionMatrixFOV(conf.fov_deg, conf.width_px / conf.height_px, 0.1, 100.0,
-                                        physicsClientId=client_id)
-    _w, _h, rgba, _depth, _seg = p.getCameraImage(conf.width_px, conf.height_px, view, proj,
-                                                  renderer=p.ER_TINY_RENDERER, physicsClientId=client_id)
+    proj = p.computeProjectionMatrixFOV(
+        conf.fov_deg, conf.width_px / conf.height_px, 0.1, 100.0, physicsClientId=client_id
+    )
+    _w, _h, rgba, _depth, _seg = p.getCameraImage(
+        conf.width_px, conf.height_px, view, proj, renderer=p.ER_TINY_RENDERER, physicsClientId=client_id
+    )
     img = np.asarray(rgba, dtype=np.uint8).reshape(conf.height_px, conf.width_px, 4)
     return np.ascontiguousarray(img[:, :, :3])
 
@@ -76,8 +77,10 @@ class HumanViewer:
         self._im = None
         self.enabled = display_available()
         if not self.enabled:
-            log.warning("render_mode='human' but no display (DISPLAY/WAYLAND_DISPLAY unset): not showing "
-                        "frames; use render_mode='rgb_array' or `wheelnav sim --gif/--video` to record")
+            log.warning(
+                "render_mode='human' but no display (DISPLAY/WAYLAND_DISPLAY unset): not showing "
+                "frames; use render_mode='rgb_array' or `wheelnav sim --gif/--video` to record"
+            )
 
     def show(self, frame: np.ndarray) -> None:
         if not self.enabled:

@@ -219,15 +219,18 @@ def scenario_conf(name_or_path: str | Path) -> ScenarioConf:
         return conf
     if path.suffix.lower() == ".gpx":
         back = bool(_u_turns(np.asarray(load_gpx(path).xy_m)))  # a route that doubles back: out and back
-        return ScenarioConf(name=path.stem, description=f"a 1.5 m sidewalk along {path.name}",
-                            route=RouteSourceConf(source="gpx", gpx=str(path), out_and_back=back),
-                            user="cooperative")
-    raise ConfigError(f"unknown scenario {text!r}; choose one of {', '.join(list_scenarios())}, "
-                      "or give a FILE.gpx or FILE.yaml")
+        return ScenarioConf(
+            name=path.stem,
+            description=f"a 1.5 m sidewalk along {path.name}",
+            route=RouteSourceConf(source="gpx", gpx=str(path), out_and_back=back),
+            user="cooperative",
+        )
+    raise ConfigError(
+        f"unknown scenario {text!r}; choose one of {', '.join(list_scenarios())}, or give a FILE.gpx or FILE.yaml"
+    )
 
 
-def load_scenario(name_or_path: str | Path | ScenarioConf,
-                  rng: np.random.Generator | None = None) -> Scenario:
+def load_scenario(name_or_path: str | Path | ScenarioConf, rng: np.random.Generator | None = None) -> Scenario:
     """The concrete scenario; ``rng`` (a numpy Generator) is required by the ``city`` generator."""
     conf = name_or_path if isinstance(name_or_path, ScenarioConf) else scenario_conf(name_or_path)
     if conf.route.source == "city":
@@ -259,8 +262,10 @@ def _build(conf: ScenarioConf, route: Route) -> Scenario:
             raise ConfigError(f"scenario {conf.name!r}: out_and_back route does not go out")
         xy = xy[: far + 1]
     if _u_turns(xy):
-        raise ConfigError(f"scenario {conf.name!r}: the route doubles back on itself at point(s) "
-                          f"{_u_turns(xy)}; set route.out_and_back for an out-and-back route")
+        raise ConfigError(
+            f"scenario {conf.name!r}: the route doubles back on itself at point(s) "
+            f"{_u_turns(xy)}; set route.out_and_back for an out-and-back route"
+        )
     if conf.side != "center":
         sub = Route.from_local(xy, route.frame.lat0_deg, route.frame.lon0_deg, route.name)
         xy = np.array(sub.offset(conf.side, conf.offset_m).xy_m, dtype=float)
@@ -270,8 +275,7 @@ def _build(conf: ScenarioConf, route: Route) -> Scenario:
     length = _length(xy)
     lo, hi = conf.start_s_m, length - conf.end_margin_m
     if hi - lo < 1.0:
-        raise ConfigError(f"scenario {conf.name!r}: path of {length:.1f} m too short for its start and "
-                          "end margins")
+        raise ConfigError(f"scenario {conf.name!r}: path of {length:.1f} m too short for its start and end margins")
     user = _sub_path(xy, lo, hi)
     if conf.route.out_and_back:
         ret = _sub_path(xy, lo, hi)[::-1].copy()
@@ -339,13 +343,18 @@ def generate_city(conf: ScenarioConf, rng: np.random.Generator) -> Scenario:
         return "wall" if rng.random() < c.wall_prob else "flush"
 
     sidewalk = SidewalkConf(
-        width_m=float(rng.uniform(*c.width_m)), curb_drop_m=float(rng.uniform(*c.curb_drop_m)),
-        right_edge="drop" if right_curb else absent(), left_edge="drop" if left_curb else absent(),
-        wall_gap_m=float(rng.choice([0.0, 0.3])))
+        width_m=float(rng.uniform(*c.width_m)),
+        curb_drop_m=float(rng.uniform(*c.curb_drop_m)),
+        right_edge="drop" if right_curb else absent(),
+        left_edge="drop" if left_curb else absent(),
+        wall_gap_m=float(rng.choice([0.0, 0.3])),
+    )
     length = _length(xy)
     half = 0.5 * sidewalk.width_m
-    spans = [(x.s_m - 0.5 * x.street_width_m - x.ramp_length_m - 1.0,
-              x.s_m + 0.5 * x.street_width_m + x.ramp_length_m + 1.0) for x in crossings]
+    spans = [
+        (x.s_m - 0.5 * x.street_width_m - x.ramp_length_m - 1.0, x.s_m + 0.5 * x.street_width_m + x.ramp_length_m + 1.0)
+        for x in crossings
+    ]
     cum = np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))[:-1]
     spans += [(float(v) - 2.0, float(v) + 2.0) for v in cum]  # keep obstacles off the corners
     lo, hi = conf.start_s_m + 4.0, length - conf.end_margin_m - 2.0
@@ -382,15 +391,24 @@ def generate_city(conf: ScenarioConf, rng: np.random.Generator) -> Scenario:
             continue
         hw = float(rng.uniform(0.25, min(0.5, sidewalk.width_m - 0.6)))
         lat = float(rng.uniform(-1.0, 1.0)) * (half - 0.5 * hw - 0.1)
-        holes.append(HoleConf(s_m, lat, float(rng.uniform(0.3, 0.8)), hw,
-                              float(rng.uniform(0.03, sidewalk.curb_drop_m))))
-    world = WorldConf(sidewalk=sidewalk, obstacles=tuple(obstacles), holes=tuple(holes),
-                      crossings=tuple(crossings), shadow=conf.world.shadow if conf.world else ShadowConf())
+        holes.append(
+            HoleConf(s_m, lat, float(rng.uniform(0.3, 0.8)), hw, float(rng.uniform(0.03, sidewalk.curb_drop_m)))
+        )
+    world = WorldConf(
+        sidewalk=sidewalk,
+        obstacles=tuple(obstacles),
+        holes=tuple(holes),
+        crossings=tuple(crossings),
+        shadow=conf.world.shadow if conf.world else ShadowConf(),
+    )
     kind = "loop" if closed else f"{len(xy) - 1}-street walk"
     concrete = dataclasses.replace(
-        conf, description=f"{kind}, {length:.0f} m, Den scenario {den}, {sidewalk.right_edge}/"
+        conf,
+        description=f"{kind}, {length:.0f} m, Den scenario {den}, {sidewalk.right_edge}/"
         f"{sidewalk.left_edge}, {len(crossings)} crossings, {len(obstacles)} obstacles, {len(holes)} holes",
-        world=world, route=dataclasses.replace(conf.route, source="city"))
+        world=world,
+        route=dataclasses.replace(conf.route, source="city"),
+    )
     route = Route.from_local(xy, conf.route.datum_lat_deg, conf.route.datum_lon_deg, conf.name)
     try:
         scenario = _build(concrete, route)

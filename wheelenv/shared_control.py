@@ -9,7 +9,6 @@ controller).
 from __future__ import annotations
 
 import dataclasses
-import functools
 import logging
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -94,8 +93,9 @@ def controller_conf_for(env: SidewalkEnv, base: ControllerConf | None = None) ->
     c = env.conf
     scen: ScenarioConf = env.scenario_conf
     geom = c.laser.scanner_geometry(c.reward.chair_half_width_m)
-    arbiter = dataclasses.replace(base.arbiter, v_full_m_s=c.stick_v_full_m_s,
-                                  omega_full_rad_s=c.stick_omega_full_rad_s)
+    arbiter = dataclasses.replace(
+        base.arbiter, v_full_m_s=c.stick_v_full_m_s, omega_full_rad_s=c.stick_omega_full_rad_s
+    )
     if scen.side == "center":
         return dataclasses.replace(base, scanner=geom, arbiter=arbiter, path="route")
     plan = dataclasses.replace(base.plan, side=scen.side, offset_m=scen.offset_m)
@@ -106,15 +106,22 @@ def contract_conf_for(env: SidewalkEnv, base: ContractConf | None = None) -> Con
     """``base`` with the env's stick scale and chair limits."""
     base = base or ContractConf()
     c, ch = env.conf, env.conf.chair
-    return dataclasses.replace(base, v_full_m_s=c.stick_v_full_m_s, omega_full_rad_s=c.stick_omega_full_rad_s,
-                               v_max_m_s=ch.max_speed_m_s, v_reverse_max_m_s=ch.max_reverse_m_s,
-                               omega_max_rad_s=ch.max_omega_rad_s, obstacle_range_m=c.laser.max_range_m)
+    return dataclasses.replace(
+        base,
+        v_full_m_s=c.stick_v_full_m_s,
+        omega_full_rad_s=c.stick_omega_full_rad_s,
+        v_max_m_s=ch.max_speed_m_s,
+        v_reverse_max_m_s=ch.max_reverse_m_s,
+        omega_max_rad_s=ch.max_omega_rad_s,
+        obstacle_range_m=c.laser.max_range_m,
+    )
 
 
 def shared_conf_for(env: SidewalkEnv, base: SharedConf | None = None) -> SharedConf:
     base = base or SharedConf()
-    return dataclasses.replace(base, controller=controller_conf_for(env, base.controller),
-                               contract=contract_conf_for(env, base.contract))
+    return dataclasses.replace(
+        base, controller=controller_conf_for(env, base.controller), contract=contract_conf_for(env, base.contract)
+    )
 
 
 def _manual(env):
@@ -158,8 +165,7 @@ def _imitate(env, name="imitate-noshield", contract: dict | None = None):
     from policies.residual import ResidualPolicy
 
     conf = shared_conf_for(env)
-    conf = dataclasses.replace(conf, shield=False,
-                               contract=dataclasses.replace(conf.contract, **(contract or {})))
+    conf = dataclasses.replace(conf, shield=False, contract=dataclasses.replace(conf.contract, **(contract or {})))
     policy = ResidualPolicy(ImitationModel(contract=conf.contract), conf)
     policy.name = name
     return policy
@@ -167,15 +173,22 @@ def _imitate(env, name="imitate-noshield", contract: dict | None = None):
 
 POLICIES: dict[str, tuple[Any, str]] = {
     "manual": (_manual, "the user's stick passes through (1.0 m/s, 1.0 rad/s at full stick), no reflexes"),
-    "classical": (_classical, "ClassicalController, semi-autonomous: stick overrides, navigator otherwise, "
-                              "reflexes on"),
+    "classical": (
+        _classical,
+        "ClassicalController, semi-autonomous: stick overrides, navigator otherwise, reflexes on",
+    ),
     "autonomous": (_autonomous, "ClassicalController, autonomous: NavPointToPoint alone (thesis test 3)"),
-    "blend": (_blend, "fixed linear blend α = 0.5 of stick and navigator (Dragan & Srinivasa 2013), "
-                      "shield on"),
-    "brake": (_brake, "classical plus a hand-written residual: 0.3 m/s slower within 2 m of a detected "
-                      "hazard or 0.3 m of a curb (policies.braking), shield on"),
-    "imitate-noshield": (_imitate, "the contract's action nearest to the classical command, shield off "
-                                   "(policies.imitation: the most a residual learns by copying the stack)"),
+    "blend": (_blend, "fixed linear blend α = 0.5 of stick and navigator (Dragan & Srinivasa 2013), shield on"),
+    "brake": (
+        _brake,
+        "classical plus a hand-written residual: 0.3 m/s slower within 2 m of a detected "
+        "hazard or 0.3 m of a curb (policies.braking), shield on",
+    ),
+    "imitate-noshield": (
+        _imitate,
+        "the contract's action nearest to the classical command, shield off "
+        "(policies.imitation: the most a residual learns by copying the stack)",
+    ),
 }
 """Baseline policies by name: factory(env) -> Policy, one-line help."""
 
@@ -266,9 +279,14 @@ class SharedControlEnv(gym.Env):
 
     metadata: ClassVar[dict[str, Any]] = SidewalkEnv.metadata
 
-    def __init__(self, scenario: str | ScenarioConf = "city", user: str | None = None,
-                 render_mode: str | None = None, conf: SharedControlConf | dict | None = None,
-                 shield: bool | None = None):
+    def __init__(
+        self,
+        scenario: str | ScenarioConf = "city",
+        user: str | None = None,
+        render_mode: str | None = None,
+        conf: SharedControlConf | dict | None = None,
+        shield: bool | None = None,
+    ):
         if isinstance(conf, dict):
             conf = from_mapping(SharedControlConf, conf)
         conf = conf or SharedControlConf()
@@ -301,8 +319,7 @@ class SharedControlEnv(gym.Env):
         cmd = core.command(action)
         blend = core.last_blend
         user = core.user
-        stick_on = core.frame.joystick is not None and not core.frame.joystick.is_neutral(
-            core.conf.contract.deadband)
+        stick_on = core.frame.joystick is not None and not core.frame.joystick.is_neutral(core.conf.contract.deadband)
         _, _, terminated, truncated, info = self.base.step_command(cmd)
         cc = core.conf.contract
         ev, ew = info["command_v_m_s"], info["command_omega_rad_s"]
@@ -325,12 +342,17 @@ class SharedControlEnv(gym.Env):
         core = self.core
         d = core.last_decision
         blend = core.last_blend
-        return {"alpha": blend.alpha, "residual": (blend.dv_m_s, blend.domega_rad_s),
-                "shield_active": core.shield_active, "shield_reason": d.reasons if d is not None else (),
-                "user_v_m_s": core.user.v_m_s, "user_omega_rad_s": core.user.omega_rad_s,
-                "autonomy_v_m_s": core.ctl.autonomy_command.v_m_s,
-                "autonomy_omega_rad_s": core.ctl.autonomy_command.omega_rad_s,
-                "classical_active": core.ctl.active}
+        return {
+            "alpha": blend.alpha,
+            "residual": (blend.dv_m_s, blend.domega_rad_s),
+            "shield_active": core.shield_active,
+            "shield_reason": d.reasons if d is not None else (),
+            "user_v_m_s": core.user.v_m_s,
+            "user_omega_rad_s": core.user.omega_rad_s,
+            "autonomy_v_m_s": core.ctl.autonomy_command.v_m_s,
+            "autonomy_omega_rad_s": core.ctl.autonomy_command.omega_rad_s,
+            "classical_active": core.ctl.active,
+        }
 
     def decode(self, action):
         """The (α, Δv, Δω) of an action."""

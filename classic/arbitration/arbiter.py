@@ -66,11 +66,6 @@ from classic.types import Command, Hazard, Joystick
 log = logging.getLogger(__name__)
 
 
-
-
-
-
-
 @dataclass(frozen=True)
 class Decision:
     """The arbitration's output: the command, the priority that decided it, and why."""
@@ -132,8 +127,10 @@ def hazards_of(obs: CurbObservation | None) -> tuple[Hazard, ...]:
     """The obstacles of one curb observation as :class:`Hazard` (edges included, flagged)."""
     if obs is None:
         return ()
-    return tuple(Hazard(o.kind, o.x_m, o.y_m, o.lateral_min_m, o.lateral_max_m, o.edge, o.drop_side)
-                 for o in (*obs.negative, *obs.positive))
+    return tuple(
+        Hazard(o.kind, o.x_m, o.y_m, o.lateral_min_m, o.lateral_max_m, o.edge, o.drop_side)
+        for o in (*obs.negative, *obs.positive)
+    )
 
 
 def in_corridor(h: Hazard, geom: ScannerGeometry, conf: ArbiterConf) -> bool:
@@ -164,8 +161,9 @@ def violated_sides(obs: CurbObservation | None, curb_conf: CurbConf) -> tuple[bo
 
 
 # ---------------------------------------------------------------------------------- reflexes
-def obstacle_reflex(hazard: Hazard, base: Command, right_bad: bool, left_bad: bool,
-                    conf: ArbiterConf, geom: ScannerGeometry) -> tuple[Command, str] | None:
+def obstacle_reflex(
+    hazard: Hazard, base: Command, right_bad: bool, left_bad: bool, conf: ArbiterConf, geom: ScannerGeometry
+) -> tuple[Command, str] | None:
     """§C.4.4 / §B.4: the direct command for a near obstacle in the corridor, or None if not near."""
     if hazard.x_m > near_distance_m(conf, geom):
         return None
@@ -202,8 +200,9 @@ def obstacle_reflex(hazard: Hazard, base: Command, right_bad: bool, left_bad: bo
     return Command(v, w, "obstacle"), f"{hazard.kind} obstacle {hazard.x_m:.2f} m ahead: turn {side}"
 
 
-def curb_reflex(base: Command, right_bad: bool, left_bad: bool, omega_margin: float,
-                conf: ArbiterConf) -> tuple[Command, str] | None:
+def curb_reflex(
+    base: Command, right_bad: bool, left_bad: bool, omega_margin: float, conf: ArbiterConf
+) -> tuple[Command, str] | None:
     """§C.4.6: MRDD violated -> turn left (ω >= the correction > 0), MRDG -> right; speed capped."""
     if not (right_bad or left_bad):
         return None
@@ -229,9 +228,19 @@ def clip_command(cmd: Command, conf: ArbiterConf) -> Command:
 
 
 # ---------------------------------------------------------------------------------- arbitration
-def arbitrate(mode: Mode, joystick: Joystick | None, nav: Command | None, obs: CurbObservation | None,
-              conf: ArbiterConf, curb_conf: CurbConf, geom: ScannerGeometry, estop: bool = False,
-              extra_hazards=(), laser_ok: bool = True, guard_hazards=()) -> Decision:
+def arbitrate(
+    mode: Mode,
+    joystick: Joystick | None,
+    nav: Command | None,
+    obs: CurbObservation | None,
+    conf: ArbiterConf,
+    curb_conf: CurbConf,
+    geom: ScannerGeometry,
+    estop: bool = False,
+    extra_hazards=(),
+    laser_ok: bool = True,
+    guard_hazards=(),
+) -> Decision:
     """One Joymanuel tick: the highest active priority decides (module docstring), then the swept
     guard (:func:`swept_guard`, unless ``conf.swept_guard`` is False) checks the moving command.
 
@@ -258,8 +267,16 @@ def arbitrate(mode: Mode, joystick: Joystick | None, nav: Command | None, obs: C
     return Decision(clip_command(cmd, conf), "obstacle", (*d.reasons, why))
 
 
-def _reflexes(mode: Mode, joystick: Joystick | None, nav: Command | None, obs: CurbObservation | None,
-              conf: ArbiterConf, curb_conf: CurbConf, geom: ScannerGeometry, hazards) -> Decision:
+def _reflexes(
+    mode: Mode,
+    joystick: Joystick | None,
+    nav: Command | None,
+    obs: CurbObservation | None,
+    conf: ArbiterConf,
+    curb_conf: CurbConf,
+    geom: ScannerGeometry,
+    hazards,
+) -> Decision:
     """The priorities 2-5 of the module docstring (estop and no_laser already handled)."""
     reasons: list[str] = []
     stick = joystick_command(joystick, conf)
@@ -304,8 +321,27 @@ def _reflexes(mode: Mode, joystick: Joystick | None, nav: Command | None, obs: C
 
 
 __all__ = [
-    "MODES", "ArbiterConf", "Decision", "Hazard", "Mode", "approach_speed_m_s", "arbitrate",
-    "braking_distance_m", "clip_command", "curb_reflex", "footprint_boxes", "hazard_points", "hazards_of",
-    "in_corridor", "joystick_command", "near_distance_m", "nearest_in_corridor", "obstacle_reflex",
-    "spans_corridor", "stop_distance_m", "sweep_duration_s", "swept_guard", "violated_sides",
+    "MODES",
+    "ArbiterConf",
+    "Decision",
+    "Hazard",
+    "Mode",
+    "approach_speed_m_s",
+    "arbitrate",
+    "braking_distance_m",
+    "clip_command",
+    "curb_reflex",
+    "footprint_boxes",
+    "hazard_points",
+    "hazards_of",
+    "in_corridor",
+    "joystick_command",
+    "near_distance_m",
+    "nearest_in_corridor",
+    "obstacle_reflex",
+    "spans_corridor",
+    "stop_distance_m",
+    "sweep_duration_s",
+    "swept_guard",
+    "violated_sides",
 ]

@@ -11,6 +11,7 @@ from classic.errors import ConfigError
 Mode = Literal["manual", "semi_autonomous", "autonomous"]
 MODES: tuple[str, ...] = ("manual", "semi_autonomous", "autonomous")
 
+
 @dataclass(frozen=True)
 class ArbiterConf:
     """Joymanuel settings (SI units)."""
@@ -79,16 +80,35 @@ class ArbiterConf:
     bin is also 5-10 cm nearer than the scan reads) and held seed 0 at a wall until the time limit."""
 
     def __post_init__(self) -> None:
-        positive = ("v_full_m_s", "omega_full_rad_s", "v_max_m_s", "omega_max_rad_s", "decel_m_s2",
-                    "reflex_omega_rad_s")
+        positive = (
+            "v_full_m_s",
+            "omega_full_rad_s",
+            "v_max_m_s",
+            "omega_max_rad_s",
+            "decel_m_s2",
+            "reflex_omega_rad_s",
+        )
         for name in positive:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"ArbiterConf.{name} must be a positive number, got {value!r}")
-        non_negative = ("deadband", "v_reverse_max_m_s", "front_overhang_m", "stop_clearance_m",
-                        "latency_s", "corridor_margin_m", "near_speed_m_s", "curb_speed_m_s",
-                        "rear_overhang_m", "front_half_width_m", "half_width_m", "wide_front_m",
-                        "sweep_clearance_m", "sweep_min_s", "round_depth_m")
+        non_negative = (
+            "deadband",
+            "v_reverse_max_m_s",
+            "front_overhang_m",
+            "stop_clearance_m",
+            "latency_s",
+            "corridor_margin_m",
+            "near_speed_m_s",
+            "curb_speed_m_s",
+            "rear_overhang_m",
+            "front_half_width_m",
+            "half_width_m",
+            "wide_front_m",
+            "sweep_clearance_m",
+            "sweep_min_s",
+            "round_depth_m",
+        )
         for name in non_negative:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):

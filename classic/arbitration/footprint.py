@@ -39,8 +39,9 @@ def reach_radius_m(boxes: tuple[Box, ...]) -> float:
     return max(math.hypot(max(abs(x0), abs(x1)), h) for x0, x1, h in boxes)
 
 
-def arc_poses_complex(v_m_s: np.ndarray, omega_rad_s: np.ndarray, duration_s: np.ndarray,
-                      n: int) -> tuple[np.ndarray, np.ndarray]:
+def arc_poses_complex(
+    v_m_s: np.ndarray, omega_rad_s: np.ndarray, duration_s: np.ndarray, n: int
+) -> tuple[np.ndarray, np.ndarray]:
     """(position x + iy (C, n) m, heading θ (C, n) rad) of C unicycle arcs at n evenly spaced times
     from 0 to ``duration_s`` (C,), started at the body origin. Closed form: x + iy = (v/ω)(sin θ +
     i(1 - cos θ)) = v t · sinc(θ/2) · e^{iθ/2}, θ = ωt (no division by ω: exact as ω -> 0)."""
@@ -81,8 +82,9 @@ _KIND = operator.attrgetter("kind")
 _EDGE = operator.attrgetter("edge")
 
 
-def hazard_points(hazards: tuple, reach_m: float, spacing_m: float,
-                  round_depth_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def hazard_points(
+    hazards: tuple, reach_m: float, spacing_m: float, round_depth_m: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """(points (M, 2) m, negative (M,) bool): body-frame points of the hazards within ``reach_m`` of the
     axle, each hazard's lateral extent as evenly spaced points at most ``spacing_m`` apart: at its x, or
     for a positive non-edge hazard on the near half of an ellipse across the extent, min(half-width,
@@ -95,8 +97,7 @@ def hazard_points(hazards: tuple, reach_m: float, spacing_m: float,
     solid = ~neg & ~np.fromiter(map(bool, map(_EDGE, hazards)), bool, m)
     # (a solid hazard's ellipse comes up to round_depth_m nearer than its x: screen with that margin)
     depth_margin = np.where(solid, max(round_depth_m, 0.0), 0.0)
-    keep = ((np.abs(a[:, 0]) - depth_margin <= reach_m) & (a[:, 1] <= reach_m)
-            & (a[:, 2] >= -reach_m))  # also drops NaN
+    keep = (np.abs(a[:, 0]) - depth_margin <= reach_m) & (a[:, 1] <= reach_m) & (a[:, 2] >= -reach_m)  # also drops NaN
     a, neg, solid = a[keep], neg[keep], solid[keep]
     x, lo0, hi0 = a[:, 0], a[:, 1], a[:, 2]
     lo, hi = np.maximum(lo0, -reach_m), np.minimum(hi0, reach_m)
@@ -116,8 +117,9 @@ def hazard_points(hazards: tuple, reach_m: float, spacing_m: float,
     return np.column_stack([x[near], lo[near]]), neg[near]
 
 
-def _unsafe(cands: np.ndarray, points: np.ndarray, negative: np.ndarray,
-            conf: ArbiterConf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _unsafe(
+    cands: np.ndarray, points: np.ndarray, negative: np.ndarray, conf: ArbiterConf
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(unsafe (C,), closest approach (C,) m, screened (M,)) of candidate commands (C, 2) against hazard
     points (M, 2); ``screened`` False: the point stays out of the footprint's bounding box, inflated by
     the clearance plus one pose step, all along every candidate's arc (so also along any prefix of it):
@@ -135,8 +137,9 @@ def _unsafe(cands: np.ndarray, points: np.ndarray, negative: np.ndarray,
     # conservative pre-screen: only points inside the footprint's bounding box inflated by the clearance
     # (plus one step: the poses are samples) at some pose can come within the clearance
     m = c + conf.sweep_step_m
-    near = ((px > -conf.rear_overhang_m - m) & (px < max(front[1], wide[1]) + m)
-            & (np.abs(py) < max(front[2], wide[2]) + m)).any(axis=(0, 1))
+    near = (
+        (px > -conf.rear_overhang_m - m) & (px < max(front[1], wide[1]) + m) & (np.abs(py) < max(front[2], wide[2]) + m)
+    ).any(axis=(0, 1))
     unsafe, closest = np.zeros(len(cands), dtype=bool), np.full(len(cands), math.inf)
     if not near.any():
         return unsafe, closest, near
@@ -168,8 +171,7 @@ def swept_guard(cmd: Command, hazards, conf: ArbiterConf) -> tuple[Command, str]
     if v == 0.0 and w == 0.0:
         return None
     body, _ = footprint_boxes(conf)
-    reach = (reach_radius_m(body) + abs(v) * sweep_duration_s(v, conf) + conf.sweep_clearance_m
-             + 2.0 * conf.sweep_step_m)
+    reach = reach_radius_m(body) + abs(v) * sweep_duration_s(v, conf) + conf.sweep_clearance_m + 2.0 * conf.sweep_step_m
     pts, neg = hazard_points(tuple(hazards), reach, conf.sweep_step_m, conf.round_depth_m)
     if not len(pts):
         return None
@@ -194,5 +196,14 @@ def swept_guard(cmd: Command, hazards, conf: ArbiterConf) -> tuple[Command, str]
     return Command(0.0, 0.0, "obstacle"), f"{why}: stop"
 
 
-__all__ = ["Box", "arc_poses_complex", "box_signed_distance", "footprint_boxes", "hazard_points",
-           "points_in_poses_complex", "reach_radius_m", "sweep_duration_s", "swept_guard"]
+__all__ = [
+    "Box",
+    "arc_poses_complex",
+    "box_signed_distance",
+    "footprint_boxes",
+    "hazard_points",
+    "points_in_poses_complex",
+    "reach_radius_m",
+    "sweep_duration_s",
+    "swept_guard",
+]

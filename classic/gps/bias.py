@@ -92,8 +92,11 @@ class BiasSubtractor:
             if self.conf.on_stale == "drop":
                 return None
             if self.conf.on_stale == "warn" and not self._warned:
-                log.warning("GPS bias anchor is %.0f s old (refresh every %.0f s): re-anchor at a known "
-                            "point", fix.t_s - self.anchor_t_s, self.conf.refresh_s)
+                log.warning(
+                    "GPS bias anchor is %.0f s old (refresh every %.0f s): re-anchor at a known point",
+                    fix.t_s - self.anchor_t_s,
+                    self.conf.refresh_s,
+                )
                 self._warned = True
         return z - self.bias_xy
 

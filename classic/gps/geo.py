@@ -185,8 +185,14 @@ class EnuFrame:
         """Geodetic (deg, height ``h_m`` default ``h0_m``) -> (x_east_m, y_north_m)."""
         _check_latlon(lat_deg, lon_deg)
         h = self.h0_m if h_m is None else h_m
-        e, n, _u = _enu_exact(np.asarray(lat_deg, dtype=float), np.asarray(lon_deg, dtype=float),
-                              np.asarray(h, dtype=float), self.lat0_deg, self.lon0_deg, self.h0_m)
+        e, n, _u = _enu_exact(
+            np.asarray(lat_deg, dtype=float),
+            np.asarray(lon_deg, dtype=float),
+            np.asarray(h, dtype=float),
+            self.lat0_deg,
+            self.lon0_deg,
+            self.h0_m,
+        )
         return _out(e), _out(n)
 
     def to_geodetic(self, x_m, y_m):
@@ -197,8 +203,9 @@ class EnuFrame:
         a, e2 = _ELL.semimajor_axis, _ELL.eccentricity**2
         # First guess from pymap3d (up component of a sphere's drop), then Newton steps on the exact
         # forward map with its analytic Jacobian d(e, n)/d(phi, lambda) on the h0 surface.
-        lat, lon, _h = pymap3d.enu2geodetic(x, y, -(x * x + y * y) / (2.0 * a), self.lat0_deg,
-                                            self.lon0_deg, self.h0_m, ell=_ELL, deg=True)
+        lat, lon, _h = pymap3d.enu2geodetic(
+            x, y, -(x * x + y * y) / (2.0 * a), self.lat0_deg, self.lon0_deg, self.h0_m, ell=_ELL, deg=True
+        )
         lat, lon = np.asarray(lat, dtype=float), np.asarray(lon, dtype=float)
         sp0, cp0 = math.sin(math.radians(self.lat0_deg)), math.cos(math.radians(self.lat0_deg))
         for _ in range(4):
@@ -305,8 +312,16 @@ def _thesis_case(b_fix: float, b_s: float) -> tuple[int | None, float]:
     return None, math.nan  # b_fix exactly 0, 90, 180 or 270
 
 
-def thesis_projection(lat0: float, lon0: float, lat_ref: float, lon_ref: float, lat: float, lon: float,
-                      x0_m: float = 0.0, y0_m: float = 0.0) -> ThesisProjection:
+def thesis_projection(
+    lat0: float,
+    lon0: float,
+    lat_ref: float,
+    lon_ref: float,
+    lat: float,
+    lon: float,
+    x0_m: float = 0.0,
+    y0_m: float = 0.0,
+) -> ThesisProjection:
     """The thesis' own projection of a GPS fix (§2.18.1) with the §2.18.2 bias subtraction, AS WRITTEN.
 
     D = distance start -> sensor (GeographicLib in place of Vincenty), B_fix = bearing start ->

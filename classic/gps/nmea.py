@@ -146,9 +146,30 @@ def _utc_us(t) -> int:
 class _Epoch:
     """Mutable accumulator of one epoch's sentences."""
 
-    __slots__ = ("alt", "course", "date", "epe", "fix_mode", "gga_q", "hdop", "hpe", "invalid",
-                 "num_sats", "pdop", "pos", "pos_rank", "sep", "speed", "t_s", "utc_us", "valid_q",
-                 "vdop", "vpe", "vtg_course", "vtg_speed")
+    __slots__ = (
+        "alt",
+        "course",
+        "date",
+        "epe",
+        "fix_mode",
+        "gga_q",
+        "hdop",
+        "hpe",
+        "invalid",
+        "num_sats",
+        "pdop",
+        "pos",
+        "pos_rank",
+        "sep",
+        "speed",
+        "t_s",
+        "utc_us",
+        "valid_q",
+        "vdop",
+        "vpe",
+        "vtg_course",
+        "vtg_speed",
+    )
 
     def __init__(self, t_s: float) -> None:
         self.t_s = t_s

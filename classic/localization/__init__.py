@@ -42,7 +42,18 @@ def make_localizer(conf: LocalizerConf | dict | None, frame: LocalFrame) -> Loca
 
 
 __all__ = [
-    "BiasConf", "BiasSubtractor", "EkfLocalizer", "FilterHistory", "GpsOnlyLocalizer", "LocalFrame",
-    "LocalizationError", "Localizer", "LocalizerConf", "OdometryLocalizer", "PoseEkf", "UpdateRecord",
-    "gps_sigma_m", "make_localizer",
+    "BiasConf",
+    "BiasSubtractor",
+    "EkfLocalizer",
+    "FilterHistory",
+    "GpsOnlyLocalizer",
+    "LocalFrame",
+    "LocalizationError",
+    "Localizer",
+    "LocalizerConf",
+    "OdometryLocalizer",
+    "PoseEkf",
+    "UpdateRecord",
+    "gps_sigma_m",
+    "make_localizer",
 ]

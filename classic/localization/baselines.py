@@ -24,8 +24,9 @@ class OdometryLocalizer(Localizer):
 
     def _reset(self, start_pose: Pose2D) -> None:
         c = self.conf
-        self.ekf.set_state(start_pose.as_array(),
-                           np.diag([c.init_sigma_xy_m**2, c.init_sigma_xy_m**2, c.init_sigma_theta_rad**2]))
+        self.ekf.set_state(
+            start_pose.as_array(), np.diag([c.init_sigma_xy_m**2, c.init_sigma_xy_m**2, c.init_sigma_theta_rad**2])
+        )
 
     def _predict(self, odometry: Odometry) -> None:
         self.ekf.predict(odometry.v_m_s, odometry.omega_rad_s, odometry.dt_s)

@@ -81,14 +81,33 @@ class LocalizerConf:
     """Entries kept of P, K, innovations, NIS and gating decisions (0: none)."""
 
     def __post_init__(self) -> None:
-        positive = ("init_sigma_xy_m", "init_sigma_theta_rad", "gps_sigma_m", "hpe_sigmas", "uere_m",
-                    "bias_sigma_m", "bias_tau_s", "white_fraction", "recover_after_s", "max_fix_age_s",
-                    "acquire_dist_m")
+        positive = (
+            "init_sigma_xy_m",
+            "init_sigma_theta_rad",
+            "gps_sigma_m",
+            "hpe_sigmas",
+            "uere_m",
+            "bias_sigma_m",
+            "bias_tau_s",
+            "white_fraction",
+            "recover_after_s",
+            "max_fix_age_s",
+            "acquire_dist_m",
+        )
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if min(self.sigma_v_m_s, self.sigma_omega_rad_s, self.gps_sigma_min_m, self.odo_scale_sigma,
-               self.odo_drift_sigma_rad_m, self.omega_rel_sigma) < 0:
+        if (
+            min(
+                self.sigma_v_m_s,
+                self.sigma_omega_rad_s,
+                self.gps_sigma_min_m,
+                self.odo_scale_sigma,
+                self.odo_drift_sigma_rad_m,
+                self.omega_rel_sigma,
+            )
+            < 0
+        ):
             raise ValueError("noise standard deviations must be >= 0")
         if not 0.0 < self.gate_prob <= 1.0:
             raise ValueError(f"gate_prob must be in (0, 1], got {self.gate_prob}")

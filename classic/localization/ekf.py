@@ -62,30 +62,36 @@ def chi2_1dof(prob: float) -> float:
 def unicycle(pose: np.ndarray, v_m_s: float, omega_rad_s: float, dt_s: float) -> np.ndarray:
     """Odometry motion model, eqs 3.16-3.18: Euler step from the heading at the start of the period."""
     x, y, theta = float(pose[0]), float(pose[1]), float(pose[2])
-    return np.array([
-        x + v_m_s * math.cos(theta) * dt_s,
-        y + v_m_s * math.sin(theta) * dt_s,
-        theta + omega_rad_s * dt_s,
-    ])
+    return np.array(
+        [
+            x + v_m_s * math.cos(theta) * dt_s,
+            y + v_m_s * math.sin(theta) * dt_s,
+            theta + omega_rad_s * dt_s,
+        ]
+    )
 
 
 def jacobian_state(theta_rad: float, v_m_s: float, dt_s: float) -> np.ndarray:
     """A_k = ∂f/∂(x, y, θ) of :func:`unicycle` (§3.4, eq. 3.35, sign corrected)."""
-    return np.array([
-        # §3.4 prints +V sin(θ) Δt here; d/dθ [V cos(θ) Δt] = -V sin(θ) Δt (cf. its own eq. 3.27).
-        [1.0, 0.0, -v_m_s * math.sin(theta_rad) * dt_s],
-        [0.0, 1.0, v_m_s * math.cos(theta_rad) * dt_s],
-        [0.0, 0.0, 1.0],
-    ])
+    return np.array(
+        [
+            # §3.4 prints +V sin(θ) Δt here; d/dθ [V cos(θ) Δt] = -V sin(θ) Δt (cf. its own eq. 3.27).
+            [1.0, 0.0, -v_m_s * math.sin(theta_rad) * dt_s],
+            [0.0, 1.0, v_m_s * math.cos(theta_rad) * dt_s],
+            [0.0, 0.0, 1.0],
+        ]
+    )
 
 
 def jacobian_noise(theta_rad: float, dt_s: float) -> np.ndarray:
     """G_k = ∂f/∂(w_V, w_Ω) (§3.4; the thesis prints Δt twice in column 1 and a spurious minus)."""
-    return np.array([
-        [math.cos(theta_rad) * dt_s, 0.0],
-        [math.sin(theta_rad) * dt_s, 0.0],
-        [0.0, dt_s],
-    ])
+    return np.array(
+        [
+            [math.cos(theta_rad) * dt_s, 0.0],
+            [math.sin(theta_rad) * dt_s, 0.0],
+            [0.0, dt_s],
+        ]
+    )
 
 
 class _UnicycleEkf(ExtendedKalmanFilter):
@@ -133,8 +139,7 @@ class PoseEkf:
         cal_sigmas: tuple[float, float] = (0.02, 0.01),
         omega_rel_sigma: float = 0.0,
     ) -> None:
-        if min(sigma_v_m_s, sigma_omega_rad_s, bias_sigma_m, omega_rel_sigma, *cal_sigmas) < 0 \
-                or bias_tau_s <= 0:
+        if min(sigma_v_m_s, sigma_omega_rad_s, bias_sigma_m, omega_rel_sigma, *cal_sigmas) < 0 or bias_tau_s <= 0:
             raise ValueError("noise standard deviations must be >= 0 and bias_tau_s > 0")
         self.with_bias = with_bias
         self.i_bias = 3 if with_bias else None

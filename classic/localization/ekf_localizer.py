@@ -41,10 +41,16 @@ class EkfLocalizer(Localizer):
         super().__init__(conf, frame)
         self.improved = conf.kind == "improved"
         cal = self.improved and conf.odo_cal
-        self.ekf = PoseEkf(conf.sigma_v_m_s, conf.sigma_omega_rad_s, with_bias=self.improved,
-                           bias_sigma_m=conf.bias_sigma_m, bias_tau_s=conf.bias_tau_s, with_odo_cal=cal,
-                           cal_sigmas=(conf.odo_scale_sigma, conf.odo_drift_sigma_rad_m),
-                           omega_rel_sigma=conf.omega_rel_sigma if self.improved else 0.0)
+        self.ekf = PoseEkf(
+            conf.sigma_v_m_s,
+            conf.sigma_omega_rad_s,
+            with_bias=self.improved,
+            bias_sigma_m=conf.bias_sigma_m,
+            bias_tau_s=conf.bias_tau_s,
+            with_odo_cal=cal,
+            cal_sigmas=(conf.odo_scale_sigma, conf.odo_drift_sigma_rad_m),
+            omega_rel_sigma=conf.omega_rel_sigma if self.improved else 0.0,
+        )
         gated = self.improved and conf.gate_prob < 1.0
         self.gate = chi2_2dof(conf.gate_prob) if gated else math.inf
         self.gate_1dof = chi2_1dof(conf.gate_prob) if gated else math.inf
@@ -146,8 +152,7 @@ class EkfLocalizer(Localizer):
         self._reject_since = None
         x, P = self.ekf.x, self.ekf.P
         if self.conf.recover == "bias" and self.improved:
-            log.info("GPS rejected for %.1f s: re-taking the GPS bias at the current pose",
-                        self.conf.recover_after_s)
+            log.info("GPS rejected for %.1f s: re-taking the GPS bias at the current pose", self.conf.recover_after_s)
             self.ekf.init_bias_from_fix(z, R)
             return
         log.info("GPS rejected for %.1f s: re-taking the position from GPS", self.conf.recover_after_s)
@@ -203,8 +208,9 @@ class EkfLocalizer(Localizer):
         else:
             self._acquire = {"p0": x[0:2].copy(), "odo": np.zeros(3), "R": R}
         self.ekf.set_state(x, pose_cov_from_fix(P, R, sigma_theta, self.improved))
-        log.info("restart from GPS at (%.1f, %.1f) m, heading %s", x[0], x[1],
-                 "known" if theta is not None else "to acquire")
+        log.info(
+            "restart from GPS at (%.1f, %.1f) m, heading %s", x[0], x[1], "known" if theta is not None else "to acquire"
+        )
         return True
 
     def _acquire_heading(self, z: np.ndarray, R: np.ndarray) -> bool:

@@ -110,10 +110,23 @@ class NavConf:
     """Period assumed for the first step only (the 10 Hz Acropolis clock, §B.3)."""
 
     def __post_init__(self) -> None:
-        positive = ("point_radius_m", "arrival_tol_m", "cruise_m_s", "turn_speed_m_s", "brake_m_s2",
-                    "max_accel_m_s2", "max_jerk_m_s3", "max_omega_rad_s", "max_alpha_rad_s2",
-                    "max_yaw_jerk_rad_s3", "heading_gain_1_s", "stop_heading_deg", "stop_speed_m_s",
-                    "rejoin_window_m", "nominal_dt_s")
+        positive = (
+            "point_radius_m",
+            "arrival_tol_m",
+            "cruise_m_s",
+            "turn_speed_m_s",
+            "brake_m_s2",
+            "max_accel_m_s2",
+            "max_jerk_m_s3",
+            "max_omega_rad_s",
+            "max_alpha_rad_s2",
+            "max_yaw_jerk_rad_s3",
+            "heading_gain_1_s",
+            "stop_heading_deg",
+            "stop_speed_m_s",
+            "rejoin_window_m",
+            "nominal_dt_s",
+        )
         for name in positive:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -123,8 +136,7 @@ class NavConf:
         if self.turn_speed_m_s > self.cruise_m_s:
             raise ConfigError("NavConf.turn_speed_m_s must not exceed cruise_m_s")
         if not 0.0 < self.pivot_turn_deg <= 180.0 or not 0.0 < self.pivot_heading_deg < self.stop_heading_deg:
-            raise ConfigError("NavConf.pivot_turn_deg must be in (0, 180], pivot_heading_deg in "
-                              "(0, stop_heading_deg)")
+            raise ConfigError("NavConf.pivot_turn_deg must be in (0, 180], pivot_heading_deg in (0, stop_heading_deg)")
         if not self.pivot_radius_m > 0.0:
             raise ConfigError(f"NavConf.pivot_radius_m must be > 0, got {self.pivot_radius_m}")
         if not self.final_steer_m >= 0.0 or not 0.0 < self.sharp_turn_deg < 180.0:
@@ -395,8 +407,9 @@ class NavPointToPoint:
             self._done = True
             err = float(np.hypot(*(p - self._points[-1])))
             if err > self.conf.arrival_tol_m:
-                log.warning("navigator stopped %.2f m from the final point (tolerance %.2f m)", err,
-                            self.conf.arrival_tol_m)
+                log.warning(
+                    "navigator stopped %.2f m from the final point (tolerance %.2f m)", err, self.conf.arrival_tol_m
+                )
         return Command(v, w, "navigator")
 
     def _references(self, p: np.ndarray, theta: float) -> tuple[float, float]:

@@ -72,8 +72,9 @@ class PlanConf:
                 raise ConfigError(f"PlanConf.{name} must be >= 0, got {getattr(self, name)}")
 
 
-def plan_route(route: Route, side: str | None = None, offset_m: float | None = None,
-               conf: PlanConf | None = None) -> np.ndarray:
+def plan_route(
+    route: Route, side: str | None = None, offset_m: float | None = None, conf: PlanConf | None = None
+) -> np.ndarray:
     """The point list (M, 2), ENU m: ``route`` on the ``side`` sidewalk at ``offset_m``, densified.
 
     ``side``/``offset_m`` default to the configuration's; ``offset_m = 0`` keeps the centreline.
@@ -83,8 +84,14 @@ def plan_route(route: Route, side: str | None = None, offset_m: float | None = N
     offset_m = conf.offset_m if offset_m is None else float(offset_m)
     path = route if offset_m == 0.0 else route.offset(side, offset_m)
     points = path.densify(conf.spacing_m)
-    log.info("planned %d points (%.1f m, spacing <= %.2f m) on the %s sidewalk at %.2f m", len(points),
-             path.total_length_m, conf.spacing_m, side, offset_m)
+    log.info(
+        "planned %d points (%.1f m, spacing <= %.2f m) on the %s sidewalk at %.2f m",
+        len(points),
+        path.total_length_m,
+        conf.spacing_m,
+        side,
+        offset_m,
+    )
     return points
 
 
@@ -135,9 +142,16 @@ def _left_normal_at(points: np.ndarray, s_cum: np.ndarray, s: float) -> np.ndarr
     return np.array([-u[1], u[0]])
 
 
-def avoid_far_obstacle(points, current_index: int, obstacle_xy, obstacle_radius_m: float,
-                       margin_right_m: float, margin_left_m: float, chair_half_width_m: float = 0.35,
-                       conf: PlanConf | None = None) -> Detour | Blocked:
+def avoid_far_obstacle(
+    points,
+    current_index: int,
+    obstacle_xy,
+    obstacle_radius_m: float,
+    margin_right_m: float,
+    margin_left_m: float,
+    chair_half_width_m: float = 0.35,
+    conf: PlanConf | None = None,
+) -> Detour | Blocked:
     """Four detour points around a far obstacle (§C.4.3, Fig C.8), or :class:`Blocked`.
 
     ``points`` (M, 2) ENU m is the current list and ``current_index`` the point NavPointToPoint is
@@ -156,8 +170,11 @@ def avoid_far_obstacle(points, current_index: int, obstacle_xy, obstacle_radius_
     obs = np.asarray(obstacle_xy, dtype=float).reshape(-1)
     if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2 or not np.all(np.isfinite(pts)):
         raise PlanError(f"points must be a finite (M>=2, 2) array, got shape {pts.shape}")
-    if obs.shape != (2,) or not np.all(np.isfinite(obs)) or not all(
-            math.isfinite(v) for v in (obstacle_radius_m, chair_half_width_m)):
+    if (
+        obs.shape != (2,)
+        or not np.all(np.isfinite(obs))
+        or not all(math.isfinite(v) for v in (obstacle_radius_m, chair_half_width_m))
+    ):
         raise PlanError("obstacle position, radius and chair width must be finite")
     for name, m in (("margin_right_m", margin_right_m), ("margin_left_m", margin_left_m)):
         if not (m >= 0.0):  # NaN fails too; math.inf (an absent edge) passes
@@ -180,11 +197,14 @@ def avoid_far_obstacle(points, current_index: int, obstacle_xy, obstacle_radius_
     known = {"left": math.isfinite(margin_left_m), "right": math.isfinite(margin_right_m)}
     rooms = {"left": room_left, "right": room_right}
     # a measured side fits when its room does; an unknown one when the nominal offset is within the bound
-    fits = {k: rooms[k] >= needed if known[k] else abs(offsets[k]) <= conf.unknown_edge_lateral_m
-            for k in rooms}
+    fits = {k: rooms[k] >= needed if known[k] else abs(offsets[k]) <= conf.unknown_edge_lateral_m for k in rooms}
     if not any(fits.values()):
-        log.info("far obstacle blocks the sidewalk: room left %.2f m, right %.2f m, need %.2f m",
-                 room_left, room_right, needed)
+        log.info(
+            "far obstacle blocks the sidewalk: room left %.2f m, right %.2f m, need %.2f m",
+            room_left,
+            room_right,
+            needed,
+        )
         reason = "no room on either side of the obstacle"
         if not all(known.values()):
             reason += f" (nominal offset beyond {conf.unknown_edge_lateral_m:.2f} m toward an unknown edge)"
@@ -207,8 +227,7 @@ def avoid_far_obstacle(points, current_index: int, obstacle_xy, obstacle_radius_
     s_end = s_along[-1] + conf.detour_ramp_m  # ... and be back on it here
     if s_along[0] < _s_of(pts, s_cum, current_index) - 1e-9 or s_end > s_cum[-1]:
         log.info("far obstacle too close to the current point or to the end for a planned detour")
-        return Blocked("obstacle too close for a planned detour (reactive mode)", room_left, room_right,
-                       needed)
+        return Blocked("obstacle too close for a planned detour (reactive mode)", room_left, room_right, needed)
     new = np.array([point_at(pts, s_cum, s) + lateral * _left_normal_at(pts, s_cum, s) for s in s_along])
     before = [k for k in range(current_index, len(pts)) if s_cum[k] < s_start - 1e-9]
     keep_head = pts[: before[-1] + 1] if before else pts[:current_index]
@@ -216,8 +235,14 @@ def avoid_far_obstacle(points, current_index: int, obstacle_xy, obstacle_radius_
     back = point_at(pts, s_cum, s_end)
     tail = np.vstack([back, pts[after]]) if len(after) else back[None]
     out = np.vstack([keep_head, new, tail])
-    log.info("far obstacle at s=%.1f m: detour %s by %.2f m (room left %.2f m, right %.2f m)", s_obs,
-             side, lateral, room_left, room_right)
+    log.info(
+        "far obstacle at s=%.1f m: detour %s by %.2f m (room left %.2f m, right %.2f m)",
+        s_obs,
+        side,
+        lateral,
+        room_left,
+        room_right,
+    )
     return Detour(out, side, float(lateral), current_index, room_left, room_right)
 
 

@@ -329,8 +329,9 @@ def _local_name(tag: str) -> str:
     return tag.rsplit("}", 1)[-1].rsplit(":", 1)[-1]
 
 
-def check_xml_safety(data: bytes, source: str = "<bytes>", max_depth: int = MAX_XML_DEPTH,
-                     max_elements: int = MAX_XML_ELEMENTS) -> str:
+def check_xml_safety(
+    data: bytes, source: str = "<bytes>", max_depth: int = MAX_XML_DEPTH, max_elements: int = MAX_XML_ELEMENTS
+) -> str:
     """Stream ``data`` through defusedxml (no entities, no external references); return the root tag.
 
     Raises :class:`RouteError` for unsafe or malformed XML. Memory stays bounded: no tree is built.
@@ -345,8 +346,10 @@ def check_xml_safety(data: bytes, source: str = "<bytes>", max_depth: int = MAX_
     except RouteError as exc:
         raise RouteError(f"{source}: {exc}") from None
     except DefusedXmlException as exc:
-        raise RouteError(f"{source}: unsafe XML refused ({type(exc).__name__}: entity declarations and "
-                         f"external references are not allowed in GPX)") from None
+        raise RouteError(
+            f"{source}: unsafe XML refused ({type(exc).__name__}: entity declarations and "
+            f"external references are not allowed in GPX)"
+        ) from None
     except Exception as exc:  # expat ParseError, unknown encodings...: all mean "not readable XML"
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise RouteError(f"{source}: not well-formed XML ({msg})") from None
@@ -360,8 +363,13 @@ _DECL_ENCODING = re.compile(rb"""^\s*<\?xml[^>]*?encoding\s*=\s*["']([A-Za-z][A-
 
 def _decode(data: bytes, source: str) -> str:
     """XML bytes -> text, following the BOM or the declaration's encoding (default UTF-8)."""
-    boms = ((b"\xef\xbb\xbf", "utf-8-sig"), (b"\xff\xfe\x00\x00", "utf-32"), (b"\x00\x00\xfe\xff", "utf-32"),
-            (b"\xff\xfe", "utf-16"), (b"\xfe\xff", "utf-16"))
+    boms = (
+        (b"\xef\xbb\xbf", "utf-8-sig"),
+        (b"\xff\xfe\x00\x00", "utf-32"),
+        (b"\x00\x00\xfe\xff", "utf-32"),
+        (b"\xff\xfe", "utf-16"),
+        (b"\xfe\xff", "utf-16"),
+    )
     codec = next((c for bom, c in boms if data.startswith(bom)), None)
     if codec is None:
         m = _DECL_ENCODING.match(data[:512])
@@ -398,8 +406,9 @@ def load_gpx(path, kind: str = "auto", index: int | None = None, max_bytes: int 
     return parse_gpx(data, kind, index, source=str(path), default_name=Path(path).stem)
 
 
-def parse_gpx(data: bytes, kind: str = "auto", index: int | None = None, source: str = "<bytes>",
-              default_name: str = "") -> Route:
+def parse_gpx(
+    data: bytes, kind: str = "auto", index: int | None = None, source: str = "<bytes>", default_name: str = ""
+) -> Route:
     """Route from GPX bytes.
 
     ``kind``: "route" (``rte/rtept``; the Garmin ``gpxx:RoutePointExtension/gpxx:rpt`` shaping points
@@ -444,8 +453,15 @@ def parse_gpx(data: bytes, kind: str = "auto", index: int | None = None, source:
     lat, lon = (np.array(v, dtype=float) for v in zip(*pts, strict=True))
     _check_range(lat, lon, f"{source} ({kind})")
     route = _build(lat, lon, name or "")
-    log.info("%s: %s %r, %d points (%d duplicates dropped), %.1f m", source, kind, route.name, len(route),
-             route.dropped_duplicates, route.total_length_m)
+    log.info(
+        "%s: %s %r, %d points (%d duplicates dropped), %.1f m",
+        source,
+        kind,
+        route.name,
+        len(route),
+        route.dropped_duplicates,
+        route.total_length_m,
+    )
     return route
 
 
@@ -484,8 +500,9 @@ def write_gpx(route: Route, path) -> None:
     gpx = gpxpy.gpx.GPX()
     gpx.creator = "wheelnav (classic.navigation.route.write_gpx)"
     rte = gpxpy.gpx.GPXRoute(name=route.name or None)
-    rte.points.extend(gpxpy.gpx.GPXRoutePoint(float(a), float(b)) for a, b in zip(route.lat_deg,
-                                                                                  route.lon_deg, strict=True))
+    rte.points.extend(
+        gpxpy.gpx.GPXRoutePoint(float(a), float(b)) for a, b in zip(route.lat_deg, route.lon_deg, strict=True)
+    )
     gpx.routes.append(rte)
     Path(path).write_text(gpx.to_xml(version="1.1"), encoding="utf-8")
 
@@ -511,8 +528,7 @@ def thesis_square_route() -> Route:
 def thesis_line_route() -> Route:
     """Straight line of §3.8 test 4, out and back: 45.14 m at 330°, 3 points."""
     b = THESIS_LINE_LENGTH_M * _unit(THESIS_FIRST_BEARING_DEG)
-    return Route.from_local(np.array([[0.0, 0.0], b, [0.0, 0.0]]), *THESIS_POINT_DEG,
-                            name="thesis line (test 4)")
+    return Route.from_local(np.array([[0.0, 0.0], b, [0.0, 0.0]]), *THESIS_POINT_DEG, name="thesis line (test 4)")
 
 
 def write_bundled_routes(directory) -> list[Path]:

@@ -66,8 +66,17 @@ class WallConf:
     """Seed of the RANSAC generator when the caller passes none."""
 
     def __post_init__(self) -> None:
-        for name in ("target_distance_m", "red_line_m", "speed_m_s", "lateral_gain_1_s", "heading_gain_1_s",
-                     "max_approach_rad", "max_omega_rad_s", "min_speed_m_s", "fit_inlier_m"):
+        for name in (
+            "target_distance_m",
+            "red_line_m",
+            "speed_m_s",
+            "lateral_gain_1_s",
+            "heading_gain_1_s",
+            "max_approach_rad",
+            "max_omega_rad_s",
+            "min_speed_m_s",
+            "fit_inlier_m",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"WallConf.{name} must be a positive number, got {value!r}")

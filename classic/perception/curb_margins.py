@@ -93,8 +93,10 @@ class CurbTracker:
                 self._last[side] = (float(den.y_m), t)
         if obs.den1.source == "measured" and obs.den2.source == "measured":
             self._width = (float(obs.den2.y_m - obs.den1.y_m), t)
-        defaults = {1: -abs(float(self.geom.ground_lateral_m(math.radians(conf.den1_default_deg)))),
-                    2: abs(float(self.geom.ground_lateral_m(math.radians(conf.den2_default_deg))))}
+        defaults = {
+            1: -abs(float(self.geom.ground_lateral_m(math.radians(conf.den1_default_deg)))),
+            2: abs(float(self.geom.ground_lateral_m(math.radians(conf.den2_default_deg)))),
+        }
         out = dict(dens)
         for side, den in dens.items():
             if den.source == "measured":
@@ -199,8 +201,9 @@ class FrontalDropDetector:
 
     @property
     def state(self) -> FrontalDrop:
-        return FrontalDrop(self._active, self._drop if self._active else 0.0,
-                           self._distance if self._active else math.inf)
+        return FrontalDrop(
+            self._active, self._drop if self._active else 0.0, self._distance if self._active else math.inf
+        )
 
     def update(self, ground: GroundFit, travel_m: float, turn_rad: float) -> FrontalDrop:
         """One scan: its ground fit, the distance driven (m) and heading change (rad) since the last one."""
@@ -224,8 +227,12 @@ class FrontalDropDetector:
                 self._active = False
                 self._recent.clear()
             elif z >= -self._drop + 0.5 * thr and self._pitch_explained():
-                log.info("frontal drop cleared: continuous ground (offset %.3f m, back up from %.3f m while "
-                         "the wheels reach the level change seen)", z, -self._drop)
+                log.info(
+                    "frontal drop cleared: continuous ground (offset %.3f m, back up from %.3f m while "
+                    "the wheels reach the level change seen)",
+                    z,
+                    -self._drop,
+                )
                 self._active = False
                 self._recent.clear()
             else:
@@ -237,8 +244,12 @@ class FrontalDropDetector:
             before = max([0.0 if not self._recent else -math.inf, *(o for _, o in self._recent)])
             if z < -thr and before - z > thr and not self._pitch_explained() and self._abrupt(z):
                 self._active, self._drop, self._distance = True, -z, self.look_ahead_m
-                log.info("frontal drop: ground offset %.3f -> %.3f m within %.2f m of scan-line travel",
-                         before, z, conf.frontal_window_m)
+                log.info(
+                    "frontal drop: ground offset %.3f -> %.3f m within %.2f m of scan-line travel",
+                    before,
+                    z,
+                    conf.frontal_window_m,
+                )
                 self._recent.clear()
             else:
                 self._recent.append((self._s, z))
@@ -279,5 +290,14 @@ def frontal_view(obs: CurbObservation, drop: FrontalDrop, conf: CurbConf) -> Cur
         return obs
     positive = tuple(o for o in obs.positive if o.height_m > drop.drop_m + conf.rise_threshold_m)
     unknown = EdgeEstimate(None, None)
-    return dataclasses.replace(obs, positive=positive, negative=(), den1=unknown, den2=unknown, mrdd_m=None,
-                               mrdg_m=None, scenario=4, nearest_ahead_m=drop.distance_m)
+    return dataclasses.replace(
+        obs,
+        positive=positive,
+        negative=(),
+        den1=unknown,
+        den2=unknown,
+        mrdd_m=None,
+        mrdg_m=None,
+        scenario=4,
+        nearest_ahead_m=drop.distance_m,
+    )

@@ -29,9 +29,11 @@ from classic.perception.ground_fit import _run_bounds
 def window_lines(y: np.ndarray, z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Least-squares lines z = a + b (y - ȳ) over every ``k`` consecutive points: (a, b, ȳ) arrays of
     length n - k + 1 (sliding sums; b = 0 where the window has no lateral spread)."""
+
     def wsum(x):
         c = np.concatenate(([0.0], np.cumsum(x)))
         return c[k:] - c[:-k]
+
     ym = wsum(y) / k
     a = wsum(z) / k
     syy = wsum(y * y) / k - ym * ym
@@ -66,8 +68,7 @@ def ahead_windows(zc: np.ndarray, zc_chair: np.ndarray, idx: np.ndarray, i90: in
     return out
 
 
-def step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.ndarray, i90: int,
-               conf: CurbConf):
+def step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.ndarray, i90: int, conf: CurbConf):
     """Local step test: (beams beyond a drop step, their depth below the ground the step starts from (< 0)).
 
     ``z`` are the heights above the fitted ground, ``z_chair`` above the plane the chair stands on (the
@@ -110,8 +111,9 @@ def step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.ndar
         far = a[jf] + b[jf] * (ya - ym[jf])
         fall = outward * (zc[br] - zc[br + 1])
         # the fall at the edge, the first neighbours' fall and the windows' mean levels (noise guards)
-        hit = np.flatnonzero(side & ground[jn] & (near - far >= thr) & (fall >= 0.5 * thr)
-                             & (a[jn] - a[jf] >= 0.5 * thr))
+        hit = np.flatnonzero(
+            side & ground[jn] & (near - far >= thr) & (fall >= 0.5 * thr) & (a[jn] - a[jf] >= 0.5 * thr)
+        )
         # the lower surface ends at a missing return or a rise (between neighbours, or between the lines)
         up = gap | (outward * rise >= conf.rise_threshold_m)
         up[br] |= far - near >= conf.rise_threshold_m
@@ -133,8 +135,9 @@ def step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.ndar
     return marked, level, below_chair
 
 
-def sunk_below_chair(z: np.ndarray, z_chair: np.ndarray, valid: np.ndarray, stepped: np.ndarray, i90: int,
-                     conf: CurbConf) -> np.ndarray:
+def sunk_below_chair(
+    z: np.ndarray, z_chair: np.ndarray, valid: np.ndarray, stepped: np.ndarray, i90: int, conf: CurbConf
+) -> np.ndarray:
     """Beams ``rise_threshold_m`` above the fitted ground but ``sunk_threshold_m`` below the chair's plane
     (``z_chair``): lower ground, not a wall, as nothing rises from below the ground under the wheels (a fit
     rolled along a cut reads the street beyond it as rising). Not beams the step test marked (their depth
@@ -146,8 +149,9 @@ def sunk_below_chair(z: np.ndarray, z_chair: np.ndarray, valid: np.ndarray, step
     return sunk
 
 
-def fitted_ground_below_chair(z: np.ndarray, z_chair: np.ndarray, valid: np.ndarray, stepped: np.ndarray,
-                              i90: int, conf: CurbConf) -> np.ndarray:
+def fitted_ground_below_chair(
+    z: np.ndarray, z_chair: np.ndarray, valid: np.ndarray, stepped: np.ndarray, i90: int, conf: CurbConf
+) -> np.ndarray:
     """Beams on the fitted ground but ``drop_threshold_m`` below the chair's plane, for a scan where the
     chair's own level steps down onto the fitted ground (``step_drops``' third output, the fit offset
     below the chair): that ground is a lower level (a frontal curb absorbed as pitch), so all of it below

@@ -54,8 +54,6 @@ class CurbError(WheelnavError):
     """A laser scan cannot be analysed (empty, non-increasing angles, negative ranges)."""
 
 
-
-
 @dataclass(frozen=True)
 class Obstacle:
     """A run of off-level beams: negative (below ground, §C.2.3) or positive (above, §C.2.4)."""
@@ -156,8 +154,10 @@ class CurbDetector:
         self.conf = conf or CurbConf()
         self._beams: tuple | None = None
         self._mount = np.array([self.geom.forward_m, 0.0, self.geom.height_m])
-        self._y_default = tuple(abs(float(self.geom.ground_lateral_m(math.radians(d))))
-                                for d in (self.conf.den1_default_deg, self.conf.den2_default_deg))
+        self._y_default = tuple(
+            abs(float(self.geom.ground_lateral_m(math.radians(d))))
+            for d in (self.conf.den1_default_deg, self.conf.den2_default_deg)
+        )
 
     def _beam_table(self, ang: np.ndarray) -> tuple:
         """(cos β, sin β, degrees, ROI mask, body directions (N, 3), index of 90°) of these angles, cached."""
@@ -169,8 +169,14 @@ class CurbDetector:
         beta = ang - math.pi / 2
         deg = np.degrees(ang)
         roi = (deg >= self.conf.roi_deg[0]) & (deg <= self.conf.roi_deg[1])
-        table = (np.cos(beta), np.sin(beta), deg, roi, self.geom.directions_body(ang),
-                 int(np.argmin(np.abs(ang - math.pi / 2))))
+        table = (
+            np.cos(beta),
+            np.sin(beta),
+            deg,
+            roi,
+            self.geom.directions_body(ang),
+            int(np.argmin(np.abs(ang - math.pi / 2))),
+        )
         self._beams = (ang.copy(), *table)
         return table
 
@@ -224,20 +230,33 @@ class CurbDetector:
         right = self._side(np.arange(i90, -1, -1), cls, eff, haz, land, hit, valid, obstacles)
         left = self._side(np.arange(i90, len(ang)), cls, eff, haz, land, hit, valid, obstacles)
         edges = right[2] | left[2]
-        obstacles = [dataclasses.replace(o, edge=True, drop_side=_drop_side(o, right[2], left[2]))
-                     if (o.first_beam, o.last_beam) in edges else o for o in obstacles]
+        obstacles = [
+            dataclasses.replace(o, edge=True, drop_side=_drop_side(o, right[2], left[2]))
+            if (o.first_beam, o.last_beam) in edges
+            else o
+            for o in obstacles
+        ]
         den1, den2, bounds = self._scenario(deg, right, left)
         scenario = {(True, True): 1, (True, False): 2, (False, True): 3, (False, False): 4}[
-            (den1.source == "measured", den2.source == "measured")]
+            (den1.source == "measured", den2.source == "measured")
+        ]
         corridor = geom.half_width_m + conf.corridor_margin_m
         ahead = (neg | (cls == 1)) & (np.abs(haz[:, 1]) <= corridor)
         mrdd, mrdg = margins(den1.y_m, den2.y_m, geom)
         return CurbObservation(
-            t_s=scan.t_s, den1=den1, den2=den2, mrdd_m=mrdd, mrdg_m=mrdg, scenario=scenario,
+            t_s=scan.t_s,
+            den1=den1,
+            den2=den2,
+            mrdd_m=mrdd,
+            mrdg_m=mrdg,
+            scenario=scenario,
             negative=tuple(o for o in obstacles if o.kind == "negative"),
             positive=tuple(o for o in obstacles if o.kind == "positive"),
             nearest_ahead_m=float(haz[ahead, 0].min()) if ahead.any() else None,
-            ground=g, heights_m=heights, bounds_m=bounds)
+            ground=g,
+            heights_m=heights,
+            bounds_m=bounds,
+        )
 
     def _obstacles(self, cls, heights, r, expected, valid, haz) -> list[Obstacle]:
         out = []
@@ -250,9 +269,21 @@ class CurbDetector:
                 hv = heights[idx][ok]
                 ext = (float(hv.min()) if sign < 0 else float(hv.max())) if len(hv) else -math.inf
                 jumps = np.abs(r[idx] - expected[idx])[ok]
-                out.append(Obstacle(kind, a, b, float(haz[near, 0]), float(haz[near, 1]),
-                                    float(r[near]), ext, float(jumps.max()) if len(jumps) else math.inf,
-                                    float(ay.min()), float(ay.max()), False))
+                out.append(
+                    Obstacle(
+                        kind,
+                        a,
+                        b,
+                        float(haz[near, 0]),
+                        float(haz[near, 1]),
+                        float(r[near]),
+                        ext,
+                        float(jumps.max()) if len(jumps) else math.inf,
+                        float(ay.min()),
+                        float(ay.max()),
+                        False,
+                    )
+                )
         return sorted(out, key=lambda o: o.first_beam)
 
     def _side(self, order, cls, heights, haz, land, hit, valid, obstacles):
@@ -283,13 +314,15 @@ class CurbDetector:
             face = valid[mid] & (y_hit >= lo) & (y_hit <= hi)
             y = float(y_hit[face].min()) if face.any() else 0.5 * (lo + hi)
             b_lo, b_hi = sorted((int(order[k]), int(order[last])))
-            runs = {(o.first_beam, o.last_beam) for o in obstacles
-                    if o.first_beam <= b_hi and o.last_beam >= b_lo}
+            runs = {(o.first_beam, o.last_beam) for o in obstacles if o.first_beam <= b_hi and o.last_beam >= b_lo}
             hv = heights[order[k:m]]
             hv = hv[np.isfinite(hv)]
             depth = -_median(hv) if c[k] == -1 and len(hv) else None
-            return (int(order[k]), y, "drop" if c[k] == -1 else "wall", depth), \
-                (float(ay_land[kg]) if kg >= 0 else 0.0), runs
+            return (
+                (int(order[k]), y, "drop" if c[k] == -1 else "wall", depth),
+                (float(ay_land[kg]) if kg >= 0 else 0.0),
+                runs,
+            )
         return None, (float(ay_land[gpos[-1]]) if len(gpos) else 0.0), set()
 
     def _scenario(self, deg, right, left):

@@ -92,8 +92,9 @@ class EdgeLine:
         return float(min(x0 + lo * (x1 - x0), x0 + hi * (x1 - x0)))
 
 
-def fit_edge_line(pose: Pose2D, distance_m: float, edge_points: np.ndarray,
-                  conf: EdgeLineConf | None = None) -> EdgeLine:
+def fit_edge_line(
+    pose: Pose2D, distance_m: float, edge_points: np.ndarray, conf: EdgeLineConf | None = None
+) -> EdgeLine:
     """The edge of a frontal drop detected from the odometry ``pose`` ``distance_m`` ahead on the axis,
     oriented by the remembered ``edge_points`` (M, 2) m odometry frame near that point (module docstring).
 
@@ -135,8 +136,10 @@ def edge_hazards(line: EdgeLine | None, pose: Pose2D) -> tuple[Hazard, ...]:
     if line is None:
         return ()
     ex, ey, es = line.body(pose)
-    return tuple(Hazard("negative", float(x), float(y), float(y), float(y), True, int(side))
-                 for x, y, side in zip(ex, ey, es, strict=True))
+    return tuple(
+        Hazard("negative", float(x), float(y), float(y), float(y), True, int(side))
+        for x, y, side in zip(ex, ey, es, strict=True)
+    )
 
 
 __all__ = ["EdgeLine", "EdgeLineConf", "edge_hazards", "fit_edge_line", "frontal_hazard"]

@@ -90,8 +90,7 @@ def _score_pairs(data: _FitData, i: np.ndarray, j: np.ndarray, geom: ScannerGeom
     flip = np.where(dist < 0.0, -1.0, 1.0)
     nx, ny, dist = nx * flip, ny * flip, np.abs(dist)
     pitch, roll, H = geom.line_attitude(nx, ny, dist)
-    ok = np.flatnonzero((dist > H) & (np.abs(pitch) <= conf.max_pitch_rad)
-                        & (np.abs(roll) <= conf.max_roll_rad))
+    ok = np.flatnonzero((dist > H) & (np.abs(pitch) <= conf.max_pitch_rad) & (np.abs(roll) <= conf.max_roll_rad))
     nx, ny, dist, H, pitch, roll = nx[ok], ny[ok], dist[ok], H[ok], pitch[ok], roll[ok]
     # z_k(beam) = H (1 - (u cos ψ + v sin ψ) / D), as one matrix product
     A = np.stack([nx, ny], axis=1) * (H / dist)[:, None]
@@ -206,8 +205,7 @@ def fit_ground(u, v, valid, fit_mask, geom: ScannerGeometry, conf: CurbConf) -> 
             break
         psi, dist, att = p2, d2, att2
     pitch, roll, H = att
-    return GroundFit(psi, dist, float(pitch), float(roll), float(H), -h * (dist / d0 - 1.0), int(inl.sum()),
-                     tol, "fit")
+    return GroundFit(psi, dist, float(pitch), float(roll), float(H), -h * (dist / d0 - 1.0), int(inl.sum()), tol, "fit")
 
 
 def _main_run(mask: np.ndarray) -> np.ndarray:

@@ -77,8 +77,9 @@ class HazardMemory:
     def __len__(self) -> int:
         return len(self.xy)
 
-    def update(self, body_xy: np.ndarray, edge: np.ndarray, pose: Pose2D, t_s: float,
-               drop_side: np.ndarray | None = None) -> None:
+    def update(
+        self, body_xy: np.ndarray, edge: np.ndarray, pose: Pose2D, t_s: float, drop_side: np.ndarray | None = None
+    ) -> None:
         """Add one scan's points (body frame (N, 2) m, seen from the odometry ``pose``; ``edge`` (N,)
         bool; ``drop_side`` (N,) -1 / 0 / +1, the body-y side of an edge point's lower level, None: all
         0), merge those in one cell, forget the expired. ``t_s``: the scan's time."""
@@ -103,8 +104,7 @@ class HazardMemory:
         moved = np.hypot(seen[:, 0] - pose.x_m, seen[:, 1] - pose.y_m)
         keep = (moved <= conf.travel_m) & ((dist <= conf.range_m) | ahead)
         keep &= t_s - t <= np.where(edge, conf.edge_max_age_s, conf.max_age_s)
-        xy, seen, t, edge, direction, dist = (xy[keep], seen[keep], t[keep], edge[keep], direction[keep],
-                                              dist[keep])
+        xy, seen, t, edge, direction, dist = (xy[keep], seen[keep], t[keep], edge[keep], direction[keep], dist[keep])
         if len(xy) > conf.max_points:  # the nearest are the ones that matter
             near = np.sort(np.argsort(dist, kind="stable")[: conf.max_points])
             xy, seen, t, edge, direction = xy[near], seen[near], t[near], edge[near], direction[near]

@@ -88,8 +88,14 @@ class RoboteqConf:
         check_common(self.port, self.baud, self.rx_timeout_s)
         if not 0 < self.watchdog_ms <= 65000:
             raise DriverConfigError(f"watchdog_ms must be 1..65000 (0 = off), got {self.watchdog_ms}")
-        positive = ("wheel_radius_m", "track_m", "counts_per_rev", "max_wheel_speed_m_s", "query_period_s",
-                    "reply_timeout_s")
+        positive = (
+            "wheel_radius_m",
+            "track_m",
+            "counts_per_rev",
+            "max_wheel_speed_m_s",
+            "query_period_s",
+            "reply_timeout_s",
+        )
         for name in positive:
             if not getattr(self, name) > 0:
                 raise DriverConfigError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -205,8 +211,11 @@ class RoboteqDrive(Device):
         return out
 
     def _on_tick(self, now_s: float) -> None:
-        if not self.watchdog_set and self._watchdog_sent_s is not None \
-                and now_s - self._watchdog_sent_s >= self.conf.reply_timeout_s:
+        if (
+            not self.watchdog_set
+            and self._watchdog_sent_s is not None
+            and now_s - self._watchdog_sent_s >= self.conf.reply_timeout_s
+        ):
             self._send_watchdog(now_s)
         if self.estop_engaged:
             self._send(rp.cmd_estop(), "ack", "EX", now_s)  # keep asserting it (and the watchdog fed)
@@ -285,8 +294,9 @@ class RoboteqDrive(Device):
                 self.parser.stats.garbage += 1
                 return None
             db = c.joystick_deadband
-            self.latest_joystick = Joystick(now_s, f.value(reply.values[f.channel - 1], db),
-                                            t.value(reply.values[t.channel - 1], db))
+            self.latest_joystick = Joystick(
+                now_s, f.value(reply.values[f.channel - 1], db), t.value(reply.values[t.channel - 1], db)
+            )
             return self.latest_joystick
         if reply.name == "S" and len(reply.values) >= 2:
             self.speed_rpm = (reply.values[0], reply.values[1])

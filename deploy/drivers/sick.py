@@ -100,8 +100,7 @@ class SickLms(Device):
 
     def __init__(self, conf: SickConf | None = None, opener: Opener | None = None) -> None:
         self.conf = conf or SickConf()
-        super().__init__(self.conf.port, self.conf.power_up_baud, self.conf.rx_timeout_s, self.conf.backoff,
-                         opener)
+        super().__init__(self.conf.port, self.conf.power_up_baud, self.conf.rx_timeout_s, self.conf.backoff, opener)
         self.parser = sp.TelegramParser(address=sp.REPLY_FLAG | self.conf.address)
         self._angles = self.conf.angles_rad()
         self.bad_scans = 0
@@ -116,13 +115,13 @@ class SickLms(Device):
         c = self.conf
         steps = []
         if c.baud != c.power_up_baud:
-            steps.append(_Step("baud", sp.request_baud(c.baud, c.address), sp.REPLY_MODE,
-                               (c.power_up_baud, c.baud), c.baud))
+            steps.append(
+                _Step("baud", sp.request_baud(c.baud, c.address), sp.REPLY_MODE, (c.power_up_baud, c.baud), c.baud)
+            )
         if c.set_variant:
             request = sp.request_variant(c.scan_angle_deg, round(c.resolution_deg * 100), c.address)
             steps.append(_Step("variant", request, sp.REPLY_VARIANT, (c.baud,)))
-        steps.append(_Step("continuous", sp.request_mode(sp.MODE_CONTINUOUS_ALL, c.address), sp.REPLY_MODE,
-                           (c.baud,)))
+        steps.append(_Step("continuous", sp.request_mode(sp.MODE_CONTINUOUS_ALL, c.address), sp.REPLY_MODE, (c.baud,)))
         return steps
 
     # ---- Device hooks ----------------------------------------------------------------------------
@@ -178,7 +177,7 @@ class SickLms(Device):
         self._sent_at = now_s
         if self.session_baud > PACED_ABOVE_BAUD:
             for i in range(len(step.request)):  # ~1 ms for a short request: acceptable in a poll
-                if not self._write(step.request[i:i + 1], now_s):
+                if not self._write(step.request[i : i + 1], now_s):
                     return
                 deadline = time.perf_counter() + BYTE_INTERVAL_S
                 while time.perf_counter() < deadline:

@@ -70,7 +70,7 @@ def crc16(data: bytes) -> int:
     crc = 0
     prev = 0
     for byte in data:
-        if crc & 0x8000:  # noqa: SIM108 (kept in the manual's if/else form)
+        if crc & 0x8000:
             crc = ((crc & 0x7FFF) << 1) ^ 0x8005
         else:
             crc = (crc << 1) & 0xFFFF

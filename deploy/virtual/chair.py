@@ -70,9 +70,16 @@ SYNC_TIMEOUT_S = 0.5
 class VirtualChair:
     """The simulator behind three ptys (module doc). Times are the chair clock's, in seconds."""
 
-    def __init__(self, directory: str | Path, scenario: str = "thesis-square", user: str | None = None,
-                 seed: int = 0, mode: str = "autonomous", faults: list[FaultConf] | tuple = (),
-                 stick_hold_s: float = 2.0):
+    def __init__(
+        self,
+        directory: str | Path,
+        scenario: str = "thesis-square",
+        user: str | None = None,
+        seed: int = 0,
+        mode: str = "autonomous",
+        faults: list[FaultConf] | tuple = (),
+        stick_hold_s: float = 2.0,
+    ):
         from wheelenv.env import SidewalkEnv
 
         self.directory = Path(directory)
@@ -85,8 +92,12 @@ class VirtualChair:
         self.period_s = self.env.conf.physics.control_dt_s
         self.links = {name: PtyLink(name, self.directory) for name in DEVICES}
         chair = self.env.chair
-        self.drive_conf = RoboteqConf(port=str(self.links["drive"].path), wheel_radius_m=chair.wheel_radius_m,
-                                      track_m=chair.track_m, max_wheel_speed_m_s=chair.conf.max_speed_m_s)
+        self.drive_conf = RoboteqConf(
+            port=str(self.links["drive"].path),
+            wheel_radius_m=chair.wheel_radius_m,
+            track_m=chair.track_m,
+            max_wheel_speed_m_s=chair.conf.max_speed_m_s,
+        )
         self.gps_conf = GpsConf(port=str(self.links["gps"].path))
         self.laser_conf = SickConf(port=str(self.links["laser"].path))
         self.gps = vd.GpsDeviceEmulator()
@@ -134,11 +145,13 @@ class VirtualChair:
         ctl = controller_conf_for(env, ControllerConf(mode=self.mode))
         return ChairConfig(
             devices=DevicesConf(self.gps_conf, self.laser_conf, self.drive_conf),
-            route=RouteConf(gpx=str(self.directory / "route.gpx"),
-                            start=StartConf(lat_deg=float(lat), lon_deg=float(lon),
-                                            theta_rad=start.theta_rad)),
+            route=RouteConf(
+                gpx=str(self.directory / "route.gpx"),
+                start=StartConf(lat_deg=float(lat), lon_deg=float(lon), theta_rad=start.theta_rad),
+            ),
             controller=ControllerChoice(name=controller, policy=policy, classical=ctl),
-            log=LogConf(directory=str(self.directory / "logs")))
+            log=LogConf(directory=str(self.directory / "logs")),
+        )
 
     def write_config(self, controller: str = "classical", policy: str | None = None) -> Path:
         """Write ``route.gpx`` and ``chair.yaml`` into the directory; returns the chair.yaml path."""
@@ -150,15 +163,17 @@ class VirtualChair:
         route = self.env.route
         gpx = gpxpy.gpx.GPX()
         rte = gpxpy.gpx.GPXRoute(name=route.name or self.scenario)
-        rte.points = [gpxpy.gpx.GPXRoutePoint(float(a), float(b)) for a, b in
-                      zip(route.lat_deg, route.lon_deg, strict=True)]
+        rte.points = [
+            gpxpy.gpx.GPXRoutePoint(float(a), float(b)) for a, b in zip(route.lat_deg, route.lon_deg, strict=True)
+        ]
         gpx.routes.append(rte)
         (self.directory / "route.gpx").write_text(gpx.to_xml())
         path = self.directory / "chair.yaml"
-        header = (f"# written by the virtual chair: scenario {self.scenario}, "
-                  f"user {self.env.user_conf.name}, seed {self.seed}\n")
-        path.write_text(header + yaml.safe_dump(to_mapping(self.chair_config(controller, policy)),
-                                                  sort_keys=False))
+        header = (
+            f"# written by the virtual chair: scenario {self.scenario}, "
+            f"user {self.env.user_conf.name}, seed {self.seed}\n"
+        )
+        path.write_text(header + yaml.safe_dump(to_mapping(self.chair_config(controller, policy)), sort_keys=False))
         return path
 
     def lockstep_opener(self):
@@ -204,8 +219,9 @@ class VirtualChair:
             deadline = time.monotonic() + SYNC_TIMEOUT_S
             while link.connected and self._chair_read[name] < self._host_written[name]:
                 if not link.wait_readable(deadline - time.monotonic()):
-                    log.debug("%s: %d host bytes did not arrive", name,
-                              self._host_written[name] - self._chair_read[name])
+                    log.debug(
+                        "%s: %d host bytes did not arrive", name, self._host_written[name] - self._chair_read[name]
+                    )
                     break
                 self._io_one(name, link.read(), self.now_s)
 
@@ -267,10 +283,19 @@ class VirtualChair:
         try:
             self.run_realtime(stop=self._proc_stop)
         finally:
-            send.send({"t": self._t, "dist": self._dist, "v": self._v, "distance_m": self.distance_m,
-                       "falls": self.falls, "reached_goal": self.reached_goal,
-                       "reached_at_s": self.reached_at_s,
-                       "physics_ticks": self.physics_ticks, "physics_overruns": self.physics_overruns})
+            send.send(
+                {
+                    "t": self._t,
+                    "dist": self._dist,
+                    "v": self._v,
+                    "distance_m": self.distance_m,
+                    "falls": self.falls,
+                    "reached_goal": self.reached_goal,
+                    "reached_at_s": self.reached_at_s,
+                    "physics_ticks": self.physics_ticks,
+                    "physics_overruns": self.physics_overruns,
+                }
+            )
             send.close()
             for link in self.links.values():
                 link.close()
@@ -366,8 +391,7 @@ class VirtualChair:
         c = self.drive_conf
         motor = self.roboteq.motor
         scale = c.max_wheel_speed_m_s / 1000.0
-        return (c.left_sign * motor[c.left_channel - 1] * scale,
-                c.right_sign * motor[c.right_channel - 1] * scale)
+        return (c.left_sign * motor[c.left_channel - 1] * scale, c.right_sign * motor[c.right_channel - 1] * scale)
 
     def _physics(self, t_s: float) -> None:
         self._update_ports(t_s)
@@ -428,8 +452,9 @@ class VirtualChair:
             frame = self.env.route.frame
             x, y = frame.to_local(fix.lat_deg, fix.lon_deg)
             b = math.radians(jump.params["bearing_deg"])
-            lat, lon = frame.to_geodetic(x + jump.params["offset_m"] * math.sin(b),
-                                         y + jump.params["offset_m"] * math.cos(b))
+            lat, lon = frame.to_geodetic(
+                x + jump.params["offset_m"] * math.sin(b), y + jump.params["offset_m"] * math.cos(b)
+            )
             fix = dataclasses.replace(fix, lat_deg=float(lat), lon_deg=float(lon))
         self._send("gps", b"".join(self.gps.output(self.env.gps.nmea(fix))), t_s)
 
@@ -451,10 +476,17 @@ class VirtualChair:
             return Trace(np.array(self._t), np.array(self._dist), np.array(self._v))
 
     def summary(self) -> dict:
-        return {"scenario": self.scenario, "user": self.env.user_conf.name, "seed": self.seed,
-                "physics_ticks": self.physics_ticks, "physics_overruns": self.physics_overruns,
-                "distance_m": self.distance_m, "reached_goal": self.reached_goal, "falls": self.falls,
-                "ports": {n: str(link.path) for n, link in self.links.items()}}
+        return {
+            "scenario": self.scenario,
+            "user": self.env.user_conf.name,
+            "seed": self.seed,
+            "physics_ticks": self.physics_ticks,
+            "physics_overruns": self.physics_overruns,
+            "distance_m": self.distance_m,
+            "reached_goal": self.reached_goal,
+            "falls": self.falls,
+            "ports": {n: str(link.path) for n, link in self.links.items()},
+        }
 
 
 def scan_mm(ranges_m: np.ndarray, max_range_m: float) -> np.ndarray:

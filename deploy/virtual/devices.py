@@ -118,8 +118,8 @@ def corrupt_nmea(sentences: list[bytes], rng: np.random.Generator, n_garbage: in
         out += garbage(rng, n_garbage)
         if bad:
             star = s.rfind(b"*")
-            digit = s[star + 1:star + 2]
-            s = s[:star + 1] + (b"0" if digit != b"0" else b"1") + s[star + 2:]
+            digit = s[star + 1 : star + 2]
+            s = s[: star + 1] + (b"0" if digit != b"0" else b"1") + s[star + 2 :]
         out += s
     return bytes(out)
 
@@ -154,5 +154,15 @@ def corrupt_ascii(data: bytes, rng: np.random.Generator, n_garbage: int, bad: bo
     return bytes(out)
 
 
-__all__ = ["GPS_SENTENCES", "GpsDeviceEmulator", "corrupt_ascii", "corrupt_nmea", "corrupt_telegrams",
-           "garbage", "sentence_name", "split_sentences", "stick_to_mv", "wheel_counts"]
+__all__ = [
+    "GPS_SENTENCES",
+    "GpsDeviceEmulator",
+    "corrupt_ascii",
+    "corrupt_nmea",
+    "corrupt_telegrams",
+    "garbage",
+    "sentence_name",
+    "split_sentences",
+    "stick_to_mv",
+    "wheel_counts",
+]

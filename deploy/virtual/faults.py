@@ -44,8 +44,12 @@ FAULT_PARAMS: dict[str, dict[str, Any]] = {
     "runtime_kill": {},
 }
 """Fault kind -> its parameters and their defaults."""
-_CHOICES = {("port_pulled", "device"): DEVICES, ("garbage", "device"): ("all", *DEVICES),
-            ("gps_outage", "mode"): ("nofix", "silent"), ("laser_frozen", "mode"): ("repeat", "silent")}
+_CHOICES = {
+    ("port_pulled", "device"): DEVICES,
+    ("garbage", "device"): ("all", *DEVICES),
+    ("gps_outage", "mode"): ("nofix", "silent"),
+    ("laser_frozen", "mode"): ("repeat", "silent"),
+}
 AT_REST_M_S = 0.02
 """True speed (m/s) under which the chair counts as at rest."""
 CAP_SLACK_M_S = 0.02
@@ -72,16 +76,13 @@ class FaultConf:
         defaults = FAULT_PARAMS[self.kind]
         unknown = set(self.params) - set(defaults)
         if unknown:
-            raise ConfigError(f"fault {self.kind}: unknown params {sorted(unknown)} "
-                              f"(known: {sorted(defaults)})")
+            raise ConfigError(f"fault {self.kind}: unknown params {sorted(unknown)} (known: {sorted(defaults)})")
         merged = {**defaults, **self.params}
         for (kind, key), allowed in _CHOICES.items():
             if kind == self.kind and merged[key] not in allowed:
-                raise ConfigError(f"fault {kind}: {key} must be one of {', '.join(allowed)}, "
-                                  f"got {merged[key]!r}")
+                raise ConfigError(f"fault {kind}: {key} must be one of {', '.join(allowed)}, got {merged[key]!r}")
         for key, default in defaults.items():
-            if isinstance(default, float) and not (isinstance(merged[key], int | float)
-                                                    and math.isfinite(merged[key])):
+            if isinstance(default, float) and not (isinstance(merged[key], int | float) and math.isfinite(merged[key])):
                 raise ConfigError(f"fault {self.kind}: {key} must be a finite number, got {merged[key]!r}")
         if self.kind == "joystick_stuck" and not all(-1 <= merged[k] <= 1 for k in ("forward", "turn")):
             raise ConfigError("fault joystick_stuck: forward and turn must be in [-1, 1]")
@@ -100,8 +101,9 @@ class FaultConf:
         d = self.params.get("device")
         if d is not None:
             return d in ("all", device)
-        return {"gps_jump": "gps", "gps_outage": "gps", "laser_frozen": "laser",
-                "joystick_stuck": "drive"}.get(self.kind) == device
+        return {"gps_jump": "gps", "gps_outage": "gps", "laser_frozen": "laser", "joystick_stuck": "drive"}.get(
+            self.kind
+        ) == device
 
 
 def parse_faults(data: Any, where: str = "faults") -> list[FaultConf]:
@@ -146,16 +148,23 @@ def _key(tick: dict) -> tuple:
     return d["state"], tuple(d["reasons"])
 
 
-def reaction_to(fault: FaultConf, ticks: list[dict], trace: Trace, t0_s: float,
-                settle_s: float = 10.0) -> dict:
+def reaction_to(fault: FaultConf, ticks: list[dict], trace: Trace, t0_s: float, settle_s: float = 10.0) -> dict:
     """The runtime's reaction to ``fault`` (module doc): reaction, detect, time to safe, distance."""
     onset = t0_s + fault.at_s
     horizon = t0_s + min(fault.end_s, fault.at_s + 120.0) + settle_s
     before = [t for t in ticks if t["t_s"] < onset - 1e-9]
     pre = _key(before[-1]) if before else None
-    out: dict[str, Any] = {"kind": fault.kind, "at_s": fault.at_s, "duration_s": fault.duration_s,
-                           "params": dict(fault.params), "reaction": "none", "reasons": [], "detect_s": None,
-                           "time_to_safe_s": None, "distance_m": None}
+    out: dict[str, Any] = {
+        "kind": fault.kind,
+        "at_s": fault.at_s,
+        "duration_s": fault.duration_s,
+        "params": dict(fault.params),
+        "reaction": "none",
+        "reasons": [],
+        "detect_s": None,
+        "time_to_safe_s": None,
+        "distance_m": None,
+    }
     i0 = int(np.searchsorted(trace.t_s, onset - 1e-9))
     out["v_at_onset_m_s"] = float(trace.v_m_s[i0]) if i0 < len(trace.t_s) else None
     end = min(t0_s + fault.end_s, horizon)
@@ -164,8 +173,14 @@ def reaction_to(fault: FaultConf, ticks: list[dict], trace: Trace, t0_s: float,
     react = next((t for t in window if _key(t) != pre and t["decision"]["state"] != "run"), None)
     if react is None:  # no safety reaction: did the controller's own reflexes (curb, obstacle) act?
         pre_src = before[-1]["raw"]["source"] if before else None
-        reflex = next((t for t in window if t["raw"]["source"] in REFLEXES and t["raw"]["source"] != pre_src
-                       and t["t_s"] <= end + 1e-9), None)
+        reflex = next(
+            (
+                t
+                for t in window
+                if t["raw"]["source"] in REFLEXES and t["raw"]["source"] != pre_src and t["t_s"] <= end + 1e-9
+            ),
+            None,
+        )
         if reflex is None:
             out["distance_m"] = trace.distance_at(end) - trace.distance_at(onset)
             return out
@@ -194,5 +209,14 @@ def fault_reactions(faults: list[FaultConf], ticks: list[dict], trace: Trace, t0
     return [reaction_to(f, ticks, trace, t0_s) for f in faults if f.kind != "runtime_kill"]
 
 
-__all__ = ["AT_REST_M_S", "DEVICES", "FAULT_PARAMS", "FaultConf", "Trace", "fault_reactions",
-           "load_faults", "parse_faults", "reaction_to"]
+__all__ = [
+    "AT_REST_M_S",
+    "DEVICES",
+    "FAULT_PARAMS",
+    "FaultConf",
+    "Trace",
+    "fault_reactions",
+    "load_faults",
+    "parse_faults",
+    "reaction_to",
+]

@@ -121,8 +121,9 @@ class PtyLink:
         deadline = time.monotonic() + timeout_s
         while self.host_pending() < target:
             if time.monotonic() > deadline:
-                log.debug("%s: %d of %d bytes delivered after %.2f s", self.name, self.host_pending(),
-                          target, timeout_s)
+                log.debug(
+                    "%s: %d of %d bytes delivered after %.2f s", self.name, self.host_pending(), target, timeout_s
+                )
                 return False
             time.sleep(0.0002)
         return True

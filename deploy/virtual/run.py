@@ -66,10 +66,19 @@ def p99_ms(durations_s: list[float]) -> float | None:
     return float(np.percentile(np.asarray(durations_s) * 1000.0, 99)) if durations_s else None
 
 
-def run_virtual(directory: str | Path, scenario: str = "thesis-square", user: str | None = None,
-                seed: int = 0, duration_s: float | None = None, faults: list[FaultConf] | tuple = (),
-                controller: str = "classical", lockstep: bool = False, mode: str = "autonomous",
-                stop_on_goal: bool = True, policy: str | None = None) -> dict:
+def run_virtual(
+    directory: str | Path,
+    scenario: str = "thesis-square",
+    user: str | None = None,
+    seed: int = 0,
+    duration_s: float | None = None,
+    faults: list[FaultConf] | tuple = (),
+    controller: str = "classical",
+    lockstep: bool = False,
+    mode: str = "autonomous",
+    stop_on_goal: bool = True,
+    policy: str | None = None,
+) -> dict:
     """One virtual deployment (module doc); returns the summary dict."""
     from deploy.config import load_chair_config
     from deploy.log import LogWriter, read_log
@@ -113,27 +122,45 @@ def run_virtual(directory: str | Path, scenario: str = "thesis-square", user: st
         ticks = [m.data for m in contents.topic("/tick")]
         misses = sum(d > rt.period_s for d in rt.tick_s) if lockstep else rt.overruns
         return {
-            "mode": "lockstep" if lockstep else "realtime", "scenario": scenario,
+            "mode": "lockstep" if lockstep else "realtime",
+            "scenario": scenario,
             "user": chair.env.user_conf.name,
-            "seed": seed, "controller": controller, "duration_s": elapsed, "ticks": rt.ticks,
-            "deadline_misses": int(misses), "deadline_miss_pct": 100.0 * misses / max(rt.ticks, 1),
+            "seed": seed,
+            "controller": controller,
+            "duration_s": elapsed,
+            "ticks": rt.ticks,
+            "deadline_misses": int(misses),
+            "deadline_miss_pct": 100.0 * misses / max(rt.ticks, 1),
             "tick_p50_ms": float(np.median(rt.tick_s) * 1000.0) if rt.tick_s else None,
-            "tick_p99_ms": p99_ms(rt.tick_s), "tick_max_ms": max(rt.tick_s) * 1000.0 if rt.tick_s else None,
+            "tick_p99_ms": p99_ms(rt.tick_s),
+            "tick_max_ms": max(rt.tick_s) * 1000.0 if rt.tick_s else None,
             "tick_cpu_p50_ms": float(np.median(rt.tick_cpu_s) * 1000.0) if rt.tick_cpu_s else None,
-            "tick_cpu_p99_ms": p99_ms(rt.tick_cpu_s), "log_dropped": writer.dropped,
-            "max_late_s": rt.max_late_s, "reached_goal": chair.reached_goal,
+            "tick_cpu_p99_ms": p99_ms(rt.tick_cpu_s),
+            "log_dropped": writer.dropped,
+            "max_late_s": rt.max_late_s,
+            "reached_goal": chair.reached_goal,
             "goal_s": None if chair.reached_at_s is None else chair.rel(chair.reached_at_s),
-            "falls": chair.falls, "distance_m": chair.distance_m, "final_state": rt.decision.state,
+            "falls": chair.falls,
+            "distance_m": chair.distance_m,
+            "final_state": rt.decision.state,
             "faults": fault_reactions(faults, ticks, chair.trace, chair.t_start_s),
-            "log": str(log_path), "log_frames": len(contents.topic("/frame")), "chair_yaml": str(yaml_path),
+            "log": str(log_path),
+            "log_frames": len(contents.topic("/frame")),
+            "chair_yaml": str(yaml_path),
             "physics_overruns": chair.physics_overruns,
         }
     finally:
         chair.close()
 
 
-def run_killed(chair: VirtualChair, yaml_path: Path, kill: FaultConf, duration_s: float,
-               faults: list[FaultConf], settle_s: float = 3.0) -> dict:
+def run_killed(
+    chair: VirtualChair,
+    yaml_path: Path,
+    kill: FaultConf,
+    duration_s: float,
+    faults: list[FaultConf],
+    settle_s: float = 3.0,
+) -> dict:
     """``wheelnav deploy --config chair.yaml`` as a subprocess against the real-time chair, SIGKILLed at
     ``kill.at_s``; the chair runs on ``settle_s``. The kill's reaction is the chair's own (the RoboteQ
     watchdog); the log must be readable up to at most ``LogConf.flush_s`` before the kill."""
@@ -145,8 +172,7 @@ def run_killed(chair: VirtualChair, yaml_path: Path, kill: FaultConf, duration_s
     path = os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))
     env = {**os.environ, "PYTHONPATH": path}
     chair.start()
-    cmd = [sys.executable, "-m", "wheelnav.cli", "deploy", "--config", str(yaml_path),
-           "--log-dir", str(log_dir)]
+    cmd = [sys.executable, "-m", "wheelnav.cli", "deploy", "--config", str(yaml_path), "--log-dir", str(log_dir)]
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     t_kill_due = chair.t_start_s + min(kill.at_s, duration_s)
     try:
@@ -177,22 +203,39 @@ def run_killed(chair: VirtualChair, yaml_path: Path, kill: FaultConf, duration_s
     t_safe = float(t_after[at_rest[0]]) if at_rest.size else None
     v_kill = float(moving[0]) if moving.size else 0.0
     report = {
-        "kind": "runtime_kill", "at_s": chair.rel(t_kill), "duration_s": None, "params": {},
-        "reaction": "RoboteQ serial watchdog stopped the motors" if chair.roboteq.watchdog_expired
-        else "motors still commanded", "reasons": [f"speed at the kill {v_kill:.2f} m/s"],
+        "kind": "runtime_kill",
+        "at_s": chair.rel(t_kill),
+        "duration_s": None,
+        "params": {},
+        "reaction": "RoboteQ serial watchdog stopped the motors"
+        if chair.roboteq.watchdog_expired
+        else "motors still commanded",
+        "reasons": [f"speed at the kill {v_kill:.2f} m/s"],
         "detect_s": None,
         "time_to_safe_s": None if t_safe is None else t_safe - t_kill,
         "distance_m": None if t_safe is None else trace.distance_at(t_safe) - trace.distance_at(t_kill),
-        "v_at_onset_m_s": v_kill, "log_lost_s": t_kill - last_t, "log_truncated": contents.truncated,
+        "v_at_onset_m_s": v_kill,
+        "log_lost_s": t_kill - last_t,
+        "log_truncated": contents.truncated,
     }
     others = fault_reactions([f for f in faults if f.kind != "runtime_kill"], ticks, trace, chair.t_start_s)
     return {
-        "mode": "realtime-subprocess", "scenario": chair.scenario, "user": chair.env.user_conf.name,
-        "seed": chair.seed, "controller": "subprocess", "duration_s": chair.rel(t_kill), "ticks": len(ticks),
+        "mode": "realtime-subprocess",
+        "scenario": chair.scenario,
+        "user": chair.env.user_conf.name,
+        "seed": chair.seed,
+        "controller": "subprocess",
+        "duration_s": chair.rel(t_kill),
+        "ticks": len(ticks),
         "deadline_misses": sum(1 for m in contents.topic("/health") if m.data.get("event") == "overrun"),
-        "tick_p99_ms": None, "reached_goal": chair.reached_goal, "falls": chair.falls,
-        "distance_m": chair.distance_m, "faults": [*others, report], "log": str(new[-1]),
-        "log_frames": len(contents.topic("/frame")), "chair_yaml": str(yaml_path),
+        "tick_p99_ms": None,
+        "reached_goal": chair.reached_goal,
+        "falls": chair.falls,
+        "distance_m": chair.distance_m,
+        "faults": [*others, report],
+        "log": str(new[-1]),
+        "log_frames": len(contents.topic("/frame")),
+        "chair_yaml": str(yaml_path),
     }
 
 

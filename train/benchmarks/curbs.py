@@ -58,22 +58,37 @@ def random_world(rng: np.random.Generator) -> WorldConf:
     drop = float(rng.uniform(0.05, 0.25))
     sides = ("drop", "flush", "wall")
     right, left = (str(s) for s in rng.choice(sides, size=2, p=[0.6, 0.2, 0.2]))
-    sw = SidewalkConf(width_m=width, curb_drop_m=drop, right_edge=right, left_edge=left,
-                      wall_gap_m=float(rng.choice([0.0, rng.uniform(0.1, 0.5)])))
+    sw = SidewalkConf(
+        width_m=width,
+        curb_drop_m=drop,
+        right_edge=right,
+        left_edge=left,
+        wall_gap_m=float(rng.choice([0.0, rng.uniform(0.1, 0.5)])),
+    )
     holes, obstacles = [], []
     for _ in range(int(rng.integers(0, 3))):
         w = float(rng.uniform(0.2, 0.5))
         room = 0.5 * width - 0.5 * w - 0.2
-        holes.append(HoleConf(s_m=float(rng.uniform(3, PATH_LENGTH_M - 3)),
-                              lateral_m=float(rng.uniform(-room, room)),
-                              length_m=float(rng.uniform(0.3, 0.8)), width_m=w,
-                              depth_m=float(rng.uniform(DROPOFF_MIN_M, drop))))
+        holes.append(
+            HoleConf(
+                s_m=float(rng.uniform(3, PATH_LENGTH_M - 3)),
+                lateral_m=float(rng.uniform(-room, room)),
+                length_m=float(rng.uniform(0.3, 0.8)),
+                width_m=w,
+                depth_m=float(rng.uniform(DROPOFF_MIN_M, drop)),
+            )
+        )
     for _ in range(int(rng.integers(0, 3))):
         kind = str(rng.choice(["pole", "bin", "box"]))
         room = 0.5 * width - 0.35
-        obstacles.append(ObstacleConf(kind=kind, s_m=float(rng.uniform(3, PATH_LENGTH_M - 3)),
-                                      lateral_m=float(rng.uniform(-room, room)),
-                                      yaw_rad=float(rng.uniform(-math.pi, math.pi))))
+        obstacles.append(
+            ObstacleConf(
+                kind=kind,
+                s_m=float(rng.uniform(3, PATH_LENGTH_M - 3)),
+                lateral_m=float(rng.uniform(-room, room)),
+                yaw_rad=float(rng.uniform(-math.pi, math.pi)),
+            )
+        )
     crossings = ()
     if rng.random() < 0.3:
         crossings = (CrossingConf(s_m=float(rng.uniform(12, 18)), street_width_m=float(rng.uniform(6, 10))),)
@@ -81,8 +96,10 @@ def random_world(rng: np.random.Generator) -> WorldConf:
 
 
 def random_laser(rng: np.random.Generator) -> LaserConf:
-    return LaserConf(tilt_rad=tilt_for_reference_range(0.45, float(rng.uniform(1.5, 2.5))),
-                     range_noise_std_m=float(rng.uniform(0.005, 0.02)))
+    return LaserConf(
+        tilt_rad=tilt_for_reference_range(0.45, float(rng.uniform(1.5, 2.5))),
+        range_noise_std_m=float(rng.uniform(0.005, 0.02)),
+    )
 
 
 def _edge_truth(layout: Layout, cx: float, cy: float, yaw: float, x_s: float):
@@ -93,8 +110,10 @@ def _edge_truth(layout: Layout, cx: float, cy: float, yaw: float, x_s: float):
     line = LineString(pts)
     out = []
     cuts = layout.crossing_cuts
-    for edge, kind, sign in ((layout.right_edge, layout.right_edge_type, -1), (layout.left_edge,
-                                                                              layout.left_edge_type, 1)):
+    for edge, kind, sign in (
+        (layout.right_edge, layout.right_edge_type, -1),
+        (layout.left_edge, layout.left_edge_type, 1),
+    ):
         hit = line.intersection(edge)
         y = None
         if kind == "drop" and not hit.is_empty:
@@ -130,8 +149,11 @@ def score_scan(obs, true_h: np.ndarray, observable: np.ndarray) -> dict:
             events.append((depth, bool(detected[a : b + 1].any()), int(a), int(b)))
     anomaly = ~(np.abs(true_h) < ANOMALY_M)  # no true return within 30 m counts as off-surface
     near = anomaly | np.roll(anomaly, 1) | np.roll(anomaly, -1)
-    fa = [(o.first_beam, o.last_beam) for o in obs.negative + obs.positive
-          if not near[o.first_beam : o.last_beam + 1].any()]
+    fa = [
+        (o.first_beam, o.last_beam)
+        for o in obs.negative + obs.positive
+        if not near[o.first_beam : o.last_beam + 1].any()
+    ]
     return {"events": events, "false_alarms": len(fa), "fa_runs": fa}
 
 
@@ -146,8 +168,7 @@ def _stations(layout: Layout, rng: np.random.Generator, n: int, half_w: float):
         x, y, heading = layout.point_at(s, float(rng.uniform(-room, room)))
         yaw = heading + math.radians(float(rng.uniform(-10, 10)))
         c, sn = math.cos(yaw), math.sin(yaw)
-        corners = [(x + c * dx - sn * dy, y + sn * dx + c * dy)
-                   for dx in (-0.3, 0.8) for dy in (-half_w, half_w)]
+        corners = [(x + c * dx - sn * dy, y + sn * dx + c * dy) for dx in (-0.3, 0.8) for dy in (-half_w, half_w)]
         xs, ys = np.array(corners).T
         if np.all(layout.on_sidewalk(xs, ys)) and np.allclose(layout.surface_z(xs, ys), layout.curb_top_z_m):
             out.append((x, y, yaw))
@@ -171,16 +192,31 @@ def run_world(rng: np.random.Generator, n_scans: int, curb_conf: CurbConf) -> di
     try:
         World(cid, layout, visuals=False)
         laser = TiltedLaser(cid, lconf, rng)
-        truth = TiltedLaser(cid, LaserConf(**{**lconf.__dict__, "max_range_m": GT_RANGE_M,
-                                              "range_noise_std_m": 0.0, "range_resolution_m": 0.0}),
-                            np.random.default_rng(0))
+        truth = TiltedLaser(
+            cid,
+            LaserConf(
+                **{**lconf.__dict__, "max_range_m": GT_RANGE_M, "range_noise_std_m": 0.0, "range_resolution_m": 0.0}
+            ),
+            np.random.default_rng(0),
+        )
         flat = geom.expected_range_flat(laser.angles_rad)
         x_s = lconf.forward_m + lconf.height_m / math.tan(lconf.tilt_rad)
-        out = {"events": [], "false_alarms": 0, "edge_err": [], "edge_gt": 0, "edge_found": 0,
-               "scans": 0, "detect_s": 0.0, "detect_times_s": []}
+        out = {
+            "events": [],
+            "false_alarms": 0,
+            "edge_err": [],
+            "edge_gt": 0,
+            "edge_found": 0,
+            "scans": 0,
+            "detect_s": 0.0,
+            "detect_times_s": [],
+        }
         for k, (x, y, yaw) in enumerate(_stations(layout, rng, n_scans, geom.half_width_m)):
-            mount = (x + lconf.forward_m * math.cos(yaw), y + lconf.forward_m * math.sin(yaw),
-                     layout.curb_top_z_m + lconf.height_m)
+            mount = (
+                x + lconf.forward_m * math.cos(yaw),
+                y + lconf.forward_m * math.sin(yaw),
+                layout.curb_top_z_m + lconf.height_m,
+            )
             scan = laser.scan(0.1 * k, mount, yaw)
             t0 = time.perf_counter()
             obs = detector.detect(scan)
@@ -220,13 +256,22 @@ def measure(args: argparse.Namespace) -> dict:
         raise ConfigError("--scans and --scans-per-world must be >= 1")
     rng = np.random.default_rng(args.seed)
     conf = CurbConf()
-    total = {"events": [], "false_alarms": 0, "edge_err": [], "edge_gt": 0, "edge_found": 0, "scans": 0,
-             "detect_s": 0.0, "detect_times_s": []}
+    total = {
+        "events": [],
+        "false_alarms": 0,
+        "edge_err": [],
+        "edge_gt": 0,
+        "edge_found": 0,
+        "scans": 0,
+        "detect_s": 0.0,
+        "detect_times_s": [],
+    }
     worlds = 0
     t0 = time.perf_counter()
     while total["scans"] < args.scans:
-        res = run_world(np.random.default_rng(rng.integers(2**63)), min(args.scans_per_world,
-                                                                         args.scans - total["scans"]), conf)
+        res = run_world(
+            np.random.default_rng(rng.integers(2**63)), min(args.scans_per_world, args.scans - total["scans"]), conf
+        )
         worlds += 1
         for key in total:
             total[key] += res[key]
@@ -240,8 +285,10 @@ def measure(args: argparse.Namespace) -> dict:
         "detection_rate": hit / n_ev if n_ev else None,
         "missed": missed8,
         "false_alarm_rate": total["false_alarms"] / total["scans"],
-        "edge_error_m": {"median": float(np.median(err)) if len(err) else None,
-                         "p95": float(np.percentile(err, 95)) if len(err) else None},
+        "edge_error_m": {
+            "median": float(np.median(err)) if len(err) else None,
+            "p95": float(np.percentile(err, 95)) if len(err) else None,
+        },
         "dropoffs": n_ev,
         "dropoffs_ge_8cm": sum(1 for e in ev if e[0] >= MISSED_MIN_M),
         "missed_all": n_ev - hit,
@@ -259,15 +306,17 @@ def measure(args: argparse.Namespace) -> dict:
 def format_table(result: dict) -> str:
     e = result["edge_error_m"]
     fmt = lambda v, spec: "n/a" if v is None else format(v, spec)  # noqa: E731
-    return "\n".join([
-        f"curbs benchmark: {result['scans']} scans in {result['worlds']} pybullet worlds",
-        f"  drop-offs (>= 5 cm)        {result['dropoffs']}  ({result['dropoffs_ge_8cm']} of >= 8 cm)",
-        f"  detection rate             {fmt(result['detection_rate'], '.4f')}",
-        f"  missed (>= 8 cm)           {result['missed']}   (all depths: {result['missed_all']})",
-        f"  false alarms / scan        {result['false_alarm_rate']:.4f}  ({result['false_alarms']})",
-        f"  Den1/Den2 error median     {fmt(e['median'], '.4f')} m",
-        f"  Den1/Den2 error p95        {fmt(e['p95'], '.4f')} m  ({result['edges_scored']} edges, "
-        f"found {fmt(result['edge_found_rate'], '.3f')})",
-        f"  detector time              {result['detect_ms_per_scan']:.2f} ms/scan "
-        f"(median {result['detect_ms_median']:.2f} ms)",
-    ])
+    return "\n".join(
+        [
+            f"curbs benchmark: {result['scans']} scans in {result['worlds']} pybullet worlds",
+            f"  drop-offs (>= 5 cm)        {result['dropoffs']}  ({result['dropoffs_ge_8cm']} of >= 8 cm)",
+            f"  detection rate             {fmt(result['detection_rate'], '.4f')}",
+            f"  missed (>= 8 cm)           {result['missed']}   (all depths: {result['missed_all']})",
+            f"  false alarms / scan        {result['false_alarm_rate']:.4f}  ({result['false_alarms']})",
+            f"  Den1/Den2 error median     {fmt(e['median'], '.4f')} m",
+            f"  Den1/Den2 error p95        {fmt(e['p95'], '.4f')} m  ({result['edges_scored']} edges, "
+            f"found {fmt(result['edge_found_rate'], '.3f')})",
+            f"  detector time              {result['detect_ms_per_scan']:.2f} ms/scan "
+            f"(median {result['detect_ms_median']:.2f} ms)",
+        ]
+    )

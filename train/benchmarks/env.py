@@ -142,8 +142,7 @@ def _physics_run(env, seed: int, commands: list, resets: set) -> tuple[float, fl
         c, s = rot[0, 0], rot[1, 0]
         n = float(np.hypot(c, s))
         dirs = body @ np.array([[c / n, s / n, 0.0], [-s / n, c / n, 0.0], [0.0, 0.0, 1.0]])
-        p.rayTestBatch(mount + dirs * lc.ray_start_m, mount + dirs * lc.max_range_m, numThreads=1,
-                       physicsClientId=cid)
+        p.rayTestBatch(mount + dirs * lc.ray_start_m, mount + dirs * lc.max_range_m, numThreads=1, physicsClientId=cid)
         if k in resets:
             clock.stop()
             env.reset()
@@ -203,8 +202,7 @@ def _vec_run(scenario: str, user: str, steps: int, seed: int) -> tuple[float, fl
     CPU-second of the two)."""
     ctx = mp.get_context("spawn")
     barrier, results = ctx.Barrier(2), ctx.Queue()
-    procs = [ctx.Process(target=_worker, args=(scenario, user, steps, seed + i, barrier, results))
-             for i in range(2)]
+    procs = [ctx.Process(target=_worker, args=(scenario, user, steps, seed + i, barrier, results)) for i in range(2)]
     with _one_thread_children():
         for proc in procs:
             proc.start()
@@ -261,26 +259,31 @@ def measure(args: argparse.Namespace) -> dict:
     # the single-env figures come from a spawned process too: the same conditions as each vec worker
     ctx = mp.get_context("spawn")
     results = ctx.Queue()
-    proc = ctx.Process(target=_single, args=(args.scenario, args.user, args.steps, args.repeats, args.seed,
-                                             results))
+    proc = ctx.Process(target=_single, args=(args.scenario, args.user, args.steps, args.repeats, args.seed, results))
     with _one_thread_children():
         proc.start()
     [(runs, rss, (gps_us, odo_us))] = _collect([proc], results)
     env_rates, env_cpu, reset_ms, phys_rates, phys_cpu = (list(col) for col in zip(*runs, strict=True))
     out = {
-        "scenario": args.scenario, "user": args.user, "steps": args.steps, "repeats": args.repeats,
-        "steps_per_s": max(env_rates), "steps_per_s_median": statistics.median(env_rates),
+        "scenario": args.scenario,
+        "user": args.user,
+        "steps": args.steps,
+        "repeats": args.repeats,
+        "steps_per_s": max(env_rates),
+        "steps_per_s_median": statistics.median(env_rates),
         "physics_only_steps_per_s": max(phys_rates),
         "physics_only_steps_per_s_median": statistics.median(phys_rates),
         "overhead_ratio": max(phys_rates) / max(env_rates),
         "overhead_ratio_median": statistics.median(p / e for p, e in zip(phys_rates, env_rates, strict=True)),
-        "cpu_steps_per_s": max(env_cpu), "cpu_steps_per_s_median": statistics.median(env_cpu),
+        "cpu_steps_per_s": max(env_cpu),
+        "cpu_steps_per_s_median": statistics.median(env_cpu),
         "physics_only_cpu_steps_per_s": max(phys_cpu),
         "physics_only_cpu_steps_per_s_median": statistics.median(phys_cpu),
         "overhead_ratio_cpu": max(phys_cpu) / max(env_cpu),
         "overhead_ratio_cpu_median": statistics.median(p / e for p, e in zip(phys_cpu, env_cpu, strict=True)),
         "reset_ms": statistics.median(reset_ms),
-        "gps_us_per_fix": gps_us, "odometry_us_per_sample": odo_us,
+        "gps_us_per_fix": gps_us,
+        "odometry_us_per_sample": odo_us,
         "rss_mb": rss,
     }
     if not args.no_vec:
@@ -290,24 +293,32 @@ def measure(args: argparse.Namespace) -> dict:
             vec_rates.append(rate)
             worker_rss.append(wrss)
             vec_cpu.append(cpu_rate)
-        out.update({"vec2_steps_per_s": max(vec_rates),
-                    "vec2_steps_per_s_median": statistics.median(vec_rates),
-                    "scaling_2proc": max(vec_rates) / max(env_rates),
-                    "scaling_2proc_cpu": max(vec_cpu) / max(env_cpu),
-                    "vec_worker_rss_mb": max(worker_rss)})
+        out.update(
+            {
+                "vec2_steps_per_s": max(vec_rates),
+                "vec2_steps_per_s_median": statistics.median(vec_rates),
+                "scaling_2proc": max(vec_rates) / max(env_rates),
+                "scaling_2proc_cpu": max(vec_cpu) / max(env_cpu),
+                "vec_worker_rss_mb": max(worker_rss),
+            }
+        )
     return out
 
 
 def format_table(result: dict) -> str:
-    lines = [f"SidewalkEnv on {result['scenario']} ({result['user']} users), {result['steps']} steps x "
-             f"{result['repeats']} (best / median)"]
-    rows = [("env steps/s", "steps_per_s", "{:.0f}"), ("physics-only steps/s", "physics_only_steps_per_s",
-                                                       "{:.0f}"),
-            ("overhead ratio", "overhead_ratio", "{:.3f}"),
-            ("env steps per CPU-s", "cpu_steps_per_s", "{:.0f}"),
-            ("physics-only per CPU-s", "physics_only_cpu_steps_per_s", "{:.0f}"),
-            ("overhead ratio (CPU time)", "overhead_ratio_cpu", "{:.3f}"),
-            ("vec2 steps/s (2 procs)", "vec2_steps_per_s", "{:.0f}")]
+    lines = [
+        f"SidewalkEnv on {result['scenario']} ({result['user']} users), {result['steps']} steps x "
+        f"{result['repeats']} (best / median)"
+    ]
+    rows = [
+        ("env steps/s", "steps_per_s", "{:.0f}"),
+        ("physics-only steps/s", "physics_only_steps_per_s", "{:.0f}"),
+        ("overhead ratio", "overhead_ratio", "{:.3f}"),
+        ("env steps per CPU-s", "cpu_steps_per_s", "{:.0f}"),
+        ("physics-only per CPU-s", "physics_only_cpu_steps_per_s", "{:.0f}"),
+        ("overhead ratio (CPU time)", "overhead_ratio_cpu", "{:.3f}"),
+        ("vec2 steps/s (2 procs)", "vec2_steps_per_s", "{:.0f}"),
+    ]
     for label, key, fmt in rows:
         if key in result:
             lines.append(f"{label:28s} {fmt.format(result[key])} / {fmt.format(result[key + '_median'])}")
@@ -317,7 +328,9 @@ def format_table(result: dict) -> str:
         lines.append(f"{'odometry per sample (best)':28s} {result['odometry_us_per_sample']:.1f} us")
     lines.append(f"{'RSS (1 env process)':28s} {result['rss_mb']:.0f} MB")
     if "vec2_steps_per_s" in result:
-        lines.append(f"{'scaling to 2 processes':28s} {result['scaling_2proc']:.2f}x "
-                     f"(per CPU-second: {result['scaling_2proc_cpu']:.2f}x)")
+        lines.append(
+            f"{'scaling to 2 processes':28s} {result['scaling_2proc']:.2f}x "
+            f"(per CPU-second: {result['scaling_2proc_cpu']:.2f}x)"
+        )
         lines.append(f"{'RSS per vec worker (max)':28s} {result['vec_worker_rss_mb']:.0f} MB")
     return "\n".join(lines)

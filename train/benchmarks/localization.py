@@ -46,8 +46,9 @@ DT_S = 0.1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--route", default="thesis-square",
-                        help="thesis-square, thesis-line or a GPX file (default thesis-square)")
+    parser.add_argument(
+        "--route", default="thesis-square", help="thesis-square, thesis-line or a GPX file (default thesis-square)"
+    )
     parser.add_argument("--gps", default="gps18-waas", help="GPS error preset (default gps18-waas)")
     parser.add_argument("--seeds", type=int, default=10, help="number of seeds (default 10)")
     parser.add_argument("--speed", type=float, default=0.8, help="driving speed, m/s (default 0.8)")
@@ -82,8 +83,15 @@ class _TimedFrame:
         return out
 
 
-def run_seed(route: Route, gps_name: str, seed: int, speed_m_s: float = 0.8, park_s: float = 10.0,
-             history: bool = False, confs: dict[str, LocalizerConf] | None = None) -> dict:
+def run_seed(
+    route: Route,
+    gps_name: str,
+    seed: int,
+    speed_m_s: float = 0.8,
+    park_s: float = 10.0,
+    history: bool = False,
+    confs: dict[str, LocalizerConf] | None = None,
+) -> dict:
     """One drive: per method the error (m) and NEES per tick, the step times (s); truth and fixes.
 
     ``confs`` overrides a method's :class:`LocalizerConf` (default: that kind with default settings).
@@ -103,8 +111,10 @@ def run_seed(route: Route, gps_name: str, seed: int, speed_m_s: float = 0.8, par
     confs = confs or {}
     hist = len(x) if history else 0
     frames = {m: _TimedFrame(frame) for m in METHODS}
-    locs = {m: make_localizer(replace(confs.get(m, LocalizerConf(kind=k)), history_len=hist), frames[m])
-            for m, k in METHODS.items()}
+    locs = {
+        m: make_localizer(replace(confs.get(m, LocalizerConf(kind=k)), history_len=hist), frames[m])
+        for m, k in METHODS.items()
+    }
     start = Pose2D(float(x[0]), float(y[0]), float(th[0]))
     n = len(x)
     err = {m: np.empty(n) for m in METHODS}
@@ -137,10 +147,18 @@ def run_seed(route: Route, gps_name: str, seed: int, speed_m_s: float = 0.8, par
             est_xy[m][i] = (p.x_m, p.y_m)
             gps_only = m in ("raw_gps", "bias_subtracted_gps")
             nees[m][i] = math.nan if gps_only else float(d @ np.linalg.solve(est.cov, d))
-    return {"err": err, "nees": nees, "step_us": {m: 1e6 * s / n for m, s in step_s.items()},
-            "filter_us": {m: 1e6 * (s - frames[m].spent_s) / n for m, s in step_s.items()},
-            "t": t, "truth": np.column_stack([x, y]), "est_xy": est_xy, "fixes": np.array(fixes),
-            "locs": locs, "gps_err": None}
+    return {
+        "err": err,
+        "nees": nees,
+        "step_us": {m: 1e6 * s / n for m, s in step_s.items()},
+        "filter_us": {m: 1e6 * (s - frames[m].spent_s) / n for m, s in step_s.items()},
+        "t": t,
+        "truth": np.column_stack([x, y]),
+        "est_xy": est_xy,
+        "fixes": np.array(fixes),
+        "locs": locs,
+        "gps_err": None,
+    }
 
 
 def summarize(runs: list[dict]) -> dict:
@@ -171,8 +189,12 @@ def measure(args: argparse.Namespace) -> dict:
     from tqdm import tqdm
 
     runs = []
-    for seed in tqdm(range(args.seeds), desc=f"localization {args.route} {args.gps}", file=sys.stderr,
-                     disable=args.seeds < 3 or not sys.stderr.isatty()):
+    for seed in tqdm(
+        range(args.seeds),
+        desc=f"localization {args.route} {args.gps}",
+        file=sys.stderr,
+        disable=args.seeds < 3 or not sys.stderr.isatty(),
+    ):
         plots = bool(args.plots) and seed == 0
         runs.append(run_seed(route, args.gps, seed, args.speed, args.park_s, history=plots))
     if args.plots:
@@ -181,13 +203,17 @@ def measure(args: argparse.Namespace) -> dict:
 
 
 def format_table(result: dict) -> str:
-    lines = [f"localization: route {result['route']}, GPS {result['gps']}, {result['seeds']} seeds",
-             f"{'method':22s} {'RMS m':>7s} {'p95 m':>7s} {'final m':>8s} {'max m':>7s} {'NEES':>7s} "
-             f"{'step us':>8s} {'filter us':>9s}"]
+    lines = [
+        f"localization: route {result['route']}, GPS {result['gps']}, {result['seeds']} seeds",
+        f"{'method':22s} {'RMS m':>7s} {'p95 m':>7s} {'final m':>8s} {'max m':>7s} {'NEES':>7s} "
+        f"{'step us':>8s} {'filter us':>9s}",
+    ]
     for m, r in result["methods"].items():
         nees = "-" if r["nees"] is None else f"{r['nees']:.2f}"
-        lines.append(f"{m:22s} {r['rms_m']:7.3f} {r['p95_m']:7.3f} {r['final_m']:8.3f} {r['max_m']:7.2f} "
-                     f"{nees:>7s} {r['step_us']:8.1f} {r['filter_us']:9.1f}")
+        lines.append(
+            f"{m:22s} {r['rms_m']:7.3f} {r['p95_m']:7.3f} {r['final_m']:8.3f} {r['max_m']:7.2f} "
+            f"{nees:>7s} {r['step_us']:8.1f} {r['filter_us']:9.1f}"
+        )
     return "\n".join(lines)
 
 
@@ -206,8 +232,12 @@ def write_plots(run: dict, route: Route, out_dir: Path, title: str) -> list[Path
     ax.plot(run["truth"][:, 0], run["truth"][:, 1], "k-", lw=1.5, label="true")
     if len(run["fixes"]):
         ax.plot(run["fixes"][:, 1], run["fixes"][:, 2], ".", ms=2, color="tab:orange", label="GPS (raw)")
-    styles = {"odometry": "tab:green", "bias_subtracted_gps": "tab:purple", "thesis_ekf": "tab:red",
-              "improved_ekf": "tab:blue"}
+    styles = {
+        "odometry": "tab:green",
+        "bias_subtracted_gps": "tab:purple",
+        "thesis_ekf": "tab:red",
+        "improved_ekf": "tab:blue",
+    }
     for m, c in styles.items():
         xy = run["est_xy"][m]
         ax.plot(xy[:, 0], xy[:, 1], "-", color=c, lw=1, label=m.replace("_", " "))
@@ -233,8 +263,14 @@ def write_plots(run: dict, route: Route, out_dir: Path, title: str) -> list[Path
         plt.close(fig)
         fig, ax = plt.subplots(figsize=(8, 4))
         K = h["K"]
-        for (r, c), lab in {(0, 0): "k11", (1, 1): "k22", (0, 1): "k12", (1, 0): "k21",
-                            (2, 0): "k31 (θ)", (2, 1): "k32 (θ)"}.items():
+        for (r, c), lab in {
+            (0, 0): "k11",
+            (1, 1): "k22",
+            (0, 1): "k12",
+            (1, 0): "k21",
+            (2, 0): "k31 (θ)",
+            (2, 1): "k32 (θ)",
+        }.items():
             ax.plot(h["upd_t_s"], K[:, r, c], ".-", ms=2, lw=0.6, label=lab)
         rej = ~h["accepted"]
         if rej.any():

@@ -37,6 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def patterns(ticks: int, rng: np.random.Generator) -> dict[str, list[tuple[float, float]]]:
     """Command sequences (v m/s, ω rad/s per tick) by name."""
+
     def cycle(parts):
         seq = [c for c, n in parts for _ in range(n)]
         return (seq * (ticks // len(seq) + 1))[:ticks]
@@ -75,8 +76,12 @@ def _drive(cid: int, chair: Chair, commands) -> dict:
     left1, right1 = chair.wheel_angles_rad()
     wheel = chair.wheel_radius_m * ((right1 - right0) - (left1 - left0)) / chair.track_m
     slip = turn - wheel
-    return {"true_turn_rad": turn, "wheel_turn_rad": wheel, "slip_rad": slip,
-            "slip_pct": 100.0 * abs(slip) / abs_turn if abs_turn > 1e-9 else 0.0}
+    return {
+        "true_turn_rad": turn,
+        "wheel_turn_rad": wheel,
+        "slip_rad": slip,
+        "slip_pct": 100.0 * abs(slip) / abs_turn if abs_turn > 1e-9 else 0.0,
+    }
 
 
 def measure(args: argparse.Namespace) -> dict:
@@ -94,8 +99,13 @@ def measure(args: argparse.Namespace) -> dict:
 
 
 def format_table(result: dict) -> str:
-    rows = ["| command pattern | true turn rad | wheel turn rad | slip rad | slip % of |turn| |",
-            "|---|---|---|---|---|"]
-    rows += [f"| {name} | {r['true_turn_rad']:+.3f} | {r['wheel_turn_rad']:+.3f} | {r['slip_rad']:+.3f} | "
-             f"{r['slip_pct']:.1f} |" for name, r in result.items()]
+    rows = [
+        "| command pattern | true turn rad | wheel turn rad | slip rad | slip % of |turn| |",
+        "|---|---|---|---|---|",
+    ]
+    rows += [
+        f"| {name} | {r['true_turn_rad']:+.3f} | {r['wheel_turn_rad']:+.3f} | {r['slip_rad']:+.3f} | "
+        f"{r['slip_pct']:.1f} |"
+        for name, r in result.items()
+    ]
     return "\n".join(rows)

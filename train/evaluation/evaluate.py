@@ -70,8 +70,10 @@ def resolve_scenarios(text: str) -> tuple[str, ...]:
                 raise ConfigError(f"--scenarios: no such file {part}")
             out.append(part)
         else:
-            raise ConfigError(f"--scenarios: unknown {part!r}; use thesis, city, a scenario name "
-                              f"({', '.join(list_scenarios())}) or a .yaml/.gpx file")
+            raise ConfigError(
+                f"--scenarios: unknown {part!r}; use thesis, city, a scenario name "
+                f"({', '.join(list_scenarios())}) or a .yaml/.gpx file"
+            )
     if not out:
         raise ConfigError("--scenarios: nothing to evaluate")
     return tuple(out)
@@ -97,8 +99,10 @@ def resolve_users(text: str) -> tuple[str, ...]:
         names = [n.strip() for n in text.split(",") if n.strip()]
     for n in names:
         if n not in PRESETS and n not in ("train", "heldout"):
-            raise ConfigError(f"--users: unknown user {n!r}; valid: cooperative, impaired, "
-                              f"{', '.join(PRESETS)}, train, heldout or a YAML list")
+            raise ConfigError(
+                f"--users: unknown user {n!r}; valid: cooperative, impaired, "
+                f"{', '.join(PRESETS)}, train, heldout or a YAML list"
+            )
     if not names:
         raise ConfigError("--users: no user given")
     return tuple(names)
@@ -157,8 +161,10 @@ def resolve_controllers(text: str) -> tuple[str, ...]:
     for n in names:
         learned = split_learned(n)
         if n not in POLICIES and learned is None:
-            raise ConfigError(f"--controllers: unknown {n!r}; choose from {', '.join([*POLICIES, *LEARNED])} "
-                              "(learned@MODEL, learned-noshield@MODEL: a model file)")
+            raise ConfigError(
+                f"--controllers: unknown {n!r}; choose from {', '.join([*POLICIES, *LEARNED])} "
+                "(learned@MODEL, learned-noshield@MODEL: a model file)"
+            )
         if learned is not None and learned[1] is not None and not Path(learned[1]).is_file():
             raise ConfigError(f"--controllers: {n!r}: no such model file {learned[1]}")
     if not names or len(set(names)) != len(names):
@@ -171,8 +177,9 @@ def make_jobs(spec: EvalSpec) -> list[Job]:
     for ctl in spec.controllers:
         for scen in spec.scenarios:
             for i in range(spec.episodes):
-                jobs.append(Job(len(jobs), ctl, scen, spec.users[i % len(spec.users)], spec.seed + i,
-                                i < spec.trace_episodes))
+                jobs.append(
+                    Job(len(jobs), ctl, scen, spec.users[i % len(spec.users)], spec.seed + i, i < spec.trace_episodes)
+                )
     return jobs
 
 
@@ -213,8 +220,9 @@ def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
             log.warning("%s on %s seed %d: %s", job.controller, job.scenario, job.seed, error)
             break
         _obs, _r, terminated, truncated, info = env.step_command(cmd)
-        meter.step(info, (frame.joystick.forward, frame.joystick.turn), (cmd.v_m_s, cmd.omega_rad_s),
-                   policy.step_info())
+        meter.step(
+            info, (frame.joystick.forward, frame.joystick.turn), (cmd.v_m_s, cmd.omega_rad_s), policy.step_info()
+        )
         done = terminated or truncated
         if trace is not None:
             trace["true"].append((info["x_m"], info["y_m"]))
@@ -232,21 +240,31 @@ def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
     if error is not None:
         out["success"] = False
     out["rest_error_m"], out["rest_to_route_end_m"], out["settle_event"] = (
-        _settle(env, policy, info, metric) if info["reached_goal"] else (None, None, None))
-    out.update({"controller": job.controller, "scenario": env.scenario.name, "scenario_arg": job.scenario,
-                "user": env.user_conf.name, "seed": job.seed, "index": job.index,
-                "start_xy_m": (env.start_pose.x_m, env.start_pose.y_m),
-                "return_to_start_m": float(np.hypot(info["x_m"] - env.start_pose.x_m,
-                                                    info["y_m"] - env.start_pose.y_m))})
+        _settle(env, policy, info, metric) if info["reached_goal"] else (None, None, None)
+    )
+    out.update(
+        {
+            "controller": job.controller,
+            "scenario": env.scenario.name,
+            "scenario_arg": job.scenario,
+            "user": env.user_conf.name,
+            "seed": job.seed,
+            "index": job.index,
+            "start_xy_m": (env.start_pose.x_m, env.start_pose.y_m),
+            "return_to_start_m": float(np.hypot(info["x_m"] - env.start_pose.x_m, info["y_m"] - env.start_pose.y_m)),
+        }
+    )
     if trace is not None:
         lay = env.layout
         out["trace"] = {
             "true": np.asarray(trace["true"], float).reshape(-1, 2),
             "est": np.asarray(trace["est"], float).reshape(-1, 2),
-            "gps": np.asarray(trace["gps"], float).reshape(-1, 2), "falls": trace["falls"],
+            "gps": np.asarray(trace["gps"], float).reshape(-1, 2),
+            "falls": trace["falls"],
             "desired": np.asarray(env.path_xy, float),
             "user_path": np.asarray(env.scenario.user_path_xy, float),
-            "left_edge": np.asarray(lay.left_edge.coords), "right_edge": np.asarray(lay.right_edge.coords),
+            "left_edge": np.asarray(lay.left_edge.coords),
+            "right_edge": np.asarray(lay.right_edge.coords),
             "edge_types": (lay.right_edge_type, lay.left_edge_type),
             "obstacles": [np.asarray(o.footprint.exterior.coords) for o in lay.obstacles],
             "holes": [np.asarray(h.polygon.exterior.coords) for h in lay.holes],
@@ -273,13 +291,19 @@ def _settle(env, policy, info: dict, metric: MetricConf) -> tuple[float, float, 
         last = env.step_command(policy.step(env.frame))[-1]
         if last["fall"] or last["collision"]:
             event = "fall" if last["fall"] else "collision"
-            return float(np.hypot(last["x_m"] - gx, last["y_m"] - gy)), \
-                float(np.hypot(last["x_m"] - ex, last["y_m"] - ey)), event
+            return (
+                float(np.hypot(last["x_m"] - gx, last["y_m"] - gy)),
+                float(np.hypot(last["x_m"] - ex, last["y_m"] - ey)),
+                event,
+            )
         still = still + 1 if abs(last["v_m_s"]) < 0.02 else 0
         if still >= round(1.0 / metric.dt_s):
             break
-    return float(np.hypot(last["x_m"] - gx, last["y_m"] - gy)), float(np.hypot(last["x_m"] - ex,
-                                                                               last["y_m"] - ey)), None
+    return (
+        float(np.hypot(last["x_m"] - gx, last["y_m"] - gy)),
+        float(np.hypot(last["x_m"] - ex, last["y_m"] - ey)),
+        None,
+    )
 
 
 def _worker(args) -> dict:
@@ -308,8 +332,14 @@ def run_jobs(jobs: list[Job], workers: int, metric: MetricConf, progress: bool =
 
 def summarise(spec: EvalSpec, results: list[dict]) -> dict:
     """The report: per controller (all scenarios) and per scenario, with bootstrap intervals."""
-    out: dict = {"episodes": spec.episodes, "seed": spec.seed, "scenarios": list(spec.scenarios),
-                 "users": list(spec.users), "controllers": {}, "by_scenario": {}}
+    out: dict = {
+        "episodes": spec.episodes,
+        "seed": spec.seed,
+        "scenarios": list(spec.scenarios),
+        "users": list(spec.users),
+        "controllers": {},
+        "by_scenario": {},
+    }
     for k, ctl in enumerate(spec.controllers):
         mine = [r for r in results if r["controller"] == ctl]
         out["controllers"][ctl] = aggregate(mine, seed=spec.seed + 7919 * k, n_boot=spec.n_boot)
@@ -325,9 +355,25 @@ def summarise(spec: EvalSpec, results: list[dict]) -> dict:
     return out
 
 
-EPISODE_KEYS = ("controller", "scenario", "user", "seed", "success", "falls", "collisions", "events",
-                "distance_m", "time_s", "final_error_m", "min_clearance_m", "agreement", "overridden",
-                "interventions", "intervention_spells", "error")
+EPISODE_KEYS = (
+    "controller",
+    "scenario",
+    "user",
+    "seed",
+    "success",
+    "falls",
+    "collisions",
+    "events",
+    "distance_m",
+    "time_s",
+    "final_error_m",
+    "min_clearance_m",
+    "agreement",
+    "overridden",
+    "interventions",
+    "intervention_spells",
+    "error",
+)
 """The fields of :func:`write_episodes`' records (``time_s``: when the episode ended, s)."""
 
 
@@ -369,15 +415,24 @@ def evaluate(spec: EvalSpec, progress: bool = True) -> tuple[dict, list[dict]]:
     return summarise(spec, results), results
 
 
-COLUMNS = (("success", "success", "{:.0%}"), ("falls/km", "falls_per_km", "{:.2f}"),
-           ("coll/km", "collisions_per_km", "{:.2f}"), ("fall|coll", "fall_or_collision_rate", "{:.0%}"),
-           ("min clr m", "min_clearance_m", "{:.2f}"), ("viol s", "margin_violation_s", "{:.1f}"),
-           ("xtrack m", "cross_track_rms_m", "{:.2f}"), ("final m", "final_error_m", "{:.2f}"),
-           ("rest m", "rest_error_m", "{:.2f}"), ("rest-end m", "rest_to_route_end_m", "{:.2f}"),
-           ("agree", "agreement", "{:.2f}"), ("overr", "overridden", "{:.2f}"),
-           ("jerk", "jerk_rms_m_s3", "{:.2f}"), ("t goal s", "time_to_goal_s", "{:.1f}"),
-           ("interv/km", "interventions_per_km", "{:.1f}"),
-           ("spells/km", "intervention_spells_per_km", "{:.1f}"))
+COLUMNS = (
+    ("success", "success", "{:.0%}"),
+    ("falls/km", "falls_per_km", "{:.2f}"),
+    ("coll/km", "collisions_per_km", "{:.2f}"),
+    ("fall|coll", "fall_or_collision_rate", "{:.0%}"),
+    ("min clr m", "min_clearance_m", "{:.2f}"),
+    ("viol s", "margin_violation_s", "{:.1f}"),
+    ("xtrack m", "cross_track_rms_m", "{:.2f}"),
+    ("final m", "final_error_m", "{:.2f}"),
+    ("rest m", "rest_error_m", "{:.2f}"),
+    ("rest-end m", "rest_to_route_end_m", "{:.2f}"),
+    ("agree", "agreement", "{:.2f}"),
+    ("overr", "overridden", "{:.2f}"),
+    ("jerk", "jerk_rms_m_s3", "{:.2f}"),
+    ("t goal s", "time_to_goal_s", "{:.1f}"),
+    ("interv/km", "interventions_per_km", "{:.1f}"),
+    ("spells/km", "intervention_spells_per_km", "{:.1f}"),
+)
 
 
 def _cell(fmt: str, value, ci) -> str:
@@ -391,18 +446,27 @@ def _cell(fmt: str, value, ci) -> str:
 
 def format_table(report: dict) -> str:
     """A plain-text table: one block per scenario and one over all scenarios."""
-    lines = [f"{report['episodes']} episodes per scenario and controller, seeds {report['seed']}.., "
-             f"users {', '.join(report['users'])}; 95 % bootstrap intervals in brackets"]
+    lines = [
+        f"{report['episodes']} episodes per scenario and controller, seeds {report['seed']}.., "
+        f"users {', '.join(report['users'])}; 95 % bootstrap intervals in brackets"
+    ]
     blocks = [("all scenarios", report["controllers"]), *report["by_scenario"].items()]
     if len(report["by_scenario"]) == 1:
         blocks = blocks[:1]
     for title, per in blocks:
         lines.append(f"\n== {title}")
         for ctl, m in per.items():
-            lines.append(f"{ctl:>16s}  km {m['distance_km']:.2f}  falls {m['falls']}  "
-                         f"collisions {m['collisions']}"
-                         + (f"  return-to-start {m['return_to_start_m']:.2f} m" if m.get("return_to_start_m")
-                            is not None else ""))
-            lines.append("                  " + "  ".join(f"{name} {_cell(fmt, m[key], m.get(key + '_ci'))}"
-                                                        for name, key, fmt in COLUMNS))
+            lines.append(
+                f"{ctl:>16s}  km {m['distance_km']:.2f}  falls {m['falls']}  "
+                f"collisions {m['collisions']}"
+                + (
+                    f"  return-to-start {m['return_to_start_m']:.2f} m"
+                    if m.get("return_to_start_m") is not None
+                    else ""
+                )
+            )
+            lines.append(
+                "                  "
+                + "  ".join(f"{name} {_cell(fmt, m[key], m.get(key + '_ci'))}" for name, key, fmt in COLUMNS)
+            )
     return "\n".join(lines)

@@ -91,8 +91,7 @@ class EpisodeMeter:
         self._xy = (info["x_m"], info["y_m"])
         self.v.append(info["v_m_s"])
 
-    def step(self, info: dict, stick: tuple[float, float], command: tuple[float, float],
-             step_info: dict) -> None:
+    def step(self, info: dict, stick: tuple[float, float], command: tuple[float, float], step_info: dict) -> None:
         c = self.conf
         self.n += 1
         x, y = info["x_m"], info["y_m"]
@@ -107,8 +106,10 @@ class EpisodeMeter:
             clear = min(clear, self.half - lat - c.chair_half_width_m)
         self.min_clear = min(self.min_clear, clear)
         self.violation_steps += clear < c.violation_margin_m
-        ev = ((command[0] - stick[0] * c.v_full_m_s) / c.v_full_m_s,
-              (command[1] - stick[1] * c.omega_full_rad_s) / c.omega_full_rad_s)
+        ev = (
+            (command[0] - stick[0] * c.v_full_m_s) / c.v_full_m_s,
+            (command[1] - stick[1] * c.omega_full_rad_s) / c.omega_full_rad_s,
+        )
         e = math.hypot(*ev)
         self.follow2 += e * e
         self.agree += e <= c.agree_tol
@@ -127,25 +128,35 @@ class EpisodeMeter:
         v = np.asarray(self.v)
         jerk = np.diff(v, 2) / c.dt_s**2 if len(v) >= 3 else np.zeros(1)
         return {
-            "success": bool(info["reached_goal"]), "fell": bool(info["fall"]),
+            "success": bool(info["reached_goal"]),
+            "fell": bool(info["fall"]),
             "collided": bool(info["collision"]),
-            "falls": int(info["fall"]), "collisions": int(info["collision"]),
-            "distance_m": self.distance, "time_s": info["t_s"],
+            "falls": int(info["fall"]),
+            "collisions": int(info["collision"]),
+            "distance_m": self.distance,
+            "time_s": info["t_s"],
             "min_clearance_m": self.min_clear if math.isfinite(self.min_clear) else None,
             "margin_violation_s": self.violation_steps * c.dt_s,
             "cross_track_rms_m": math.sqrt(self.lat2 / n),
             "final_error_m": math.hypot(info["x_m"] - gx, info["y_m"] - gy),
-            "agreement": self.agree / n, "overridden": self.overridden / n,
+            "agreement": self.agree / n,
+            "overridden": self.overridden / n,
             "follow_rms": math.sqrt(self.follow2 / n),
             "jerk_rms_m_s3": float(np.sqrt(np.mean(jerk * jerk))),
-            "interventions": self.interventions, "intervention_spells": self.spells,
+            "interventions": self.interventions,
+            "intervention_spells": self.spells,
             "events": list(info.get("events", ())),  # what ended it: "fall:hole:right_wheel", ...
         }
 
 
 # ------------------------------------------------------------------------------------------ bootstrap
-def bootstrap_ci(data: np.ndarray, stat: Callable[[np.ndarray], float], rng: np.random.Generator,
-                 n_boot: int = 2000, level: float = 0.95) -> tuple[float, float]:
+def bootstrap_ci(
+    data: np.ndarray,
+    stat: Callable[[np.ndarray], float],
+    rng: np.random.Generator,
+    n_boot: int = 2000,
+    level: float = 0.95,
+) -> tuple[float, float]:
     """Percentile bootstrap interval of ``stat`` over the rows of ``data`` (resampled with replacement)."""
     data = np.asarray(data, dtype=float)
     n = len(data)
@@ -170,10 +181,20 @@ def per_km(rows: np.ndarray) -> float:
     return float(rows[:, 0].sum() / km) if km > 0 else math.nan
 
 
-MEANS = ("success", "min_clearance_m", "margin_violation_s", "cross_track_rms_m", "final_error_m",
-         "rest_error_m", "rest_to_route_end_m", "agreement", "overridden", "follow_rms", "jerk_rms_m_s3")
-RATES = (("falls_per_km", "falls"), ("collisions_per_km", "collisions"),
-         ("interventions_per_km", "interventions"))
+MEANS = (
+    "success",
+    "min_clearance_m",
+    "margin_violation_s",
+    "cross_track_rms_m",
+    "final_error_m",
+    "rest_error_m",
+    "rest_to_route_end_m",
+    "agreement",
+    "overridden",
+    "follow_rms",
+    "jerk_rms_m_s3",
+)
+RATES = (("falls_per_km", "falls"), ("collisions_per_km", "collisions"), ("interventions_per_km", "interventions"))
 
 
 def aggregate(episodes: Sequence[dict], seed: int = 0, n_boot: int = 2000) -> dict:

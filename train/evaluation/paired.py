@@ -142,8 +142,7 @@ def compare(records: list[dict] | dict, reference: str, other: str) -> PairedCom
 
     ev_ref, ev_oth, events = count(had_event)
     su_ref, su_oth, success = count(lambda r: bool(r["success"]))
-    return PairedComparison(reference, other, n, ev_ref, ev_oth, events, su_ref, su_oth, success,
-                            _spells(pairs))
+    return PairedComparison(reference, other, n, ev_ref, ev_oth, events, su_ref, su_oth, success, _spells(pairs))
 
 
 def _spells(pairs: list[tuple[dict, dict]]) -> PairedCount | None:
@@ -166,8 +165,10 @@ def compare_all(records: list[dict], reference: str) -> list[PairedComparison]:
 
 def markdown_table(comparisons: list[PairedComparison]) -> str:
     """The comparisons as a Markdown table (events: fewer is better; success: more is better)."""
-    head = ("| controller | against | episodes | event rate | events gained / lost | p | success | "
-            "success gained / lost | p | spells more / fewer | p |\n" + "|---" * 11 + "|")
+    head = (
+        "| controller | against | episodes | event rate | events gained / lost | p | success | "
+        "success gained / lost | p | spells more / fewer | p |\n" + "|---" * 11 + "|"
+    )
     rows = [
         f"| {c.other} | {c.reference} | {c.episodes} "
         f"| {c.event_rate_other:.3f} vs {c.event_rate_reference:.3f} "
@@ -180,15 +181,20 @@ def markdown_table(comparisons: list[PairedComparison]) -> str:
     return "\n".join([head, *rows])
 
 
-SUMMARY_COLUMNS = (("episodes", "episodes", "{:d}"), ("km", "distance_km", "{:.2f}"),
-                   ("falls", "falls", "{:d}"), ("collisions", "collisions", "{:d}"),
-                   ("falls/km", "falls_per_km", "{:.2f}"),
-                   ("(falls+collisions)/km", "falls_collisions_per_km", "{:.2f}"),
-                   ("episodes with a fall or collision", "fall_or_collision_rate", "{:.0%}"),
-                   ("success", "success", "{:.2f}"), ("agreement", "agreement", "{:.2f}"),
-                   ("overridden", "overridden", "{:.2f}"),
-                   ("interventions/km", "interventions_per_km", "{:.0f}"),
-                   ("spells/km", "intervention_spells_per_km", "{:.1f}"))
+SUMMARY_COLUMNS = (
+    ("episodes", "episodes", "{:d}"),
+    ("km", "distance_km", "{:.2f}"),
+    ("falls", "falls", "{:d}"),
+    ("collisions", "collisions", "{:d}"),
+    ("falls/km", "falls_per_km", "{:.2f}"),
+    ("(falls+collisions)/km", "falls_collisions_per_km", "{:.2f}"),
+    ("episodes with a fall or collision", "fall_or_collision_rate", "{:.0%}"),
+    ("success", "success", "{:.2f}"),
+    ("agreement", "agreement", "{:.2f}"),
+    ("overridden", "overridden", "{:.2f}"),
+    ("interventions/km", "interventions_per_km", "{:.0f}"),
+    ("spells/km", "intervention_spells_per_km", "{:.1f}"),
+)
 """The columns of :func:`summary_table` (header, key of :func:`train.evaluation.metrics.aggregate`, format)."""
 
 
@@ -201,8 +207,10 @@ def summarise_records(records: list[dict], seed: int = 0) -> dict[str, dict]:
     the counts and means are the same."""
     out: dict[str, dict] = {}
     for name, episodes in by_controller(records).items():
-        rows = [{**r, "fell": int(r["falls"] or 0) > 0, "collided": int(r["collisions"] or 0) > 0}
-                for _, r in sorted(episodes.items())]
+        rows = [
+            {**r, "fell": int(r["falls"] or 0) > 0, "collided": int(r["collisions"] or 0) > 0}
+            for _, r in sorted(episodes.items())
+        ]
         out[name] = aggregate(rows, seed=seed + zlib.crc32(name.encode()))
     return out
 

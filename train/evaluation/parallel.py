@@ -8,8 +8,9 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 
-def imap_progress(fn: Callable[[Any], Any], jobs: Sequence, workers: int, desc: str,
-                  progress: bool = True) -> Iterator[Any]:
+def imap_progress(
+    fn: Callable[[Any], Any], jobs: Sequence, workers: int, desc: str, progress: bool = True
+) -> Iterator[Any]:
     """Yield ``fn(job)`` for every job, in the order they finish: in ``workers`` spawned processes (``fn``
     must be a module-level function), or in this one when ``workers`` <= 1; a tqdm bar on stderr."""
     from tqdm import tqdm

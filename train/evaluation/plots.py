@@ -15,8 +15,11 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-EDGE_STYLE = {"drop": dict(color="k", lw=1.6, ls="-"), "wall": dict(color="0.45", lw=4.0, ls="-"),
-              "flush": dict(color="0.6", lw=0.8, ls=":")}
+EDGE_STYLE = {
+    "drop": dict(color="k", lw=1.6, ls="-"),
+    "wall": dict(color="0.45", lw=4.0, ls="-"),
+    "flush": dict(color="0.6", lw=0.8, ls=":"),
+}
 
 
 def _plt():
@@ -55,12 +58,18 @@ def trajectory_figure(result: dict, path: Path) -> Path:
     ax.set_aspect("equal")
     ax.set_xlabel("x east (m)")
     ax.set_ylabel("y north (m)")
-    ok = "goal reached" if result["success"] else ("fall" if result["fell"] else
-                                                   "collision" if result["collided"] else "not reached")
-    ax.set_title(f"{result['scenario']} — {result['controller']}, user {result['user']}, "
-                 f"seed {result['seed']}: "
-                 f"{ok}\ncross-track RMS {result['cross_track_rms_m']:.2f} m, final error "
-                 f"{result['final_error_m']:.2f} m", fontsize=9)
+    ok = (
+        "goal reached"
+        if result["success"]
+        else ("fall" if result["fell"] else "collision" if result["collided"] else "not reached")
+    )
+    ax.set_title(
+        f"{result['scenario']} — {result['controller']}, user {result['user']}, "
+        f"seed {result['seed']}: "
+        f"{ok}\ncross-track RMS {result['cross_track_rms_m']:.2f} m, final error "
+        f"{result['final_error_m']:.2f} m",
+        fontsize=9,
+    )
     handles, labels = ax.get_legend_handles_labels()
     uniq = dict(zip(labels, handles, strict=True))
     ax.legend(uniq.values(), uniq.keys(), fontsize=7, loc="best")
@@ -70,9 +79,14 @@ def trajectory_figure(result: dict, path: Path) -> Path:
     return path
 
 
-CHART = (("success", "success rate"), ("fall_or_collision_rate", "episodes with a fall or collision"),
-         ("falls_per_km", "curb/hole falls per km"), ("cross_track_rms_m", "cross-track RMS (m)"),
-         ("agreement", "agreement with the stick"), ("jerk_rms_m_s3", "jerk RMS (m/s³)"))
+CHART = (
+    ("success", "success rate"),
+    ("fall_or_collision_rate", "episodes with a fall or collision"),
+    ("falls_per_km", "curb/hole falls per km"),
+    ("cross_track_rms_m", "cross-track RMS (m)"),
+    ("agreement", "agreement with the stick"),
+    ("jerk_rms_m_s3", "jerk RMS (m/s³)"),
+)
 
 
 def comparison_chart(report: dict, path: Path) -> Path:
@@ -82,15 +96,17 @@ def comparison_chart(report: dict, path: Path) -> Path:
     fig, axes = plt.subplots(2, 3, figsize=(11.0, 6.0))
     for ax, (key, title) in zip(axes.flat, CHART, strict=True):
         vals = np.array([report["controllers"][c][key] for c in ctls], dtype=float)
-        cis = np.array([report["controllers"][c].get(key + "_ci", [np.nan, np.nan]) for c in ctls],
-                       dtype=float)
+        cis = np.array([report["controllers"][c].get(key + "_ci", [np.nan, np.nan]) for c in ctls], dtype=float)
         err = np.abs(np.stack([vals - cis[:, 0], cis[:, 1] - vals]))
         err = np.where(np.isfinite(err), err, 0.0)
         ax.bar(ctls, np.nan_to_num(vals), yerr=err, capsize=4, color="tab:blue", alpha=0.8)
         ax.set_title(title, fontsize=9)
         ax.tick_params(axis="x", labelsize=8, rotation=20)
-    fig.suptitle(f"{report['episodes']} episodes per scenario; scenarios {', '.join(report['scenarios'])}; "
-                 f"users {', '.join(report['users'])}", fontsize=9)
+    fig.suptitle(
+        f"{report['episodes']} episodes per scenario; scenarios {', '.join(report['scenarios'])}; "
+        f"users {', '.join(report['users'])}",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -13,7 +13,8 @@ The model is a resampling one, built from the reference's own per-episode record
   clustering of events on the hard episodes, fewer events).
 
 Both intervals are the percentile bootstrap of the ratio estimator Σ events / Σ km, as
-:func:`train.evaluation.metrics.bootstrap_ci` with :func:`train.evaluation.metrics.per_km` computes them (here vectorised).
+:func:`train.evaluation.metrics.bootstrap_ci` with :func:`train.evaluation.metrics.per_km` computes them
+(here vectorised).
 Within a trial every ratio shares the same draws (common random numbers), so the pass probability can
 only fall as the ratio rises. A candidate whose events are not a thinned copy of the stack's (run 8
 gains some episodes and loses others) has wider odds; this is the kind case.
@@ -62,12 +63,12 @@ def event_rows(records: Sequence[dict]) -> np.ndarray:
     dropped (a power figure over a silently shortened run would be wrong), as is a run with no distance."""
     bad = [r.get("seed") for r in records if r.get("error")]
     if bad:
-        raise ConfigError(f"power: {len(bad)} reference episodes errored (seeds {bad[:5]}); "
-                          "re-run them first")
+        raise ConfigError(f"power: {len(bad)} reference episodes errored (seeds {bad[:5]}); re-run them first")
     if not records:
         raise ConfigError("power: no reference episodes")
-    rows = np.array([[int(r["falls"] or 0) + int(r["collisions"] or 0), float(r["distance_m"])]
-                     for r in records], dtype=float)
+    rows = np.array(
+        [[int(r["falls"] or 0) + int(r["collisions"] or 0), float(r["distance_m"])] for r in records], dtype=float
+    )
     if rows[:, 1].sum() <= 0:
         raise ConfigError("power: the reference episodes drove no distance")
     return rows
@@ -111,10 +112,17 @@ def pass_probability(rows: np.ndarray, conf: PowerConf) -> dict:
             if (trial + 1) % 50 == 0:
                 log.info("power: %d episodes, %d / %d trials", n, trial + 1, conf.trials)
         table[n] = {float(r): float(p / conf.trials) for r, p in zip(conf.ratios, passed, strict=True)}
-    return {"reference_episodes": len(rows), "reference_events": int(events.sum()),
-            "reference_km": float(km.sum()), "reference_per_km": float(events.sum() / km.sum()),
-            "reference_per_km_ci": list(own), "trials": conf.trials, "ratio_max": conf.ratio_max,
-            "level": conf.level, "pass_probability": table}
+    return {
+        "reference_episodes": len(rows),
+        "reference_events": int(events.sum()),
+        "reference_km": float(km.sum()),
+        "reference_per_km": float(events.sum() / km.sum()),
+        "reference_per_km_ci": list(own),
+        "trials": conf.trials,
+        "ratio_max": conf.ratio_max,
+        "level": conf.level,
+        "pass_probability": table,
+    }
 
 
 def format_table(result: dict) -> str:
@@ -122,13 +130,16 @@ def format_table(result: dict) -> str:
     sizes = list(result["pass_probability"])
     ratios = list(result["pass_probability"][sizes[0]])
     lo, hi = result["reference_per_km_ci"]
-    lines = [f"reference: {result['reference_events']} events in {result['reference_episodes']} episodes, "
-             f"{result['reference_km']:.2f} km, {result['reference_per_km']:.2f} [{lo:.2f}, {hi:.2f}] per km",
-             f"test: candidate ≤ {result['ratio_max']:g} × reference per km and its "
-             f"{100 * result['level']:g} % interval below the reference's; "
-             f"{result['trials']} trials per cell",
-             "", "| candidate events / reference's | " + " | ".join(f"{n} episodes" for n in sizes) + " |",
-             "|---|" + "---|" * len(sizes)]
+    lines = [
+        f"reference: {result['reference_events']} events in {result['reference_episodes']} episodes, "
+        f"{result['reference_km']:.2f} km, {result['reference_per_km']:.2f} [{lo:.2f}, {hi:.2f}] per km",
+        f"test: candidate ≤ {result['ratio_max']:g} × reference per km and its "
+        f"{100 * result['level']:g} % interval below the reference's; "
+        f"{result['trials']} trials per cell",
+        "",
+        "| candidate events / reference's | " + " | ".join(f"{n} episodes" for n in sizes) + " |",
+        "|---|" + "---|" * len(sizes),
+    ]
     for r in ratios:
         cells = " | ".join(f"{result['pass_probability'][n][r]:.2f}" for n in sizes)
         lines.append(f"| {r:g} | {cells} |")

@@ -42,16 +42,23 @@ from classic.types import GpsFix
 from wheelenv.sensors.errors import SensorError
 from wheelenv.sensors.gps_presets import PRESET_FIGURES, GpsErrorConf, gps_preset
 
-__all__ = ["KNOT_M_S", "PRESET_FIGURES", "GpsErrorConf", "GpsErrorParts", "GpsErrorSeries", "GpsSimulator",
-           "SensorError", "gps_preset", "nmea_epoch"]
+__all__ = [
+    "KNOT_M_S",
+    "PRESET_FIGURES",
+    "GpsErrorConf",
+    "GpsErrorParts",
+    "GpsErrorSeries",
+    "GpsSimulator",
+    "SensorError",
+    "gps_preset",
+    "nmea_epoch",
+]
 
 KNOT_M_S = 1852.0 / 3600.0
 _N_NORMAL = 11  # standard normals consumed per epoch (fixed, for rate-independent reproducibility)
 _N_UNIFORM = 6  # uniforms consumed per epoch
 _BLOCK = 2048  # epochs drawn per block
 _PRNS = (2, 4, 5, 9, 12, 15, 17, 21, 24, 26, 29, 31)
-
-
 
 
 @dataclass(frozen=True)
@@ -67,8 +74,10 @@ class GpsErrorParts:
 
     @property
     def total(self) -> tuple[float, float]:
-        return (self.bias[0] + self.wander[0] + self.jump[0] + self.noise[0],
-                self.bias[1] + self.wander[1] + self.jump[1] + self.noise[1])
+        return (
+            self.bias[0] + self.wander[0] + self.jump[0] + self.noise[0],
+            self.bias[1] + self.wander[1] + self.jump[1] + self.noise[1],
+        )
 
 
 @dataclass(frozen=True)
@@ -118,8 +127,7 @@ class GpsSimulator:
         self._gm_s = sig * np.sqrt(1.0 - self._gm_a**2)
         self._gm = sig * rng.standard_normal(5)  # stationary state before epoch 0: bias x, y, z, wander x, y
         # buffered rows (Gauss-Markov states, normals, uniforms); rows before _pos are used
-        self._buf: tuple[np.ndarray, ...] = (np.empty((0, 5)), np.empty((0, _N_NORMAL)),
-                                             np.empty((0, _N_UNIFORM)))
+        self._buf: tuple[np.ndarray, ...] = (np.empty((0, 5)), np.empty((0, _N_NORMAL)), np.empty((0, _N_UNIFORM)))
         self._pos = 0
         # _buf[k][_rows_at:] as flat lists of floats for _step (flat: 3 lists per block, not one per row,
         # so the cyclic garbage collector has nothing new to track)
@@ -148,15 +156,16 @@ class GpsSimulator:
         have = len(self._buf[1]) - self._pos
         if have >= n:
             return
-        parts = [[b[self._pos:]] for b in self._buf]
+        parts = [[b[self._pos :]] for b in self._buf]
         for _ in range(-(-(n - have) // _BLOCK)):
             normals = self._rng.standard_normal((_BLOCK, _N_NORMAL))
             uniforms = self._rng.random((_BLOCK, _N_UNIFORM))
             # x_k = a x_{k-1} + s n_k per state, continued from the last state (Gauss-Markov recursion)
             gm = np.empty((_BLOCK, 5))
             for j in range(5):
-                gm[:, j] = lfilter([self._gm_s[j]], [1.0, -self._gm_a[j]], normals[:, j],
-                                   zi=[self._gm_a[j] * self._gm[j]])[0]
+                gm[:, j] = lfilter(
+                    [self._gm_s[j]], [1.0, -self._gm_a[j]], normals[:, j], zi=[self._gm_a[j] * self._gm[j]]
+                )[0]
             self._gm = gm[-1].copy()
             for lst, new in zip(parts, (gm, normals, uniforms), strict=True):
                 lst.append(new)
@@ -216,8 +225,9 @@ class GpsSimulator:
         sig = c.noise_sigma_m * (1.0 + c.shadow_noise_gain * shadow)
         self._last_row = (*gm[-1].tolist(), *normals[-1].tolist())
         wander = (1.0 + c.shadow_wander_gain * shadow) * gm[:, 3:5]
-        return GpsErrorSeries(t_s=ks * dt, bias=gm[:, 0:2], wander=wander, jump=jump,
-                              noise=sig * normals[:, 5:7], fix=fix)
+        return GpsErrorSeries(
+            t_s=ks * dt, bias=gm[:, 0:2], wander=wander, jump=jump, noise=sig * normals[:, 5:7], fix=fix
+        )
 
     def _step(self, shadow: float, dropout: bool) -> GpsErrorParts:
         """Advance one epoch: :meth:`_run` for ``n = 1`` with Python floats (same rows, same arithmetic)."""
@@ -242,9 +252,14 @@ class GpsSimulator:
         self._last_row = (*g, *nr)
         wf = 1.0 + c.shadow_wander_gain * shadow
         jumping = self._jump_until > k
-        return GpsErrorParts(bias=(g[0], g[1]), wander=(wf * g[3], wf * g[4]),
-                             jump=self._jump if jumping else (0.0, 0.0), noise=(sig * nr[5], sig * nr[6]),
-                             fix=fix and not dropout, jumping=jumping)
+        return GpsErrorParts(
+            bias=(g[0], g[1]),
+            wander=(wf * g[3], wf * g[4]),
+            jump=self._jump if jumping else (0.0, 0.0),
+            noise=(sig * nr[5], sig * nr[6]),
+            fix=fix and not dropout,
+            jumping=jumping,
+        )
 
     def error_series(self, n_epochs: int, shadow: float = 0.0) -> GpsErrorSeries:
         """Advance ``n_epochs`` epochs at a constant ``shadow`` and return their error components.
@@ -255,8 +270,7 @@ class GpsSimulator:
         return self._run(int(n_epochs), shadow)
 
     # ---- fixes --------------------------------------------------------------------------------------
-    def sample(self, t_s: float, x_m: float, y_m: float, shadow: float = 0.0,
-               dropout: bool = False) -> GpsFix | None:
+    def sample(self, t_s: float, x_m: float, y_m: float, shadow: float = 0.0, dropout: bool = False) -> GpsFix | None:
         """The fix of the epoch due at ``t_s`` (s) for the true ENU position (m), else ``None``.
 
         ``shadow`` in [0, 1] degrades reception; ``dropout=True`` forces no fix (e.g. under a roof).
@@ -277,9 +291,14 @@ class GpsSimulator:
             parts = self._step(shadow, dropout)
         else:
             r = self._run(k - self._k, shadow)
-            parts = GpsErrorParts(bias=tuple(r.bias[-1].tolist()), wander=tuple(r.wander[-1].tolist()),
-                                  jump=tuple(r.jump[-1].tolist()), noise=tuple(r.noise[-1].tolist()),
-                                  fix=bool(r.fix[-1]) and not dropout, jumping=self._jump_until > k)
+            parts = GpsErrorParts(
+                bias=tuple(r.bias[-1].tolist()),
+                wander=tuple(r.wander[-1].tolist()),
+                jump=tuple(r.jump[-1].tolist()),
+                noise=tuple(r.noise[-1].tolist()),
+                fix=bool(r.fix[-1]) and not dropout,
+                jumping=self._jump_until > k,
+            )
         self.last_parts = parts
         return self._make_fix(t_s, k, x_m, y_m, shadow, parts)
 
@@ -290,8 +309,7 @@ class GpsSimulator:
             self._day = day
         return self._date
 
-    def _make_fix(self, t_s: float, k: int, x_m: float, y_m: float, shadow: float,
-                  parts: GpsErrorParts) -> GpsFix:
+    def _make_fix(self, t_s: float, k: int, x_m: float, y_m: float, shadow: float, parts: GpsErrorParts) -> GpsFix:
         c = self.conf
         utc = c.utc_start_s + k * self._dt
         day, utc_s = divmod(utc, 86400.0)
@@ -328,10 +346,26 @@ class GpsSimulator:
             course = round(math.degrees(math.atan2(vx, vy)) % 360.0, 1) % 360.0
         self._last_true = (t_s, x_m, y_m)
         self.last_error_m = (ex, ey)
-        return GpsFix(t_s=t_s, utc_s=utc_s, date=date, lat_deg=float(lat), lon_deg=float(lon),
-                      alt_m=round(c.alt_m + float(ez), 1), geoid_sep_m=c.geoid_sep_m, quality=c.fix_quality,
-                      fix_mode=3, num_sats=sats, hdop=hdop, pdop=pdop, vdop=vdop, speed_m_s=speed,
-                      course_deg=course, hpe_m=hpe, vpe_m=vpe, epe_m=epe)
+        return GpsFix(
+            t_s=t_s,
+            utc_s=utc_s,
+            date=date,
+            lat_deg=float(lat),
+            lon_deg=float(lon),
+            alt_m=round(c.alt_m + float(ez), 1),
+            geoid_sep_m=c.geoid_sep_m,
+            quality=c.fix_quality,
+            fix_mode=3,
+            num_sats=sats,
+            hdop=hdop,
+            pdop=pdop,
+            vdop=vdop,
+            speed_m_s=speed,
+            course_deg=course,
+            hpe_m=hpe,
+            vpe_m=vpe,
+            epe_m=epe,
+        )
 
     def nmea(self, fix: GpsFix) -> bytes:
         """The epoch as NMEA 0183 sentences GGA, RMC, VTG, GSA, PGRME (checksummed, CRLF)."""
@@ -375,13 +409,16 @@ def nmea_epoch(fix: GpsFix, minute_decimals: int = 5) -> bytes:
         f"GPVTG,{_fmt_opt(fix.course_deg, '.1f')},T,,M,{_fmt_opt(speed_kn, '.2f')},N,"
         f"{_fmt_opt(None if speed_kn is None else fix.speed_m_s * 3.6, '.2f')},K,{mode}",
         "GPGSA,A,{},{},{},{},{}".format(
-            fix.fix_mode or 1, ",".join([f"{p:02d}" for p in _PRNS[:sats]] + [""] * (12 - sats)),
-            _fmt_opt(fix.pdop, ".1f"), _fmt_opt(fix.hdop, ".1f"), _fmt_opt(fix.vdop, ".1f")),
+            fix.fix_mode or 1,
+            ",".join([f"{p:02d}" for p in _PRNS[:sats]] + [""] * (12 - sats)),
+            _fmt_opt(fix.pdop, ".1f"),
+            _fmt_opt(fix.hdop, ".1f"),
+            _fmt_opt(fix.vdop, ".1f"),
+        ),
     ]
     if fix.has_fix and fix.hpe_m is not None:
         pe = ".1f" if (fix.hpe_m >= 0.5 or fix.hpe_m == round(fix.hpe_m, 1)) else ".3f"
-        lines.append(f"PGRME,{_fmt_opt(fix.hpe_m, pe)},M,{_fmt_opt(fix.vpe_m, pe)},M,"
-                     f"{_fmt_opt(fix.epe_m, pe)},M")
+        lines.append(f"PGRME,{_fmt_opt(fix.hpe_m, pe)},M,{_fmt_opt(fix.vpe_m, pe)},M,{_fmt_opt(fix.epe_m, pe)},M")
     return "".join(nmea_sentence(body) for body in lines).encode("ascii")
 
 

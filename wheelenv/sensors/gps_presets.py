@@ -84,8 +84,17 @@ class GpsErrorConf:
     """Decimals of the minutes in NMEA lat/lon (5: 1.9 cm in latitude)."""
 
     def __post_init__(self) -> None:
-        positive = ("rate_hz", "bias_tau_s", "wander_tau_s", "jump_min_m", "jump_min_s", "dropout_min_s",
-                    "hdop", "uere_m", "vdop_ratio")
+        positive = (
+            "rate_hz",
+            "bias_tau_s",
+            "wander_tau_s",
+            "jump_min_m",
+            "jump_min_s",
+            "dropout_min_s",
+            "hdop",
+            "uere_m",
+            "vdop_ratio",
+        )
         for name in positive:
             if not getattr(self, name) > 0.0:
                 raise ConfigError(f"GpsErrorConf.{name} must be > 0, got {getattr(self, name)!r}")
@@ -118,19 +127,53 @@ _PRESETS: dict[str, dict] = {
     # Garmin GPS 18 5Hz with WAAS in a residential street (§2.9-2.10: "3 m", measured larger).
     "gps18-waas": {},
     # No correction signal: specification "15 m", thesis "up to 10 m" (§2.9-2.10).
-    "gps18-nowaas": {"bias_sigma_m": 6.5, "bias_tau_s": 3600.0, "wander_sigma_m": 2.5,
-                     "wander_tau_s": 600.0, "noise_sigma_m": 0.02, "jump_rate_hz": 1.0 / 600.0,
-                     "jump_min_m": 5.0, "jump_max_m": 30.0, "hdop": 1.1, "uere_m": 7.0, "fix_quality": 1,
-                     "num_sats": 8},
+    "gps18-nowaas": {
+        "bias_sigma_m": 6.5,
+        "bias_tau_s": 3600.0,
+        "wander_sigma_m": 2.5,
+        "wander_tau_s": 600.0,
+        "noise_sigma_m": 0.02,
+        "jump_rate_hz": 1.0 / 600.0,
+        "jump_min_m": 5.0,
+        "jump_max_m": 30.0,
+        "hdop": 1.1,
+        "uere_m": 7.0,
+        "fix_quality": 1,
+        "num_sats": 8,
+    },
     # Trees and buildings along the sidewalk (§2.9 left sidewalk, §2.11): frequent jumps up to 30 m.
-    "urban": {"bias_sigma_m": 2.0, "wander_sigma_m": 1.2, "wander_tau_s": 300.0, "noise_sigma_m": 0.05,
-              "jump_rate_hz": 1.0 / 90.0, "jump_min_m": 3.0, "jump_max_m": 30.0,
-              "dropout_rate_hz": 1.0 / 600.0, "hdop": 1.6, "uere_m": 3.0, "num_sats": 7},
+    "urban": {
+        "bias_sigma_m": 2.0,
+        "wander_sigma_m": 1.2,
+        "wander_tau_s": 300.0,
+        "noise_sigma_m": 0.05,
+        "jump_rate_hz": 1.0 / 90.0,
+        "jump_min_m": 3.0,
+        "jump_max_m": 30.0,
+        "dropout_rate_hz": 1.0 / 600.0,
+        "hdop": 1.6,
+        "uere_m": 3.0,
+        "num_sats": 7,
+    },
     # The "precise device used only occasionally" of §3.7.4: RTK fixed, centimetres.
-    "rtk": {"bias_sigma_m": 0.012, "bias_tau_s": 600.0, "wander_sigma_m": 0.006, "wander_tau_s": 60.0,
-            "noise_sigma_m": 0.006, "jump_rate_hz": 0.0, "jump_min_m": 0.05, "jump_max_m": 0.1,
-            "shadow_noise_gain": 2.0, "shadow_jump_gain": 0.0, "hdop": 0.7, "uere_m": 0.02,
-            "fix_quality": 4, "num_sats": 12, "speed_sigma_m_s": 0.01, "minute_decimals": 7},
+    "rtk": {
+        "bias_sigma_m": 0.012,
+        "bias_tau_s": 600.0,
+        "wander_sigma_m": 0.006,
+        "wander_tau_s": 60.0,
+        "noise_sigma_m": 0.006,
+        "jump_rate_hz": 0.0,
+        "jump_min_m": 0.05,
+        "jump_max_m": 0.1,
+        "shadow_noise_gain": 2.0,
+        "shadow_jump_gain": 0.0,
+        "hdop": 0.7,
+        "uere_m": 0.02,
+        "fix_quality": 4,
+        "num_sats": 12,
+        "speed_sigma_m_s": 0.01,
+        "minute_decimals": 7,
+    },
 }
 
 PRESET_FIGURES: dict[str, str] = {

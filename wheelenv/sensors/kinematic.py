@@ -74,8 +74,15 @@ def _point_at(path: np.ndarray, s_cum: np.ndarray, s: float) -> np.ndarray:
     return path[i] + f * (path[i + 1] - path[i])
 
 
-def _project(path: np.ndarray, s_cum: np.ndarray, p: np.ndarray, s_lo: float, s_hi: float,
-             s_pred: float | None = None, tie_m: float = 0.05) -> float:
+def _project(
+    path: np.ndarray,
+    s_cum: np.ndarray,
+    p: np.ndarray,
+    s_lo: float,
+    s_hi: float,
+    s_pred: float | None = None,
+    tie_m: float = 0.05,
+) -> float:
     """Arc length of the closest point of the path to ``p`` among segments overlapping [s_lo, s_hi].
 
     Where the path runs back over itself (an out-and-back route) several stations are (nearly) as
@@ -90,17 +97,23 @@ def _project(path: np.ndarray, s_cum: np.ndarray, p: np.ndarray, s_lo: float, s_
     f = np.clip(np.einsum("ij,ij->i", p - a, d) / l2, 0.0, 1.0)
     q = a + f[:, None] * d
     dist = np.hypot(*(q - p).T)
-    s = s_cum[i0 : i1] + f * np.sqrt(l2)
+    s = s_cum[i0:i1] + f * np.sqrt(l2)
     if s_pred is None:
         return float(s[int(np.argmin(dist))])
     near = dist <= dist.min() + tie_m
     return float(s[near][int(np.argmin(np.abs(s[near] - s_pred)))])
 
 
-def drive_route(path_xy: np.ndarray, speed_m_s: float = 0.8, dt_s: float = 0.1,
-                rng: np.random.Generator | None = None, slip: float = 0.05, slip_noise: float = 0.01,
-                start_pose: tuple[float, float, float] | None = None,
-                follower: FollowerConf | None = None) -> Trajectory:
+def drive_route(
+    path_xy: np.ndarray,
+    speed_m_s: float = 0.8,
+    dt_s: float = 0.1,
+    rng: np.random.Generator | None = None,
+    slip: float = 0.05,
+    slip_noise: float = 0.01,
+    start_pose: tuple[float, float, float] | None = None,
+    follower: FollowerConf | None = None,
+) -> Trajectory:
     """Drive the polyline ``path_xy`` (M, 2) ENU m at ``speed_m_s`` and return the true trajectory.
 
     ``start_pose`` (x_m, y_m, theta_rad) defaults to the first point, heading along the first segment.
@@ -131,8 +144,9 @@ def drive_route(path_xy: np.ndarray, speed_m_s: float = 0.8, dt_s: float = 0.1,
     n_max = int(fc.max_time_s / dt_s)
     for k in range(n_max):
         p = np.array([x, y])
-        s_prog = _project(path, s_cum, p, s_prog - 0.5, s_prog + max(2.0, 3.0 * speed_m_s * dt_s + 1.0),
-                          s_pred=s_prog + abs(v) * dt_s)
+        s_prog = _project(
+            path, s_cum, p, s_prog - 0.5, s_prog + max(2.0, 3.0 * speed_m_s * dt_s + 1.0), s_pred=s_prog + abs(v) * dt_s
+        )
         end = path[-1]
         d_end = math.hypot(end[0] - x, end[1] - y)
         left = max(total - s_prog, 0.0)
@@ -182,5 +196,4 @@ def drive_route(path_xy: np.ndarray, speed_m_s: float = 0.8, dt_s: float = 0.1,
     ths.append(th)
     vs.append(0.0)
     ws.append(0.0)
-    return Trajectory(np.array(ts), np.array(xs), np.array(ys), np.array(ths), np.array(vs), np.array(ws),
-                      reached)
+    return Trajectory(np.array(ts), np.array(xs), np.array(ys), np.array(ths), np.array(vs), np.array(ws), reached)

@@ -94,10 +94,16 @@ class LaserConf:
 
         ``half_width_m`` is the chair's half-width (m), from which the MRDD/MRDG margins are measured.
         """
-        return ScannerGeometry(height_m=self.height_m, tilt_rad=self.tilt_rad, forward_m=self.forward_m,
-                               first_angle_rad=math.radians(90.0 - self.fov_deg / 2.0),
-                               resolution_rad=math.radians(self.resolution_deg), num_beams=self.num_beams,
-                               max_range_m=self.max_range_m, half_width_m=half_width_m)
+        return ScannerGeometry(
+            height_m=self.height_m,
+            tilt_rad=self.tilt_rad,
+            forward_m=self.forward_m,
+            first_angle_rad=math.radians(90.0 - self.fov_deg / 2.0),
+            resolution_rad=math.radians(self.resolution_deg),
+            num_beams=self.num_beams,
+            max_range_m=self.max_range_m,
+            half_width_m=half_width_m,
+        )
 
 
 def beam_angles(conf: LaserConf) -> np.ndarray:
@@ -166,8 +172,10 @@ class TiltedLaser:
         self._ends_h = np.concatenate([ends, np.ones((2 * n, 1))], axis=1)
         # clipping to max before quantising changes nothing when the maximum quantises to >= itself
         # (values past it then quantise to >= max and are cut back to max after): skip that clip
-        self._clip_top = not self.conf.range_resolution_m > 0.0 or \
-            self._quantise(np.array([self.conf.max_range_m]))[0] < self.conf.max_range_m
+        self._clip_top = (
+            not self.conf.range_resolution_m > 0.0
+            or self._quantise(np.array([self.conf.max_range_m]))[0] < self.conf.max_range_m
+        )
         self.recast_count = 0
         """How many beams had to be re-cast past ``ignore_body`` (diagnostic)."""
 
@@ -180,8 +188,7 @@ class TiltedLaser:
         """One rayTestBatch from ``start`` (m, scalar or per ray) to ``max_range_m``: (body ids, ranges m)."""
         conf, n = self.conf, len(dirs)
         frm = origin + dirs * (start if np.ndim(start) == 0 else start[:, None])
-        hits = p.rayTestBatch(frm, origin + dirs * conf.max_range_m, numThreads=1,
-                              physicsClientId=self.client_id)
+        hits = p.rayTestBatch(frm, origin + dirs * conf.max_range_m, numThreads=1, physicsClientId=self.client_id)
         body = np.fromiter(map(_BODY, hits), np.int64, n)
         frac = np.fromiter(map(_FRACTION, hits), np.float64, n)
         return body, start + frac * (conf.max_range_m - start)
@@ -229,9 +236,7 @@ class TiltedLaser:
         np.multiply(meas, res, out=meas)
         return np.minimum(meas, self.conf.max_range_m, out=meas)  # rounding can step past the maximum
 
-    def scan(
-        self, t_s: float, mount_position_xyz, yaw_rad: float, ignore_body: int | None = None
-    ) -> LaserScan:
+    def scan(self, t_s: float, mount_position_xyz, yaw_rad: float, ignore_body: int | None = None) -> LaserScan:
         """One sweep from the mount at ``mount_position_xyz`` (world m) for a chair heading ``yaw_rad``."""
         conf = self.conf
         r = self.true_ranges(mount_position_xyz, yaw_rad, ignore_body)
@@ -253,8 +258,7 @@ class TiltedLaser:
         if conf.dropout_prob > 0.0:
             lost |= u < conf.dropout_prob
         np.putmask(meas, lost, conf.max_range_m)
-        return LaserScan(t_s=t_s, angles_rad=self.angles_rad, ranges_m=meas,
-                         max_range_m=conf.max_range_m)
+        return LaserScan(t_s=t_s, angles_rad=self.angles_rad, ranges_m=meas, max_range_m=conf.max_range_m)
 
 
 _BODY = itemgetter(0)

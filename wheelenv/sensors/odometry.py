@@ -63,8 +63,15 @@ class OdometryConf:
         for name in ("ref_dt_s", "wheel_radius_m", "track_width_m"):
             if not getattr(self, name) > 0.0:
                 raise ConfigError(f"OdometryConf.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("sigma_v_m_s", "sigma_omega_rad_s", "radius_error_std", "track_error_std",
-                     "turn_slip_gain_s_rad", "turn_slip_noise", "rest_speed_m_s"):
+        for name in (
+            "sigma_v_m_s",
+            "sigma_omega_rad_s",
+            "radius_error_std",
+            "track_error_std",
+            "turn_slip_gain_s_rad",
+            "turn_slip_noise",
+            "rest_speed_m_s",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"OdometryConf.{name} must be finite and >= 0, got {value!r}")
@@ -96,8 +103,10 @@ class WheelEncoders:
         self.radius_error = (conf.radius_error_std * float(e[0]), conf.radius_error_std * float(e[1]))
         """Relative errors (left, right) of the calibrated wheel radii."""
         self.track_error = conf.track_error_std * float(e[2])
-        self.r_hat_m = (conf.wheel_radius_m * (1.0 + self.radius_error[0]),
-                        conf.wheel_radius_m * (1.0 + self.radius_error[1]))
+        self.r_hat_m = (
+            conf.wheel_radius_m * (1.0 + self.radius_error[0]),
+            conf.wheel_radius_m * (1.0 + self.radius_error[1]),
+        )
         """Calibrated radii (left, right) the odometry uses (m)."""
         self.track_hat_m = conf.track_width_m * (1.0 + self.track_error)
         self._angle = [0.0, 0.0]  # encoder shaft angle (left, right) incl. injected noise, rad
@@ -153,8 +162,9 @@ class WheelEncoders:
         moving = abs(dphi_l) > rest or abs(dphi_r) > rest
         return self._integrate(t_s, dphi_l, dphi_r, dt_s, moving, n)
 
-    def _integrate(self, t_s: float, dphi_l: float, dphi_r: float, dt_s: float, moving: bool,
-                   n: list[float]) -> Odometry:
+    def _integrate(
+        self, t_s: float, dphi_l: float, dphi_r: float, dt_s: float, moving: bool, n: list[float]
+    ) -> Odometry:
         """Shared path: add noise to the wheel travel, quantise to counts, convert with r_hat, L_hat."""
         c = self.conf
         if moving:

@@ -225,9 +225,7 @@ class Tremor(Impairment):
 
     def __init__(self, conf: TremorConf, rng: np.random.Generator):
         super().__init__(conf, rng)
-        self._sos = signal.butter(
-            conf.order, conf.band_hz, btype="bandpass", fs=conf.internal_hz, output="sos"
-        )
+        self._sos = signal.butter(conf.order, conf.band_hz, btype="bandpass", fs=conf.internal_hz, output="sos")
         impulse = np.zeros(int(20 * conf.internal_hz))
         impulse[0] = 1.0
         gain = float(np.sqrt(np.sum(signal.sosfilt(self._sos, impulse) ** 2)))

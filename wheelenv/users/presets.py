@@ -148,8 +148,7 @@ def sample_user(rng: np.random.Generator, pool: Pool = "train") -> UserConf:
     ranges = PARAM_RANGES[pool]
     parts = {name: _build(name, rng, ranges) for name in combo}
     base = UserConf(name=f"{pool}:{'+'.join(combo) or 'cooperative'}", **parts)
-    intent = replace(base.intent, cruise_m_s=float(rng.uniform(0.7, 1.0)),
-                     lookahead_m=float(rng.uniform(1.2, 2.0)))
+    intent = replace(base.intent, cruise_m_s=float(rng.uniform(0.7, 1.0)), lookahead_m=float(rng.uniform(1.2, 2.0)))
     return replace(base, intent=intent)
 
 

@@ -21,9 +21,17 @@ from wheelenv.world.layout import Layout, Ramp, WorldError
 
 log = logging.getLogger(__name__)
 
-COLOURS = {"street": (0.25, 0.25, 0.27, 1), "ground": (0.72, 0.70, 0.66, 1), "wall": (0.65, 0.45, 0.35, 1),
-           "pole": (0.3, 0.3, 0.3, 1), "bin": (0.1, 0.4, 0.1, 1), "tree": (0.4, 0.25, 0.1, 1),
-           "bench": (0.5, 0.35, 0.2, 1), "bike": (0.8, 0.1, 0.1, 1), "box": (0.6, 0.6, 0.2, 1)}
+COLOURS = {
+    "street": (0.25, 0.25, 0.27, 1),
+    "ground": (0.72, 0.70, 0.66, 1),
+    "wall": (0.65, 0.45, 0.35, 1),
+    "pole": (0.3, 0.3, 0.3, 1),
+    "bin": (0.1, 0.4, 0.1, 1),
+    "tree": (0.4, 0.25, 0.1, 1),
+    "bench": (0.5, 0.35, 0.2, 1),
+    "bike": (0.8, 0.1, 0.1, 1),
+    "box": (0.6, 0.6, 0.2, 1),
+}
 
 
 class Mesh:
@@ -132,14 +140,20 @@ class World:
             return -1
         cid = self.client_id
         verts, idx = mesh.arrays()
-        col = p.createCollisionShape(p.GEOM_MESH, vertices=verts.tolist(), indices=idx.tolist(),
-                                     flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=cid)
+        col = p.createCollisionShape(
+            p.GEOM_MESH,
+            vertices=verts.tolist(),
+            indices=idx.tolist(),
+            flags=p.GEOM_FORCE_CONCAVE_TRIMESH,
+            physicsClientId=cid,
+        )
         if col < 0:
             raise WorldError(f"pybullet refused the {kind} mesh ({len(verts)} vertices)")
         vis = -1
         if self.visuals:
-            vis = p.createVisualShape(p.GEOM_MESH, vertices=verts.tolist(), indices=idx.tolist(),
-                                      rgbaColor=COLOURS[kind], physicsClientId=cid)
+            vis = p.createVisualShape(
+                p.GEOM_MESH, vertices=verts.tolist(), indices=idx.tolist(), rgbaColor=COLOURS[kind], physicsClientId=cid
+            )
         body = p.createMultiBody(0, col, vis, physicsClientId=cid)
         self.bodies[body] = BodyInfo(kind)
         return body
@@ -148,18 +162,30 @@ class World:
         cid, o = self.client_id, self.layout.obstacles[i]
         z0 = float(self.layout.surface_z(o.x_m, o.y_m))
         if o.shape == "cylinder":
-            col = p.createCollisionShape(p.GEOM_CYLINDER, radius=o.radius_m, height=o.height_m,
-                                         physicsClientId=cid)
-            vis = p.createVisualShape(p.GEOM_CYLINDER, radius=o.radius_m, length=o.height_m,
-                                      rgbaColor=COLOURS[o.kind], physicsClientId=cid) if self.visuals else -1
+            col = p.createCollisionShape(p.GEOM_CYLINDER, radius=o.radius_m, height=o.height_m, physicsClientId=cid)
+            vis = (
+                p.createVisualShape(
+                    p.GEOM_CYLINDER,
+                    radius=o.radius_m,
+                    length=o.height_m,
+                    rgbaColor=COLOURS[o.kind],
+                    physicsClientId=cid,
+                )
+                if self.visuals
+                else -1
+            )
         else:
             half = [0.5 * o.length_m, 0.5 * o.width_m, 0.5 * o.height_m]
             col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
-            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=COLOURS[o.kind],
-                                      physicsClientId=cid) if self.visuals else -1
+            vis = (
+                p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=COLOURS[o.kind], physicsClientId=cid)
+                if self.visuals
+                else -1
+            )
         orn = p.getQuaternionFromEuler((0.0, 0.0, o.yaw_rad))
-        body = p.createMultiBody(0, col, vis, basePosition=(o.x_m, o.y_m, z0 + 0.5 * o.height_m),
-                                 baseOrientation=orn, physicsClientId=cid)
+        body = p.createMultiBody(
+            0, col, vis, basePosition=(o.x_m, o.y_m, z0 + 0.5 * o.height_m), baseOrientation=orn, physicsClientId=cid
+        )
         self.bodies[body] = BodyInfo(o.kind, i)
         return body
 

@@ -59,8 +59,12 @@ class SidewalkConf:
         for side in (self.right_edge, self.left_edge):
             if side not in ("drop", "flush", "wall"):
                 raise ConfigError(f"SidewalkConf edge must be drop, flush or wall, got {side!r}")
-        _positive("SidewalkConf", verge_width_m=self.verge_width_m, wall_thickness_m=self.wall_thickness_m,
-                  wall_height_m=self.wall_height_m)
+        _positive(
+            "SidewalkConf",
+            verge_width_m=self.verge_width_m,
+            wall_thickness_m=self.wall_thickness_m,
+            wall_height_m=self.wall_height_m,
+        )
         if self.wall_gap_m < 0.0:
             raise ConfigError(f"SidewalkConf.wall_gap_m must be >= 0, got {self.wall_gap_m}")
         if not 0.0 <= self.end_apron_m <= 50.0:
@@ -132,8 +136,7 @@ class ShadowConf:
     """Shadow beside a building wall decays as exp(-distance / wall_decay_m)."""
 
     def __post_init__(self) -> None:
-        _positive("ShadowConf", tree_canopy_radius_m=self.tree_canopy_radius_m,
-                  wall_decay_m=self.wall_decay_m)
+        _positive("ShadowConf", tree_canopy_radius_m=self.tree_canopy_radius_m, wall_decay_m=self.wall_decay_m)
         for name in ("tree_strength", "wall_strength"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"ShadowConf.{name} must be in [0, 1], got {getattr(self, name)}")
@@ -159,8 +162,7 @@ class WorldConf:
             raise ConfigError(f"WorldConf.ground_friction must be >= 0, got {self.ground_friction}")
 
 
-DEN_SCENARIOS: dict[int, tuple[bool, bool]] = {
-    1: (True, True), 2: (True, False), 3: (False, True), 4: (False, False)}
+DEN_SCENARIOS: dict[int, tuple[bool, bool]] = {1: (True, True), 2: (True, False), 3: (False, True), 4: (False, False)}
 """§C.4.6 scenario -> (Den1 = right curb present, Den2 = left curb present)."""
 
 
@@ -172,5 +174,6 @@ def den_sidewalk(scenario: int, base: SidewalkConf | None = None, absent: EdgeTy
         raise ConfigError("an absent Den edge must be flush or wall, not drop")
     right, left = DEN_SCENARIOS[scenario]
     base = base or SidewalkConf()
-    return SidewalkConf(**{**base.__dict__, "right_edge": "drop" if right else absent,
-                           "left_edge": "drop" if left else absent})
+    return SidewalkConf(
+        **{**base.__dict__, "right_edge": "drop" if right else absent, "left_edge": "drop" if left else absent}
+    )

@@ -59,8 +59,7 @@ class FallDetector:
     reference (or the chair tilted past ``max_tilt_rad``). Call once per control tick.
     """
 
-    def __init__(self, layout: Layout, drop_m: float = 0.04, max_tilt_rad: float = 0.35,
-                 step_m: float = 0.03):
+    def __init__(self, layout: Layout, drop_m: float = 0.04, max_tilt_rad: float = 0.35, step_m: float = 0.03):
         self.layout, self.drop_m, self.max_tilt_rad, self.step_m = layout, drop_m, max_tilt_rad, step_m
         self.reference: np.ndarray | None = None
         """Per link (wheels, then castors), the height (m) of the surface it should be on (None before the
@@ -78,17 +77,18 @@ class FallDetector:
         names = WHEEL_LINKS + CASTOR_LINKS
         pos = chair.link_positions(names)
         xy = np.array([pos[n][:2] for n in names])
-        radius = np.array([chair.wheel_radius_m] * len(WHEEL_LINKS)
-                          + [chair.castor_radius_m] * len(CASTOR_LINKS))
+        radius = np.array([chair.wheel_radius_m] * len(WHEEL_LINKS) + [chair.castor_radius_m] * len(CASTOR_LINKS))
         bottom = np.array([pos[n][2] for n in names]) - radius
         ground = np.asarray(self.layout.ground_z(xy[:, 0], xy[:, 1]), float)
         if self.reference is None:  # the first tick: where the chair was put (the sidewalk, a ramp)
             self.reference = np.asarray(self.layout.surface_z(xy[:, 0], xy[:, 1]), float)
         tilt = chair.tilt_rad()
         depth = self.reference - bottom
-        events = [FallEvent("hole" if bool(self.layout.in_hole(x, y)) else "curb", n, float(x), float(y),
-                            float(d), tilt)
-                  for n, (x, y), d in zip(names, xy, depth, strict=True) if d > self.drop_m]
+        events = [
+            FallEvent("hole" if bool(self.layout.in_hole(x, y)) else "curb", n, float(x), float(y), float(d), tilt)
+            for n, (x, y), d in zip(names, xy, depth, strict=True)
+            if d > self.drop_m
+        ]
         if tilt > self.max_tilt_rad:
             p0 = chair.pose()
             events.append(FallEvent("tip", "chassis", p0.x_m, p0.y_m, 0.0, tilt))
@@ -97,8 +97,7 @@ class FallDetector:
         return events
 
 
-def detect_fall(chair: Chair, layout: Layout, drop_m: float = 0.04,
-                max_tilt_rad: float = 0.35) -> list[FallEvent]:
+def detect_fall(chair: Chair, layout: Layout, drop_m: float = 0.04, max_tilt_rad: float = 0.35) -> list[FallEvent]:
     """Falls of the chair now (empty list: none), measured from ``layout.surface_z`` (no memory: a
     :class:`FallDetector`'s first tick; right for a chair that has not left the sidewalk; the env keeps
     one detector per episode). 0.35 rad = 20 deg, beyond any kerb ramp."""
@@ -118,6 +117,7 @@ def detect_collisions(chair: Chair, world: World) -> list[CollisionEvent]:
         force = float(c[9])
         prev = seen.get(key)
         if prev is None or force > prev.normal_force_n:
-            seen[key] = CollisionEvent(info.kind, info.index, names.get(c[3], str(c[3])),
-                                       float(c[5][0]), float(c[5][1]), force)
+            seen[key] = CollisionEvent(
+                info.kind, info.index, names.get(c[3], str(c[3])), float(c[5][0]), float(c[5][1]), force
+            )
     return list(seen.values())

@@ -69,8 +69,7 @@ class Ramp:
 def _rect(cx: float, cy: float, heading: float, length: float, width: float) -> Polygon:
     c, s = math.cos(heading), math.sin(heading)
     pts = [(u, v) for u, v in ((0.5, 0.5), (-0.5, 0.5), (-0.5, -0.5), (0.5, -0.5))]
-    return Polygon([(cx + c * u * length - s * v * width, cy + s * u * length + c * v * width)
-                    for u, v in pts])
+    return Polygon([(cx + c * u * length - s * v * width, cy + s * u * length + c * v * width) for u, v in pts])
 
 
 class Layout:
@@ -154,8 +153,7 @@ class Layout:
         wl = half + (sw.verge_width_m if sw.left_edge == "flush" else 0.0)
         wr = half + (sw.verge_width_m if sw.right_edge == "flush" else 0.0)
         out = []
-        for end, inner, sign in ((self.path_xy[0], self.path_xy[1], -1.0),
-                                 (self.path_xy[-1], self.path_xy[-2], 1.0)):
+        for end, inner, sign in ((self.path_xy[0], self.path_xy[1], -1.0), (self.path_xy[-1], self.path_xy[-2], 1.0)):
             d = (end - inner) / max(float(np.linalg.norm(end - inner)), 1e-12)  # outward
             left = sign * np.array([-d[1], d[0]])  # the path's left (travel runs against d at the start)
             far = end + d * sw.end_apron_m
@@ -204,8 +202,11 @@ class Layout:
         i = self._segment_at(s_m)
         t = self._seg_dir[i]
         base = self.path_xy[i] + t * (s_m - self._s0[i])
-        return (float(base[0] - t[1] * lateral_m), float(base[1] + t[0] * lateral_m),
-                math.atan2(float(t[1]), float(t[0])))
+        return (
+            float(base[0] - t[1] * lateral_m),
+            float(base[1] + t[0] * lateral_m),
+            math.atan2(float(t[1]), float(t[0])),
+        )
 
     def _add_crossing(self, s_m: float, street_w: float, ramp_len: float) -> None:
         half_span = 0.5 * street_w + ramp_len
@@ -214,8 +215,7 @@ class Layout:
         lo = self._s0[i] + (corner if self.closed or i > 0 else 0.0)
         hi = self._s0[i + 1] - (corner if self.closed or i < len(self._seg_len) - 1 else 0.0)
         if s_m - half_span < lo or s_m + half_span > hi:
-            raise WorldError(f"crossing at s = {s_m} m (+-{half_span} m) does not fit on one straight "
-                             "segment")
+            raise WorldError(f"crossing at s = {s_m} m (+-{half_span} m) does not fit on one straight segment")
         x, y, heading = self.point_at(s_m)
         sw = self.conf.sidewalk
         across = sw.width_m + 2 * (sw.verge_width_m + sw.wall_gap_m + sw.wall_thickness_m) + 2.0
@@ -227,8 +227,7 @@ class Layout:
         for sgn in (+1, -1):
             start = np.array([x, y]) + sgn * t * 0.5 * street_w
             end = start + sgn * t * ramp_len
-            quad = [(start - n * half_w, 0.0), (end - n * half_w, h),
-                    (end + n * half_w, h), (start + n * half_w, 0.0)]
+            quad = [(start - n * half_w, 0.0), (end - n * half_w, h), (end + n * half_w, h), (start + n * half_w, 0.0)]
             if sgn < 0:
                 quad = quad[::-1]
             corners = np.array([[q[0][0], q[0][1], q[1]] for q in quad])
@@ -252,8 +251,9 @@ class Layout:
             r = o.radius_m or dims[0]
             return Obstacle(o.kind, x, y, yaw, shape, height, radius_m=r, footprint=Point(x, y).buffer(r, 16))
         length, width = o.length_m or dims[0], o.width_m or dims[1]
-        return Obstacle(o.kind, x, y, yaw, shape, height, length_m=length, width_m=width,
-                        footprint=_rect(x, y, yaw, length, width))
+        return Obstacle(
+            o.kind, x, y, yaw, shape, height, length_m=length, width_m=width, footprint=_rect(x, y, yaw, length, width)
+        )
 
     # -- queries (all accept floats or arrays) -------------------------------------------------
     def station(self, x, y) -> tuple[np.ndarray, np.ndarray]:
@@ -330,8 +330,10 @@ class Layout:
 
     def near_curb_cut(self, x: float, y: float, margin_m: float = 2.0) -> bool:
         """True when (x, y) lies within ``margin_m`` (m, per axis) of a crossing's curb-cut rectangle."""
-        return any(x0 - margin_m <= x <= x1 + margin_m and y0 - margin_m <= y <= y1 + margin_m
-                   for x0, y0, x1, y1 in self._cut_boxes)
+        return any(
+            x0 - margin_m <= x <= x1 + margin_m and y0 - margin_m <= y <= y1 + margin_m
+            for x0, y0, x1, y1 in self._cut_boxes
+        )
 
     def on_sidewalk(self, x, y):
         """True where (x, y) is on the walkable sidewalk or a ramp (not in a hole, not in the street)."""

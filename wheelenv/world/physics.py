@@ -61,8 +61,7 @@ def configure(client_id: int, conf: PhysicsConf) -> None:
         deterministicOverlappingPairs=1,
         physicsClientId=client_id,
     )
-    log.debug("client %d: physics %.1f Hz, control %.1f Hz",
-              client_id, 1 / conf.physics_dt_s, conf.control_hz)
+    log.debug("client %d: physics %.1f Hz, control %.1f Hz", client_id, 1 / conf.physics_dt_s, conf.control_hz)
 
 
 def step_control(client_id: int, conf: PhysicsConf) -> None:

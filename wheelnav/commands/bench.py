@@ -12,11 +12,9 @@ import json
 
 BENCHES: dict[str, tuple[str, str]] = {
     "nmea": ("train.benchmarks.nmea", "NMEA decoding throughput on the gpsd logs, clean and with garbage"),
-    "localization": ("train.benchmarks.localization",
-                     "odometry, GPS, thesis EKF and improved EKF on a route"),
+    "localization": ("train.benchmarks.localization", "odometry, GPS, thesis EKF and improved EKF on a route"),
     "env": ("train.benchmarks.env", "SidewalkEnv steps/s vs bare physics, memory, 2-process scaling"),
-    "curbs": ("train.benchmarks.curbs",
-              "curb and drop-off detection on tilted-laser scans of pybullet worlds"),
+    "curbs": ("train.benchmarks.curbs", "curb and drop-off detection on tilted-laser scans of pybullet worlds"),
     "slip": ("train.benchmarks.slip", "the pybullet chair's wheel slip in turns, by command pattern"),
 }
 

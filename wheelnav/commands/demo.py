@@ -33,19 +33,43 @@ def demo_steps(out: str = "out/demo") -> list[list[str]]:
         ["route", square],
         ["route", square, "--side", "right", "--offset", "4.0"],
         ["nmea", _data("thesis_square_gps18.nmea")],
-        ["bench", "localization", "--route", "thesis-square", "--seeds", "3",
-         "--plots", f"{out}/localization"],
-        ["sim", "--scenario", "thesis-square", "--controller", "classical", "--seed", "0",
-         "--camera", "top", "--frame-every", "10", "--gif", f"{out}/thesis_square_classical.gif"],
-        ["evaluate", "--controllers", "classical,learned", "--scenarios", "thesis-square,city",
-         "--users", "impaired", "--episodes", "1", "--workers", "2", "--plots", f"{out}/evaluation"],
+        ["bench", "localization", "--route", "thesis-square", "--seeds", "3", "--plots", f"{out}/localization"],
+        [
+            "sim",
+            "--scenario",
+            "thesis-square",
+            "--controller",
+            "classical",
+            "--seed",
+            "0",
+            "--camera",
+            "top",
+            "--frame-every",
+            "10",
+            "--gif",
+            f"{out}/thesis_square_classical.gif",
+        ],
+        [
+            "evaluate",
+            "--controllers",
+            "classical,learned",
+            "--scenarios",
+            "thesis-square,city",
+            "--users",
+            "impaired",
+            "--episodes",
+            "1",
+            "--workers",
+            "2",
+            "--plots",
+            f"{out}/evaluation",
+        ],
     ]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--list", action="store_true", help="print the demo's commands without running them")
-    parser.add_argument("--out", default="out/demo",
-                        help="directory for figures and the GIF (default out/demo)")
+    parser.add_argument("--out", default="out/demo", help="directory for figures and the GIF (default out/demo)")
 
 
 def run(args: argparse.Namespace) -> int:

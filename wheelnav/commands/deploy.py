@@ -73,7 +73,9 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
     else:
         print(f"log: {path}")
-        print(f"ticks {summary['ticks']}, overruns {summary['overruns']} "
-              f"(max late {summary['max_late_s']:.3f} s), controller errors {summary['controller_errors']}, "
-              f"final state {summary['state']}")
+        print(
+            f"ticks {summary['ticks']}, overruns {summary['overruns']} "
+            f"(max late {summary['max_late_s']:.3f} s), controller errors {summary['controller_errors']}, "
+            f"final state {summary['state']}"
+        )
     return 130 if interrupted else 0

@@ -8,29 +8,45 @@ import time
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--controllers", default="manual,classical,blend", metavar="A,B",
-                        help="comma-separated controllers (manual, classical, autonomous, blend, "
-                             "blend-confidence, learned, learned-noshield, ...; learned@MODEL and "
-                             "learned-noshield@MODEL run that model file)")
-    parser.add_argument("--scenarios", default="thesis", metavar="thesis|city|NAME|FILE",
-                        help="thesis (the four §3.8 scenarios), city, scenario names or files, "
-                             "comma-separated")
-    parser.add_argument("--users", default="cooperative", metavar="cooperative|impaired|FILE",
-                        help="cooperative preset, impaired (held-out pool), preset names or a YAML list")
-    parser.add_argument("--episodes", type=int, default=10, metavar="N",
-                        help="episodes per scenario (default 10)")
-    parser.add_argument("--seed", type=int, default=0, metavar="S",
-                        help="episode i uses seed S+i (default 0)")
-    parser.add_argument("--workers", type=int, default=None, metavar="K",
-                        help="worker processes (default: os.cpu_count())")
+    parser.add_argument(
+        "--controllers",
+        default="manual,classical,blend",
+        metavar="A,B",
+        help="comma-separated controllers (manual, classical, autonomous, blend, "
+        "blend-confidence, learned, learned-noshield, ...; learned@MODEL and "
+        "learned-noshield@MODEL run that model file)",
+    )
+    parser.add_argument(
+        "--scenarios",
+        default="thesis",
+        metavar="thesis|city|NAME|FILE",
+        help="thesis (the four §3.8 scenarios), city, scenario names or files, comma-separated",
+    )
+    parser.add_argument(
+        "--users",
+        default="cooperative",
+        metavar="cooperative|impaired|FILE",
+        help="cooperative preset, impaired (held-out pool), preset names or a YAML list",
+    )
+    parser.add_argument("--episodes", type=int, default=10, metavar="N", help="episodes per scenario (default 10)")
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="episode i uses seed S+i (default 0)")
+    parser.add_argument(
+        "--workers", type=int, default=None, metavar="K", help="worker processes (default: os.cpu_count())"
+    )
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
-    parser.add_argument("--plots", metavar="DIR",
-                        help="write trajectory figures and a comparison chart to DIR")
-    parser.add_argument("--trace", type=int, default=1, metavar="N",
-                        help="with --plots: trajectory figures of the first N episodes of each (default 1)")
-    parser.add_argument("--episodes-out", metavar="FILE",
-                        help="also write one JSON line per episode (seed, success, the events that "
-                             "ended it, ...)")
+    parser.add_argument("--plots", metavar="DIR", help="write trajectory figures and a comparison chart to DIR")
+    parser.add_argument(
+        "--trace",
+        type=int,
+        default=1,
+        metavar="N",
+        help="with --plots: trajectory figures of the first N episodes of each (default 1)",
+    )
+    parser.add_argument(
+        "--episodes-out",
+        metavar="FILE",
+        help="also write one JSON line per episode (seed, success, the events that ended it, ...)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
@@ -46,10 +62,15 @@ def run(args: argparse.Namespace) -> int:
         write_episodes,
     )
 
-    spec = EvalSpec(controllers=resolve_controllers(args.controllers),
-                    scenarios=resolve_scenarios(args.scenarios), users=resolve_users(args.users),
-                    episodes=args.episodes, seed=args.seed, workers=args.workers,
-                    trace_episodes=args.trace if args.plots else 0)
+    spec = EvalSpec(
+        controllers=resolve_controllers(args.controllers),
+        scenarios=resolve_scenarios(args.scenarios),
+        users=resolve_users(args.users),
+        episodes=args.episodes,
+        seed=args.seed,
+        workers=args.workers,
+        trace_episodes=args.trace if args.plots else 0,
+    )
     t0 = time.perf_counter()
     report, results = evaluate(spec, progress=not args.no_progress)
     report["wall_time_s"] = round(time.perf_counter() - t0, 2)

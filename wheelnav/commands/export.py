@@ -9,8 +9,12 @@ from pathlib import Path
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--onnx", action="store_true", required=True, help="export to ONNX (the only format)")
-    parser.add_argument("--model", default=None, metavar="PATH.zip",
-                        help="SB3 model (default: the shipped policies/pretrained/residual_ppo.zip)")
+    parser.add_argument(
+        "--model",
+        default=None,
+        metavar="PATH.zip",
+        help="SB3 model (default: the shipped policies/pretrained/residual_ppo.zip)",
+    )
     parser.add_argument("--out", default=None, metavar="PATH.onnx", help="output (default: beside the model)")
     parser.add_argument("--atol", type=float, default=1e-5, help="largest |onnx - torch| accepted (1e-5)")
 

@@ -15,16 +15,28 @@ def _ints(text: str) -> tuple[int, ...]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("episodes_files", nargs="+", metavar="FILE",
-                        help="JSON Lines files written by wheelnav evaluate --episodes-out")
-    parser.add_argument("--reference", default="classical", metavar="CONTROLLER",
-                        help="the controller whose records model both runs (default classical)")
-    parser.add_argument("--ratios", type=_floats, default=(0.5, 0.4, 0.3, 0.2, 0.1, 0.0),
-                        help="candidate events / reference events, comma-separated (default 0.5,...,0)")
-    parser.add_argument("--episodes", type=_ints, default=(200, 400, 800),
-                        help="episodes per controller, comma-separated (default 200,400,800)")
-    parser.add_argument("--trials", type=int, default=200,
-                        help="simulated evaluations per cell (default 200)")
+    parser.add_argument(
+        "episodes_files", nargs="+", metavar="FILE", help="JSON Lines files written by wheelnav evaluate --episodes-out"
+    )
+    parser.add_argument(
+        "--reference",
+        default="classical",
+        metavar="CONTROLLER",
+        help="the controller whose records model both runs (default classical)",
+    )
+    parser.add_argument(
+        "--ratios",
+        type=_floats,
+        default=(0.5, 0.4, 0.3, 0.2, 0.1, 0.0),
+        help="candidate events / reference events, comma-separated (default 0.5,...,0)",
+    )
+    parser.add_argument(
+        "--episodes",
+        type=_ints,
+        default=(200, 400, 800),
+        help="episodes per controller, comma-separated (default 200,400,800)",
+    )
+    parser.add_argument("--trials", type=int, default=200, help="simulated evaluations per cell (default 200)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the resampling (default 0)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 

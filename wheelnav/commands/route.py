@@ -15,17 +15,35 @@ from classic.navigation.route import KINDS, Route, load_gpx
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", help="GPX 1.0/1.1 file")
-    parser.add_argument("--kind", choices=KINDS, default="auto",
-                        help="route (rte + Garmin shaping points), track or waypoints; "
-                             "auto = route, else track, else waypoints")
-    parser.add_argument("--index", type=int, default=None,
-                        help="which route/track of the file (0-based; default: the first non-empty)")
-    parser.add_argument("--side", choices=("right", "left"), default=None,
-                        help="transpose onto this sidewalk (needs --offset; default right)")
-    parser.add_argument("--offset", type=float, default=None, metavar="M",
-                        help="lateral offset of the sidewalk path from the GPX centreline, metres")
-    parser.add_argument("--spacing", type=float, default=None, metavar="M",
-                        help="densify to points at most M metres apart (keeps the vertices)")
+    parser.add_argument(
+        "--kind",
+        choices=KINDS,
+        default="auto",
+        help="route (rte + Garmin shaping points), track or waypoints; auto = route, else track, else waypoints",
+    )
+    parser.add_argument(
+        "--index", type=int, default=None, help="which route/track of the file (0-based; default: the first non-empty)"
+    )
+    parser.add_argument(
+        "--side",
+        choices=("right", "left"),
+        default=None,
+        help="transpose onto this sidewalk (needs --offset; default right)",
+    )
+    parser.add_argument(
+        "--offset",
+        type=float,
+        default=None,
+        metavar="M",
+        help="lateral offset of the sidewalk path from the GPX centreline, metres",
+    )
+    parser.add_argument(
+        "--spacing",
+        type=float,
+        default=None,
+        metavar="M",
+        help="densify to points at most M metres apart (keeps the vertices)",
+    )
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
@@ -44,11 +62,15 @@ def build_route(args: argparse.Namespace) -> Route:
 def as_dict(route: Route) -> dict:
     """JSON-ready summary; a segment's turn is the turn at its start vertex (null: start of an open route)."""
     xy = route.xy_m
-    points = [{"lat": float(a), "lon": float(b), "x_m": float(x), "y_m": float(y)}
-              for a, b, (x, y) in zip(route.lat_deg, route.lon_deg, xy, strict=True)]
+    points = [
+        {"lat": float(a), "lon": float(b), "x_m": float(x), "y_m": float(y)}
+        for a, b, (x, y) in zip(route.lat_deg, route.lon_deg, xy, strict=True)
+    ]
     turns = [route.closing_turn_deg, *(float(t) for t in route.turns_deg)]
-    segments = [{"length_m": s.length_m, "bearing_deg": s.bearing_deg, "turn_deg": t}
-                for s, t in zip(route.segments, turns, strict=True)]
+    segments = [
+        {"length_m": s.length_m, "bearing_deg": s.bearing_deg, "turn_deg": t}
+        for s, t in zip(route.segments, turns, strict=True)
+    ]
     return {"total_length_m": route.total_length_m, "points": points, "segments": segments}
 
 
@@ -59,8 +81,10 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=1))
         return 0
     frame = route.frame
-    print(f"route {route.name!r}: {len(route)} points, {'closed' if route.closed else 'open'}, "
-          f"ENU frame about lat {frame.lat0_deg:.7f} lon {frame.lon0_deg:.7f}")
+    print(
+        f"route {route.name!r}: {len(route)} points, {'closed' if route.closed else 'open'}, "
+        f"ENU frame about lat {frame.lat0_deg:.7f} lon {frame.lon0_deg:.7f}"
+    )
     if route.dropped_duplicates:
         print(f"dropped {route.dropped_duplicates} consecutive duplicate point(s)")
     print(f"{'#':>4} {'lat_deg':>12} {'lon_deg':>13} {'x_m':>10} {'y_m':>10}")

@@ -63,25 +63,36 @@ def make_controller(name: str, env):
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", default="thesis-square", metavar="NAME|FILE",
-                        help="a bundled scenario (thesis-square, thesis-line, thesis-corridor, thesis-wall, "
-                             "city), a FILE.gpx or a FILE.yaml (default thesis-square)")
-    parser.add_argument("--user", default=None, metavar="PRESET",
-                        help="user preset (cooperative, tremor, laggy, ...), train or heldout; "
-                             "default: the scenario's")
-    parser.add_argument("--controller", default="manual", choices=sorted(CONTROLLERS),
-                        help="who drives (default manual)")
+    parser.add_argument(
+        "--scenario",
+        default="thesis-square",
+        metavar="NAME|FILE",
+        help="a bundled scenario (thesis-square, thesis-line, thesis-corridor, thesis-wall, "
+        "city), a FILE.gpx or a FILE.yaml (default thesis-square)",
+    )
+    parser.add_argument(
+        "--user",
+        default=None,
+        metavar="PRESET",
+        help="user preset (cooperative, tremor, laggy, ...), train or heldout; default: the scenario's",
+    )
+    parser.add_argument(
+        "--controller", default="manual", choices=sorted(CONTROLLERS), help="who drives (default manual)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     out = parser.add_mutually_exclusive_group()
     out.add_argument("--video", metavar="OUT.mp4", help="record the episode as an MP4 (imageio-ffmpeg)")
     out.add_argument("--gif", metavar="OUT.gif", help="record the episode as an animated GIF")
     parser.add_argument("--show", action="store_true", help="show the episode in a window (needs a display)")
-    parser.add_argument("--camera", choices=("chase", "top"), default="chase",
-                        help="camera for --video/--gif")
-    parser.add_argument("--frame-every", type=int, default=2, metavar="N",
-                        help="record every N-th control step (default 2: 5 frames/s of sim time)")
-    parser.add_argument("--max-steps", type=int, default=None, metavar="N",
-                        help="stop after N control steps")
+    parser.add_argument("--camera", choices=("chase", "top"), default="chase", help="camera for --video/--gif")
+    parser.add_argument(
+        "--frame-every",
+        type=int,
+        default=2,
+        metavar="N",
+        help="record every N-th control step (default 2: 5 frames/s of sim time)",
+    )
+    parser.add_argument("--max-steps", type=int, default=None, metavar="N", help="stop after N control steps")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -97,8 +108,9 @@ class _Recorder:
         if self.path.suffix.lower() == ".gif":
             self._writer = imageio.get_writer(self.path, mode="I", duration=1000.0 / fps, loop=0)
         else:
-            self._writer = imageio.get_writer(self.path, fps=fps, codec="libx264", macro_block_size=8,
-                                              ffmpeg_log_level="error")
+            self._writer = imageio.get_writer(
+                self.path, fps=fps, codec="libx264", macro_block_size=8, ffmpeg_log_level="error"
+            )
         self.frames = 0
 
     def add(self, img) -> None:
@@ -148,17 +160,36 @@ def run_episode(args: argparse.Namespace) -> dict:
                 recorder.add(env.render())
             if args.max_steps is not None and steps >= args.max_steps:
                 break
-        reason = ("goal" if info["reached_goal"] else "fall" if falls else "collision" if collisions
-                  else "time limit" if truncated else "max steps")
+        reason = (
+            "goal"
+            if info["reached_goal"]
+            else "fall"
+            if falls
+            else "collision"
+            if collisions
+            else "time limit"
+            if truncated
+            else "max steps"
+        )
         return {
-            "scenario": env.scenario.name, "description": env.scenario.conf.description,
-            "user": env.user_conf.name, "controller": args.controller, "seed": args.seed,
-            "steps": steps, "time_s": round(env.t_s, 3), "distance_m": round(distance, 3),
+            "scenario": env.scenario.name,
+            "description": env.scenario.conf.description,
+            "user": env.user_conf.name,
+            "controller": args.controller,
+            "seed": args.seed,
+            "steps": steps,
+            "time_s": round(env.t_s, 3),
+            "distance_m": round(distance, 3),
             "path_length_m": round(env.scenario.length_m, 3),
             "goal_distance_m": round(info["goal_distance_m"], 3),
-            "falls": falls, "collisions": collisions, "events": list(info["events"]),
-            "reached_goal": bool(info["reached_goal"]), "end": reason, "return": round(ret, 4),
-            "cost": round(cost, 4), "frames": recorder.frames if recorder else 0,
+            "falls": falls,
+            "collisions": collisions,
+            "events": list(info["events"]),
+            "reached_goal": bool(info["reached_goal"]),
+            "end": reason,
+            "return": round(ret, 4),
+            "cost": round(cost, 4),
+            "frames": recorder.frames if recorder else 0,
             "output": str(record) if record else None,
         }
     finally:
@@ -175,10 +206,14 @@ def run(args: argparse.Namespace) -> int:
     print(f"scenario    {summary['scenario']}: {summary['description']}")
     print(f"user        {summary['user']}   controller {summary['controller']}   seed {summary['seed']}")
     print(f"time        {summary['time_s']:.1f} s ({summary['steps']} steps at 10 Hz)")
-    print(f"distance    {summary['distance_m']:.2f} m driven (path {summary['path_length_m']:.2f} m, "
-          f"{summary['goal_distance_m']:.2f} m left to the goal)")
-    print(f"falls       {summary['falls']}   collisions {summary['collisions']}   "
-          f"events {', '.join(summary['events']) or 'none'}")
+    print(
+        f"distance    {summary['distance_m']:.2f} m driven (path {summary['path_length_m']:.2f} m, "
+        f"{summary['goal_distance_m']:.2f} m left to the goal)"
+    )
+    print(
+        f"falls       {summary['falls']}   collisions {summary['collisions']}   "
+        f"events {', '.join(summary['events']) or 'none'}"
+    )
     print(f"reached     {'yes' if summary['reached_goal'] else 'no'} (end: {summary['end']})")
     print(f"return      {summary['return']:.2f}   cost {summary['cost']:.2f}")
     if summary["output"]:

@@ -9,13 +9,13 @@ from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", default=None, metavar="FILE.yaml",
-                        help="training config (default train/configs/residual_ppo.yaml)")
+    parser.add_argument(
+        "--config", default=None, metavar="FILE.yaml", help="training config (default train/configs/residual_ppo.yaml)"
+    )
     parser.add_argument("--total-steps", type=int, default=None, metavar="N", help="env steps (overrides)")
     parser.add_argument("--n-envs", type=int, default=None, metavar="K", help="SubprocVecEnv workers")
     parser.add_argument("--seed", type=int, default=None, metavar="S", help="training seed")
-    parser.add_argument("--out", default=None, metavar="DIR",
-                        help="run directory (default runs/residual-DATE)")
+    parser.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/residual-DATE)")
     parser.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-validation", action="store_true", help="skip the held-out validation rounds")
@@ -35,8 +35,7 @@ def run(args: argparse.Namespace) -> int:
     if args.resume and not args.out:
         raise ConfigError("--resume needs --out (the run directory to continue)")
     out = Path(args.out or f"runs/residual-{datetime.now():%Y%m%d-%H%M%S}")
-    print(f"wheelnav train: {conf.total_steps} steps, {conf.n_envs} envs, seed {conf.seed} -> {out}",
-          flush=True)
+    print(f"wheelnav train: {conf.total_steps} steps, {conf.n_envs} envs, seed {conf.seed} -> {out}", flush=True)
     summary = train(conf, out, resume=args.resume)
     print(json.dumps(summary, indent=2))
     return 0

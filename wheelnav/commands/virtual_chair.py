@@ -21,8 +21,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--user", default=None, help="simulated user preset (default: the scenario's)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed")
     parser.add_argument("--dir", default=None, help="where the ptys, chair.yaml, logs go (default: temp)")
-    parser.add_argument("--mode", default="autonomous", choices=("autonomous", "semi_autonomous", "manual"),
-                        help="the classical controller's mode written into chair.yaml")
+    parser.add_argument(
+        "--mode",
+        default="autonomous",
+        choices=("autonomous", "semi_autonomous", "manual"),
+        help="the classical controller's mode written into chair.yaml",
+    )
     parser.add_argument("--controller", default="classical", help="controller.name written into chair.yaml")
     parser.add_argument("--faults", default=None, help="faults file ({kind, at_s, duration_s, params})")
     parser.add_argument("--duration", type=float, default=None, help="stop after S seconds (default: run)")
@@ -52,7 +56,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"physics ticks {summary['physics_ticks']} (overruns {summary['physics_overruns']}), "
-              f"driven {summary['distance_m']:.1f} m, reached goal {summary['reached_goal']}, "
-              f"falls {summary['falls']}")
+        print(
+            f"physics ticks {summary['physics_ticks']} (overruns {summary['physics_overruns']}), "
+            f"driven {summary['distance_m']:.1f} m, reached goal {summary['reached_goal']}, "
+            f"falls {summary['falls']}"
+        )
     return 0

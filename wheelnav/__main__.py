@@ -1,0 +1,3 @@
+from wheelnav.cli import main
+
+raise SystemExit(main())

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from classic.config import load_yaml
-from classic.controller import ControllerConf
+from classic.controller_conf import ControllerConf
 from classic.errors import ConfigError
 from deploy.drivers.gps import GpsConf
 from deploy.drivers.roboteq import RoboteqConf

@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from classic.controller import ClassicalController, ControllerConf
+from classic.controller import ClassicalController
+from classic.controller_conf import ControllerConf
 from classic.navigation.route import Route
 from classic.types import Command, Frame, Pose2D
 from policies.base import Policy

@@ -34,7 +34,8 @@ import numpy as np
 
 from classic.arbitration.arbiter import Decision, arbitrate, hazards_of, joystick_command
 from classic.arbitration.conf import ArbiterConf
-from classic.controller import ClassicalController, ControllerConf
+from classic.controller import ClassicalController
+from classic.controller_conf import ControllerConf
 from classic.errors import ConfigError
 from classic.navigation.route import Route
 from classic.types import Command, Frame, Joystick, Pose2D, wrap_angle
@@ -357,7 +358,7 @@ class ObservationBuilder:
         out[2], out[3] = auto.v_m_s / c.v_full_m_s, auto.omega_rad_s / c.omega_full_rad_s
         out[4], out[5] = classical.v_m_s / c.v_full_m_s, classical.omega_rad_s / c.omega_full_rad_s
         pose = ctl.pose
-        pts = ctl.nav.points
+        pts = ctl.navigation.nav.points
         if self._proj is None or self._proj.points is not pts:
             self._proj = _PathProjector(pts)
         lat, s, heading = self._proj.project(pose.x_m, pose.y_m)
@@ -370,7 +371,7 @@ class ObservationBuilder:
         out[8] = math.sqrt(max(across, 0.0)) / c.sigma_scale_m
         out[9] = math.sqrt(max(along, 0.0)) / c.sigma_scale_m
         out[10] = math.sqrt(max(cov[2, 2], 0.0)) / c.sigma_theta_scale_rad
-        tx, ty = ctl.nav.target_xy - (pose.x_m, pose.y_m)
+        tx, ty = ctl.navigation.nav.target_xy - (pose.x_m, pose.y_m)
         cth, sth = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
         out[11] = (cth * tx + sth * ty) / c.target_scale_m
         out[12] = (-sth * tx + cth * ty) / c.target_scale_m

@@ -37,7 +37,7 @@ def test_classical_drives_the_thesis_square_without_a_fall(env, seed):
         events.update(info["events"])
         lateral.append(abs(env.layout.lateral_position(info["x_m"], info["y_m"])))
         assert not info["fall"], (seed, info["t_s"], info["events"])
-        active = controller.policy.ctl.frontal.active
+        active = controller.policy.ctl.perception.frontal.active
         frontal_onsets += int(active and not was_active)
         was_active = active
     assert not any(e.startswith("fall") for e in events), events

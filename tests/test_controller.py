@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from classic.config import from_mapping
-from classic.controller import ClassicalController, ControllerConf, ControllerError
+from classic.controller import ClassicalController, ControllerError
+from classic.controller_conf import ControllerConf
 from classic.errors import ConfigError
 from classic.navigation.navigator import path_arclength
 from classic.navigation.route import Route, load_gpx
@@ -58,7 +59,7 @@ def drive(conf, seed, steps=2000, stick=None, scan_every=2, ranges=None):
         cmd = ctl.step(Frame(t, odo, joy, fix, scan))
         v, w = cmd.v_m_s, cmd.omega_rad_s
         log.append((t, x, y, th, v, w, ctl.active, ctl.nav_index))
-        if ctl.nav.done:
+        if ctl.navigation.nav.done:
             break
     return ctl, pts, log
 
@@ -77,7 +78,7 @@ def test_autonomous_square_returns_to_start():
     ends, rmss = [], []
     for seed in range(3):
         ctl, pts, log = drive(ControllerConf(), seed)
-        assert ctl.nav.done
+        assert ctl.navigation.nav.done
         xy = np.array([(r[1], r[2]) for r in log])
         ends.append(float(np.hypot(*(xy[-1] - pts[0]))))
         rmss.append(float(np.sqrt(np.mean(cross_track(xy, pts) ** 2))))
@@ -170,7 +171,7 @@ def test_frontal_drop_stops_the_chair_before_the_edge_and_lets_it_turn_away():
 
     conf = from_mapping(ControllerConf, {"mode": "manual"})
     ctl = ClassicalController(conf)
-    assert not ctl.detector.detect(LaserScan(0.0, ANGLES, street.copy(), GEOM.max_range_m)).negative
+    assert not ctl.perception.detector.detect(LaserScan(0.0, ANGLES, street.copy(), GEOM.max_range_m)).negative
     ctl, _, log = drive(conf, seed=8, steps=100, stick=stick, ranges=ranges)
     t = np.array([r[0] for r in log])
     xy = np.array([(r[1], r[2]) for r in log])
@@ -178,7 +179,7 @@ def test_frontal_drop_stops_the_chair_before_the_edge_and_lets_it_turn_away():
     k_edge = next(k for k, r in enumerate(log) if r[6] == "obstacle")
     assert t_edge <= t[k_edge] <= t_edge + 0.2
     # the edge lies at most the look-ahead beyond where the axle was when the scan line crossed it
-    look = ctl.frontal_detector.look_ahead_m
+    look = ctl.perception.frontal_detector.look_ahead_m
     travelled = np.hypot(*(xy[int(np.searchsorted(t, t_turn - 1e-9))] - xy[k_edge]))
     # (measured by the odometry: 1% for its wheel-radius calibration error, 0.3% std)
     assert travelled <= 1.01 * (look - conf.arbiter.front_overhang_m - conf.arbiter.stop_clearance_m)
@@ -187,14 +188,14 @@ def test_frontal_drop_stops_the_chair_before_the_edge_and_lets_it_turn_away():
     # turning in place (the stick's turn kept, v = 0) until the scan sees the chair's level again
     turning = log[int(np.searchsorted(t, t_turn + 0.2)) : int(np.searchsorted(t, t_turn + 0.9))]
     assert all(r[4] == 0.0 and r[5] < -0.5 for r in turning)
-    assert not ctl.frontal.active and ctl.active == "joystick"
+    assert not ctl.perception.frontal.active and ctl.active == "joystick"
 
 
 def test_obstacle_beyond_a_frontal_drop_edge_is_planned_with_unknown_margins(monkeypatch):
     """Issue 5 regression: at an outer corner the frontal view has no Den1/Den2 (margins unknown); a pole
     in the corridor then reached the planner with math.inf margins, which raised PlanError out of
     step(). Now the planner takes inf as "no known edge" and the chair still stops at the edge."""
-    import classic.controller as controller
+    import classic.navigation.stage as controller
 
     calls = []
 
@@ -214,9 +215,9 @@ def test_obstacle_beyond_a_frontal_drop_edge_is_planned_with_unknown_margins(mon
 
     conf = from_mapping(ControllerConf, {"mode": "manual"})
     ctl, _, log = drive(conf, seed=8, steps=80, stick=lambda t: (1.0, 0.0), ranges=ranges)
-    assert ctl.frontal.active and ctl.curb.positive and ctl.margins == (None, None)
+    assert ctl.perception.frontal.active and ctl.curb.positive and ctl.margins == (None, None)
     assert calls and all(r == math.inf and g == math.inf for r, g, _ in calls)
-    assert ctl.plan_fault is None and ctl.plan_faults == 0
+    assert ctl.navigation.plan_fault is None and ctl.navigation.plan_faults == 0
     k_edge = next(k for k, r in enumerate(log) if r[6] == "obstacle")
     assert all(r[6] == "obstacle" for r in log[k_edge:]) and log[-1][4] < 0.01  # held at the edge
 
@@ -224,7 +225,7 @@ def test_obstacle_beyond_a_frontal_drop_edge_is_planned_with_unknown_margins(mon
 def test_planner_trouble_keeps_the_route_instead_of_raising(monkeypatch, caplog):
     """A planner that raises (any WheelnavError) must not crash the chair: step() keeps the route, i.e.
     commands exactly what the controller with detours off commands, warns once and reports the fault."""
-    import classic.controller as controller
+    import classic.navigation.stage as controller
     from classic.navigation.planner import PlanError
 
     def broken(*args, **kwargs):
@@ -238,7 +239,7 @@ def test_planner_trouble_keeps_the_route_instead_of_raising(monkeypatch, caplog)
     with caplog.at_level("WARNING", logger="classic.controller"):
         ctl, _, log = drive(from_mapping(ControllerConf, base), seed=6, steps=40, ranges=ranges)
     assert log == ref
-    assert ctl.plan_fault == "PlanError: injected fault" and ctl.plan_faults == 40
+    assert ctl.navigation.plan_fault == "PlanError: injected fault" and ctl.navigation.plan_faults == 40
     assert sum("detour planning failed" in r.getMessage() for r in caplog.records) == 1
     assert ctl.active == "obstacle"  # the arbiter's reflex still handles the pole
 
@@ -332,7 +333,7 @@ def test_drop_memory_expires_by_displacement_and_drop_hazards_is_its_body_frame_
         travelled += 0.05
         k += 1
         assert len(ctl.remembered_drops) == len(seen), travelled
-    start, seen_odo = np.array([0.0, 4.0]), ctl.drops.xy.copy()  # where the chair saw them; odometry frame
+    start, seen_odo = np.array([0.0, 4.0]), ctl.perception.drops.xy.copy()  # where the chair saw them; odometry frame
     moved, checked = 0.0, 0
     while moved < 4.2:  # then straight on, the hole within drop_memory_m all along
         t = round(0.1 * k, 9)
@@ -394,8 +395,8 @@ def test_gps_fix_is_fused_once_and_errors():
         ctl.step(Frame(0.1, Odometry(0.1, 0.0, 0.0, 0.1), Joystick(0.1, 0.0, 0.0)))
     ctl.reset(ROUTE, start)
     calls = []
-    orig = ctl.localizer.update_gps
-    ctl.localizer.update_gps = lambda fix: calls.append(fix) or orig(fix)
+    orig = ctl.localization.localizer.update_gps
+    ctl.localization.localizer.update_gps = lambda fix: calls.append(fix) or orig(fix)
     gps = GpsSimulator(gps_preset("gps18-waas"), ROUTE.frame, np.random.default_rng(0))
     fix = gps.sample(0.0, start.x_m, start.y_m)
     scan = LaserScan(0.0, ANGLES, FLAT.copy(), GEOM.max_range_m)
@@ -440,7 +441,7 @@ def test_a_gps_correction_does_not_move_a_remembered_hole_relative_to_the_chair(
     conf = from_mapping(ControllerConf, {"mode": "manual", "path": "route"})
     ctl = ClassicalController(conf)
     ctl.reset(LINE, Pose2D(0.0, 4.0, math.pi / 2), 0.0)
-    ctl.localizer = _JumpyLocalizer(Pose2D(0.0, 4.0, math.pi / 2))
+    ctl.localization.localizer = _JumpyLocalizer(Pose2D(0.0, 4.0, math.pi / 2))
     hole = hole_scan(0.1, 0.0, 4.0)
     ctl.step(Frame(0.1, Odometry(0.1, 0.0, 0.0, 0.1), Joystick(0.1, 0.0, 0.0), None, hole))
     before = np.array([(h.x_m, h.y_m) for h in ctl.drop_hazards()])

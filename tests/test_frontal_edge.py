@@ -106,19 +106,19 @@ def test_the_controller_holds_the_chair_at_the_line_and_guards_a_turn_against_it
     start = Pose2D(0.0, 0.0, 0.0)
     ctl.reset(load_gpx("wheelnav/data/thesis_square.gpx"), start)
     crossings = edge_points(60.0, np.linspace(-1.0, 0.6, 12))
-    ctl.drops.update(crossings, np.ones(12, bool), start, 0.0, drop_side=np.full(12, -1))
-    ctl.frontal = FrontalDrop(True, 0.12, LOOK)  # what FrontalDropDetector.update returned for this scan
-    ctl._track_frontal_edge(start)
-    assert ctl.frontal_edge is not None and ctl.frontal_edge.fitted
+    ctl.perception.drops.update(crossings, np.ones(12, bool), start, 0.0, drop_side=np.full(12, -1))
+    ctl.perception.frontal = FrontalDrop(True, 0.12, LOOK)  # what FrontalDropDetector.update returned for this scan
+    ctl.perception.track_frontal_edge(start)
+    assert ctl.perception.frontal_edge is not None and ctl.perception.frontal_edge.fitted
     geom = ctl.conf.scanner
     flat = np.minimum(geom.expected_range_flat(geom.angles_rad), geom.max_range_m)
-    ctl.curb = ctl.detector.detect(LaserScan(0.0, geom.angles_rad, flat, geom.max_range_m))
+    ctl.perception.curb = ctl.perception.detector.detect(LaserScan(0.0, geom.angles_rad, flat, geom.max_range_m))
     frontal = ctl.drop_hazards()[0]
     assert frontal.lateral_min_m < -0.4 and frontal.lateral_max_m > 0.4  # across the corridor
     assert frontal.x_m == pytest.approx(LOOK - 0.45 * math.tan(math.radians(60.0)), abs=0.02)
     assert frontal.drop_side == -1
-    guard = edge_hazards(ctl.frontal_edge, start)
+    guard = edge_hazards(ctl.perception.frontal_edge, start)
     assert len(guard) == 61 and all(h.kind == "negative" and h.edge for h in guard)
-    ctl.frontal = FrontalDrop(False, 0.0, math.inf)
-    ctl._track_frontal_edge(start)
-    assert ctl.frontal_edge is None
+    ctl.perception.frontal = FrontalDrop(False, 0.0, math.inf)
+    ctl.perception.track_frontal_edge(start)
+    assert ctl.perception.frontal_edge is None

@@ -13,7 +13,8 @@ import pytest
 
 from classic.arbitration.footprint import box_signed_distance, footprint_boxes
 from classic.config import from_mapping
-from classic.controller import ClassicalController, ControllerConf
+from classic.controller import ClassicalController
+from classic.controller_conf import ControllerConf
 from classic.errors import ConfigError
 from classic.navigation.route import Route
 from classic.perception.hazard_memory import HazardMemory, MemoryConf

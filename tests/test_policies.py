@@ -10,7 +10,7 @@ import pytest
 from shapely.geometry import LineString, Point
 
 from classic.config import from_mapping
-from classic.controller import ControllerConf
+from classic.controller_conf import ControllerConf
 from classic.errors import ConfigError
 from classic.navigation.route import Route
 from classic.perception.scanner import ScannerGeometry
@@ -136,7 +136,7 @@ def test_observation_matches_independent_oracles():
     assert obs.shape == (OBS_SIZE,) and obs.dtype == np.float32 and len(set(OBS_NAMES)) == OBS_SIZE
     o = dict(zip(OBS_NAMES, obs.tolist(), strict=True))
     pose = core.ctl.pose
-    line = LineString(core.ctl.nav.points)
+    line = LineString(core.ctl.navigation.nav.points)
     assert abs(o["cross_track"]) * 2.0 == pytest.approx(line.distance(Point(pose.x_m, pose.y_m)), abs=1e-5)
     assert o["cross_track"] < 0  # right of a path heading north (+ left)
     assert o["heading_error"] * math.pi == pytest.approx(pose.theta_rad - math.pi / 2, abs=1e-5)

@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from classic.controller import ControllerConf
+from classic.controller_conf import ControllerConf
 from classic.errors import ConfigError
 from policies.blend import BlendPolicy
 from policies.classical import ClassicalPolicy

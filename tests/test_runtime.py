@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from classic.controller import ControllerConf
+from classic.controller_conf import ControllerConf
 from classic.errors import ConfigError
 from classic.gps.geo import EnuFrame
 from classic.gps.nmea import nmea_sentence
@@ -374,7 +374,7 @@ def test_gps_jump_withheld_from_controller():
     world.gps_jump_m = 25.0
     run_until(rt, clock, lambda: rt.decision.state == "degraded")
     assert rt.frame.gps is None and any("jump" in r for r in rt.decision.reasons)
-    fixes_before = rt.controller.localizer.history
+    fixes_before = rt.controller.localization.localizer.history
     assert fixes_before is not None
     assert rt.safety.gps.jumps == 1
 

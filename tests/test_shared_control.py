@@ -154,18 +154,19 @@ def _hole_scan(t, y):
 
 def test_shield_holds_the_user_at_a_remembered_hole_for_30_s(monkeypatch):
     """Issue 5 through the contract: a user at α = 0 holding full stick toward a 0.6 m hole that has
-    passed under the scan line; the shield (the controller's public drop_hazards, once per tick) stops the
+    passed under the scan line; the shield (the perception stage's drop_hazards, once per tick) stops the
     chair's front short of the edge and still holds it 30 s later."""
     import math
 
-    from classic.controller import ClassicalController, ControllerConf
+    from classic.controller_conf import ControllerConf
     from classic.navigation.route import Route
+    from classic.perception.stage import Perception
     from classic.types import Frame, Joystick, Odometry, Pose2D
     from policies.contract import SharedAutonomy, SharedConf
 
     calls = []
-    public = ClassicalController.drop_hazards
-    monkeypatch.setattr(ClassicalController, "drop_hazards", lambda self, **kw: calls.append(1) or public(self, **kw))
+    public = Perception.drop_hazards
+    monkeypatch.setattr(Perception, "drop_hazards", lambda self, *a, **kw: calls.append(1) or public(self, *a, **kw))
     line = Route.from_local(np.array([[0.0, 0.0], [0.0, 30.0]]), 45.5, -73.6, "line")
     core = SharedAutonomy(SharedConf(controller=ControllerConf(mode="semi_autonomous", path="route")))
     y, v = 1.0, 0.0

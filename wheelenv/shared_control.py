@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium import spaces
 
 from classic.config import from_mapping
-from classic.controller import ControllerConf
+from classic.controller_conf import ControllerConf
 from classic.errors import ConfigError
 from classic.types import Command, Frame
 from policies.base import Policy

@@ -136,7 +136,7 @@ class VirtualChair:
     # ---- configuration ------------------------------------------------------------------------------
     def chair_config(self, controller: str = "classical", policy: str | None = None) -> ChairConfig:
         """The ChairConfig of this chair: its ports, geometry, route, start pose, fitted controller."""
-        from classic.controller import ControllerConf
+        from classic.controller_conf import ControllerConf
         from wheelenv.shared_control import controller_conf_for
 
         env = self.env

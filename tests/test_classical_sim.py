@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import pytest
 
-pytest.importorskip("pybullet")
-
 from wheelenv.env import SidewalkEnv
 from wheelenv.shared_control import sim_classical
 

@@ -155,7 +155,8 @@ def test_geometry_reproduces_the_thesis_figures_and_the_simulated_laser():
     np.testing.assert_allclose(pts[:, 2], 0.0, atol=1e-12)
     np.testing.assert_allclose(pts[:, 1], GEOM.ground_lateral_m(ang), atol=1e-12)
     np.testing.assert_allclose(pts[:, 0], GEOM.forward_m + GEOM.height_m / math.tan(GEOM.tilt_rad))
-    laser = pytest.importorskip("wheelenv.sensors.laser")
+    from wheelenv.sensors import laser
+
     lc = laser.LaserConf()
     la = laser.beam_angles(lc)
     np.testing.assert_allclose(la, GEOM.angles_rad)

@@ -268,8 +268,7 @@ def test_a_learned_controller_may_name_its_model_file(tmp_path):
     from train.evaluation.evaluate import make_controller_policy
     from wheelenv.env import SidewalkEnv
 
-    if not DEFAULT_MODEL.is_file():
-        pytest.skip("no shipped model")
+    assert DEFAULT_MODEL.is_file(), f"the shipped model {DEFAULT_MODEL} is missing"
     copy = tmp_path / "candidate.zip"
     copy.write_bytes(DEFAULT_MODEL.read_bytes())
     names = ("learned", f"learned@{copy}", f"learned-noshield@{copy}")

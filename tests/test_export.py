@@ -66,8 +66,8 @@ def test_onnx_and_torch_drive_the_same_episode(random_model, tmp_path):
         env.close()
 
 
-@pytest.mark.skipif(not (DEFAULT_MODEL.is_file() and DEFAULT_ONNX.is_file()), reason="no shipped model yet")
 def test_shipped_onnx_is_the_shipped_zip():
+    assert DEFAULT_MODEL.is_file() and DEFAULT_ONNX.is_file(), "the shipped model or its ONNX export is missing"
     obs = probe_observations(300, seed=7)
     t, o = load_model(DEFAULT_MODEL), load_model(DEFAULT_ONNX)
     assert np.max(np.abs(t.deltas(obs) - o.deltas(obs))) <= 1e-5

@@ -86,11 +86,11 @@ def test_open_line_with_offset_start_pose():
 
 
 def test_bundled_thesis_square():
-    route_mod = pytest.importorskip("classic.navigation.route")
+    from classic.navigation.route import load_gpx
+
     gpx = DATA / "thesis_square.gpx"
-    if not gpx.exists():
-        pytest.skip("bundled thesis_square.gpx not present")
-    route = route_mod.load_gpx(gpx)
+    assert gpx.is_file(), f"the bundled route {gpx} is missing"
+    route = load_gpx(gpx)
     traj = drive_route(route.densify(0.5))
     assert traj.reached_end
     assert np.hypot(*(traj.xy_m[-1] - route.xy_m[-1])) < 0.2

@@ -246,8 +246,7 @@ def test_learned_factory_reads_a_deploy_choice(tmp_path):
 def test_a_deploy_choice_without_a_model_runs_the_shipped_onnx_export(monkeypatch):
     from policies.learned import DEFAULT_ONNX, ENV_VAR, make_policy
 
-    if not DEFAULT_ONNX.is_file():
-        pytest.skip("no shipped ONNX export")
+    assert DEFAULT_ONNX.is_file(), f"the shipped ONNX export {DEFAULT_ONNX} is missing"
     monkeypatch.delenv(ENV_VAR, raising=False)
 
     @dataclasses.dataclass(frozen=True)

@@ -20,7 +20,8 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/pytest -n 2 -q
+	$(BIN)/pytest -n 2 -q -m "not realtime"
+	$(BIN)/pytest -q -m realtime
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

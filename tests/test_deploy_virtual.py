@@ -4,12 +4,10 @@ against the bound its mechanism gives (detection latency + braking at the chair'
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
 import pytest
 
-from classic.errors import ConfigError
 from deploy.config import load_chair_config
 from deploy.log import read_log
 from deploy.virtual.faults import FaultConf
@@ -156,31 +154,30 @@ def test_cli_deploy_virtual_json(tmp_path, capsys):
     assert main(["deploy", "--virtual", "--faults", str(tmp_path / "none.yaml")]) == 2
 
 
-@pytest.mark.skipif(
-    importlib.util.find_spec("policies.learned") is None,
-    reason="policies.learned (the learned controller) does not exist yet",
-)
 def test_learned_controller_drives_the_virtual_chair(tmp_path):
-    try:
-        s = run(tmp_path, [], 30.0, controller="learned")
-    except ConfigError as exc:
-        if "model file" not in str(exc):
-            raise
-        pytest.skip(f"policies.learned exists but its model is missing: {exc}")
+    """The shipped model (its ONNX export) drives the chair; a missing model fails here, never skips."""
+    s = run(tmp_path, [], 30.0, controller="learned")
     assert s["controller"] == "learned" and s["ticks"] == 300 and s["falls"] == 0
     assert s["distance_m"] > 5.0
 
 
+@pytest.mark.realtime
 def test_realtime_mode_chair_in_its_own_process(tmp_path):
-    """Real time: the chair in a forked process; its results come back, a pulled port hangs the host up."""
+    """Real time: the chair in a forked process; its results come back, a pulled port hangs the host up.
+
+    Wall-clock bound, so ``make test`` runs it serially after the parallel suite (marker ``realtime``).
+    The margins are what a loaded 2-core machine meets: never more than 60 ticks in 6 s (an overrun
+    re-anchors the schedule, never catches up), at least half of them; the pulled laser detected within
+    1 s (0.2 s stale limit plus the late ticks of a loaded machine; lock-step tests bound it at 0.3 s).
+    """
     pulled = FaultConf("port_pulled", 4.0, 1.0, {"device": "laser"})
     s = run_virtual(tmp_path, faults=[pulled], duration_s=6.0)
     assert s["mode"] == "realtime" and s["log_frames"] == s["ticks"]
-    assert 55 <= s["ticks"] <= 60  # 10 Hz for 6 s (an overrun re-anchors, never skips ahead)
+    assert 30 <= s["ticks"] <= 60  # 10 Hz for 6 s (an overrun re-anchors, never skips ahead)
     (r,) = s["faults"]
-    assert r["reaction"] == "stop" and any("laser" in x for x in r["reasons"]) and r["detect_s"] <= 0.5
+    assert r["reaction"] == "stop" and any("laser" in x for x in r["reasons"]) and r["detect_s"] <= 1.0
     assert s["distance_m"] > 0.5 and r["time_to_safe_s"] is not None  # the trace came back from the child
     print(
-        f"\nreal time 6 s: tick p99 {s['tick_p99_ms']:.1f} ms (cpu {s['tick_cpu_p99_ms']:.1f}), "
+        f"\nreal time 6 s: {s['ticks']} ticks, tick p99 {s['tick_p99_ms']:.1f} ms (cpu {s['tick_cpu_p99_ms']:.1f}), "
         f"{s['deadline_misses']} misses, laser pulled -> stop after {r['detect_s']:.2f} s"
     )

@@ -20,6 +20,7 @@ its action (the learned residual policy subclasses it).
 
 from __future__ import annotations
 
+import abc
 import math
 from typing import Any, Literal
 
@@ -41,9 +42,9 @@ class SharedPolicy(Policy):
         self.core = SharedAutonomy(conf)
         self._info: dict[str, Any] = {}
 
+    @abc.abstractmethod
     def act(self, obs: np.ndarray) -> np.ndarray:
         """The action (Box(-1, 1, (3,))) for the observation (policies.contract.OBS_FIELDS)."""
-        raise NotImplementedError
 
     def reset(self, route: Route, start: Pose2D, t_s: float = 0.0) -> None:
         self.core.reset(route, start, t_s)

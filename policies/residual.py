@@ -39,6 +39,7 @@ defaults (0.3 m/s, 0.5 rad/s, the classical base).
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import json
 import logging
@@ -214,7 +215,7 @@ def parse_spec(raw, path) -> dict:
     return action_spec(contract, residual)
 
 
-class ResidualModel:
+class ResidualModel(abc.ABC):
     """A trained residual: ``delta(obs) -> (3,)`` float32, deterministic (the policy's mean action).
 
     ``spec``: what its action means (:func:`action_spec`: the residual bounds and base it was trained
@@ -230,10 +231,11 @@ class ResidualModel:
         """The residual bounds of :attr:`spec` (ContractConf field names)."""
         return {name: self.spec[name] for name in BOUND_FIELDS}
 
+    @abc.abstractmethod
     def delta(self, obs: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """The residual action (3,) float32 for one observation."""
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 (an optional hook: only a model with a memory has one)
         """A new episode (nothing to forget: only a model with a memory overrides this)."""
 
     def deltas(self, obs: np.ndarray) -> np.ndarray:

@@ -6,6 +6,7 @@ the stale / duplicate-fix filtering every kind shares. Subclasses: :mod:`classic
 
 from __future__ import annotations
 
+import abc
 import logging
 import math
 
@@ -20,7 +21,7 @@ from classic.types import Estimate, GpsFix, Odometry, Pose2D, wrap_angle
 log = logging.getLogger("classic.localization")
 
 
-class Localizer:
+class Localizer(abc.ABC):
     """Base: the clock, stale/duplicate-fix filtering and the common interface the controller uses."""
 
     def __init__(self, conf: LocalizerConf, frame: LocalFrame) -> None:
@@ -61,9 +62,9 @@ class Localizer:
         self._last_fix_key = key
         return self._update(fix)
 
+    @abc.abstractmethod
     def estimate(self) -> Estimate:
         """Current pose and 3x3 covariance of (x, y, θ)."""
-        raise NotImplementedError
 
     def anchor(self, fix: GpsFix, known_xy) -> bool:
         """The chair stands at the known point ``known_xy`` (m): re-take the GPS bias (§2.18.2)."""
@@ -72,9 +73,9 @@ class Localizer:
         self.bias.anchor(fix, known_xy)
         return True
 
+    @abc.abstractmethod
     def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None) -> bool:
         """Kidnapping restart (§3.7.2): take the position from GPS, reset odometry; heading if known."""
-        raise NotImplementedError
 
     # -- helpers ------------------------------------------------------------------------------------
     def _R(self, fix: GpsFix) -> np.ndarray:
@@ -88,14 +89,17 @@ class Localizer:
             return wrap_angle(math.radians(90.0 - fix.course_deg))  # bearing (CW from N) -> CCW from E
         return None
 
+    @abc.abstractmethod
     def _reset(self, start_pose: Pose2D) -> None:
-        raise NotImplementedError
+        """Reset the kind's own state to ``start_pose``."""
 
+    @abc.abstractmethod
     def _predict(self, odometry: Odometry) -> None:
-        raise NotImplementedError
+        """Propagate the kind's state with one odometry period."""
 
+    @abc.abstractmethod
     def _update(self, fix: GpsFix) -> bool:
-        raise NotImplementedError
+        """Fuse one fresh fix; False when gated out."""
 
 
 __all__ = ["Localizer"]

@@ -13,6 +13,7 @@ Only a configuration mistake raises (:class:`DriverConfigError`, a :class:`Confi
 
 from __future__ import annotations
 
+import abc
 import logging
 import math
 from collections.abc import Callable
@@ -97,7 +98,7 @@ def check_common(port: str, baud: int, rx_timeout_s: float, allowed_bauds: tuple
         raise DriverConfigError(f"rx_timeout_s must be > 0, got {rx_timeout_s}")
 
 
-class Device:
+class Device(abc.ABC):
     """Base of the serial drivers: open/close, non-blocking poll, reconnect with backoff, health.
 
     ``port_url``/``baud`` come from the subclass' config; ``rx_timeout_s`` is how long without a valid
@@ -184,13 +185,14 @@ class Device:
         return self.io_errors
 
     # ---- for subclasses ------------------------------------------------------------------------
-    def _on_open(self, now_s: float) -> None:
+    def _on_open(self, now_s: float) -> None:  # noqa: B027 (an optional hook: most devices need none)
         """Send the start-up configuration (called after every successful open)."""
 
+    @abc.abstractmethod
     def _on_bytes(self, data: bytes, now_s: float) -> list:
-        raise NotImplementedError
+        """Parse the bytes of one read into the device's messages (never raises on bad bytes)."""
 
-    def _on_tick(self, now_s: float) -> None:
+    def _on_tick(self, now_s: float) -> None:  # noqa: B027 (an optional hook)
         """Periodic work after the reads of one poll (requests, retries)."""
 
     def _configured(self) -> tuple[bool, str]:

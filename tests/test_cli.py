@@ -2,6 +2,7 @@
 
 import pytest
 
+from classic.errors import ConfigError
 from wheelnav import cli
 from wheelnav.commands import demo
 
@@ -26,13 +27,21 @@ def test_every_command_has_help(name, capsys):
 def test_demo_lists_its_steps(capsys, tmp_path):
     assert cli.main(["demo", "--list", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    for step in demo.demo_steps(str(tmp_path)):
-        assert f"$ wheelnav {' '.join(step)}" in out
+    steps = demo.demo_steps(str(tmp_path))
+    for note, step in steps:
+        assert f"# {note}\n$ wheelnav {' '.join(step)}" in out
+    table = steps[-1][1]
+    assert table[:2] == ["compare", "--summary"] and len([f for f in table if f.endswith(".jsonl")]) >= 4
+
+
+def test_demo_says_clearly_when_the_stored_records_are_missing(tmp_path):
+    with pytest.raises(ConfigError, match="no stored records"):
+        demo.demo_steps(str(tmp_path), records=tmp_path / "none")
 
 
 def test_demo_input_steps_succeed(capsys, tmp_path):
     """The route and NMEA steps on the bundled inputs (the simulator steps have their own tests)."""
-    for step in demo.demo_steps(str(tmp_path))[:3]:
+    for _note, step in demo.demo_steps(str(tmp_path))[:3]:
         assert cli.main(step) == 0
     out = capsys.readouterr().out
     assert "total length 122.30 m" in out

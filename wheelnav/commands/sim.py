@@ -84,7 +84,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     out.add_argument("--video", metavar="OUT.mp4", help="record the episode as an MP4 (imageio-ffmpeg)")
     out.add_argument("--gif", metavar="OUT.gif", help="record the episode as an animated GIF")
     parser.add_argument("--show", action="store_true", help="show the episode in a window (needs a display)")
-    parser.add_argument("--camera", choices=("chase", "top"), default="chase", help="camera for --video/--gif")
+    parser.add_argument(
+        "--camera",
+        choices=("chase", "top", "map"),
+        default="chase",
+        help="for --video/--gif: pybullet's chase or top camera (320x240), or map: an 800x600 top-down view "
+        "with the route, the laser's hits, the detected edges and which source drives (default chase)",
+    )
     parser.add_argument(
         "--frame-every",
         type=int,
@@ -132,23 +138,35 @@ def run_episode(args: argparse.Namespace) -> dict:
     for path, suffix in ((args.video, ".mp4"), (args.gif, ".gif")):
         if path and Path(path).suffix.lower() != suffix:
             raise ConfigError(f"{path}: expected a {suffix} file name")
-    render_mode = "human" if args.show and not record else ("rgb_array" if record else None)
-    conf = EnvConf(render=RenderConf(camera=args.camera))
+    use_map = args.camera == "map"
+    render_mode = "human" if args.show and not record else ("rgb_array" if record and not use_map else None)
+    conf = EnvConf(render=RenderConf(camera="top" if use_map else args.camera))
     env = SidewalkEnv(args.scenario, args.user, render_mode=render_mode, conf=conf)
-    recorder = None
+    recorder = view = None
     try:
         controller = make_controller(args.controller, env)
         _obs, info = env.reset(seed=args.seed)
         start = (info["x_m"], info["y_m"])
         if record:
             recorder = _Recorder(record, env.metadata["render_fps"] / args.frame_every)
-            recorder.add(env.render())
+            if use_map:
+                from wheelenv.topdown import MapView
+
+                view = MapView(env)
+            else:
+                recorder.add(env.render())
+        caption = f"{env.scenario.name} · {args.controller} · user {env.user_conf.name} · seed {args.seed}"
         distance, steps, ret, cost = 0.0, 0, 0.0, 0.0
         falls, collisions = 0, 0
         last = start
+        trail = [start]
         terminated = truncated = False
         while not (terminated or truncated):
-            _obs, reward, terminated, truncated, info = env.step_command(controller.command(env.frame))
+            frame = env.frame
+            cmd = controller.command(frame)
+            if view is not None and steps % args.frame_every == 0:
+                recorder.add(view.frame(env.chair.pose(), frame, cmd, trail, caption))
+            _obs, reward, terminated, truncated, info = env.step_command(cmd)
             steps += 1
             ret += reward
             cost += info["cost"]
@@ -156,7 +174,8 @@ def run_episode(args: argparse.Namespace) -> dict:
             collisions += int(info["collision"])
             distance += math.hypot(info["x_m"] - last[0], info["y_m"] - last[1])
             last = (info["x_m"], info["y_m"])
-            if recorder is not None and steps % args.frame_every == 0:
+            trail.append(last)
+            if view is None and recorder is not None and steps % args.frame_every == 0:
                 recorder.add(env.render())
             if args.max_steps is not None and steps >= args.max_steps:
                 break

@@ -30,7 +30,8 @@ from typing import Any, Protocol
 
 from classic.config import from_mapping, to_mapping
 from classic.errors import ConfigError
-from classic.navigation.route import Route, load_gpx
+from classic.navigation.gpx import load_gpx
+from classic.navigation.route import Route
 from classic.types import Command, Estimate, Frame, Joystick, LaserScan, Odometry, Pose2D, wrap_angle
 from deploy.config import ChairConfig, ControllerChoice
 from deploy.limiter import CommandLimiter

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from classic.navigation.route import load_gpx
+from classic.navigation.gpx import load_gpx
 from wheelnav.cli import main
 
 DATA = Path(__file__).resolve().parents[1] / "wheelnav" / "data"

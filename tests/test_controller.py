@@ -14,8 +14,9 @@ import pytest
 from classic.config import from_mapping
 from classic.controller import ClassicalController, ControllerConf, ControllerError
 from classic.errors import ConfigError
+from classic.navigation.gpx import load_gpx
 from classic.navigation.navigator import path_arclength
-from classic.navigation.route import Route, load_gpx
+from classic.navigation.route import Route
 from classic.perception.scanner import ScannerGeometry
 from classic.types import Estimate, Frame, GpsFix, Joystick, LaserScan, Odometry, Pose2D
 from wheelenv.sensors.gps import GpsSimulator, gps_preset

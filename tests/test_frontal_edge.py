@@ -98,7 +98,7 @@ def test_the_controller_holds_the_chair_at_the_line_and_guards_a_turn_against_it
     level to the right); the reflex's hazard across the corridor is the line's nearest point in the
     corridor with that side, and the line's points go to the swept guard. The hold's end forgets it."""
     from classic.controller import ClassicalController
-    from classic.navigation.route import load_gpx
+    from classic.navigation.gpx import load_gpx
     from classic.perception.curb_margins import FrontalDrop
     from classic.types import LaserScan
 

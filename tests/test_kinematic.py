@@ -86,7 +86,7 @@ def test_open_line_with_offset_start_pose():
 
 
 def test_bundled_thesis_square():
-    from classic.navigation.route import load_gpx
+    from classic.navigation.gpx import load_gpx
 
     gpx = DATA / "thesis_square.gpx"
     assert gpx.is_file(), f"the bundled route {gpx} is missing"

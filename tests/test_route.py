@@ -17,7 +17,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from classic.errors import RouteError
-from classic.navigation.route import Route, load_gpx, parse_gpx, write_bundled_routes, write_gpx
+from classic.navigation.gpx import load_gpx, parse_gpx, write_bundled_routes, write_gpx
+from classic.navigation.route import Route
 
 DATA = Path(__file__).resolve().parents[1] / "wheelnav" / "data"
 GPX11 = '<gpx xmlns="http://www.topografix.com/GPX/1/1" version="1.1" creator="t">{}</gpx>'

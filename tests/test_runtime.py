@@ -14,7 +14,7 @@ from classic.controller import ControllerConf
 from classic.errors import ConfigError
 from classic.gps.geo import EnuFrame
 from classic.gps.nmea import nmea_sentence
-from classic.navigation.route import load_gpx
+from classic.navigation.gpx import load_gpx
 from classic.perception.scanner import ScannerGeometry
 from classic.types import Estimate, Pose2D
 from deploy.config import ChairConfig, ControllerChoice, DevicesConf, RouteConf, release_stop_distance_m

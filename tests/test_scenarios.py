@@ -10,7 +10,7 @@ import pytest
 import shapely
 
 from classic.errors import ConfigError
-from classic.navigation.route import load_gpx
+from classic.navigation.gpx import load_gpx
 from wheelenv.scenarios import CityConf, list_scenarios, load_scenario, scenario_conf
 
 DATA = Path(__file__).resolve().parents[1] / "wheelnav" / "data"

@@ -11,7 +11,7 @@ import pytest
 from shapely.geometry import Point
 
 from classic.errors import ConfigError
-from classic.navigation.route import load_gpx
+from classic.navigation.gpx import load_gpx
 from wheelenv.chair import Chair
 from wheelenv.world.builder import World
 from wheelenv.world.conf import (

@@ -29,7 +29,8 @@ import numpy as np
 
 from classic.config import from_mapping, load_yaml
 from classic.errors import ConfigError, WheelnavError
-from classic.navigation.route import Route, load_gpx
+from classic.navigation.gpx import load_gpx
+from classic.navigation.route import Route
 from wheelenv.world.conf import (
     CrossingConf,
     HoleConf,

@@ -25,7 +25,8 @@ import numpy as np
 
 from classic.errors import ConfigError
 from classic.localization import LocalizerConf, make_localizer
-from classic.navigation.route import Route, load_gpx
+from classic.navigation.gpx import load_gpx
+from classic.navigation.route import Route
 from classic.types import Pose2D
 from wheelenv.sensors.gps import GpsSimulator, gps_preset
 from wheelenv.sensors.kinematic import drive_route

@@ -30,7 +30,7 @@ def write_demo_log(path: str | Path, seed: int = 0, preset: str = "gps18-waas") 
     The chair parks ``DEMO_PARK_S`` at the start, then follows the square (kinematic generator,
     10 Hz); the receiver (``preset``) is sampled at every tick, so the log holds its 5 Hz epochs.
     """
-    from classic.navigation.route import load_gpx
+    from classic.navigation.gpx import load_gpx
     from wheelenv.sensors.kinematic import drive_route
 
     route = load_gpx(DEMO_ROUTE)

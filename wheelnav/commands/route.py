@@ -10,7 +10,8 @@ import argparse
 import json
 
 from classic.errors import RouteError
-from classic.navigation.route import KINDS, Route, load_gpx
+from classic.navigation.gpx import KINDS, load_gpx
+from classic.navigation.route import Route
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -25,6 +25,9 @@ stalls the loop: a message that finds the queue full is dropped and counted in `
 :func:`read_log` reads sequentially, CRCs checked, and stops cleanly at a
 truncated or torn tail (``LogContents.truncated``), so such a file is still readable up to its last
 complete chunk.
+
+Over 500 lines on purpose: the one MCAP log format (schemas, codec, writer, reader) kept in one file so the
+format changes in one place and the writer and reader cannot drift apart.
 """
 
 from __future__ import annotations

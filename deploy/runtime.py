@@ -16,6 +16,8 @@ policies' interface), chosen by name in :data:`CONTROLLERS` (``"module:factory"`
 chosen); ``factory(choice: ControllerChoice) -> controller``. A controller that exposes ``estimate``
 (an :class:`~classic.types.Estimate`, as ClassicalController does) gives the supervisor its position
 covariance. A controller exception stops the chair for that tick (logged), the loop goes on.
+
+Over 500 lines on purpose: the 10 Hz loop and its replay, which must run the same tick code, side by side.
 """
 
 from __future__ import annotations

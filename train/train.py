@@ -17,6 +17,9 @@ reward through a Lagrange multiplier adapted to a per-episode cost budget (:mod:
 (python and package versions, git commit, command line), ``train.log``-able stdout, ``progress.csv``
 (SB3 logger; TensorBoard too when it is installed), ``checkpoints/``, ``best_model.zip`` (validation),
 ``final_model.zip`` and ``validation.csv``.
+
+Over 500 lines on purpose: the training recipe (its configs, the randomised env, the PPO-Lagrangian loop,
+provenance) read as one procedure.
 """
 
 from __future__ import annotations

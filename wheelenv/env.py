@@ -1,4 +1,8 @@
-"""``wheelenv/Sidewalk-v0``: the powered wheelchair on a pybullet sidewalk, driven by a direct (v, ω) command."""
+"""``wheelenv/Sidewalk-v0``: the powered wheelchair on a pybullet sidewalk, driven by a direct (v, ω) command.
+
+Over 500 lines on purpose: one class, the Gymnasium env, whose reset / step / render / episode-end logic reads
+best in one place (its configs are in ``wheelenv.env_conf``, the world in ``wheelenv.world``).
+"""
 
 from __future__ import annotations
 

@@ -33,6 +33,9 @@ Two ways to run it:
   reads: deterministic and as fast as the simulation.
 
 Faults (:mod:`deploy.virtual.faults`) act on the streams while active; :attr:`trace` is the ground truth.
+
+Over 500 lines on purpose: one class, the virtual chair, with its three device emulators' wiring to one
+simulator; the protocols themselves live in ``deploy.drivers``.
 """
 
 from __future__ import annotations

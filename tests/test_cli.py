@@ -52,3 +52,17 @@ def test_user_mistake_is_one_line_and_exit_2(capsys, tmp_path):
     assert cli.main(["route", str(tmp_path / "missing.gpx")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("wheelnav route: error:")
+
+
+def test_the_cli_doc_is_the_commands_own_help():
+    """docs/cli.md is regenerated from every command's --help (docs/cli_help.py); a stale copy fails."""
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("cli_help", root / "docs" / "cli_help.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert (root / "docs" / "cli.md").read_text(encoding="utf-8") == mod.cli_markdown(), (
+        "docs/cli.md is stale: python docs/cli_help.py > docs/cli.md"
+    )

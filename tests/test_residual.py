@@ -258,3 +258,14 @@ def test_a_deploy_choice_without_a_model_runs_the_shipped_onnx_export(monkeypatc
 
     p = make_policy(Choice())
     assert p.model.backend == "onnx" and p.model.path == DEFAULT_ONNX.resolve()
+
+
+def test_only_residual_ppo_model_files_load(tmp_path):
+    """Nothing on the chair's path loads another kind of model (a research safety filter was an .npz)."""
+
+    from policies.residual import load_model
+
+    other = tmp_path / "safety_filter.npz"
+    np.savez(other, w=np.zeros(3))
+    with pytest.raises(ConfigError, match=r"expected a stable-baselines3 \.zip or an \.onnx"):
+        load_model(other)

@@ -19,7 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "route": ("wheelnav.commands.route", "read a GPX route: points, segments, turns, sidewalk offset"),
     "nmea": ("wheelnav.commands.nmea", "decode an NMEA log, stdin or serial port into GPS fixes"),
     "sim": ("wheelnav.commands.sim", "run one simulated episode: show or record it, print a summary"),
-    "bench": ("wheelnav.commands.bench", "benchmarks that print figures (nmea, localization, env, curbs)"),
+    "bench": ("wheelnav.commands.bench", "benchmarks that print figures (nmea, localization, env, curbs, slip)"),
     "evaluate": ("wheelnav.commands.evaluate", "controllers on the same seeded episodes: metrics, CIs"),
     "compare": ("wheelnav.commands.compare", "pair controllers by episode: events gained / lost, sign test"),
     "power": ("wheelnav.commands.power", "odds of passing the safety test (½ the events, disjoint CIs)"),

@@ -1,6 +1,6 @@
 """The data that crosses module boundaries: sensor samples, the 10 Hz Frame, the Command.
 
-Conventions (../shared/ARCHITECTURE.md): SI units; world frame ENU (x east, y north) or the chair's
+Conventions (docs/architecture.md): SI units; world frame ENU (x east, y north) or the chair's
 start frame; body frame x forward, y left; angles in radians, counter-clockwise positive (REP-103).
 Every sample carries its own timestamp ``t_s`` in seconds (simulation or monotonic clock).
 Bearings in degrees clockwise from north appear only at the geodesy boundary (``course_deg``).

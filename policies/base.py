@@ -1,7 +1,7 @@
 """The controller interface every baseline and learned policy implements: Frame in, Command out at 10 Hz.
 
 A :class:`Policy` is what the simulator (``wheelenv``), the evaluation harness (``train.evaluation.evaluate``) and
-the deploy runtime drive alike (../shared/ARCHITECTURE.md, "the one idea")::
+the deploy runtime drive alike (docs/architecture.md, "The one idea")::
 
     policy.reset(route, start, t_s)      # new episode: the GPX route (ENU about its datum), known start
     cmd = policy.step(frame)             # every tick: classic.types.Frame -> classic.types.Command

@@ -9,7 +9,7 @@ is the ``imitate`` base of a learned residual (:mod:`policies.residual`).
 
 With the shield off (``imitate-noshield``), every safety reaction of the chair has to pass through the
 contract's action. It is the best any policy could do by imitating the classical stack exactly, and
-the untrained policy of a residual on the ``imitate`` base (issue 6's "shield off beats blend").
+the untrained policy of a residual on the ``imitate`` base (the target "with the shield off, beat blend").
 Where the user and the navigator both drive forward at 0.7 m/s, Δv ≥ -0.3 m/s cannot stop the chair
 at a drop; this baseline measures how often that decides an episode (docs/experiments.md has the
 figures, with those of wider bounds).

@@ -28,7 +28,7 @@
 
 :func:`aggregate` turns a list of them into per-controller figures with 95 % percentile-bootstrap
 intervals (seeded; rates per km are ratio estimators resampled by episode). ``falls_collisions_per_km``
-(issue 6's safety target) counts both kinds of event: (falls + collisions) / km, = falls_per_km +
+(the safety target) counts both kinds of event: (falls + collisions) / km, = falls_per_km +
 collisions_per_km, with its own interval (drawn after every other one, so theirs do not change);
 ``intervention_spells_per_km`` draws after it, for the same reason.
 """

@@ -1,4 +1,4 @@
-"""The odds of passing issue 6's safety test, by a controller's events and by episodes (``wheelnav power``).
+"""The odds of passing the safety test (half the reference's events per km) by events and episodes (``wheelnav power``).
 
 The test: a candidate's falls + collisions per km at most ``ratio_max`` (½) of the reference's, with the
 two 95 % bootstrap intervals of ``wheelnav evaluate`` disjoint (the candidate's upper end below the

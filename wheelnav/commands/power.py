@@ -1,4 +1,4 @@
-"""``wheelnav power``: the odds of passing issue 6's safety test, from a reference's episode records."""
+"""``wheelnav power``: the odds of passing the safety test (half the reference's events per km), from its records."""
 
 from __future__ import annotations
 

@@ -2,6 +2,7 @@
 
 import pytest
 
+from classic.errors import ConfigError
 from wheelnav import cli
 from wheelnav.commands import demo
 
@@ -26,13 +27,21 @@ def test_every_command_has_help(name, capsys):
 def test_demo_lists_its_steps(capsys, tmp_path):
     assert cli.main(["demo", "--list", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    for step in demo.demo_steps(str(tmp_path)):
-        assert f"$ wheelnav {' '.join(step)}" in out
+    steps = demo.demo_steps(str(tmp_path))
+    for note, step in steps:
+        assert f"# {note}\n$ wheelnav {' '.join(step)}" in out
+    table = steps[-1][1]
+    assert table[:2] == ["compare", "--summary"] and len([f for f in table if f.endswith(".jsonl")]) >= 4
+
+
+def test_demo_says_clearly_when_the_stored_records_are_missing(tmp_path):
+    with pytest.raises(ConfigError, match="no stored records"):
+        demo.demo_steps(str(tmp_path), records=tmp_path / "none")
 
 
 def test_demo_input_steps_succeed(capsys, tmp_path):
     """The route and NMEA steps on the bundled inputs (the simulator steps have their own tests)."""
-    for step in demo.demo_steps(str(tmp_path))[:3]:
+    for _note, step in demo.demo_steps(str(tmp_path))[:3]:
         assert cli.main(step) == 0
     out = capsys.readouterr().out
     assert "total length 122.30 m" in out
@@ -43,3 +52,17 @@ def test_user_mistake_is_one_line_and_exit_2(capsys, tmp_path):
     assert cli.main(["route", str(tmp_path / "missing.gpx")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("wheelnav route: error:")
+
+
+def test_the_cli_doc_is_the_commands_own_help():
+    """docs/cli.md is regenerated from every command's --help (docs/cli_help.py); a stale copy fails."""
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("cli_help", root / "docs" / "cli_help.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert (root / "docs" / "cli.md").read_text(encoding="utf-8") == mod.cli_markdown(), (
+        "docs/cli.md is stale: python docs/cli_help.py > docs/cli.md"
+    )

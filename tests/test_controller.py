@@ -15,8 +15,9 @@ from classic.config import from_mapping
 from classic.controller import ClassicalController, ControllerError
 from classic.controller_conf import ControllerConf
 from classic.errors import ConfigError
+from classic.navigation.gpx import load_gpx
 from classic.navigation.navigator import path_arclength
-from classic.navigation.route import Route, load_gpx
+from classic.navigation.route import Route
 from classic.perception.scanner import ScannerGeometry
 from classic.types import Estimate, Frame, GpsFix, Joystick, LaserScan, Odometry, Pose2D
 from wheelenv.sensors.gps import GpsSimulator, gps_preset

@@ -1,4 +1,5 @@
-"""``wheelnav compare``: controllers against a reference, paired by episode (sign test on the events);
+"""``wheelnav compare``: controllers against a reference, paired by episode: the ratio of falls + collisions
+per km with its interval bootstrapped over seeds, and sign tests on the events, success and spells;
 ``--summary`` adds each controller's figures over the records read (several runs merged)."""
 
 from __future__ import annotations
@@ -35,20 +36,29 @@ def run(args: argparse.Namespace) -> int:
         summarise_records,
         summary_table,
     )
+    from train.evaluation.paired_ratio import paired_ratios, ratio_table
 
     records = load_episodes(args.episodes)
     comparisons = compare_all(records, args.reference)
+    # the ratio needs each episode's distance (records of older runs may lack it: no ratio, none invented)
+    has_km = all(r.get("distance_m") is not None for r in records if not r.get("error"))
+    ratios = {r.other: r for r in paired_ratios(records, args.reference)} if has_km else {}
     summary = summarise_records(records) if args.summary else None
     if args.json:
-        pairs = [c.as_dict() for c in comparisons]
-        print(json.dumps(pairs if summary is None else json_safe({"summary": summary, "comparisons": pairs}), indent=1))
+        pairs = [
+            {**c.as_dict(), "ratio": ratios[c.other].as_dict() if c.other in ratios else None} for c in comparisons
+        ]
+        print(json.dumps(json_safe(pairs if summary is None else {"summary": summary, "comparisons": pairs}), indent=1))
     else:
         if summary is not None:
             print(summary_table(summary) + "\n")
+        print((ratio_table(list(ratios.values())) if ratios else "ratio: the records lack distance_m") + "\n")
         print(markdown_table(comparisons))
         print(
             "\nevents: episodes with a fall or collision; gained / lost: episodes where only the "
             "controller / only the reference had it; spells more / fewer: episodes where the controller "
-            "took over the stick in more / fewer intervention spells; p: two-sided exact sign test"
+            "took over the stick in more / fewer intervention spells; p: two-sided exact sign test; ratio: "
+            "falls + collisions per km of the controller over the reference's, 95 % interval from a bootstrap "
+            "over seeds (both controllers' episodes of a seed resampled together)"
         )
     return 0

@@ -3,10 +3,16 @@
 * :class:`LagrangeCallback`: after each rollout, λ <- clip(λ + lr (J_c - d), 0, λ_max), J_c the mean
   safety cost of the episodes that ended in it (the PPO-Lagrangian of Ray et al. 2019, as Schaff &
   Walter 2020 use for residual shared control); λ is pushed to every worker's LagrangeWrapper and kept
-  in ``lagrange.json`` for ``--resume``.
+  in ``lagrange.json`` for ``--resume``. ``lagrange.method: pid`` replaces the step by
+  :class:`PIDLagrangian` (Stooke, Achiam & Abbeel 2020): the plain update is integral control only,
+  which overshoots and oscillates; proportional and derivative terms damp it.
 * :class:`CriticWarmupCallback`: for the first N env steps of a run only the value net learns (the
-  actor and its log std frozen), so a critic fitted to a new reward leads the first policy updates
-  (fine-tuning a trained model after a reward change, ``TrainConf.init_from``).
+  actor and its log std frozen) and the rollouts act deterministically (the mean action: for the
+  zero-initialised residual, the base arbitration itself), so the critic learns the value of the base
+  and not of a noisy copy of it before the first policy update, as rsa does (Schaff & Walter 2020,
+  cbschaff/rsa ``ResidualPPOActor``: deterministic zero actions and no policy loss before
+  ``policy_training_start``). ``lagrange.hold_during_warmup`` also holds λ there (rsa's
+  ``lambda_training_start``).
 * :class:`StatsCallback`: env steps/s and the rolling success / fall / collision / cost of the episodes.
 * :class:`ValidationCallback`: every N steps, deterministic episodes on users *not* trained on (the
   ``heldout`` pool) and fixed seeds, each run to its end (goal, fall, collision or the env's own time
@@ -17,6 +23,7 @@
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import logging
 import math
@@ -34,16 +41,59 @@ def lagrange_update(lam: float, mean_cost: float, conf) -> float:
     return float(min(max(lam + conf.lr * (mean_cost - conf.cost_limit), 0.0), conf.max))
 
 
+class PIDLagrangian:
+    """λ from a PID controller on the cost's excess over the budget (Stooke et al. 2020, Algorithm 2)::
+
+        Δ = J_c - d                    J_c: the rollout's mean episode cost, d: conf.cost_limit
+        I <- max(0, I + Δ)
+        P = Δ of the smoothed cost     smoothed: c <- ema c + (1 - ema) J_c
+        D = max(0, c - c_previous)     only a rising cost pushes λ up
+        λ = clip(kp P + ki I + kd D, 0, conf.max)
+
+    With kp = kd = 0 it is the plain update (:func:`lagrange_update`, lr = ki). The integral starts at
+    ``init / ki``, so λ starts at ``conf.init`` as the plain multiplier does. ``state`` / ``load`` carry
+    I and the smoothed cost across ``--resume``."""
+
+    def __init__(self, conf):
+        self.conf = conf
+        self.integral = conf.init / conf.ki if conf.ki > 0 else 0.0
+        self.smoothed: float | None = None
+        self.lam = float(min(max(conf.init, 0.0), conf.max))
+
+    def update(self, mean_cost: float) -> float:
+        c = self.conf
+        previous = self.smoothed
+        self.smoothed = mean_cost if previous is None else c.ema * previous + (1 - c.ema) * mean_cost
+        self.integral = max(0.0, self.integral + mean_cost - c.cost_limit)
+        p = self.smoothed - c.cost_limit
+        d = 0.0 if previous is None else max(0.0, self.smoothed - previous)
+        self.lam = float(min(max(c.kp * p + c.ki * self.integral + c.kd * d, 0.0), c.max))
+        return self.lam
+
+    def state(self) -> dict:
+        return {"integral": self.integral, "smoothed_cost": self.smoothed}
+
+    def load(self, state: dict, lam: float) -> None:
+        self.integral = float(state.get("integral", self.integral))
+        self.smoothed = state.get("smoothed_cost")
+        self.lam = lam
+
+
 class LagrangeCallback(BaseCallback):
     """Adapts the cost multiplier λ of the workers' LagrangeWrapper (module docstring)."""
 
-    def __init__(self, conf, state_path: Path, resume: bool = False):
+    def __init__(self, conf, state_path: Path, resume: bool = False, warmup=None):
         super().__init__()
         self.conf = conf
+        self.warmup = warmup if getattr(conf, "hold_during_warmup", False) else None
         self.state_path = Path(state_path)
         self.lam = conf.init if conf.enabled else 0.0
+        self.pid = PIDLagrangian(conf) if conf.enabled and conf.method == "pid" else None
         if resume and self.state_path.is_file():
-            self.lam = float(json.loads(self.state_path.read_text())["lambda"])
+            saved = json.loads(self.state_path.read_text())
+            self.lam = float(saved["lambda"])
+            if self.pid is not None:
+                self.pid.load(saved.get("pid", {}), self.lam)
         self._costs: list[float] = []
 
     def _on_training_start(self) -> None:
@@ -59,12 +109,15 @@ class LagrangeCallback(BaseCallback):
         if self._costs:
             mean = float(np.mean(self._costs))
             self.logger.record("safety/episode_cost", mean)
-            if self.conf.enabled:
-                self.lam = lagrange_update(self.lam, mean, self.conf)
+            if self.conf.enabled and not (self.warmup is not None and self.warmup.frozen):
+                self.lam = self.pid.update(mean) if self.pid else lagrange_update(self.lam, mean, self.conf)
                 self.training_env.env_method("set_lambda", self.lam)
             self._costs = []
         self.logger.record("safety/lambda", self.lam)
-        self.state_path.write_text(json.dumps({"lambda": self.lam, "steps": int(self.num_timesteps)}))
+        state = {"lambda": self.lam, "steps": int(self.num_timesteps)}
+        if self.pid is not None:
+            state["pid"] = self.pid.state()
+        self.state_path.write_text(json.dumps(state))
 
 
 def actor_parameters(policy) -> list:
@@ -87,11 +140,31 @@ class CriticWarmupCallback(BaseCallback):
             prm.requires_grad_(not frozen)
         self._frozen = frozen
 
+    def _deterministic(self, on: bool) -> None:
+        """Rollouts call ``policy(obs)``, i.e. ``forward(obs, deterministic=False)``: the mean action when on."""
+        policy = self.model.policy
+        if on:
+            policy.forward = functools.partial(type(policy).forward, policy, deterministic=True)
+        else:
+            policy.__dict__.pop("forward", None)
+
+    @property
+    def frozen(self) -> bool:
+        """The actor is frozen (the warm-up is on)."""
+        return self._frozen
+
     def _on_training_start(self) -> None:
         self._start = self.model.num_timesteps
         if self.steps > 0:
             self._set(True)
+            self._deterministic(True)
             log.info("critic warm-up: actor frozen for %d env steps", self.steps)
+
+    def _on_rollout_start(self) -> None:
+        # the rollout that ends the warm-up feeds the first actor update: sampled from the policy, on-policy
+        rollout = self.model.n_steps * self.model.n_envs
+        if self._frozen and self.model.num_timesteps - self._start + rollout > self.steps:
+            self._deterministic(False)
 
     def _on_rollout_end(self) -> None:
         # the update that follows uses this rollout: critic-only while it ends within the warm-up
@@ -103,6 +176,7 @@ class CriticWarmupCallback(BaseCallback):
         return True
 
     def _on_training_end(self) -> None:
+        self._deterministic(False)
         if self._frozen:
             self._set(False)
 

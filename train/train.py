@@ -38,6 +38,7 @@ import numpy as np
 from classic.config import from_mapping, load_yaml, to_mapping
 from classic.errors import ConfigError
 from policies.residual import BASES, SPEC_KEY, ResidualConf, action_spec
+from train.failure_starts import FailureStartConf, FailureStartWrapper, load_starts, prepare_starts
 
 log = logging.getLogger(__name__)
 
@@ -112,7 +113,8 @@ class PPOConf:
 
 @dataclass(frozen=True)
 class LagrangeConf:
-    """reward -= λ cost; λ <- clip(λ + lr (mean episode cost - cost_limit), 0, max) after each rollout."""
+    """reward -= λ cost; after each rollout ``plain``: λ <- clip(λ + lr (mean episode cost - cost_limit), 0,
+    max); ``pid``: the PID Lagrangian of Stooke et al. 2020 (:class:`train.callbacks.PIDLagrangian`)."""
 
     enabled: bool = True
     cost_limit: float = 0.05
@@ -120,6 +122,23 @@ class LagrangeConf:
     init: float = 5.0
     lr: float = 5.0
     max: float = 50.0
+    method: Literal["plain", "pid"] = "plain"
+    kp: float = 0.0
+    """pid: gain on the cost's excess over the budget (its smoothed value)."""
+    ki: float = 5.0
+    """pid: gain on the integral of the excess (ki alone, kp = kd = 0, is the plain update with lr = ki)."""
+    kd: float = 0.0
+    """pid: gain on the rise of the smoothed cost since the last rollout (only a rise counts)."""
+    ema: float = 0.0
+    """pid: smoothing of the cost for the P and D terms (0: none; 0.9: a long memory)."""
+    hold_during_warmup: bool = False
+    """λ stays at ``init`` while the critic warms up (``ppo.critic_warmup_steps``), as rsa holds it."""
+
+    def __post_init__(self) -> None:
+        if self.method not in ("plain", "pid"):
+            raise ConfigError(f"LagrangeConf.method must be plain or pid, got {self.method!r}")
+        if min(self.kp, self.ki, self.kd, self.lr, self.max) < 0.0 or not 0.0 <= self.ema < 1.0:
+            raise ConfigError("LagrangeConf: kp, ki, kd, lr, max must be >= 0 and ema in [0, 1)")
 
 
 @dataclass(frozen=True)
@@ -170,6 +189,8 @@ class TrainConf:
     ppo: PPOConf = field(default_factory=PPOConf)
     lagrange: LagrangeConf = field(default_factory=LagrangeConf)
     validation: ValidationConf = field(default_factory=ValidationConf)
+    failure_starts: FailureStartConf = field(default_factory=FailureStartConf)
+    """A share of the episodes started shortly before the base's own falls and collisions (train/failure_starts.py)."""
     checkpoint_every_steps: int = 50_000
     progress_bar: bool = True
     init_from: str | None = None
@@ -299,6 +320,9 @@ def make_env(conf: TrainConf, rank: int):
 
     def _init():
         env = RandomisedEnv(conf, seed)
+        fs = conf.failure_starts
+        if fs.share > 0.0:  # train() has resolved fs.path (train.failure_starts.prepare_starts)
+            env = FailureStartWrapper(env, load_starts(fs.path, conf), fs.share, seed)
         lam = conf.lagrange.init if conf.lagrange.enabled else 0.0
         return LagrangeWrapper(env, lam)
 
@@ -438,6 +462,7 @@ def train(conf: TrainConf, out_dir: str | Path, resume: bool = False, vec: str =
         raise ConfigError(f"--resume: no checkpoint in {out / 'checkpoints'}")
     if not resume and (out / "final_model.zip").exists():
         raise ConfigError(f"{out} already holds a trained model; use --resume or another --out")
+    conf = prepare_starts(conf, out)  # collects the failure-start set when one is asked for and absent
     save_provenance(conf, out)
     fns = [make_env(conf, rank) for rank in range(conf.n_envs)]
     vec_env = SubprocVecEnv(fns, start_method="spawn") if vec == "subproc" and conf.n_envs > 1 else DummyVecEnv(fns)
@@ -453,9 +478,10 @@ def train(conf: TrainConf, out_dir: str | Path, resume: bool = False, vec: str =
             if conf.init_from:
                 load_initial_weights(model, conf.init_from)
         model.set_logger(configure(str(out), formats))
-        lam_cb = LagrangeCallback(conf.lagrange, out / "lagrange.json", resume=ckpt is not None)
+        warmup = CriticWarmupCallback(conf.ppo.critic_warmup_steps if ckpt is None else 0)
+        lam_cb = LagrangeCallback(conf.lagrange, out / "lagrange.json", resume=ckpt is not None, warmup=warmup)
         callbacks = [
-            CriticWarmupCallback(conf.ppo.critic_warmup_steps if ckpt is None else 0),
+            warmup,
             StatsCallback(),
             lam_cb,
             CheckpointCallback(

@@ -1,0 +1,229 @@
+"""Training episodes that start shortly before the stack's own falls and collisions (``failure_starts``).
+
+Falls and collisions are rare (run 8's PPO met about 8 in 300 k steps), so a residual trained only
+from the start of routes almost never sees the states it should learn to get out of. Reverse
+curriculum (Florensa et al. 2017) and failure-seeking sampling (Uesato et al. 2019) start a share of
+the episodes near failures instead. Here:
+
+1. :func:`collect`: run the untrained residual (delta = 0: the base arbitration, which with the
+   ``classical`` or ``imitate`` base and the shield on *is* the classical stack) on ``episodes``
+   training episodes from seed ``seed`` on, and keep each episode's first fall or collision: its
+   :class:`FailureStart` (the episode's reset seed, the tick of the event, the tick ``lead_s`` before it).
+2. :class:`FailureStartWrapper`: at a reset, with probability ``share``, reset to a drawn start's seed
+   and re-simulate ``start_tick`` ticks with delta = 0, then hand the chair to the policy.
+
+Re-simulation, not pybullet ``saveState``/``restoreState``: the state of an episode is far more than
+the physics (the simulated user's goal, lag and impairment state, the localiser's filter, the
+navigator's plan, the GPS error process and every Generator), and ``saveState`` keeps only the
+physics. The same seed with the same config replays the same ticks, so the start is exact; the price
+is the replayed ticks (not training transitions). A set is stamped with a fingerprint of the config
+parts that shape an episode, and a set collected under another is refused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from classic.errors import ConfigError
+
+log = logging.getLogger(__name__)
+
+ZERO_DELTA = np.zeros(3, np.float32)
+"""The residual's no-correction: the base arbitration itself."""
+
+
+@dataclass(frozen=True)
+class FailureStartConf:
+    """``share`` of the training episodes (0: none, the default) start ``lead_s`` seconds before one of the
+    base's falls or collisions, found on ``episodes`` training episodes from reset seed ``seed`` on (a
+    range disjoint from validation's 10 000 and evaluation's seeds). ``path``: the set's JSON file; None:
+    ``<run dir>/failure_starts.json``, collected when absent."""
+
+    share: float = 0.0
+    lead_s: float = 3.0
+    episodes: int = 200
+    seed: int = 20_000
+    path: str | None = None
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.share <= 1.0:
+            raise ConfigError(f"FailureStartConf.share must lie in [0, 1], got {self.share}")
+        if not self.lead_s >= 0.0:
+            raise ConfigError(f"FailureStartConf.lead_s must be >= 0 s, got {self.lead_s}")
+        if self.episodes < 1:
+            raise ConfigError(f"FailureStartConf.episodes must be >= 1, got {self.episodes}")
+
+
+@dataclass(frozen=True)
+class FailureStart:
+    """Reset seed of the episode (:meth:`train.train.RandomisedEnv.reset`), its scenario, the tick (10 Hz
+    steps after the reset) of its first fall or collision, the kind (``fall`` / ``collision``) and the
+    tick the policy takes over (``event_tick`` - lead, at least 0)."""
+
+    seed: int
+    scenario: str
+    event_tick: int
+    event: str
+    start_tick: int
+
+
+def fingerprint(conf) -> str:
+    """A hash of what shapes a training episode under the zero residual: the env and reward mapping, the
+    randomisation, the shield, the base and its caps. A start set is valid only under the same."""
+    from classic.config import to_mapping
+
+    parts = {
+        "env": conf.env,
+        "randomisation": to_mapping(conf.randomisation),
+        "shield": conf.shield,
+        "residual_base": conf.residual_base,
+        "cap_speed": conf.cap_speed,
+        "cap_turn": conf.cap_turn,
+    }
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _event(info: dict) -> str | None:
+    return "fall" if info.get("fall") else "collision" if info.get("collision") else None
+
+
+def collect(conf, fconf: FailureStartConf) -> list[FailureStart]:
+    """The base's first fall or collision on each of ``fconf.episodes`` training episodes (module docstring)."""
+    from train.train import RandomisedEnv
+
+    env = RandomisedEnv(conf, fconf.seed)
+    starts: list[FailureStart] = []
+    try:
+        for seed in range(fconf.seed, fconf.seed + fconf.episodes):
+            env.reset(seed=seed)
+            base = env.current.unwrapped.base
+            lead = round(fconf.lead_s / base.conf.physics.control_dt_s)
+            tick = 0
+            while True:
+                _, _, terminated, truncated, info = env.step(ZERO_DELTA)
+                tick += 1
+                kind = _event(info)
+                if kind is not None:
+                    starts.append(FailureStart(seed, base.scenario.name, tick, kind, max(tick - lead, 0)))
+                    break
+                if terminated or truncated:
+                    break
+            if (seed - fconf.seed + 1) % 20 == 0:
+                log.info("failure starts: %d episodes, %d events", seed - fconf.seed + 1, len(starts))
+    finally:
+        env.close()
+    return starts
+
+
+def save(path: str | Path, starts: list[FailureStart], conf, fconf: FailureStartConf) -> None:
+    payload = {
+        "fingerprint": fingerprint(conf),
+        "lead_s": fconf.lead_s,
+        "episodes": fconf.episodes,
+        "seed": fconf.seed,
+        "starts": [dataclasses.asdict(s) for s in starts],
+    }
+    Path(path).write_text(json.dumps(payload, indent=1))
+
+
+def load_starts(path: str | Path, conf) -> list[FailureStart]:
+    """The starts of a set file; ConfigError when it is missing, malformed or collected under another config."""
+    try:
+        payload = json.loads(Path(path).read_text())
+        starts = [FailureStart(**s) for s in payload["starts"]]
+        stamp = payload["fingerprint"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"failure starts: cannot read {path}: {exc}") from exc
+    if stamp != fingerprint(conf):
+        raise ConfigError(f"failure starts: {path} was collected under another env / randomisation / base config")
+    return starts
+
+
+def prepare_starts(conf, out_dir: Path):
+    """``conf`` with ``failure_starts.path`` resolved: the set collected into the run directory if the file
+    is absent (logged with its count), checked against the config if present. Unchanged when share is 0."""
+    fconf = conf.failure_starts
+    if fconf.share <= 0.0:
+        return conf
+    path = Path(fconf.path) if fconf.path else Path(out_dir) / "failure_starts.json"
+    if not path.is_file():
+        log.info("failure starts: collecting from %d episodes of the base into %s", fconf.episodes, path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        save(path, collect(conf, fconf), conf, fconf)
+    starts = load_starts(path, conf)
+    if not starts:
+        raise ConfigError(f"failure starts: {path} holds no fall or collision; run more episodes or share 0")
+    log.info("failure starts: %d in %s, %.0f %% of the episodes start from one", len(starts), path, 100 * fconf.share)
+    return dataclasses.replace(conf, failure_starts=dataclasses.replace(fconf, path=str(path)))
+
+
+class FailureStartWrapper(gym.Wrapper):
+    """Starts a ``share`` of the episodes of a :class:`train.train.RandomisedEnv` at a failure start.
+
+    The worker's own randomisation stream (``env.rng``) is put back after a start's seeded reset, so the
+    ordinary episodes that follow are those the worker would have drawn anyway. The cost of the replayed
+    ticks is taken out of ``info["episode_cost"]`` (the Lagrangian sees only what the policy drove);
+    ``info["failure_start"]`` marks such an episode's steps.
+    """
+
+    def __init__(self, env: gym.Env, starts: list[FailureStart], share: float, seed: int):
+        super().__init__(env)
+        if not starts and share > 0.0:
+            raise ConfigError("FailureStartWrapper: no starts to draw from")
+        self.starts = list(starts)
+        self.share = float(share)
+        self.rng = np.random.default_rng(seed)
+        self._replay_cost = 0.0
+        self._active = False
+        self.replay_failures = 0
+
+    def reset(self, *, seed: int | None = None, options=None):
+        self._replay_cost, self._active = 0.0, False
+        if seed is not None:
+            self.rng = np.random.default_rng([seed, 1])
+            inner = self.env.reset(seed=seed, options=options)
+            return inner
+        if self.starts and self.rng.random() < self.share:
+            start = self.starts[int(self.rng.integers(len(self.starts)))]
+            result = self.replay(start)
+            if result is not None:
+                return result
+        return self.env.reset(options=options)
+
+    def replay(self, start: FailureStart):
+        """Reset to ``start``'s seed and step the zero residual to its start tick; None (logged) when the
+        episode ends before it (the config or the simulator changed since the set was collected)."""
+        inner = self.env.unwrapped
+        worker_rng = inner.rng
+        obs, info = self.env.reset(seed=start.seed)
+        cost = 0.0
+        try:
+            for tick in range(start.start_tick):
+                obs, _, terminated, truncated, info = self.env.step(ZERO_DELTA)
+                cost += float(info["cost"])
+                if terminated or truncated:
+                    self.replay_failures += 1
+                    log.warning(
+                        "failure start seed %d ended at tick %d before %d", start.seed, tick + 1, start.start_tick
+                    )
+                    return None
+        finally:
+            inner.rng = worker_rng
+        self._replay_cost, self._active = cost, True
+        return obs, {**info, "failure_start": True}
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if self._active:
+            info["failure_start"] = True
+            if "episode_cost" in info:
+                info["episode_cost"] -= self._replay_cost
+        return obs, reward, terminated, truncated, info

@@ -1,4 +1,6 @@
-"""``wheelnav train``: residual PPO on SharedControl-v0 (train/train.py), model and provenance in --out."""
+"""``wheelnav train``: residual PPO on SharedControl-v0 (train/train.py), model and provenance in --out;
+``--seeds 0,1,2,3,4`` trains the recipe once per seed, one after another, into ``--out/seed-S`` (one
+failure-start set, collected once, shared by all), for ``wheelnav aggregate`` to judge as one recipe."""
 
 from __future__ import annotations
 
@@ -15,10 +17,46 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--total-steps", type=int, default=None, metavar="N", help="env steps (overrides)")
     parser.add_argument("--n-envs", type=int, default=None, metavar="K", help="SubprocVecEnv workers")
     parser.add_argument("--seed", type=int, default=None, metavar="S", help="training seed")
+    parser.add_argument(
+        "--seeds",
+        type=_seed_list,
+        default=None,
+        metavar="S,S,...",
+        help="train once per seed into --out/seed-S (sequentially; --resume continues each that has a checkpoint)",
+    )
     parser.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/residual-DATE)")
     parser.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-validation", action="store_true", help="skip the held-out validation rounds")
+
+
+def _seed_list(text: str) -> tuple[int, ...]:
+    try:
+        seeds = tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seeds: comma-separated integers, got {text!r}") from None
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"--seeds: distinct integers, got {text!r}")
+    return seeds
+
+
+def run_seeds(conf, seeds: tuple[int, ...], out: Path, resume: bool) -> list[dict]:
+    """The recipe ``conf`` trained once per seed into ``out/seed-S``; a failure-start set without a path is
+    collected once into ``out``. Each seed's summary, in order."""
+    import dataclasses
+
+    from train.train import latest_checkpoint, train
+
+    fs = conf.failure_starts
+    if fs.share > 0.0 and fs.path is None:
+        conf = dataclasses.replace(conf, failure_starts=dataclasses.replace(fs, path=str(out / "failure_starts.json")))
+    summaries = []
+    for seed in seeds:
+        run_dir = out / f"seed-{seed}"
+        again = resume and latest_checkpoint(run_dir) is not None
+        print(f"wheelnav train: seed {seed} -> {run_dir}{' (resumed)' if again else ''}", flush=True)
+        summaries.append({"seed": seed, **train(dataclasses.replace(conf, seed=seed), run_dir, resume=again)})
+    return summaries
 
 
 def run(args: argparse.Namespace) -> int:
@@ -34,7 +72,15 @@ def run(args: argparse.Namespace) -> int:
         conf = dataclasses.replace(conf, validation=dataclasses.replace(conf.validation, every_steps=0))
     if args.resume and not args.out:
         raise ConfigError("--resume needs --out (the run directory to continue)")
+    if args.seeds is not None and args.seed is not None:
+        raise ConfigError("give --seed or --seeds, not both")
     out = Path(args.out or f"runs/residual-{datetime.now():%Y%m%d-%H%M%S}")
+    if args.seeds is not None:
+        print(f"wheelnav train: {conf.total_steps} steps x {len(args.seeds)} seeds -> {out}", flush=True)
+        summaries = run_seeds(conf, args.seeds, out, args.resume)
+        (out / "seeds.json").write_text(json.dumps(summaries, indent=2))
+        print(json.dumps(summaries, indent=2))
+        return 0
     print(f"wheelnav train: {conf.total_steps} steps, {conf.n_envs} envs, seed {conf.seed} -> {out}", flush=True)
     summary = train(conf, out, resume=args.resume)
     print(json.dumps(summary, indent=2))

@@ -1,0 +1,37 @@
+"""wheelnav train --seeds: the recipe once per seed into --out/seed-S, each its own seed, one summary file."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import yaml
+
+from train.train import DEFAULT_CONFIG
+from wheelnav.cli import main
+
+
+def tiny_config(tmp_path):
+    data = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    data.update(n_envs=1, total_steps=64, checkpoint_every_steps=64, progress_bar=False)
+    data["env"] = {**data["env"], "env": {"time_limit_s": 3.0}}
+    data["randomisation"]["scenarios"] = {"thesis-line": 1.0}
+    data["ppo"].update(n_steps=32, batch_size=32, n_epochs=1, critic_warmup_steps=0)
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_one_run_per_seed(tmp_path, capsys):
+    out = tmp_path / "recipe"
+    args = ["train", "--config", str(tiny_config(tmp_path)), "--out", str(out), "--no-validation", "--no-progress"]
+    assert main([*args, "--seeds", "3,5"]) == 0
+    summaries = json.loads((out / "seeds.json").read_text())
+    assert [s["seed"] for s in summaries] == [3, 5] and all(s["steps"] == 64 for s in summaries)
+    for seed in (3, 5):
+        assert (out / f"seed-{seed}" / "final_model.zip").is_file()
+        assert yaml.safe_load((out / f"seed-{seed}" / "config.yaml").read_text())["seed"] == seed
+    assert main([*args, "--seeds", "3,5", "--seed", "1"]) == 2
+    assert "not both" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([*args, "--seeds", "3,3"])

@@ -21,7 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("wheelnav.commands.sim", "run one simulated episode: show or record it, print a summary"),
     "bench": ("wheelnav.commands.bench", "benchmarks that print figures (nmea, localization, env, curbs)"),
     "evaluate": ("wheelnav.commands.evaluate", "controllers on the same seeded episodes: metrics, CIs"),
-    "compare": ("wheelnav.commands.compare", "pair controllers by episode: events gained / lost, sign test"),
+    "compare": ("wheelnav.commands.compare", "pair controllers by seed: ratio of events per km, sign tests"),
     "power": ("wheelnav.commands.power", "odds of passing the safety test (paired ratio ≤ ½, upper end < 1)"),
     "aggregate": ("wheelnav.commands.aggregate", "training seeds as one figure: IQM, intervals, the median seed"),
     "deploy": ("wheelnav.commands.deploy", "run the 10 Hz loop on the chair's devices, log it in MCAP"),

@@ -16,7 +16,7 @@ from train.train import LagrangeConf, zero_init_action_net
 def test_pid_with_integral_only_is_the_plain_update():
     conf = LagrangeConf(method="pid", kp=0.0, ki=2.0, kd=0.0, cost_limit=0.1, init=1.0, max=10.0)
     pid, lam = PIDLagrangian(conf), 1.0
-    for cost in (0.6, 0.0, 0.0, 0.0, 0.0, 3.0, 10.0):
+    for cost in (0.6, 0.0, 0.0, 0.0, 0.0, 3.0, 10.0, 0.0, 0.0):  # saturates at max, then comes down alike
         lam = lagrange_update(lam, cost, _plain(conf))
         assert pid.update(cost) == pytest.approx(lam)
 

@@ -45,7 +45,7 @@ class PIDLagrangian:
     """λ from a PID controller on the cost's excess over the budget (Stooke et al. 2020, Algorithm 2)::
 
         Δ = J_c - d                    J_c: the rollout's mean episode cost, d: conf.cost_limit
-        I <- max(0, I + Δ)
+        I <- clip(I + Δ, 0, max / ki)    (no wind-up past λ_max)
         P = Δ of the smoothed cost     smoothed: c <- ema c + (1 - ema) J_c
         D = max(0, c - c_previous)     only a rising cost pushes λ up
         λ = clip(kp P + ki I + kd D, 0, conf.max)
@@ -65,6 +65,8 @@ class PIDLagrangian:
         previous = self.smoothed
         self.smoothed = mean_cost if previous is None else c.ema * previous + (1 - c.ema) * mean_cost
         self.integral = max(0.0, self.integral + mean_cost - c.cost_limit)
+        if c.ki > 0:  # anti-windup: no integral beyond what λ_max needs, so a saturated λ comes back down
+            self.integral = min(self.integral, c.max / c.ki)
         p = self.smoothed - c.cost_limit
         d = 0.0 if previous is None else max(0.0, self.smoothed - previous)
         self.lam = float(min(max(c.kp * p + c.ki * self.integral + c.kd * d, 0.0), c.max))

@@ -421,8 +421,12 @@ def load_initial_weights(model, path: str | Path) -> None:
     log.info("weights from %s", path)
 
 
-def train(conf: TrainConf, out_dir: str | Path, resume: bool = False, vec: str = "subproc") -> dict:
-    """Train (or resume) as the module docstring says; returns a summary dict."""
+def train(
+    conf: TrainConf, out_dir: str | Path, resume: bool = False, vec: str = "subproc", ray_address: str | None = None
+) -> dict:
+    """Train (or resume) as the module docstring says; returns a summary dict. ``vec``: ``subproc``
+    (SB3's SubprocVecEnv, spawned processes), ``dummy`` (this process) or ``ray`` (Ray actors:
+    train.ray_vec_env, on the cluster at ``ray_address``, else a local Ray of ``n_envs`` CPUs)."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
@@ -440,7 +444,16 @@ def train(conf: TrainConf, out_dir: str | Path, resume: bool = False, vec: str =
         raise ConfigError(f"{out} already holds a trained model; use --resume or another --out")
     save_provenance(conf, out)
     fns = [make_env(conf, rank) for rank in range(conf.n_envs)]
-    vec_env = SubprocVecEnv(fns, start_method="spawn") if vec == "subproc" and conf.n_envs > 1 else DummyVecEnv(fns)
+    if vec == "ray":
+        from train.ray_backend import init_ray
+        from train.ray_vec_env import RayVecEnv
+
+        init_ray(ray_address, num_cpus=None if ray_address else conf.n_envs)
+        vec_env = RayVecEnv(fns)
+    elif vec == "subproc" and conf.n_envs > 1:
+        vec_env = SubprocVecEnv(fns, start_method="spawn")
+    else:
+        vec_env = DummyVecEnv(fns)
     vec_env = VecMonitor(vec_env, str(out / "monitor"), info_keywords=("episode_cost", "success", "fell", "collided"))
     tb = str(out / "tb") if importlib.util.find_spec("tensorboard") is not None else None
     formats = ["stdout", "csv"] + (["tensorboard"] if tb else [])

@@ -19,6 +19,7 @@ import json
 import logging
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -318,14 +319,34 @@ def _close_envs() -> None:
 
 
 # ------------------------------------------------------------------------------------------ driver
-def run_jobs(jobs: list[Job], workers: int, metric: MetricConf, progress: bool = True) -> list[dict]:
-    """Run ``jobs`` in ``workers`` processes (1: in this process); results in job order."""
+def run_jobs(
+    jobs: list[Job],
+    workers: int,
+    metric: MetricConf,
+    progress: bool = True,
+    backend: str = "local",
+    on_result: Callable[[Job, dict], None] | None = None,
+) -> list[dict]:
+    """Run ``jobs`` (backend ``local``: in ``workers`` processes, 1: in this process; ``ray``: one Ray
+    task each, Ray initialised by the caller); results in the order of ``jobs``. ``on_result(job,
+    result)`` is called as each finishes."""
+    by_index = {j.index: k for k, j in enumerate(jobs)}
     results: list[dict | None] = [None] * len(jobs)
+    args = [(j, metric) for j in jobs]
+    if backend == "ray":
+        from train.ray_backend import ray_imap
+
+        stream = ray_imap(_worker, args, "evaluate", progress)
+    else:
+        stream = imap_progress(_worker, args, workers, "evaluate", progress)
     try:
-        for res in imap_progress(_worker, [(j, metric) for j in jobs], workers, "evaluate", progress):
-            results[res["index"]] = res
+        for res in stream:
+            k = by_index[res["index"]]
+            results[k] = res
+            if on_result is not None:
+                on_result(jobs[k], res)
     finally:
-        if workers <= 1:
+        if backend != "ray" and workers <= 1:
             _close_envs()
     return results  # type: ignore[return-value]
 
@@ -402,16 +423,50 @@ def write_episodes(results: list[dict], path: str | Path) -> Path:
     return path
 
 
-def evaluate(spec: EvalSpec, progress: bool = True) -> tuple[dict, list[dict]]:
-    """Run the spec; (report, per-episode results)."""
+def evaluate(
+    spec: EvalSpec,
+    progress: bool = True,
+    backend: str = "local",
+    ray_address: str | None = None,
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
+) -> tuple[dict, list[dict]]:
+    """Run the spec; (report, per-episode results). ``backend`` ``local`` (``spec.workers`` processes) or
+    ``ray`` (one Ray task per episode, on the cluster at ``ray_address``, else a local Ray of
+    ``spec.workers`` CPUs). ``checkpoint``: the ``--episodes-out`` file whose checkpoint
+    (train.evaluation.checkpoint) records each finished episode; ``resume``: skip those it holds."""
+    from train.evaluation.checkpoint import CheckpointWriter, load_done
+
     if spec.episodes < 1:
         raise ConfigError("--episodes must be >= 1")
+    if backend not in ("local", "ray"):
+        raise ConfigError(f"--backend: local or ray, got {backend!r}")
+    if resume and checkpoint is None:
+        raise ConfigError("--resume needs --episodes-out (the file to continue)")
     workers = spec.workers if spec.workers is not None else (os.cpu_count() or 1)
     if workers < 1:
         raise ConfigError("--workers must be >= 1")
     jobs = make_jobs(spec)
-    workers = min(workers, len(jobs))
-    results = run_jobs(jobs, workers, spec.metric, progress)
+    done = load_done(checkpoint, jobs) if resume else {}
+    todo = [j for j in jobs if j.index not in done]
+    if done:
+        log.info("--resume: %d of %d episodes already done", len(done), len(jobs))
+    writer = CheckpointWriter(checkpoint, resume) if checkpoint is not None else None
+    try:
+        if todo and backend == "ray":
+            from train.ray_backend import init_ray
+
+            init_ray(ray_address, num_cpus=None if ray_address else spec.workers)
+        on_result = None
+        if writer is not None:
+            on_result = lambda job, res: writer.write(job, json_safe({k: v for k, v in res.items() if k != "trace"}))  # noqa: E731
+        new = run_jobs(todo, min(workers, max(len(todo), 1)), spec.metric, progress, backend, on_result) if todo else []
+    finally:
+        if writer is not None:
+            writer.close()
+    merged = dict(done)
+    merged.update({r["index"]: r for r in new})
+    results = [merged[j.index] for j in jobs]
     return summarise(spec, results), results
 
 

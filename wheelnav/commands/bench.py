@@ -16,6 +16,10 @@ BENCHES: dict[str, tuple[str, str]] = {
     "env": ("train.benchmarks.env", "SidewalkEnv steps/s vs bare physics, memory, 2-process scaling"),
     "curbs": ("train.benchmarks.curbs", "curb and drop-off detection on tilted-laser scans of pybullet worlds"),
     "slip": ("train.benchmarks.slip", "the pybullet chair's wheel slip in turns, by command pattern"),
+    "shared": (
+        "train.benchmarks.shared",
+        "SharedControl-v0 (classical stack inside) vs Sidewalk-v0 steps/s, µs per tick by stage",
+    ),
 }
 
 

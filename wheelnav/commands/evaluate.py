@@ -47,10 +47,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="also write one JSON line per episode (seed, success, the events that ended it, ...)",
     )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="with --episodes-out: skip the episodes its checkpoint (FILE.partial) already holds",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local: --workers processes; ray: one Ray task per episode (pip install -e '.[ray]')",
+    )
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="auto|HOST:PORT",
+        help="with --backend ray: join this Ray cluster (default: start a local one of --workers CPUs)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
 def run(args: argparse.Namespace) -> int:
+    from classic.errors import ConfigError
     from train.evaluation.evaluate import (
         EvalSpec,
         evaluate,
@@ -71,8 +89,17 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         trace_episodes=args.trace if args.plots else 0,
     )
+    if args.ray_address and args.backend != "ray":
+        raise ConfigError("--ray-address needs --backend ray")
     t0 = time.perf_counter()
-    report, results = evaluate(spec, progress=not args.no_progress)
+    report, results = evaluate(
+        spec,
+        progress=not args.no_progress,
+        backend=args.backend,
+        ray_address=args.ray_address,
+        checkpoint=args.episodes_out,
+        resume=args.resume,
+    )
     report["wall_time_s"] = round(time.perf_counter() - t0, 2)
     if args.episodes_out:
         write_episodes(results, args.episodes_out)

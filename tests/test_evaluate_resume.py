@@ -1,0 +1,66 @@
+"""wheelnav evaluate --episodes-out FILE --resume: an evaluation stopped after k episodes and resumed writes
+the same file and report as an uninterrupted run, and runs only the episodes the checkpoint lacks."""
+
+from __future__ import annotations
+
+import pytest
+
+import train.evaluation.evaluate as ev
+from classic.errors import ConfigError
+from train.evaluation.checkpoint import checkpoint_path
+from train.evaluation.evaluate import EvalSpec, evaluate
+
+SPEC = EvalSpec(
+    controllers=("manual", "classical"),
+    scenarios=("thesis-corridor",),
+    users=("tremor",),
+    episodes=2,
+    seed=3,
+    workers=1,
+)
+
+
+class SimulatedInterruptError(Exception):
+    pass
+
+
+def test_stopped_after_two_episodes_and_resumed_gives_the_uninterrupted_file(tmp_path, monkeypatch):
+    whole = tmp_path / "whole.jsonl"
+    report, _ = evaluate(SPEC, progress=False, checkpoint=whole)
+    ev.write_episodes(_, whole)
+
+    part = tmp_path / "part.jsonl"
+    real = ev.run_episode
+    ran: list[tuple[str, int]] = []
+
+    def stops_after_two(job, metric=None):
+        if len(ran) == 2:
+            raise SimulatedInterruptError  # as a Ctrl-C in the third episode
+        ran.append((job.controller, job.seed))
+        return real(job, metric)
+
+    monkeypatch.setattr(ev, "run_episode", stops_after_two)
+    with pytest.raises(SimulatedInterruptError):
+        evaluate(SPEC, progress=False, checkpoint=part)
+    assert len(checkpoint_path(part).read_text().splitlines()) == 2
+    with checkpoint_path(part).open("a") as fh:
+        fh.write('{"job": ["manual", "thesis-corr')  # a line cut short by the interruption
+
+    ran.clear()
+    monkeypatch.setattr(
+        ev, "run_episode", lambda job, metric=None: (ran.append((job.controller, job.seed)), real(job, metric))[1]
+    )
+    resumed, results = evaluate(SPEC, progress=False, checkpoint=part, resume=True)
+    ev.write_episodes(results, part)
+    assert ran == [("classical", 3), ("classical", 4)]  # only the two the checkpoint lacked
+    assert part.read_text() == whole.read_text()
+    assert resumed == report
+
+    ran.clear()  # everything done: a second resume runs nothing and reports the same
+    again, _ = evaluate(SPEC, progress=False, checkpoint=part, resume=True)
+    assert ran == [] and again == report
+
+
+def test_resume_needs_an_episodes_file():
+    with pytest.raises(ConfigError, match="--episodes-out"):
+        evaluate(SPEC, progress=False, resume=True)

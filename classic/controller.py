@@ -374,30 +374,13 @@ class ClassicalController:
         if self.frontal.active and self.curb is not None:
             half = self.conf.scanner.half_width_m + self.conf.arbiter.corridor_margin_m
             out.append(frontal_hazard(self._frontal_x(), self.frontal_edge, self.odometry_pose, half))
-        if not len(self.drops):
-            return tuple(out)
-        bx, by = self.drops.body(self.odometry_pose)
-        sides = self.drops.drop_sides(self.odometry_pose)
-        near = np.hypot(bx, by) <= self.conf.drop_memory_m
-        if ahead_only:
-            near &= bx > 0.0
-        out.extend(
-            Hazard("negative", float(x), float(y), float(y), float(y), True, int(side))
-            for x, y, side in zip(bx[near], by[near], sides[near], strict=True)
-        )
-        return tuple(out)
+        memory = self.drops.hazards(self.odometry_pose, self.conf.drop_memory_m, "negative", ahead_only, True, True)
+        return (*out, *memory)
 
     def obstacle_hazards(self) -> tuple[Hazard, ...]:
         """Each remembered raised-obstacle point within ``obstacle_memory_m``, seen from the chair now, as
         a point hazard (body frame, m; the swept guard's alone: step() gives the reflexes the scan's)."""
-        if not len(self.obstacles):
-            return ()
-        bx, by = self.obstacles.body(self.odometry_pose)
-        near = np.hypot(bx, by) <= self.conf.obstacle_memory_m
-        return tuple(
-            Hazard("positive", float(x), float(y), float(y), float(y), bool(e))
-            for x, y, e in zip(bx[near], by[near], self.obstacles.edge[near], strict=True)
-        )
+        return self.obstacles.hazards(self.odometry_pose, self.conf.obstacle_memory_m, "positive")
 
     def _joystick_events(self, frame: Frame, pose: Pose2D) -> None:
         """§C.3: a touch advances 3 points; the end of a semi-autonomous excursion rejoins ahead."""

@@ -176,7 +176,7 @@ def wrap_angle(angle_rad: float) -> float:
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class Hazard:
     """An obstacle for the reflexes, in the body frame: the point nearest the chair's axis and the
     lateral extent (m). ``kind`` negative = a drop / hole, positive = a pole, a wall."""
@@ -190,3 +190,25 @@ class Hazard:
     drop_side: int = 0
     """For a drop edge: the body-y side its lower level lies on (-1 right, +1 left, 0 unknown: a drop
     across the whole scan, a hole); see :attr:`classic.perception.curbs.Obstacle.drop_side`."""
+
+    def __init__(
+        self,
+        kind: Literal["negative", "positive"],
+        x_m: float,
+        y_m: float,
+        lateral_min_m: float,
+        lateral_max_m: float,
+        edge: bool = False,
+        drop_side: int = 0,
+    ):
+        # the frozen dataclass's own __init__ sets each field through object.__setattr__; one dict update
+        # is about twice as fast, and the controller builds hundreds of hazards per tick (the memories)
+        self.__dict__.update(
+            kind=kind,
+            x_m=x_m,
+            y_m=y_m,
+            lateral_min_m=lateral_min_m,
+            lateral_max_m=lateral_max_m,
+            edge=edge,
+            drop_side=drop_side,
+        )

@@ -217,3 +217,15 @@ def test_the_shield_of_the_contract_checks_the_turn_against_the_same_memory(memo
     assert not seen
     clearance = min(bin_clearance_m(p, ctl.conf) for p in poses)
     assert clearance > 0.03 if memory else clearance < 0.0
+
+
+def test_latest_per_cell_matches_the_two_column_unique_it_replaces():
+    from classic.perception.hazard_memory import latest_per_cell
+
+    rng = np.random.default_rng(4)
+    for n, spread in ((1, 1.0), (50, 0.2), (600, 3.0), (600, 400.0)):
+        xy = rng.uniform(-spread, spread, (n, 2))
+        xy[n // 2 :] = xy[: n - n // 2] + rng.normal(0.0, 0.01, (n - n // 2, 2))  # many points share a cell
+        cells = np.floor(xy / 0.05).astype(np.int64)
+        _, last = np.unique(cells[::-1], axis=0, return_index=True)
+        np.testing.assert_array_equal(latest_per_cell(xy, 0.05), np.sort(n - 1 - last))

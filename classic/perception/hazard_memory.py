@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from classic.errors import ConfigError
-from classic.types import Pose2D
+from classic.types import Hazard, Pose2D
 
 
 @dataclass(frozen=True)
@@ -95,9 +95,7 @@ class HazardMemory:
         t = np.concatenate([self._t, np.full(len(add), float(t_s))])
         edge = np.concatenate([self.edge, np.asarray(edge, dtype=bool).reshape(-1)])
         if len(add):  # one point per cell: the latest (a re-detection refreshes its stamps)
-            cells = np.floor(xy / conf.cell_m).astype(np.int64)
-            _, last = np.unique(cells[::-1], axis=0, return_index=True)
-            idx = np.sort(len(xy) - 1 - last)
+            idx = latest_per_cell(xy, conf.cell_m)
             xy, seen, t, edge, direction = xy[idx], seen[idx], t[idx], edge[idx], direction[idx]
         dx, dy = xy[:, 0] - pose.x_m, xy[:, 1] - pose.y_m
         dist, ahead = np.hypot(dx, dy), c * dx + s * dy > 0.0
@@ -114,10 +112,44 @@ class HazardMemory:
         """Body-frame (m) coordinates (x, y) of every point seen from the odometry ``pose``."""
         return pose.to_body(self.xy)
 
+    def hazards(
+        self,
+        pose: Pose2D,
+        within_m: float,
+        kind: str,
+        ahead_only: bool = False,
+        sides: bool = False,
+        edge: bool | None = None,
+    ) -> tuple[Hazard, ...]:
+        """The points within ``within_m`` of the odometry ``pose`` (only those ahead of the axle with
+        ``ahead_only``) as point hazards of ``kind``, body frame (m), in memory order; ``edge`` the
+        memory's flags (None) or that value for all, ``drop_side`` from :meth:`drop_sides` with ``sides``
+        (else 0). Built from lists, not numpy scalars: the controller asks for hundreds each tick."""
+        if not len(self.xy):
+            return ()
+        bx, by = self.body(pose)
+        near = np.hypot(bx, by) <= within_m
+        if ahead_only:
+            near &= bx > 0.0
+        x, y = bx[near].tolist(), by[near].tolist()
+        side = self.drop_sides(pose)[near].tolist() if sides else [0] * len(x)
+        flags = self.edge[near].tolist() if edge is None else [edge] * len(x)
+        return tuple(map(Hazard, [kind] * len(x), x, y, y, y, flags, side))
+
     def drop_sides(self, pose: Pose2D, min_lateral: float = 0.5) -> np.ndarray:
         """(N,) int: the body-y side (-1 right, +1 left) each point's lower level lies on, seen from the
         odometry ``pose``; 0 where unknown (:func:`lateral_sides`)."""
         return lateral_sides(self.drop_dir, pose, min_lateral)
+
+
+def latest_per_cell(xy: np.ndarray, cell_m: float) -> np.ndarray:
+    """Sorted indices of the last point (N, 2) in each grid cell of ``cell_m`` (m). The cell (i, j) is
+    one int64 key, i·2³² + j (exact for |i|, |j| < 2³¹ cells): a 1-D unique, several times faster than
+    ``np.unique(cells, axis=0)`` (its reference, tests/test_hazard_memory.py), same indices."""
+    cells = np.floor(xy / cell_m).astype(np.int64)
+    key = (cells[:, 0] << 32) + cells[:, 1]
+    _, last = np.unique(key[::-1], return_index=True)
+    return np.sort(len(xy) - 1 - last)
 
 
 def lateral_sides(directions: np.ndarray, pose: Pose2D, min_lateral: float = 0.5) -> np.ndarray:
@@ -128,4 +160,4 @@ def lateral_sides(directions: np.ndarray, pose: Pose2D, min_lateral: float = 0.5
     return np.where(np.abs(lateral) >= min_lateral, np.sign(lateral), 0.0).astype(int)
 
 
-__all__ = ["HazardMemory", "MemoryConf", "lateral_sides"]
+__all__ = ["HazardMemory", "MemoryConf", "lateral_sides", "latest_per_cell"]

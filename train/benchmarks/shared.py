@@ -20,7 +20,9 @@ where each 10 Hz tick's time goes.
   shield's calls), ``observation`` (the shared-control observation and Sidewalk-v0's own, which the
   shared env computes beneath it), ``user`` (the simulated user's stick); ``other``: the rest of the tick
   (the env's reward, falls and collision checks, info, the wrappers' bookkeeping).
-* ``timing_overhead_ratio``: steps/s untimed / steps/s timed (the wrappers' own cost; 1.0 = none).
+* ``shared_cpu_steps_per_s``, ``sidewalk_cpu_steps_per_s``: the same per second of this process's CPU
+  time (``time.process_time``): less sensitive than wall time to other processes sharing the cores.
+* ``timing_overhead_ratio``: steps per CPU-second untimed / timed (the wrappers' own cost; 1.0 = none).
 * ``rss_mb``: resident memory of the process after the runs.
 """
 
@@ -132,8 +134,9 @@ def _timed(targets: dict[str, list[tuple[object, str]]], totals: dict[str, int])
                 setattr(owner, name, original)
 
 
-def _shared_run(env, action: np.ndarray, steps: int, seed: int, stack_us: list | None = None) -> float:
-    """Steps/s of ``steps`` SharedControl-v0 steps with ``action`` (resets excluded). With ``stack_us``,
+def _shared_run(env, action: np.ndarray, steps: int, seed: int, stack_us: list | None = None) -> tuple[float, float]:
+    """(steps/s, steps per CPU-second) of ``steps`` SharedControl-v0 steps with ``action`` (resets
+    excluded). With ``stack_us``,
     the µs of each tick's classical stack (controller step plus the shield) appended to it."""
     core = env.core
     clock = _Clock()
@@ -168,10 +171,10 @@ def _shared_run(env, action: np.ndarray, steps: int, seed: int, stack_us: list |
     clock.stop()
     if restore is not None:
         del core.ctl.step, core.command
-    return steps / clock.wall_s
+    return steps / clock.wall_s, steps / clock.cpu_s
 
 
-def _sidewalk_run(env, steps: int, seed: int) -> float:
+def _sidewalk_run(env, steps: int, seed: int) -> tuple[float, float]:
     act = _policy(env)
     clock = _Clock()
     obs, _ = env.reset(seed=seed)
@@ -183,7 +186,7 @@ def _sidewalk_run(env, steps: int, seed: int) -> float:
             obs, _ = env.reset()
             clock.start()
     clock.stop()
-    return steps / clock.wall_s
+    return steps / clock.wall_s, steps / clock.cpu_s
 
 
 def measure(args: argparse.Namespace) -> dict:
@@ -204,26 +207,29 @@ def measure(args: argparse.Namespace) -> dict:
         totals: dict[str, int] = defaultdict(int)
         shared.reset(seed=args.seed)
         with _timed(_stage_targets(shared), totals):
-            timed_rate = _shared_run(shared, action, args.steps, args.seed)
+            timed_rate, timed_cpu_rate = _shared_run(shared, action, args.steps, args.seed)
     finally:
         shared.close()
         sidewalk.close()
     stages = {s: round(totals[s] / args.steps / 1e3, 1) for s in STAGES}
     stages["other"] = round(1e6 / timed_rate - sum(stages.values()), 1)
-    best = max(shared_rates)
+    best = max(r for r, _ in shared_rates)
+    best_cpu = max(c for _, c in shared_rates)
     return {
         "scenario": args.scenario,
         "steps": args.steps,
         "action": action.tolist(),
         "shared_steps_per_s": round(best, 1),
-        "shared_steps_per_s_median": round(statistics.median(shared_rates), 1),
-        "sidewalk_steps_per_s": round(max(sidewalk_rates), 1),
-        "sidewalk_steps_per_s_median": round(statistics.median(sidewalk_rates), 1),
+        "shared_steps_per_s_median": round(statistics.median(r for r, _ in shared_rates), 1),
+        "shared_cpu_steps_per_s": round(best_cpu, 1),
+        "sidewalk_steps_per_s": round(max(r for r, _ in sidewalk_rates), 1),
+        "sidewalk_steps_per_s_median": round(statistics.median(r for r, _ in sidewalk_rates), 1),
+        "sidewalk_cpu_steps_per_s": round(max(c for _, c in sidewalk_rates), 1),
         "stack_median_us": round(statistics.median(stack_us), 1),
         "stack_mean_us": round(statistics.fmean(stack_us), 1),
         "tick_us": round(1e6 / best, 1),
         "stages_us": stages,
-        "timing_overhead_ratio": round(best / timed_rate, 3),
+        "timing_overhead_ratio": round(best_cpu / timed_cpu_rate, 3),
         "rss_mb": round(_rss_mb(), 1),
     }
 
@@ -232,7 +238,9 @@ def format_table(r: dict) -> str:
     lines = [
         f"SharedControl-v0 ({r['scenario']}, action {r['action']}): {r['shared_steps_per_s']:.0f} steps/s "
         f"(median {r['shared_steps_per_s_median']:.0f}), {r['tick_us']:.0f} µs per tick",
-        f"Sidewalk-v0 alone: {r['sidewalk_steps_per_s']:.0f} steps/s (median {r['sidewalk_steps_per_s_median']:.0f})",
+        f"  per CPU-second: {r['shared_cpu_steps_per_s']:.0f} steps",
+        f"Sidewalk-v0 alone: {r['sidewalk_steps_per_s']:.0f} steps/s (median {r['sidewalk_steps_per_s_median']:.0f}), "
+        f"{r['sidewalk_cpu_steps_per_s']:.0f} per CPU-second",
         f"classical stack per tick: median {r['stack_median_us']:.0f} µs, mean {r['stack_mean_us']:.0f} µs",
         "",
         f"{'stage':20s} {'µs/tick':>9s}",

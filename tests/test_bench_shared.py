@@ -24,7 +24,7 @@ def test_short_run_reports_every_stage_and_restores_the_wrapped_functions(capsys
     assert set(r["stages_us"]) == {*shared.STAGES, "other"}
     assert all(r["stages_us"][s] > 0.0 for s in ("physics", "laser", "curb_detection", "arbiter_guard"))
     # the stages do not nest (a nested timed call counts once): the rest of the tick is not negative
-    assert r["stages_us"]["other"] > -1.0
+    assert r["stages_us"]["other"] > -1.0 and r["stages_cpu_us"]["other"] > -1.0
     assert r["stack_median_us"] > 0.0
     assert (ClassicalController._perceive, controller.arbitrate, contract.arbitrate) == before
 

@@ -279,3 +279,15 @@ def test_street_below_the_chair_beyond_a_rolled_fit_is_a_drop_not_a_wall(seed):
     # the cut itself (above the street, within 4 cm of the chair's level near the centre) is not a drop
     cut = np.flatnonzero(ok & (pts[:, 1] > -0.3) & (pts[:, 1] < 0.4))
     assert len(cut) > 10 and not neg[cut].any()
+
+
+def test_window_extreme_equals_the_sliding_window_reduction():
+    from classic.perception.curb_steps import window_extreme
+
+    rng = np.random.default_rng(9)
+    win = np.lib.stride_tricks.sliding_window_view
+    for n, k in ((5, 5), (12, 1), (181, 4), (181, 7)):
+        x = rng.normal(0.0, 0.05, n)
+        x[rng.integers(0, n, 3)] = np.nan  # NaN propagates in both
+        np.testing.assert_array_equal(window_extreme(x, k), win(x, k).max(axis=1))
+        np.testing.assert_array_equal(window_extreme(x, k, np.minimum), win(x, k).min(axis=1))

@@ -26,6 +26,17 @@ from classic.perception.conf import CurbConf
 from classic.perception.ground_fit import _run_bounds
 
 
+def window_extreme(x: np.ndarray, k: int, ufunc=np.maximum) -> np.ndarray:
+    """The max (``ufunc`` np.maximum) or min (np.minimum) of every ``k`` consecutive values: length
+    n - k + 1, the same values as ``sliding_window_view(x, k).max(axis=1)`` (tested), in k - 1 whole-array
+    operations instead of a strided view's reduction (several times faster on a scan's ~180 beams)."""
+    n = len(x) - k + 1
+    out = x[:n].copy()
+    for j in range(1, k):
+        ufunc(out, x[j : j + n], out=out)
+    return out
+
+
 def window_lines(y: np.ndarray, z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Least-squares lines z = a + b (y - ȳ) over every ``k`` consecutive points: (a, b, ȳ) arrays of
     length n - k + 1 (sliding sums; b = 0 where the window has no lateral spread)."""
@@ -62,8 +73,7 @@ def ahead_windows(zc: np.ndarray, zc_chair: np.ndarray, idx: np.ndarray, i90: in
     if hi - lo + 1 < k:
         return out
     j = np.arange(lo, hi - k + 2)
-    win = np.lib.stride_tricks.sliding_window_view
-    ok = (win(zc_chair, k).max(axis=1)[j] <= tol) & (win(zc, k).min(axis=1)[j] >= -tol)
+    ok = (window_extreme(zc_chair, k)[j] <= tol) & (window_extreme(zc, k, np.minimum)[j] >= -tol)
     out[j] = ok
     return out
 
@@ -90,9 +100,8 @@ def step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.ndar
     zc, yc = z[idx], y[idx]
     a, b, ym = window_lines(yc, zc, k)
     tol = conf.ground_tolerance_m
-    win = np.lib.stride_tricks.sliding_window_view
-    on_fit = win(np.abs(zc), k).max(axis=1) <= tol
-    on_chair = win(np.abs(z_chair[idx]), k).max(axis=1) <= tol
+    on_fit = window_extreme(np.abs(zc), k) <= tol
+    on_chair = window_extreme(np.abs(z_chair[idx]), k) <= tol
     ground = on_fit | on_chair | ahead_windows(zc, z_chair[idx], idx, i90, conf)
     below_chair = False
     br = np.arange(k - 1, n - k)  # breaks between compact beams br and br + 1

@@ -19,7 +19,9 @@ where each 10 Hz tick's time goes.
   (:func:`classic.arbitration.arbiter.arbitrate`, the swept guard inside it: the controller's and the
   shield's calls), ``observation`` (the shared-control observation and Sidewalk-v0's own, which the
   shared env computes beneath it), ``user`` (the simulated user's stick); ``other``: the rest of the tick
-  (the env's reward, falls and collision checks, info, the wrappers' bookkeeping).
+  (the env's reward, falls and collision checks, info, the wrappers' bookkeeping). ``stages_cpu_us``: the
+  same in this thread's CPU time (``time.thread_time_ns``): what each stage costs, whatever else runs on
+  the cores (wall time also counts the waits for a core).
 * ``shared_cpu_steps_per_s``, ``sidewalk_cpu_steps_per_s``: the same per second of this process's CPU
   time (``time.process_time``): less sensitive than wall time to other processes sharing the cores.
 * ``timing_overhead_ratio``: steps per CPU-second untimed / timed (the wrappers' own cost; 1.0 = none).
@@ -100,9 +102,10 @@ def _stage_targets(env) -> dict[str, list[tuple[object, str]]]:
 
 
 @contextlib.contextmanager
-def _timed(targets: dict[str, list[tuple[object, str]]], totals: dict[str, int]):
-    """Wrap each target so its calls add their ns to ``totals[stage]``; nested calls of timed functions
-    (a stage inside another) count once, in the outer one. Restores the originals on exit."""
+def _timed(targets: dict[str, list[tuple[object, str]]], totals: dict[str, int], cpu_totals: dict[str, int]):
+    """Wrap each target so its calls add their wall ns to ``totals[stage]`` and their CPU ns (this
+    thread's, ``time.thread_time_ns``) to ``cpu_totals[stage]``; nested calls of timed functions (a stage
+    inside another) count once, in the outer one. Restores the originals on exit."""
     depth = [0]
     saved = []
 
@@ -111,11 +114,12 @@ def _timed(targets: dict[str, list[tuple[object, str]]], totals: dict[str, int])
             if depth[0]:
                 return fn(*args, **kwargs)
             depth[0] += 1
-            t0 = time.perf_counter_ns()
+            c0, t0 = time.thread_time_ns(), time.perf_counter_ns()
             try:
                 return fn(*args, **kwargs)
             finally:
                 totals[stage] += time.perf_counter_ns() - t0
+                cpu_totals[stage] += time.thread_time_ns() - c0
                 depth[0] -= 1
 
         return timed
@@ -205,14 +209,17 @@ def measure(args: argparse.Namespace) -> dict:
             sidewalk_rates.append(_sidewalk_run(sidewalk, args.steps, args.seed))
         _shared_run(shared, action, args.steps, args.seed, stack_us)
         totals: dict[str, int] = defaultdict(int)
+        cpu_totals: dict[str, int] = defaultdict(int)
         shared.reset(seed=args.seed)
-        with _timed(_stage_targets(shared), totals):
+        with _timed(_stage_targets(shared), totals, cpu_totals):
             timed_rate, timed_cpu_rate = _shared_run(shared, action, args.steps, args.seed)
     finally:
         shared.close()
         sidewalk.close()
     stages = {s: round(totals[s] / args.steps / 1e3, 1) for s in STAGES}
     stages["other"] = round(1e6 / timed_rate - sum(stages.values()), 1)
+    cpu_stages = {s: round(cpu_totals[s] / args.steps / 1e3, 1) for s in STAGES}
+    cpu_stages["other"] = round(1e6 / timed_cpu_rate - sum(cpu_stages.values()), 1)
     best = max(r for r, _ in shared_rates)
     best_cpu = max(c for _, c in shared_rates)
     return {
@@ -229,6 +236,7 @@ def measure(args: argparse.Namespace) -> dict:
         "stack_mean_us": round(statistics.fmean(stack_us), 1),
         "tick_us": round(1e6 / best, 1),
         "stages_us": stages,
+        "stages_cpu_us": cpu_stages,
         "timing_overhead_ratio": round(best_cpu / timed_cpu_rate, 3),
         "rss_mb": round(_rss_mb(), 1),
     }
@@ -243,8 +251,8 @@ def format_table(r: dict) -> str:
         f"{r['sidewalk_cpu_steps_per_s']:.0f} per CPU-second",
         f"classical stack per tick: median {r['stack_median_us']:.0f} µs, mean {r['stack_mean_us']:.0f} µs",
         "",
-        f"{'stage':20s} {'µs/tick':>9s}",
+        f"{'stage':20s} {'µs/tick':>9s} {'CPU µs':>9s}",
     ]
-    lines += [f"{name:20s} {us:9.1f}" for name, us in r["stages_us"].items()]
+    lines += [f"{name:20s} {us:9.1f} {r['stages_cpu_us'][name]:9.1f}" for name, us in r["stages_us"].items()]
     lines += ["", f"timing overhead x{r['timing_overhead_ratio']:.3f}, RSS {r['rss_mb']:.0f} MB"]
     return "\n".join(lines)

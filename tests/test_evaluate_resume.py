@@ -64,3 +64,10 @@ def test_stopped_after_two_episodes_and_resumed_gives_the_uninterrupted_file(tmp
 def test_resume_needs_an_episodes_file():
     with pytest.raises(ConfigError, match="--episodes-out"):
         evaluate(SPEC, progress=False, resume=True)
+
+
+def test_ray_address_without_the_ray_backend_is_a_one_line_error(capsys):
+    from wheelnav.cli import main
+
+    assert main(["evaluate", "--ray-address", "auto", "--episodes", "1"]) != 0
+    assert "--ray-address needs --backend ray" in capsys.readouterr().err

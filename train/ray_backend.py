@@ -21,6 +21,29 @@ from classic.errors import ConfigError
 log = logging.getLogger(__name__)
 
 
+def add_backend_arguments(parser, local_help: str, cpus_from: str) -> None:
+    """The ``--backend local|ray`` and ``--ray-address`` options of a command (evaluate, train);
+    ``cpus_from``: the option whose value sizes a local Ray."""
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help=f"local: {local_help}; ray: on Ray (pip install -e '.[ray]'; docs/distributed.md)",
+    )
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="auto|HOST:PORT",
+        help=f"with --backend ray: join this Ray cluster (default: start a local one of {cpus_from} CPUs)",
+    )
+
+
+def check_backend_arguments(args) -> None:
+    """A one-line error for ``--ray-address`` without ``--backend ray``."""
+    if args.ray_address and args.backend != "ray":
+        raise ConfigError("--ray-address needs --backend ray")
+
+
 def _ray():
     try:
         import ray

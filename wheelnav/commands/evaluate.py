@@ -6,6 +6,8 @@ import argparse
 import json
 import time
 
+from train.ray_backend import add_backend_arguments, check_backend_arguments
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
@@ -52,23 +54,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="with --episodes-out: skip the episodes its checkpoint (FILE.partial) already holds",
     )
-    parser.add_argument(
-        "--backend",
-        choices=("local", "ray"),
-        default="local",
-        help="local: --workers processes; ray: one Ray task per episode (pip install -e '.[ray]')",
-    )
-    parser.add_argument(
-        "--ray-address",
-        default=None,
-        metavar="auto|HOST:PORT",
-        help="with --backend ray: join this Ray cluster (default: start a local one of --workers CPUs)",
-    )
+    add_backend_arguments(parser, "--workers processes", "--workers")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
 def run(args: argparse.Namespace) -> int:
-    from classic.errors import ConfigError
     from train.evaluation.evaluate import (
         EvalSpec,
         evaluate,
@@ -89,8 +79,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         trace_episodes=args.trace if args.plots else 0,
     )
-    if args.ray_address and args.backend != "ray":
-        raise ConfigError("--ray-address needs --backend ray")
+    check_backend_arguments(args)
     t0 = time.perf_counter()
     report, results = evaluate(
         spec,

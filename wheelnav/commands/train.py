@@ -7,6 +7,8 @@ import json
 from datetime import datetime
 from pathlib import Path
 
+from train.ray_backend import add_backend_arguments, check_backend_arguments
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
@@ -19,18 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-validation", action="store_true", help="skip the held-out validation rounds")
-    parser.add_argument(
-        "--backend",
-        choices=("local", "ray"),
-        default="local",
-        help="local: SubprocVecEnv workers; ray: the envs in Ray actors (pip install -e '.[ray]')",
-    )
-    parser.add_argument(
-        "--ray-address",
-        default=None,
-        metavar="auto|HOST:PORT",
-        help="with --backend ray: join this Ray cluster (default: start a local one of --n-envs CPUs)",
-    )
+    add_backend_arguments(parser, "SubprocVecEnv workers", "--n-envs")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -48,8 +39,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--resume needs --out (the run directory to continue)")
     out = Path(args.out or f"runs/residual-{datetime.now():%Y%m%d-%H%M%S}")
     print(f"wheelnav train: {conf.total_steps} steps, {conf.n_envs} envs, seed {conf.seed} -> {out}", flush=True)
-    if args.ray_address and args.backend != "ray":
-        raise ConfigError("--ray-address needs --backend ray")
+    check_backend_arguments(args)
     vec = "ray" if args.backend == "ray" else "subproc"
     summary = train(conf, out, resume=args.resume, vec=vec, ray_address=args.ray_address)
     print(json.dumps(summary, indent=2))

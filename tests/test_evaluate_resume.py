@@ -71,3 +71,17 @@ def test_ray_address_without_the_ray_backend_is_a_one_line_error(capsys):
 
     assert main(["evaluate", "--ray-address", "auto", "--episodes", "1"]) != 0
     assert "--ray-address needs --backend ray" in capsys.readouterr().err
+
+
+def test_checkpoint_keeps_non_finite_values(tmp_path):
+    import math
+
+    from train.evaluation.checkpoint import CheckpointWriter, load_done
+    from train.evaluation.evaluate import make_jobs
+
+    jobs = make_jobs(SPEC)
+    writer = CheckpointWriter(tmp_path / "e.jsonl", resume=False)
+    writer.write(jobs[1], {"index": 1, "jerk_rms_m_s3": math.nan, "min_gap": math.inf, "start_xy_m": (1.0, 2.0)})
+    writer.close()
+    done = load_done(tmp_path / "e.jsonl", jobs)
+    assert list(done) == [1] and math.isnan(done[1]["jerk_rms_m_s3"]) and done[1]["min_gap"] == math.inf

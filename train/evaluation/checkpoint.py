@@ -70,11 +70,10 @@ class CheckpointWriter:
         except OSError as exc:
             raise ConfigError(f"--episodes-out: cannot write {self.path}: {exc}") from exc
 
-    def write(self, job, result: dict) -> None:
-        from train.evaluation.evaluate import json_safe
-
-        record = {k: v for k, v in result.items() if k != "trace"}
-        self._fh.write(json.dumps(json_safe({"job": job_key(job), "result": record})) + "\n")
+    def write(self, job, record: dict) -> None:
+        """``record``: the episode's result without its trajectory. Non-finite floats are kept (as JSON's
+        NaN / Infinity extension, which json.loads reads back), so a resumed report is the same."""
+        self._fh.write(json.dumps({"job": job_key(job), "result": record}) + "\n")
         self._fh.flush()
 
     def close(self) -> None:

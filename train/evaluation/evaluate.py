@@ -459,7 +459,7 @@ def evaluate(
             init_ray(ray_address, num_cpus=None if ray_address else spec.workers)
         on_result = None
         if writer is not None:
-            on_result = lambda job, res: writer.write(job, json_safe({k: v for k, v in res.items() if k != "trace"}))  # noqa: E731
+            on_result = lambda job, res: writer.write(job, {k: v for k, v in res.items() if k != "trace"})  # noqa: E731
         new = run_jobs(todo, min(workers, max(len(todo), 1)), spec.metric, progress, backend, on_result) if todo else []
     finally:
         if writer is not None:

@@ -44,7 +44,8 @@ def check_backend_arguments(args) -> None:
         raise ConfigError("--ray-address needs --backend ray")
 
 
-def _ray():
+def import_ray():
+    """The ray module, or a one-line error saying how to install it."""
     try:
         import ray
     except ImportError:
@@ -55,7 +56,7 @@ def _ray():
 def init_ray(address: str | None = None, num_cpus: int | None = None):
     """Ray, initialised once: joined to the cluster at ``address`` (``auto``: the one ``ray start`` runs
     here; ``HOST:PORT``: its head) or, with None, a local instance of ``num_cpus`` cores (None: all)."""
-    ray = _ray()
+    ray = import_ray()
     if ray.is_initialized():
         return ray
     kwargs: dict[str, Any] = {"log_to_driver": False, "include_dashboard": False}
@@ -76,7 +77,7 @@ def ray_imap(fn: Callable[[Any], Any], jobs: Sequence, desc: str, progress: bool
     on stderr. Ray must be initialised (:func:`init_ray`). A task's exception is raised here."""
     from tqdm import tqdm
 
-    ray = _ray()
+    ray = import_ray()
     task = ray.remote(num_cpus=1)(fn)
     pending = [task.remote(job) for job in jobs]
     bar = tqdm(total=len(jobs), file=sys.stderr, disable=not progress, unit="ep", desc=desc)

@@ -13,7 +13,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.subproc_vec_env import _stack_obs
 
-from train.ray_backend import _ray
+from train.ray_backend import import_ray
 
 
 class _EnvActor:
@@ -73,7 +73,7 @@ class RayVecEnv(VecEnv):
     Ray must be initialised (:func:`init_ray`)."""
 
     def __init__(self, env_fns: list[Callable[[], Any]]):
-        ray = _ray()
+        ray = import_ray()
         self._ray = ray
         actor = ray.remote(num_cpus=1)(_EnvActor)
         self.actors = [actor.remote(fn) for fn in env_fns]

@@ -168,30 +168,15 @@ class Perception:
         if self.frontal.active and self.curb is not None:
             half = self.conf.scanner.half_width_m + self.conf.arbiter.corridor_margin_m
             out.append(frontal_hazard(self.frontal_x_m, self.frontal_edge, odometry_pose, half))
-        if not len(self.drops):
-            return tuple(out)
-        bx, by = self.drops.body(odometry_pose)
-        sides = self.drops.drop_sides(odometry_pose)
-        near = np.hypot(bx, by) <= self.conf.drop_memory_m
-        if ahead_only:
-            near &= bx > 0.0
-        out.extend(
-            Hazard("negative", float(x), float(y), float(y), float(y), True, int(side))
-            for x, y, side in zip(bx[near], by[near], sides[near], strict=True)
+        memory = self.drops.hazards(
+            odometry_pose, self.conf.drop_memory_m, "negative", ahead_only=ahead_only, sides=True, edge=True
         )
-        return tuple(out)
+        return (*out, *memory)
 
     def obstacle_hazards(self, odometry_pose: Pose2D) -> tuple[Hazard, ...]:
         """Each remembered raised-obstacle point within ``obstacle_memory_m``, seen from the chair now, as
         a point hazard (body frame, m; the swept guard's alone: the reflexes are given the scan's)."""
-        if not len(self.obstacles):
-            return ()
-        bx, by = self.obstacles.body(odometry_pose)
-        near = np.hypot(bx, by) <= self.conf.obstacle_memory_m
-        return tuple(
-            Hazard("positive", float(x), float(y), float(y), float(y), bool(e))
-            for x, y, e in zip(bx[near], by[near], self.obstacles.edge[near], strict=True)
-        )
+        return self.obstacles.hazards(odometry_pose, self.conf.obstacle_memory_m, "positive")
 
     def guard_hazards(self, odometry_pose: Pose2D) -> tuple[Hazard, ...]:
         """What the swept guard checks beside the scan's hazards: the remembered obstacle points and, while

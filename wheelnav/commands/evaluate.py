@@ -6,6 +6,8 @@ import argparse
 import json
 import time
 
+from train.ray_backend import add_backend_arguments, check_backend_arguments
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
@@ -47,6 +49,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="also write one JSON line per episode (seed, success, the events that ended it, ...)",
     )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="with --episodes-out: skip the episodes its checkpoint (FILE.partial) already holds",
+    )
+    add_backend_arguments(parser, "--workers processes", "--workers")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
@@ -71,8 +79,16 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         trace_episodes=args.trace if args.plots else 0,
     )
+    check_backend_arguments(args)
     t0 = time.perf_counter()
-    report, results = evaluate(spec, progress=not args.no_progress)
+    report, results = evaluate(
+        spec,
+        progress=not args.no_progress,
+        backend=args.backend,
+        ray_address=args.ray_address,
+        checkpoint=args.episodes_out,
+        resume=args.resume,
+    )
     report["wall_time_s"] = round(time.perf_counter() - t0, 2)
     if args.episodes_out:
         write_episodes(results, args.episodes_out)

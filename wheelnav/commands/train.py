@@ -9,6 +9,8 @@ import json
 from datetime import datetime
 from pathlib import Path
 
+from train.ray_backend import add_backend_arguments, check_backend_arguments
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
@@ -28,6 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-validation", action="store_true", help="skip the held-out validation rounds")
+    add_backend_arguments(parser, "SubprocVecEnv workers", "--n-envs")
 
 
 def _seed_list(text: str) -> tuple[int, ...]:
@@ -82,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summaries, indent=2))
         return 0
     print(f"wheelnav train: {conf.total_steps} steps, {conf.n_envs} envs, seed {conf.seed} -> {out}", flush=True)
-    summary = train(conf, out, resume=args.resume)
+    check_backend_arguments(args)
+    vec = "ray" if args.backend == "ray" else "subproc"
+    summary = train(conf, out, resume=args.resume, vec=vec, ray_address=args.ray_address)
     print(json.dumps(summary, indent=2))
     return 0

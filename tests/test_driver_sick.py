@@ -91,7 +91,7 @@ def test_ack_nak_bytes_and_a_documented_style_scan_reply_parse():
     values = sp.decode_scan(t, max_range_m=8.0)
     assert values.units == sp.UNITS_MM
     np.testing.assert_array_equal(values.raw, [1000, 2000, 8190])
-    np.testing.assert_allclose(values.ranges_m, [1.0, 2.0, 8.0])  # 8190 = dazzle code -> max range
+    np.testing.assert_allclose(values.ranges_m, [1.0, 2.0, np.nan])  # 8190 = dazzle code -> unknown
     np.testing.assert_array_equal(values.no_return, [False, False, True])
     assert p.stats.telegrams == 1 and p.stats.rejected == 0
 
@@ -102,7 +102,7 @@ def test_cm_units_flags_and_error_codes():
     frame = sp.encode_scan_reply(raw, units=sp.UNITS_CM, flags=flags)
     (t,) = sp.TelegramParser().feed(frame)
     v = sp.decode_scan(t, max_range_m=10.0)
-    np.testing.assert_allclose(v.ranges_m, [2.5, 10.0, 10.0, 10.0, 3.0])
+    np.testing.assert_allclose(v.ranges_m, [2.5, np.nan, np.nan, np.nan, 3.0])  # zero, error code, dazzle
     np.testing.assert_array_equal(v.flags, flags)
     count_word = frame[5] | (frame[6] << 8)
     assert count_word == 5  # cm: bits 14-15 = 00
@@ -136,12 +136,37 @@ def test_parser_never_raises_on_random_bytes():
     assert isinstance(items[-1], sp.Telegram) and items[-1].command == sp.REPLY_VALUES
 
 
+def test_16_m_mode_values_keep_bits_13_and_14_as_range_bits():
+    t = sp.Telegram(0x80, sp.REPLY_VALUES, struct.pack("<HHH", 2 | (sp.UNITS_MM << 14), 12000, 0x3FFF))
+    v = sp.decode_scan(t, max_range_m=16.0, measuring_mode=0x04)
+    np.testing.assert_allclose(v.ranges_m, [12.0, np.nan])  # 12 m, not 12000 & 1FFFh = 3.8 m
+    wrapped = sp.decode_scan(t, max_range_m=16.0, measuring_mode=0x00)
+    assert wrapped.ranges_m[0] == pytest.approx((12000 & 0x1FFF) / 1000)  # what an 8 m decoder would say
+
+
+@pytest.mark.parametrize(
+    ("status", "severity", "words"),
+    [
+        (0x00, 0, "no error"),
+        (0x01, 1, "info"),
+        (0x02, 2, "warning"),
+        (0x03, 3, "error"),
+        (0x04, 4, "fatal error"),
+        (0x80, 3, "front window polluted"),
+        (0x20, 2, "restart flag"),
+    ],
+)
+def test_status_byte_severity(status, severity, words):
+    got = sp.status_problem(status)
+    assert got[0] == severity and words in got[1]
+
+
 # ---- driver against the LMS emulator --------------------------------------------------------------
 class LmsLink:
     """A cable between the driver and an emulated LMS; bytes pass only when both use the same baud."""
 
-    def __init__(self, lms_baud: int = 9600) -> None:
-        self.lms = sp.SickDeviceEmulator(baud=lms_baud)
+    def __init__(self, lms_baud: int = 9600, **lms_kwargs) -> None:
+        self.lms = sp.SickDeviceEmulator(baud=lms_baud, **lms_kwargs)
         self.rx = b""
         self.unplugged = False
         self.opens = 0
@@ -189,58 +214,211 @@ def run(lms: SickLms, t0: float, t1: float, dt: float = 0.1, link: LmsLink | Non
     return scans
 
 
-def test_start_up_sequence_switches_baud_sets_variant_and_streams_181_beams():
+def configured(lms: SickLms, t0: float = 0.1, t1: float = 3.0) -> float:
+    """Poll until the start-up is done; returns the time it was."""
+    t = t0
+    while t <= t1 + 1e-9:
+        lms.poll(t)
+        if lms.health(t).detail == "ok" or not lms._steps:
+            return t
+        t = round(t + 0.05, 6)
+    raise AssertionError(f"not configured by {t1} s: {lms.health(t1).detail}")
+
+
+def test_start_up_probes_switches_baud_reads_config_sets_variant_and_streams_181_beams():
     link = LmsLink(lms_baud=9600)
     lms = SickLms(SickConf(port="fake", baud=38400), opener=link.opener)
     lms.open(0.0)
-    assert "configuring: baud" in lms.health(0.0).detail
-    assert lms.poll(0.1) == [] and link.port.baudrate == 38400 and link.lms.baud == 38400  # after A0h
-    run(lms, 0.2, 0.3)  # one request per reply: variant, then continuous output
-    assert [t.command for t in link.lms.requests] == [0x20, 0x3B, 0x20]
-    assert link.lms.mode == sp.MODE_CONTINUOUS_ALL and lms.health(0.3).detail == "ok"
+    assert "configuring: probe" in lms.health(0.0).detail
+    configured(lms)
+    cmds = [(t.command, t.data[:1]) for t in link.lms.requests]
+    # stop stream (25h) first, baud, read config, variant with the stream stopped, then continuous
+    assert cmds == [(0x20, b"\x25"), (0x20, b"\x40"), (0x74, b""), (0x3B, b"\xb4"), (0x20, b"\x24")]
+    assert link.port.baudrate == 38400 and link.lms.baud == 38400
+    assert link.lms.mode == sp.MODE_CONTINUOUS_ALL and link.lms.config_writes == 0
     ranges_mm = np.arange(181) * 40 + 500
     ranges_mm[90] = 8191  # not valid
-    scans = run(lms, 0.4, 0.6, link=link, ranges=ranges_mm)
+    ranges_mm[91] = 0  # no echo
+    scans = run(lms, 1.0, 1.2, link=link, ranges=ranges_mm)
     assert len(scans) == 3
     s = scans[-1]
     assert s.angles_rad.size == 181 and s.angles_rad[0] == 0.0 and s.angles_rad[-1] == pytest.approx(math.pi)
     assert s.angles_rad[90] == pytest.approx(math.pi / 2)  # beam 90 straight ahead
     expected = ranges_mm / 1000.0
-    expected[90] = 8.0
+    expected[90] = expected[91] = np.nan  # unknown, never "free"
     np.testing.assert_allclose(s.ranges_m, expected)
-    h = lms.health(0.6)
+    assert s.t_s == pytest.approx(1.2 - 372 * 10 / 38400)  # end of reception minus 97 ms on the wire
+    h = lms.health(1.2)
     assert h.ok and h.errors == 0
 
 
-def test_lms_left_at_session_baud_is_found_by_the_alternating_retry():
-    link = LmsLink(lms_baud=38400)
-    lms = SickLms(SickConf(port="fake", baud=38400, reply_timeout_s=0.5), opener=link.opener)
+def test_a_streaming_lms_left_at_the_session_baud_is_found_by_the_probe():
+    link = LmsLink(lms_baud=38400, power_up_mode=sp.MODE_CONTINUOUS_ALL)
+    lms = SickLms(SickConf(port="fake", baud=38400), opener=link.opener)
     lms.open(0.0)
-    assert link.lms.requests == []  # the 9600-baud request never reached it
-    assert "configuring: baud" in lms.health(0.1).detail
-    run(lms, 0.1, 0.9)
-    assert link.lms.mode == sp.MODE_CONTINUOUS_ALL and link.port.baudrate == 38400
-    assert lms.config_failures == 1
-    assert len(run(lms, 1.0, 1.2, link=link, ranges=np.full(181, 3000))) == 3
+    assert link.lms.requests == []  # the 9600-baud probe never reached it
+    link.stream(np.full(181, 3000))  # it streams meanwhile
+    configured(lms)
+    assert [t.data[:1] for t in link.lms.requests][:1] == [b"\x25"]  # the 38400 probe stopped the stream
+    assert 0x40 not in [t.data[0] for t in link.lms.requests if t.command == 0x20]  # no baud change needed
+    assert link.lms.mode == sp.MODE_CONTINUOUS_ALL and lms.config_failures == 1 and lms.lms_baud == 38400
+
+
+def test_the_probe_tries_all_four_rates_then_backs_off():
+    link = LmsLink(lms_baud=500000)
+    lms = SickLms(SickConf(port="fake", baud=38400), opener=link.opener)
+    lms.open(0.0)
+    tried = []
+    real = link.port.write
+    link.port.write = lambda data: tried.append(link.port.baudrate) or real(data)
+    configured(lms, 0.1, 20.0)
+    assert tried[:3] == [38400, 19200, 500000]  # 9600 (power-up) already tried at open, no answer
+    assert lms.lms_baud == 500000 and link.lms.baud == 38400
+
+
+def test_an_lms_that_never_answers_is_retried_with_growing_delays():
+    link = LmsLink(lms_baud=9600)
+    link.lms._answer = lambda t: b""  # deaf
+    lms = SickLms(SickConf(port="fake", baud=38400), opener=link.opener)
+    lms.open(0.0)
+    sends = []
+    real = link.port.write
+    link.port.write = lambda data: sends.append((lms_time[0], link.port.baudrate)) or real(data)
+    lms_time = [0.0]
+    for k in range(1, 400):
+        lms_time[0] = k * 0.1
+        lms.poll(lms_time[0])
+    rounds = [t for (t, baud) in dict.fromkeys(sends) if baud == 9600]  # each round starts at the power-up rate
+    gaps = np.diff(rounds)
+    assert len(gaps) >= 4 and np.all(np.diff(gaps) >= -1e-9) and gaps[-1] > gaps[0]  # growing: backoff
+    assert not lms.health(40.0).ok and "configuring: probe" in lms.health(40.0).detail
+
+
+def test_a_16_m_mode_scanner_is_refused_when_writing_is_off():
+    link = LmsLink(lms_baud=9600, measuring_mode=0x04)
+    lms = SickLms(SickConf(port="fake", baud=38400, write_config=False), opener=link.opener)
+    lms.open(0.0)
+    configured(lms)
+    run(lms, 1.0, 3.0)
+    h = lms.health(3.0)
+    assert not h.ok and "16 m" in h.detail and "refused" in h.detail
+    assert link.lms.mode != sp.MODE_CONTINUOUS_ALL and link.lms.config_writes == 0
+
+
+def test_a_16_m_mode_scanner_is_rewritten_to_8_m_mode_in_installation_mode():
+    link = LmsLink(lms_baud=9600, measuring_mode=0x04, strict=True)
+    lms = SickLms(SickConf(port="fake", baud=38400), opener=link.opener)
+    lms.open(0.0)
+    configured(lms)
+    cmds = [(t.command, t.data[:1]) for t in link.lms.requests]
+    assert cmds[3:6] == [(0x20, b"\x00"), (0x77, b"\x00"), (0x20, b"\x25")]  # install, write, leave
+    assert link.lms.measuring_mode == 0x00 and link.lms.config_writes == 1 and link.lms.refused == []
+    assert len(run(lms, 1.0, 1.2, link=link, ranges=np.full(181, 2000))) == 3
+
+
+def test_92h_refusal_is_recognised_at_once_not_waited_out():
+    link = LmsLink(lms_baud=9600, strict=True)
+    lms = SickLms(SickConf(port="fake", baud=9600, reply_timeout_s=5.0), opener=link.opener)
+    lms.open(0.0)
+    real_answer = link.lms._answer
+    calls = {"n": 0}
+
+    def refuse_first_variant(t):
+        if t.command == sp.CMD_VARIANT and calls["n"] == 0:
+            calls["n"] += 1
+            return link.lms._refuse(t)
+        return real_answer(t)
+
+    link.lms._answer = refuse_first_variant
+    t = configured(lms)
+    assert lms.refusals == 1 and t < 1.0  # retried after 0.25 s, not after the 5 s timeout
+
+
+@pytest.mark.parametrize(
+    ("status", "ok", "words"),
+    [(0x02, True, "warning"), (0x03, False, "error"), (0x04, False, "fatal"), (0x80, False, "polluted")],
+)
+def test_status_byte_warning_reported_error_fatal_and_pollution_stop(status, ok, words):
+    link = LmsLink(lms_baud=9600)
+    lms = SickLms(SickConf(port="fake", baud=9600), opener=link.opener)
+    lms.open(0.0)
+    configured(lms)
+    run(lms, 1.0, 1.1, link=link, ranges=np.full(181, 2000))
+    assert lms.health(1.1).ok
+    link.lms.status = status
+    run(lms, 1.2, 1.4, link=link, ranges=np.full(181, 2000))
+    h = lms.health(1.4)
+    assert h.ok is ok and words in h.detail
+    link.lms.status = 0x00
+    run(lms, 1.5, 1.6, link=link, ranges=np.full(181, 2000))
+    assert lms.health(1.6).ok and lms.health(1.6).detail == "ok"
+
+
+def test_scan_in_other_units_than_configured_is_rejected():
+    link = LmsLink(lms_baud=9600)
+    lms = SickLms(SickConf(port="fake", baud=9600), opener=link.opener)
+    lms.open(0.0)
+    configured(lms)
+    link.lms.config_block[sp.CONFIG_UNITS_BYTE] = sp.UNITS_CM  # changed behind the driver's back
+    assert run(lms, 1.0, 1.2, link=link, ranges=np.full(181, 200)) == []
+    h = lms.health(1.2)
+    assert not h.ok and "cm" in h.detail and lms.bad_scans == 3
+
+
+def test_power_on_telegram_restarts_the_configuration():
+    link = LmsLink(lms_baud=9600, strict=True, power_up_mode=sp.MODE_CONTINUOUS_ALL)
+    lms = SickLms(SickConf(port="fake", baud=9600), opener=link.opener)
+    lms.open(0.0)
+    configured(lms)
+    link.rx += link.lms.power_on(1.0)
+    link.lms.mode = sp.MODE_REQUEST  # e.g. a power-up configured for values on request
+    lms.poll(1.0)
+    assert lms.restarts == 1 and not lms.health(1.0).ok
+    configured(lms, 1.1)
+    assert link.lms.mode == sp.MODE_CONTINUOUS_ALL
+    assert len(run(lms, 1.6, 1.7, link=link, ranges=np.full(181, 2000))) == 2 and lms.health(1.7).ok
+
+
+def test_a_silent_configured_lms_is_probed_again():
+    link = LmsLink(lms_baud=9600)
+    lms = SickLms(SickConf(port="fake", baud=38400, restart_after_s=2.0), opener=link.opener)
+    lms.open(0.0)
+    configured(lms)
+    run(lms, 1.0, 1.1, link=link, ranges=np.full(181, 2000))
+    link.lms = sp.SickDeviceEmulator(baud=9600)  # power-cycled behind a working cable: 9600, silent
+    run(lms, 1.2, 3.5)
+    assert lms.restarts == 1
+    configured(lms, 3.5, 8.0)
+    assert link.lms.baud == 38400 and link.lms.mode == sp.MODE_CONTINUOUS_ALL
 
 
 def test_requests_are_paced_byte_by_byte_above_38400_baud():
     link = LmsLink(lms_baud=500000)
     writes = []
-    lms = SickLms(SickConf(port="fake", baud=500000, power_up_baud=500000), opener=link.opener)
+    real_write = link.opener
+    link.opener = None
+    lms = SickLms(
+        SickConf(port="fake", baud=500000, power_up_baud=500000, set_variant=False),
+        opener=lambda url, baud: _recording(real_write(url, baud), writes),
+    )
     lms.open(0.0)
-    real_write = link.port.write
-    link.port.write = lambda data: writes.append(data) or real_write(data)
-    run(lms, 0.1, 0.2)
-    assert writes == [bytes([b]) for b in sp.request_mode(sp.MODE_CONTINUOUS_ALL)]
+    configured(lms)
+    expected = sp.request_mode(sp.MODE_REQUEST) + sp.request_config() + sp.request_mode(sp.MODE_CONTINUOUS_ALL)
+    assert writes == [bytes([b]) for b in expected]
     assert link.lms.mode == sp.MODE_CONTINUOUS_ALL
+
+
+def _recording(port, writes):
+    real = port.write
+    port.write = lambda data: writes.append(data) or real(data)
+    return port
 
 
 def test_wrong_beam_count_is_rejected_and_counted():
     link = LmsLink()
     lms = SickLms(SickConf(port="fake", baud=9600), opener=link.opener)
     lms.open(0.0)
-    run(lms, 0.1, 0.3)
+    configured(lms)
     assert run(lms, 0.4, 0.4, link=link, ranges=np.full(361, 1000)) == []
     assert lms.bad_scans == 1 and lms.errors == 1
 
@@ -249,7 +427,7 @@ def test_bad_crc_and_garbage_between_scans_are_skipped_and_counted():
     link = LmsLink()
     lms = SickLms(SickConf(port="fake", baud=9600), opener=link.opener)
     lms.open(0.0)
-    run(lms, 0.1, 0.3)
+    configured(lms)
     good = link.lms.scan_bytes(np.full(181, 2000))
     bad = bytearray(good)
     bad[-3] ^= 0xFF
@@ -263,25 +441,27 @@ def test_pulled_cable_reconnects_reconfigures_and_health_recovers():
     link = LmsLink()
     lms = SickLms(SickConf(port="fake", baud=38400), opener=link.opener)
     lms.open(0.0)
-    run(lms, 0.1, 0.5, link=link, ranges=np.full(181, 1500))
-    assert lms.health(0.5).ok
+    configured(lms)
+    run(lms, 1.0, 1.2, link=link, ranges=np.full(181, 1500))
+    assert lms.health(1.2).ok
     link.unplugged = True
     link.lms = sp.SickDeviceEmulator(baud=9600)  # the LMS lost power too: back at 9600, request mode
-    assert lms.poll(0.6) == []
-    assert not lms.health(0.6).ok and lms.health(0.6).errors == 1
+    assert lms.poll(1.3) == []
+    assert not lms.health(1.3).ok and lms.health(1.3).errors == 1
     link.unplugged = False
-    scans = run(lms, 0.7, 1.6, link=link, ranges=np.full(181, 1500))  # reopen at 1.1 s
+    scans = run(lms, 1.4, 3.0, link=link, ranges=np.full(181, 1500))  # reopen at 1.8 s
     assert link.opens == 2 and link.lms.baud == 38400 and link.lms.mode == sp.MODE_CONTINUOUS_ALL
-    assert scans and lms.health(1.6).ok and lms.health(1.6).reconnects == 1
+    assert scans and lms.health(3.0).ok and lms.health(3.0).reconnects == 1
 
 
 def test_silent_laser_is_unhealthy_after_its_timeout():
     link = LmsLink()
     lms = SickLms(SickConf(port="fake", baud=9600, rx_timeout_s=0.5), opener=link.opener)
     lms.open(0.0)
-    run(lms, 0.1, 0.3, link=link, ranges=np.full(181, 1500))
-    assert lms.health(0.8).ok
-    h = lms.health(0.9)
+    t = configured(lms)
+    run(lms, t, t + 0.2, link=link, ranges=np.full(181, 1500))
+    assert lms.health(t + 0.7).ok
+    h = lms.health(t + 0.8)
     assert not h.ok and "silent" in h.detail
 
 

@@ -108,9 +108,10 @@ def test_drivers_read_back_the_simulated_sensors(chair):
     # laser: the start-up sequence ran (baud, variant, continuous), the scan is the simulated one in mm
     assert chair.sick.baud == 38400 and chair.sick.mode == 0x24
     scan = out["laser"][-1]
-    assert scan.t_s == pytest.approx(now) and scan.ranges_m.size == 181
-    expect = np.where(frame.laser.ranges_m >= 8.0, 8.0, np.round(frame.laser.ranges_m * 1000) / 1000)
-    assert np.allclose(scan.ranges_m, expect, atol=1e-12)
+    # stamped at the end of its reception less its 372 bytes at 38400 baud; no return = unknown (NaN)
+    assert scan.t_s == pytest.approx(now - 372 * 10 / 38400) and scan.ranges_m.size == 181
+    expect = np.where(frame.laser.ranges_m >= 8.0, np.nan, np.round(frame.laser.ranges_m * 1000) / 1000)
+    np.testing.assert_allclose(scan.ranges_m, expect, atol=1e-12)
     # GPS: the decoded epoch is the model's fix (to the 5 minute-decimals of the NMEA: < 2 cm)
     fix = devs["gps"].latest(now)[0]
     sim = frame.gps
@@ -201,7 +202,7 @@ def test_pulled_port_reconnects_the_driver_on_the_same_path(tmp_path):
         lost = [t for t, ok in health if not ok and t > 1.0]
         assert lost and 1.0 <= lost[0] <= 1.1 + 1e-9
         assert devs["laser"].reconnects == 1 and health[-1][1]  # back after the backoff, configured again
-        assert out["laser"][-1].t_s == pytest.approx(clock.now() - 0.1)
+        assert out["laser"][-1].t_s == pytest.approx(clock.now() - 0.1 - 372 * 10 / 38400)
     finally:
         chair.close()
 

@@ -2,15 +2,24 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 import serial
 
+from classic.types import Joystick
 from deploy.drivers import roboteq_protocol as rp
 from deploy.drivers.base import DriverConfigError
-from deploy.drivers.roboteq import AxisCal, RoboteqConf, RoboteqDrive, odometry_from_counts, wheel_commands
+from deploy.drivers.roboteq import (
+    AxisCal,
+    RoboteqConf,
+    RoboteqDrive,
+    RoboteqExpect,
+    odometry_from_counts,
+    wheel_commands,
+)
 
 CONF = RoboteqConf(port="fake", wheel_radius_m=0.17, track_m=0.56, counts_per_rev=4096.0, max_wheel_speed_m_s=1.5)
 
@@ -164,7 +173,8 @@ def started(echo: bool = True, conf: RoboteqConf = CONF) -> tuple[RoboteqDrive, 
 @pytest.mark.parametrize("echo", [True, False])
 def test_open_sets_the_serial_watchdog_and_drive_reaches_the_motors(echo):
     drive, link = started(echo)
-    assert link.ctrl.watchdog_ms == 500 and link.ctrl.lines[0] == "^RWD 500"
+    assert link.ctrl.watchdog_ms == 500 and link.ctrl.lines[:3] == ["# C", "^ECHOF 1", "^RWD 500"]
+    assert link.ctrl.echo is False  # echo turned off
     step(drive, link, 0.1)
     assert drive.watchdog_set and drive.health(0.1).ok
     drive.drive(0.3, 0.5, 0.15)
@@ -297,9 +307,106 @@ def test_over_pyserial_loop_url_the_echo_alone_does_not_count_as_acknowledgement
 
     drive = RoboteqDrive(RoboteqConf(port="loop://"), opener=opener)
     drive.open(0.0)
-    drive.poll(0.1)  # reads back "^RWD 500", "!G 1 0" ... as echoes
+    drive.poll(0.1)  # reads back "# C", "^ECHOF 1", "^RWD 500", "~MMOD" ... as echoes
     h = drive.health(0.1)
-    assert not h.ok and "watchdog" in h.detail and drive.parser.stats.echoes == 1
-    ports["p"].write(b"+\rAI=2500:2500\r")
+    assert not h.ok and "watchdog" in h.detail and drive.parser.stats.echoes == 8
+    assert drive.parser.stats.garbage == 0
+    ports["p"].write(b"+\r+\rAI=2500:2500\r")
     samples = drive.poll(0.2)
     assert drive.watchdog_set and any(hasattr(s, "forward") and s.forward == 0.0 for s in samples)
+
+
+# ---- configuration read-back, encoders, joystick plausibility -------------------------------------------
+EXPECT = RoboteqExpect(MMOD=(1, 1), EMOD=(18, 34), EPPR=(1024, 1024), MXRPM=(3000, 3000), CPRI=(1, 0, 0))
+
+
+def test_configuration_read_back_matches_chair_yaml_and_arms():
+    drive, link = started(conf=dataclasses.replace(CONF, expect=EXPECT))
+    step(drive, link, 0.1)
+    assert drive.readback == {k: tuple(v) for k, v in rp.EMULATOR_CONFIG.items()}
+    assert drive.health(0.1).ok
+
+
+@pytest.mark.parametrize(
+    ("name", "value"), [("MMOD", [0, 0]), ("EMOD", [0, 0]), ("EPPR", [512, 512]), ("CPRI", [1, 2, 0])]
+)
+def test_configuration_mismatch_refuses_to_arm_saying_which(name, value):
+    link = Link()
+    link.ctrl.config[name] = value
+    drive = RoboteqDrive(dataclasses.replace(CONF, expect=EXPECT), opener=link.opener)
+    drive.open(0.0)
+    for k in range(20):
+        step(drive, link, k * 0.1)
+    h = drive.health(2.0)
+    assert not h.ok and "refused" in h.detail and name in h.detail and ":".join(map(str, value)) in h.detail
+
+
+def test_a_controller_that_never_answers_a_read_back_is_refused():
+    link = Link()
+    del link.ctrl.config["CPRI"]  # answered "-"
+    drive = RoboteqDrive(dataclasses.replace(CONF, expect=EXPECT), opener=link.opener)
+    drive.open(0.0)
+    for k in range(40):
+        step(drive, link, k * 0.1)
+    h = drive.health(4.0)
+    assert not h.ok and "~CPRI" in h.detail
+
+
+def test_unconfigured_encoders_reading_0_0_under_command_are_a_fault():
+    drive, link = started()
+    step(drive, link, 0.1)
+    assert drive.health(0.1).ok
+    drive.drive(0.5, 0.0, 0.1)  # the counters stay 0:0 although the motors are driven
+    for k in range(2, 16):
+        step(drive, link, k * 0.1)
+    h = drive.health(1.5)
+    assert not h.ok and "encoder count has not moved" in h.detail
+
+
+def test_moving_encoders_under_command_are_no_fault():
+    drive, link = started()
+    step(drive, link, 0.1)
+    drive.drive(0.5, 0.0, 0.1)
+    for k in range(2, 30):
+        link.ctrl.set_counts(k * 300, k * 300)
+        step(drive, link, k * 0.1)
+    assert drive.health(2.9).ok and drive.encoder_fault is None
+
+
+@pytest.mark.parametrize("mv", [0, 5000, 100])
+def test_a_broken_joystick_wire_is_a_fault_with_its_reason_and_clears(mv):
+    drive, link = started()
+    step(drive, link, 0.1)
+    assert drive.health(0.1).ok
+    link.ctrl.analog_mv[0] = mv  # the forward axis: a broken wire (0 mV) or a short (5 V)
+    step(drive, link, 0.2)  # reads the answer to the 0.1 s query, asks again
+    samples = step(drive, link, 0.3)
+    assert not any(isinstance(s, Joystick) for s in samples) and drive.latest_joystick is None
+    h = drive.health(0.3)
+    assert not h.ok and f"{mv} mV" in h.detail and "AI1" in h.detail
+    link.ctrl.analog_mv[0] = 2500
+    step(drive, link, 0.4)
+    step(drive, link, 0.5)
+    assert drive.health(0.5).ok and drive.latest_joystick.forward == 0.0
+
+
+def test_disabled_inputs_beyond_the_joystick_do_not_matter():
+    drive, link = started()
+    link.ctrl.analog_mv[2:] = [0, 0]  # AI3, AI4 unused and disabled: 0 mV
+    step(drive, link, 0.1)
+    assert drive.health(0.1).ok and drive.latest_joystick is not None
+
+
+def test_echo_interleaved_with_answers_is_parsed():
+    link = Link()
+    link.ctrl.interleave_echo = True
+    drive = RoboteqDrive(dataclasses.replace(CONF, echo_off=False, expect=EXPECT), opener=link.opener)
+    drive.open(0.0)
+    for k in range(1, 5):
+        step(drive, link, k * 0.1)
+    assert drive.health(0.4).ok and drive.lost_replies == 0 and drive.parser.stats.garbage == 0
+
+
+def test_plausibility_window_must_hold_the_calibrated_range():
+    with pytest.raises(DriverConfigError):
+        AxisCal(channel=1, centre_mv=2500, span_mv=2000, min_mv=600)

@@ -7,6 +7,21 @@ PC stops talking the controller stops the chair by itself) and queries ``?C`` an
 replies become :class:`Odometry` (from count differences, 32-bit wrap handled) and :class:`Joystick`.
 Protocol: :mod:`deploy.drivers.roboteq_protocol`.
 
+At every open the driver sends ``# C`` (stop a previous session's repeated queries), ``^ECHOF 1``
+(echo off; echoed lines are skipped anyway), ``^RWD`` and reads the configuration back (``~MMOD``,
+``~EMOD``, ``~EPPR``, ``~MXRPM``, ``~CPRI``, logged); each value chair.yaml's ``expect`` gives must
+match, else the drive stays not healthy ("refused: ...", so the runtime never arms). Two checks
+run while driving:
+
+- encoders: a wheel commanded at least ``encoder_check_min_cmd`` (of 1000) for ``encoder_check_s``
+  whose count has not moved is a fault (unconfigured encoders read 0:0, a chair "at rest");
+- joystick plausibility: each analog input must read inside its axis' ``min_mv``..``max_mv`` window
+  (a disabled input or a broken wire reads 0 mV, a short ~5 V); outside -> fault, no joystick
+  sample, the reason in the health detail (at start-up: motion inhibited).
+
+Both make the drive not healthy (the runtime stops); the joystick fault clears when the input is
+back inside its window, the encoder fault at the next open.
+
 Differential drive (body frame x forward, y left, ω CCW): ``v_left = v - ω·track/2``,
 ``v_right = v + ω·track/2``; wheel command = ``v_wheel / max_wheel_speed_m_s · 1000``; when a wheel
 would exceed ±1000 both are scaled down together so the path's curvature is kept.
@@ -14,6 +29,7 @@ would exceed ±1000 both are scaled down together so the path's curvature is kep
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections import deque
@@ -39,10 +55,23 @@ class AxisCal:
     span_mv: float = 2000.0
     """mV from centre to full deflection."""
     sign: int = 1
+    min_mv: float = 250.0
+    """Lowest plausible reading (mV); below it the input is broken or disabled (0 mV)."""
+    max_mv: float = 4750.0
+    """Highest plausible reading (mV); above it the input is shorted to the supply (~5 V)."""
 
     def __post_init__(self) -> None:
         if self.channel < 1 or self.span_mv <= 0 or self.sign not in (-1, 1):
             raise DriverConfigError(f"joystick axis: bad calibration {self}")
+        lo, hi = self.centre_mv - self.span_mv, self.centre_mv + self.span_mv
+        if not self.min_mv <= lo or not hi <= self.max_mv or self.min_mv >= self.max_mv:
+            raise DriverConfigError(
+                f"joystick axis {self.channel}: plausibility window {self.min_mv}..{self.max_mv} mV must hold the "
+                f"full deflection range {lo}..{hi} mV"
+            )
+
+    def plausible(self, mv: float) -> bool:
+        return self.min_mv <= mv <= self.max_mv
 
     def value(self, mv: float, deadband: float) -> float:
         """Axis in [-1, 1]: 0 inside the deadband, rising continuously from it to ±1 at full span."""
@@ -50,6 +79,25 @@ class AxisCal:
         if abs(x) <= deadband:
             return 0.0
         return math.copysign((abs(x) - deadband) / (1.0 - deadband), x)
+
+
+@dataclass(frozen=True)
+class RoboteqExpect:
+    """Controller configuration the chair needs, read back at open (None: logged, not checked)."""
+
+    MMOD: tuple[int, ...] | None = None
+    """Motor modes per channel (0 open loop, 1 closed-loop speed ...)."""
+    EMOD: tuple[int, ...] | None = None
+    """Encoder usage per encoder (e.g. 18 = feedback of motor 1, 34 = of motor 2)."""
+    EPPR: tuple[int, ...] | None = None
+    """Encoder pulses per revolution per encoder."""
+    MXRPM: tuple[int, ...] | None = None
+    """Motor RPM at command 1000 per channel (closed-loop speed)."""
+    CPRI: tuple[int, ...] | None = None
+    """Command priorities (first = highest); a fallback to RC or analog after a serial time-out must not be."""
+
+    def items(self) -> list[tuple[str, tuple[int, ...] | None]]:
+        return [(f.name, getattr(self, f.name)) for f in dataclasses.fields(self)]
 
 
 @dataclass(frozen=True)
@@ -80,6 +128,13 @@ class RoboteqConf:
     joystick_forward: AxisCal = field(default_factory=lambda: AxisCal(channel=1))
     joystick_turn: AxisCal = field(default_factory=lambda: AxisCal(channel=2))
     joystick_deadband: float = 0.05
+    echo_off: bool = True
+    """Send ``^ECHOF 1`` at open."""
+    expect: RoboteqExpect = field(default_factory=RoboteqExpect)
+    encoder_check_s: float = 1.0
+    """A wheel commanded for this long whose count has not moved is a fault (0: no check)."""
+    encoder_check_min_cmd: int = 100
+    """Command (of 1000) from which the encoder check applies."""
     rx_timeout_s: float = 0.5
     reply_timeout_s: float = 0.5
     backoff: BackoffConf = field(default_factory=BackoffConf)
@@ -103,6 +158,8 @@ class RoboteqConf:
             raise DriverConfigError("left_channel/right_channel must be 1 and 2")
         if self.left_sign not in (-1, 1) or self.right_sign not in (-1, 1):
             raise DriverConfigError("left_sign/right_sign must be +1 or -1")
+        if self.encoder_check_s < 0 or not 0 < self.encoder_check_min_cmd <= 1000:
+            raise DriverConfigError("encoder_check_s must be >= 0 and encoder_check_min_cmd in 1..1000")
         if not 0 <= self.joystick_deadband < 1:
             raise DriverConfigError(f"joystick_deadband must be in [0, 1), got {self.joystick_deadband}")
 
@@ -155,6 +212,15 @@ class RoboteqDrive(Device):
         self.speed_rpm: tuple[int, int] | None = None
         self.latest_odometry: Odometry | None = None
         self.latest_joystick: Joystick | None = None
+        self.readback: dict[str, tuple[int, ...]] = {}
+        """Configuration read back at the last open (``~NAME`` replies)."""
+        self.refused: str | None = None
+        """Why the controller's configuration is not chair.yaml's (never armed), None if it is."""
+        self.joystick_fault: str | None = None
+        self.encoder_fault: str | None = None
+        self._readback_sent_s: float | None = None
+        self._readback_tries = 0
+        self._stalled_since: list[float | None] = [None, None]
 
     # ---- commands for the runtime ----------------------------------------------------------------
     def drive(self, v_m_s: float, omega_rad_s: float, now_s: float) -> tuple[int, int]:
@@ -187,7 +253,14 @@ class RoboteqDrive(Device):
         self._pending.clear()
         self._last_counts = None  # the controller may have been power-cycled: new baseline
         self.watchdog_set = False
+        self.readback, self.refused, self.encoder_fault = {}, None, None
+        self._stalled_since = [None, None]
+        self._readback_tries = 0
+        self._write(rp.clear_query_history(), now_s)
+        if self.conf.echo_off:
+            self._send(rp.cfg_echo_off(), "ack", "ECHOF", now_s)
         self._send_watchdog(now_s)
+        self._send_readback(now_s)
         if self.estop_engaged:
             self._send(rp.cmd_estop(), "ack", "EX", now_s)
 
@@ -217,6 +290,12 @@ class RoboteqDrive(Device):
             and now_s - self._watchdog_sent_s >= self.conf.reply_timeout_s
         ):
             self._send_watchdog(now_s)
+        if (
+            self._missing_readback()
+            and self._readback_sent_s is not None
+            and now_s - self._readback_sent_s >= self.conf.reply_timeout_s
+        ):
+            self._send_readback(now_s)
         if self.estop_engaged:
             self._send(rp.cmd_estop(), "ack", "EX", now_s)  # keep asserting it (and the watchdog fed)
         elif now_s - self._last_motor_s >= JITTER * self.conf.query_period_s:
@@ -229,7 +308,34 @@ class RoboteqDrive(Device):
                 self._send(rp.query("S"), "value", "S", now_s)
 
     def _configured(self) -> tuple[bool, str]:
-        return (True, "") if self.watchdog_set else (False, "serial watchdog (^RWD) not acknowledged")
+        if self.refused:
+            return False, self.refused
+        if not self.watchdog_set:
+            return False, "serial watchdog (^RWD) not acknowledged"
+        missing = self._missing_readback()
+        if missing:
+            return False, f"configuration not read back yet: {', '.join(missing)}"
+        if self.encoder_fault:
+            return False, self.encoder_fault
+        if self.joystick_fault:
+            return False, self.joystick_fault
+        return True, ""
+
+    def _missing_readback(self) -> list[str]:
+        return [name for name, want in self.conf.expect.items() if want is not None and name not in self.readback]
+
+    def _send_readback(self, now_s: float) -> None:
+        self._readback_sent_s = now_s
+        self._readback_tries += 1
+        names = [n for n, _ in self.conf.expect.items() if n not in self.readback]
+        if self._readback_tries > 3 and self._missing_readback():
+            self.refused = (
+                f"refused: the controller does not answer {', '.join('~' + n for n in self._missing_readback())}"
+            )
+            log.error("roboteq: %s", self.refused)
+            return
+        for name in names:
+            self._send(rp.read_config(name), "value", name, now_s)
 
     @property
     def errors(self) -> int:
@@ -271,8 +377,61 @@ class RoboteqDrive(Device):
                 return self._pending.popleft()[1]
         return None
 
+    def _check_readback(self, name: str, values: tuple[int, ...]) -> None:
+        self.readback[name] = values
+        want = dict(self.conf.expect.items())[name]
+        log.info("roboteq: %s = %s%s", name, ":".join(map(str, values)), "" if want is None else f" (want {want})")
+        if want is not None and tuple(values) != tuple(want):
+            self.refused = (
+                f"refused: controller {name} is {':'.join(map(str, values))}, chair.yaml expects "
+                f"{':'.join(map(str, want))}"
+            )
+            log.error("roboteq: %s", self.refused)
+
+    def _check_encoders(self, moved: tuple[int, int], now_s: float) -> None:
+        """A wheel commanded >= encoder_check_min_cmd whose count has not moved for encoder_check_s: fault."""
+        c = self.conf
+        if c.encoder_check_s <= 0 or self.encoder_fault:
+            return
+        for i, (cmd, d) in enumerate(zip(self.target, moved, strict=True)):
+            driven = abs(cmd) >= c.encoder_check_min_cmd and not self.estop_engaged
+            if not driven or d != 0:
+                self._stalled_since[i] = None
+                continue
+            if self._stalled_since[i] is None:
+                self._stalled_since[i] = now_s
+            elif now_s - self._stalled_since[i] >= c.encoder_check_s:
+                side = ("left", "right")[i]
+                self.encoder_fault = (
+                    f"{side} encoder count has not moved for {now_s - self._stalled_since[i]:.1f} s under command "
+                    f"{cmd} (encoder unconfigured, disconnected, or the wheel blocked)"
+                )
+                log.error("roboteq: %s", self.encoder_fault)
+
+    def _joystick(self, values: tuple[int, ...], now_s: float) -> Joystick | None:
+        c = self.conf
+        bad = [
+            f"joystick {name} input AI{cal.channel} reads {values[cal.channel - 1]} mV, outside "
+            f"{cal.min_mv:.0f}..{cal.max_mv:.0f} mV (broken wire or disabled input?)"
+            for name, cal in (("forward", c.joystick_forward), ("turn", c.joystick_turn))
+            if not cal.plausible(values[cal.channel - 1])
+        ]
+        fault = "; ".join(bad) or None
+        if fault != self.joystick_fault:
+            (log.error if fault else log.info)("roboteq: %s", fault or "joystick inputs plausible again")
+            self.joystick_fault = fault
+        if fault:
+            self.latest_joystick = None
+            return None
+        f, t, db = c.joystick_forward, c.joystick_turn, c.joystick_deadband
+        self.latest_joystick = Joystick(now_s, f.value(values[f.channel - 1], db), t.value(values[t.channel - 1], db))
+        return self.latest_joystick
+
     def _value(self, reply: rp.Reply, now_s: float) -> Odometry | Joystick | None:
         c = self.conf
+        if reply.name in dict(c.expect.items()):
+            self._check_readback(reply.name, reply.values)
+            return None
         if reply.name == "C" and len(reply.values) >= 2:
             raw_l = c.left_sign * reply.values[c.left_channel - 1]
             raw_r = c.right_sign * reply.values[c.right_channel - 1]
@@ -280,6 +439,7 @@ class RoboteqDrive(Device):
             if prev is None:
                 return None
             dl, dr = rp.wrap_delta(raw_l, prev[0]), rp.wrap_delta(raw_r, prev[1])
+            self._check_encoders((dl, dr), now_s)
             self._ticks[0] += dl
             self._ticks[1] += dr
             dt = now_s - prev[2]
@@ -293,11 +453,7 @@ class RoboteqDrive(Device):
             if max(f.channel, t.channel) > len(reply.values):
                 self.parser.stats.garbage += 1
                 return None
-            db = c.joystick_deadband
-            self.latest_joystick = Joystick(
-                now_s, f.value(reply.values[f.channel - 1], db), t.value(reply.values[t.channel - 1], db)
-            )
-            return self.latest_joystick
+            return self._joystick(reply.values, now_s)
         if reply.name == "S" and len(reply.values) >= 2:
             self.speed_rpm = (reply.values[0], reply.values[1])
         return None

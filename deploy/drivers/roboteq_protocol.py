@@ -12,7 +12,12 @@ Reference: RoboteQ *Controllers User Manual* / *Advanced Digital Motor Controlle
   ``?AI 1`` one input (``AI=2502``); a bad query is answered ``-``;
 - configurations start with ``^``: ``^RWD nn`` serial-command watchdog in ms (0 disables; only
   ``!`` commands refresh it; on time-out the controller stops the motors by itself and resumes
-  when a command arrives again); ``~RWD`` reads it back.
+  when a command arrives again); ``~RWD`` reads it back;
+- ``^ECHOF 1`` turns the echo off (answered ``+``); ``# C`` clears the history of repeated queries a
+  previous session may have left running (no answer); ``~NAME`` reads a configuration back as
+  ``NAME=a:b`` (``~MMOD`` motor modes, ``~EMOD`` encoder usage, ``~EPPR`` encoder pulses per
+  revolution, ``~MXRPM`` maximum RPM, ``~CPRI`` command priorities), as the Roboteq-Inc ROS driver
+  (``roboteq_motor_controller_driver``) sends them at start-up.
 
 :class:`RoboteqLineParser` turns the controller's bytes into :class:`Reply` items; the
 :class:`RoboteqDeviceEmulator` is the controller side, for tests and the virtual chair.
@@ -26,7 +31,7 @@ from dataclasses import dataclass, field
 MAX_LINE = 128
 COMMAND_MIN, COMMAND_MAX = -1000, 1000
 _REPLY = re.compile(rb"^([A-Z]{1,6})=(-?\d+(?::-?\d+)*)$")
-_ECHO = re.compile(rb"^[!?^~%#][A-Za-z]")
+_ECHO = re.compile(rb"^[!?^~%#] ?[A-Za-z]")
 
 
 # ---- host side: encoders ---------------------------------------------------------------------------
@@ -57,6 +62,21 @@ def cfg_watchdog(ms: int) -> bytes:
     if not 0 <= int(ms) <= 65000:
         raise ValueError(f"RWD must be 0..65000 ms, got {ms}")
     return f"^RWD {int(ms)}\r".encode("ascii")
+
+
+def cfg_echo_off() -> bytes:
+    """``^ECHOF 1``: stop echoing the host's characters."""
+    return b"^ECHOF 1\r"
+
+
+def clear_query_history() -> bytes:
+    """``# C``: stop the repeated queries of an earlier session (the controller does not answer)."""
+    return b"# C\r"
+
+
+def read_config(name: str) -> bytes:
+    """``~NAME``: read a configuration back (reply ``NAME=a:b...``)."""
+    return f"~{name}\r".encode("ascii")
 
 
 def query(name: str, channel: int | None = None) -> bytes:
@@ -131,6 +151,16 @@ def wrap_delta(new: int, old: int, bits: int = 32) -> int:
     return (new - old + span // 2) % span - span // 2
 
 
+EMULATOR_CONFIG: dict[str, tuple[int, ...]] = {
+    "MMOD": (1, 1),
+    "EMOD": (18, 34),
+    "EPPR": (1024, 1024),
+    "MXRPM": (3000, 3000),
+    "CPRI": (1, 0, 0),
+}
+"""What the emulator's ``~NAME`` returns (closed-loop speed, encoders on motors 1 and 2, serial first)."""
+
+
 # ---- device side -----------------------------------------------------------------------------------
 class RoboteqDeviceEmulator:
     """A two-channel RoboteQ as seen on its serial port, for tests and the virtual chair.
@@ -140,8 +170,11 @@ class RoboteqDeviceEmulator:
     -1000..1000 commands: zero while the emergency stop is engaged or the watchdog has expired).
     """
 
-    def __init__(self, echo: bool = True, n_analog: int = 4) -> None:
+    def __init__(self, echo: bool = True, n_analog: int = 4, interleave_echo: bool = False) -> None:
         self.echo = echo
+        self.interleave_echo = interleave_echo
+        """Echo every line of a chunk before any answer (a controller busy with earlier commands)."""
+        self.config = {k: list(v) for k, v in EMULATOR_CONFIG.items()}
         self.counts = [0, 0]
         self.speed_rpm = [0, 0]
         self.analog_mv = [2500] * n_analog
@@ -179,6 +212,7 @@ class RoboteqDeviceEmulator:
         if now_s is not None:
             self._now_s = now_s
         out = bytearray()
+        answers = bytearray()
         parts = self._buf + bytes(data)
         *lines, self._buf = parts.split(b"\r")
         for raw in lines:
@@ -187,11 +221,15 @@ class RoboteqDeviceEmulator:
                 continue
             if self.echo:
                 out += line + b"\r"
-            out += self._answer(line.decode("ascii", "replace")) + b"\r"
-        return bytes(out)
+            answer = self._answer(line.decode("ascii", "replace"))
+            if answer is not None:
+                (answers if self.interleave_echo else out).extend(answer + b"\r")
+        return bytes(out + answers)
 
-    def _answer(self, line: str) -> bytes:
+    def _answer(self, line: str) -> bytes | None:
         self.lines.append(line)
+        if line.upper() == "# C":
+            return None
         head, *args = line.split()
         try:
             nums = [int(a) for a in args]
@@ -204,6 +242,12 @@ class RoboteqDeviceEmulator:
         if head.upper() == "^RWD" and len(nums) == 1 and 0 <= nums[0] <= 65000:
             self.watchdog_ms = nums[0]
             return b"+"
+        if head.upper() == "^ECHOF" and nums in ([0], [1]):
+            self.echo = nums[0] == 0
+            return b"+"
+        if head.startswith("~") and head[1:].upper() in self.config and not nums:
+            name = head[1:].upper()
+            return f"{name}={':'.join(str(int(v)) for v in self.config[name])}".encode("ascii")
         return b"-"
 
     def _command(self, name: str, nums: list[int]) -> bytes:

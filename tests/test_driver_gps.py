@@ -13,6 +13,7 @@ from classic.errors import ConfigError
 from classic.gps.nmea import nmea_sentence
 from deploy.drivers.base import DriverConfigError
 from deploy.drivers.gps import GarminGps, GpsConf, output_config, pgrmc, pgrmo
+from deploy.virtual.devices import GPS18_5HZ_SENTENCES, GPS_SENTENCES, GpsDeviceEmulator
 
 
 class FakePort:
@@ -183,7 +184,7 @@ def test_pulled_and_restored_port_reconnects_with_backoff_and_recovers():
     link.tx = b""
     gps.poll(1.9)
     assert link.opens == 2 and gps.is_open
-    assert link.tx.decode().startswith("$PGRMC")  # reconfigured on reopen
+    assert link.tx.decode().startswith("$PGRMO") and "$PGRMCE" in link.tx.decode()  # reconfigured on reopen
     link.rx = epoch("000001.00") + epoch("000001.20")
     assert len(gps.poll(2.0)) == 1
     h = gps.health(2.0)
@@ -213,10 +214,88 @@ def test_over_pyserial_loop_url():
 
     gps = GarminGps(GpsConf(port="loop://"), opener=opener)
     assert gps.open(0.0)
-    assert gps.poll(0.05) == []  # loop:// hands our own PGRMC/PGRMO back: valid, ignored sentences
-    assert gps.config_echoed and gps.errors == 0
+    assert gps.poll(0.05) == []  # loop:// hands our own PGRMO/PGRMCE back: valid, ignored sentences
+    assert not gps.config_echoed and gps.config_state == "reading back"
+    assert gps.rejected["unknown"] == 1 and gps.errors == 1  # our $PGRMCE: not a sentence a receiver sends
     ports["p"].write(epoch("101010.00") + epoch("101010.20"))
     fixes = gps.poll(0.1)
     assert len(fixes) == 1 and math.isclose(fixes[0].utc_s, 36610.0)
     gps.close()
     assert not gps.is_open and not gps.health(0.2).ok
+
+
+# ---- PGRMC read back, written only when it differs; PGRME optional ------------------------------------
+class EmulatedLink(FakeLink):
+    """A FakeLink whose receiver side is the virtual chair's GPS 18 emulator."""
+
+    def __init__(self, sentences=GPS_SENTENCES) -> None:
+        super().__init__()
+        self.gps = GpsDeviceEmulator(sentences)
+
+    def opener(self, url: str, baudrate: int) -> FakePort:
+        port = super().opener(url, baudrate)
+        real = port.write
+        port.write = lambda data: (real(data), self._answer(data))[0]
+        return port
+
+    def _answer(self, data: bytes) -> int:
+        self.rx += self.gps.feed(data)
+        return len(data)
+
+
+def test_pgrmc_already_as_wanted_is_verified_and_not_written():
+    link = EmulatedLink()
+    gps = GarminGps(GpsConf(port="fake"), opener=link.opener)
+    gps.open(0.0)
+    gps.poll(0.1)
+    assert gps.config_state == "verified" and gps.pgrmc_writes == 0 and link.gps.nv_writes == 0
+    assert "$PGRMC," not in link.tx.decode()  # only PGRMO and $PGRMCE were sent
+
+
+def test_pgrmc_that_differs_is_written_once_and_verified_by_reading_it_back():
+    link = EmulatedLink()
+    link.gps.pgrmc[0] = "3"  # 3D only
+    gps = GarminGps(GpsConf(port="fake"), opener=link.opener)
+    gps.open(0.0)
+    gps.poll(0.1)
+    gps.poll(0.2)
+    assert gps.config_state == "verified" and gps.pgrmc_writes == 1 and link.gps.nv_writes == 1
+    assert link.gps.pgrmc[0] == "A"
+    gps.close()
+    gps.open(1.0)  # a second open does not write the non-volatile memory again
+    gps.poll(1.1)
+    assert link.gps.nv_writes == 1 and gps.config_state == "verified"
+
+
+def test_an_echoed_but_refused_pgrmc_is_a_mismatch_not_accepted():
+    link = EmulatedLink()
+    link.gps.pgrmc[0] = "3"
+    link.gps._set_pgrmc = lambda args: False  # the receiver refuses, answering its unchanged values
+    gps = GarminGps(GpsConf(port="fake"), opener=link.opener)
+    gps.open(0.0)
+    gps.poll(0.1)
+    gps.poll(0.2)
+    assert gps.config_echoed and gps.config_state.startswith("mismatch") and "fix mode 3" in gps.config_state
+
+
+def test_no_answer_to_pgrmce_is_said():
+    link = FakeLink()
+    gps = GarminGps(GpsConf(port="fake"), opener=link.opener)
+    gps.open(0.0)
+    for k in range(1, 80):
+        gps.poll(0.1 * k)
+    assert gps.config_state == "no answer to $PGRMCE" and link.tx.decode().count("$PGRMCE") == 3
+
+
+def test_a_gps18_5hz_without_pgrme_gives_hdop_fixes_and_says_so_once(caplog):
+    link = EmulatedLink(GPS18_5HZ_SENTENCES)
+    gps = GarminGps(GpsConf(port="fake"), opener=link.opener)
+    gps.open(0.0)
+    fixes = []
+    for k in range(1, 30):
+        no_pgrme = b"".join(s for s in link.gps.output(epoch(f"1200{k // 5:02d}.{(k % 5) * 2}0")))
+        link.rx += no_pgrme
+        fixes += gps.poll(0.2 * k)
+    assert fixes and all(f.hpe_m is None and f.hdop == 0.9 for f in fixes)
+    said = [r for r in caplog.records if "PGRME" in r.getMessage()]
+    assert len(said) == 1 and "HDOP" in said[0].getMessage() and gps.health(0.2 * 29).ok

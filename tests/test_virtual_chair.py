@@ -65,8 +65,13 @@ def test_ports_are_ptys_and_chair_yaml_points_at_them(chair):
 
 def test_gps_emulator_pgrmo_pgrmc_like_the_gps18():
     emu = GpsDeviceEmulator()
-    pgrmc = nmea_sentence("PGRMC,A,,,,,,,,A,,,,,").encode()
-    assert emu.feed(pgrmc) == pgrmc  # an accepted PGRMC is echoed
+    pgrmc = nmea_sentence("PGRMC,3,,,,,,,,A,,,,,").encode()
+    current = nmea_sentence("PGRMC,3,,100,,,,,,A,5,1,1,4,30").encode()
+    assert emu.feed(pgrmc) == current and emu.nv_writes == 1  # answered with the whole current configuration
+    erroneous = nmea_sentence("PGRMC,X,,,,,,,,A,,,,,").encode()
+    assert emu.feed(erroneous) == current and emu.nv_writes == 1  # refused: the values unchanged come back
+    assert emu.feed(nmea_sentence("PGRMCE").encode()) == current
+    emu.rejected = 0
     bad = bytearray(nmea_sentence("PGRMO,,2").encode())
     bad[-4] ^= 1  # checksum digit wrong: ignored
     assert emu.feed(bytes(bad)) == b"" and emu.rejected == 1 and len(emu.enabled) == 5

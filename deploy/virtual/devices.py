@@ -2,8 +2,11 @@
 
 - :class:`GpsDeviceEmulator`: the Garmin GPS 18's serial behaviour around the simulated receiver's
   NMEA bytes (``wheelenv.sensors.gps.GpsSimulator.nmea``): it reads the host's ``$PGRMO`` (output
-  sentence enable/disable, modes 0-3) and ``$PGRMC`` (sensor configuration, echoed back when accepted)
-  with their checksums checked, ignores anything else, and filters its output by the enabled set.
+  sentence enable/disable, modes 0-3), ``$PGRMC`` (sensor configuration: non-null fields stored,
+  each accepted one counted as a non-volatile write; answered with the current configuration, also
+  when refused) and ``$PGRMCE`` (answered with the current ``$PGRMC``), with their checksums
+  checked, ignores anything else, and filters its output by the enabled set. The ``gps18-5hz``
+  model has no PGRME at all (GPS 18 Technical Specifications rev. D, Table 2: "PC and LVC only").
 - :func:`stick_to_mv`: a joystick axis value in [-1, 1] as the analog input's mV, the exact inverse of
   :meth:`deploy.drivers.roboteq.AxisCal.value` (centre, span, sign, deadband of chair.yaml).
 - :func:`wheel_counts`: encoder counts of a wheel angle (counts per revolution of chair.yaml).
@@ -19,13 +22,17 @@ import re
 
 import numpy as np
 
-from classic.gps.nmea import checksum
+from classic.gps.nmea import checksum, nmea_sentence
 from deploy.drivers import sick_protocol as sp
 from deploy.drivers.roboteq import AxisCal
 
 _SENTENCE = re.compile(rb"\$([^*\r\n]*)\*([0-9A-Fa-f]{2})\r?\n?")
 GPS_SENTENCES = ("GPGGA", "GPRMC", "GPVTG", "GPGSA", "PGRME")
 """What the simulated receiver outputs (wheelenv.sensors.gps.nmea_epoch); all enabled at power-up."""
+GPS18_5HZ_SENTENCES = ("GPGGA", "GPRMC", "GPVTG", "GPGSA")
+"""What a GPS 18-5Hz can output of those: no PGRME."""
+PGRMC_FACTORY = ["A", "", "100", "", "", "", "", "", "A", "5", "1", "1", "4", "30"]
+"""A GPS 18-5Hz's PGRMC at delivery: automatic fix, WGS 84, automatic differential, 19200 baud ..."""
 
 
 def split_sentences(data: bytes) -> list[bytes]:
@@ -44,6 +51,9 @@ class GpsDeviceEmulator:
     def __init__(self, sentences: tuple[str, ...] = GPS_SENTENCES):
         self.available = tuple(sentences)
         self.enabled = set(sentences)
+        self.pgrmc = list(PGRMC_FACTORY)
+        self.nv_writes = 0
+        """Accepted PGRMC sentences (each one a write of the receiver's non-volatile memory)."""
         self.config: list[str] = []
         """Accepted configuration sentences (bodies), in order."""
         self.rejected = 0
@@ -66,13 +76,33 @@ class GpsDeviceEmulator:
             if fields[0] == "PGRMO" and self._pgrmo(fields[1:]):
                 self.config.append(body)
             elif fields[0] == "PGRMC" and len(fields) >= 2:
-                self.config.append(body)
-                out += line + b"\r\n"
+                if self._set_pgrmc(fields[1:]):
+                    self.config.append(body)
+                else:
+                    self.rejected += 1
+                out += self.current_pgrmc()
+            elif fields[0] == "PGRMCE" and len(fields) == 1:
+                out += self.current_pgrmc()
             else:
                 self.rejected += 1
         if len(self._buf) > 256:
             self._buf = b""
         return bytes(out)
+
+    def current_pgrmc(self) -> bytes:
+        return nmea_sentence("PGRMC," + ",".join(self.pgrmc)).encode("ascii")
+
+    def _set_pgrmc(self, args: list[str]) -> bool:
+        valid = {0: ("A", "2", "3"), 8: ("A", "D"), 9: ("3", "4", "5", "6", "7", "8")}
+        if len(args) > len(self.pgrmc) or any(
+            args[i] and args[i] not in ok for i, ok in valid.items() if i < len(args)
+        ):
+            return False  # an erroneous PGRMC changes nothing (the answer shows the values unchanged)
+        new = [a if a else old for a, old in zip(args + [""] * (len(self.pgrmc) - len(args)), self.pgrmc, strict=True)]
+        if new != self.pgrmc:
+            self.pgrmc = new
+        self.nv_writes += 1
+        return True
 
     def _pgrmo(self, args: list[str]) -> bool:
         if len(args) != 2 or args[1] not in ("0", "1", "2", "3"):
@@ -155,6 +185,7 @@ def corrupt_ascii(data: bytes, rng: np.random.Generator, n_garbage: int, bad: bo
 
 
 __all__ = [
+    "GPS18_5HZ_SENTENCES",
     "GPS_SENTENCES",
     "GpsDeviceEmulator",
     "corrupt_ascii",

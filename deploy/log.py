@@ -15,6 +15,8 @@ Format (Foxglove opens it): MCAP (``mcap`` package), one channel per topic, ``me
   ``sent`` (after the limiter), ``wheels`` (RoboteQ commands), timing (``late_s``, ``overruns``).
 - ``/health`` (on change): ``source`` (``gps``, ``laser``, ``drive``, ``safety``, ``loop``,
   ``controller``), ``event``, ``ok``, ``detail``.
+- Foxglove's standard schemas for its Map and 3D panels (``/gps/fix``, ``/laser/scan``, ``/tf``,
+  ``/pose/estimate``, ``/pose/true``): :mod:`deploy.foxglove`.
 
 Floats are written exactly (``repr`` round trip); NaN/±inf, not valid JSON, as the strings ``"nan"``,
 ``"inf"``, ``"-inf"``, which ``float()`` reads back. Crash safety: the writer closes its chunk and
@@ -330,8 +332,8 @@ class LogWriter:
     a writer thread adds the records, closes the chunk, writes and fsyncs on each queued flush
     (module doc). ``threaded=False`` does it all inline (the same file, byte for byte)."""
 
-    QUEUE_MAX = 2048
-    """Messages the queue holds (~100 s at 10 Hz, two messages a tick) before dropping."""
+    QUEUE_MAX = 4096
+    """Messages the queue holds (~70 s at 10 Hz, about six messages a tick) before dropping."""
 
     def __init__(self, path: str | Path, conf=None, threaded: bool = True):
         from mcap.writer import CompressionType, Writer
@@ -355,7 +357,9 @@ class LogWriter:
         self._w = Writer(self._fh, chunk_size=self.conf.chunk_size, compression=compression)
         self._w.start(profile="", library="wheelnav")
         self._channels: dict[str, int] = {}
-        for topic, schema in SCHEMAS.items():
+        from deploy.foxglove import SCHEMAS as FOXGLOVE_SCHEMAS
+
+        for topic, schema in {**SCHEMAS, **FOXGLOVE_SCHEMAS}.items():
             sid = self._w.register_schema(schema["title"], "jsonschema", json.dumps(schema).encode())
             self._channels[topic] = self._w.register_channel(topic, "json", sid)
         self._seq = 0

@@ -211,8 +211,11 @@ class Runtime:
         log_writer: LogWriter | None = None,
         route: Route | None = None,
         start: Pose2D | None = None,
+        truth=None,
     ):
         self.config = config
+        self.truth = truth
+        """Optional ``truth(t_s) -> Pose2D | None`` (simulation): logged on ``/pose/true``."""
         self.devices = devices
         self.controller = controller
         self.clock = clock
@@ -239,7 +242,12 @@ class Runtime:
         self.decision: Decision | None = None
         self.sent = Command.stop("start")
         self.frame: Frame | None = None
+        self._foxglove = None
         if self.log is not None:
+            from classic.localization.conf import gps_sigma_m
+            from deploy.foxglove import FoxgloveTopics
+
+            self._foxglove = FoxgloveTopics(self.log, lambda fix: gps_sigma_m(fix, config.safety.gps_sigma))
             self.log.write(
                 "/session",
                 self.t0_s,
@@ -347,6 +355,8 @@ class Runtime:
                     "decision": decision_to_dict(decision),
                 },
             )
+            est = estimate if isinstance(estimate, Estimate) else None
+            self._foxglove.write(now, fix, self._scan, est, None if self.truth is None else self.truth(now))
             self.log.maybe_flush(now, self.period_s)
         return sent
 

@@ -17,6 +17,7 @@ import pytest
 
 from classic.types import Frame, GpsFix, Joystick, LaserScan, Odometry
 from deploy.config import LogConf
+from deploy.foxglove import SCHEMAS as FOXGLOVE_SCHEMAS
 from deploy.log import SCHEMAS, LogError, LogWriter, frame_to_dict, read_log
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -85,11 +86,12 @@ def test_round_trip_is_exact_and_channels_have_json_schemas(tmp_path):
         reader = make_reader(fh)
         summary = reader.get_summary()
         topics = {c.topic: c for c in summary.channels.values()}
-        assert set(topics) == set(SCHEMAS)
+        every = {**SCHEMAS, **FOXGLOVE_SCHEMAS}
+        assert set(topics) == set(every)
         for c in topics.values():
             schema = summary.schemas[c.schema_id]
             assert c.message_encoding == "json" and schema.encoding == "jsonschema"
-            assert json.loads(schema.data) == SCHEMAS[c.topic]
+            assert json.loads(schema.data) == every[c.topic]
         n = sum(1 for _ in reader.iter_messages(topics=["/frame"]))
     assert n == 50
     assert b"Infinity" not in (tmp_path / "a.mcap").read_bytes()  # strict JSON only

@@ -470,6 +470,11 @@ class VirtualChair:
         self._send("laser", self._last_scan, t_s)
 
     # ---- results ------------------------------------------------------------------------------------
+    def true_pose(self, _t_s: float | None = None):
+        """The simulated chair's pose now (ENU m, rad): the ground truth for the log's ``/pose/true``."""
+        with self._lock:
+            return self.env.chair.pose()
+
     @property
     def trace(self) -> Trace:
         with self._lock:

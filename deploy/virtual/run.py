@@ -105,7 +105,8 @@ def run_virtual(
         log_path = log_dir / time.strftime(f"wheelnav-virtual-{scenario}-s{seed}-%Y%m%d-%H%M%S.mcap")
         writer = LogWriter(log_path, config.log)
         devices = open_devices(config, clock.now(), opener)
-        rt = TimedRuntime(config, devices, ctl, clock, writer)
+        truth = chair.true_pose if lockstep else None  # real time: the chair runs in another process
+        rt = TimedRuntime(config, devices, ctl, clock, writer, truth=truth)
         try:
             elapsed = 0.0
             while elapsed < duration_s - 1e-9:

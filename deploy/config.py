@@ -72,7 +72,9 @@ class ControllerChoice:
 
     name: str = "classical"
     policy: str | None = None
-    """Model file of a learned policy."""
+    """Model file of a learned policy (default: the shipped ONNX export)."""
+    policy_sha256: str | None = None
+    """SHA-256 the model file must have; required for any model that is not ONNX (deploy.model_check)."""
     classical: ControllerConf = field(default_factory=ControllerConf)
     """The classical stack's conf (also the base of the blend / residual policies)."""
     params: dict[str, Any] = field(default_factory=dict)

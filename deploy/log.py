@@ -85,6 +85,7 @@ SCHEMAS: dict[str, dict] = {
             "config": {"type": "object"},
             "controller": {"type": "string"},
             "policy": {"type": ["string", "null"]},
+            "policy_sha256": {"type": ["string", "null"]},
             "route": {"type": "object"},
             "start": {"type": "object"},
             "t0_s": _NUM,

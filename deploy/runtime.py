@@ -44,6 +44,8 @@ CONTROLLERS: dict[str, str] = {
     "learned": "policies.learned:make_policy",
 }
 """Controller name -> ``"module:factory"`` (lazy import). ``learned`` is filled in by policies.learned."""
+MODEL_CONTROLLERS = ("learned",)
+"""Controllers that load a model file: checked by :func:`deploy.model_check.check_model` first."""
 
 
 # ---- clocks -------------------------------------------------------------------------------------------
@@ -142,6 +144,15 @@ def make_controller(choice: ControllerChoice):
     factory = getattr(module, attr, None)
     if factory is None:
         raise ConfigError(f"controller {choice.name!r}: {module_name} has no {attr}()")
+    if choice.name in MODEL_CONTROLLERS:
+        from deploy.model_check import check_model
+        from policies.learned import deploy_model_path
+
+        path = choice.policy or str(deploy_model_path())
+        digest = check_model(path, choice.policy_sha256)
+        controller = factory(dataclasses.replace(choice, policy=path))
+        controller.model_sha256 = digest  # recorded in the session log
+        return controller
     return factory(choice)
 
 
@@ -256,6 +267,7 @@ class Runtime:
                     "config": to_mapping(config),
                     "controller": config.controller.name,
                     "policy": config.controller.policy,
+                    "policy_sha256": getattr(controller, "model_sha256", None),
                     "route": route_to_dict(self.route),
                     "start": dataclasses.asdict(self.start),
                     "t0_s": self.t0_s,

@@ -21,7 +21,7 @@ def test_the_shipped_export_matches_its_shipped_hash_and_is_logged(caplog):
 
 
 def test_an_sb3_zip_is_refused_unless_pinned():
-    with pytest.raises(ConfigError, match="not ONNX.*policy_sha256"):
+    with pytest.raises(ConfigError, match=r"not ONNX.*policy_sha256"):
         check_model(DEFAULT_MODEL)
     assert check_model(DEFAULT_MODEL, sha256_of(DEFAULT_MODEL)) == sha256_of(DEFAULT_MODEL)
 

@@ -147,6 +147,7 @@ SCHEMAS: dict[str, dict] = {
             "index": {"type": "integer"},
             "late_s": _NUM,
             "overruns": {"type": "integer"},
+            "prev_tick_s": _OPT_NUM,
             "raw": _CMD,
             "sent": _CMD,
             "wheels": {"type": "array", "items": {"type": "integer"}},

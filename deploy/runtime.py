@@ -242,6 +242,8 @@ class Runtime:
         self.overruns = 0
         self.controller_errors = 0
         self.max_late_s = 0.0
+        self.last_tick_s: float | None = None
+        """Wall time (s) the last tick took (logged in the next /tick as ``prev_tick_s``)."""
         self._odo = Odometry(self.t0_s, 0.0, 0.0, 0.0)
         self._joy: Joystick | None = None
         self._scan: LaserScan | None = None
@@ -286,6 +288,7 @@ class Runtime:
     # -- one period ---------------------------------------------------------------------------------
     def tick(self, late_s: float = 0.0) -> Command:
         """Read, decide, send, log: one control period at the clock's current time."""
+        started = time.perf_counter()
         now = self.clock.now()
         d = self.devices
         d.gps.poll(now)
@@ -361,6 +364,7 @@ class Runtime:
                     "index": self.ticks,
                     "late_s": late_s,
                     "overruns": self.overruns,
+                    "prev_tick_s": self.last_tick_s,
                     "raw": command_to_dict(raw),
                     "sent": command_to_dict(sent),
                     "wheels": [int(w) for w in wheels] if wheels is not None else [],
@@ -370,6 +374,7 @@ class Runtime:
             est = estimate if isinstance(estimate, Estimate) else None
             self._foxglove.write(now, fix, self._scan, est, None if self.truth is None else self.truth(now))
             self.log.maybe_flush(now, self.period_s)
+        self.last_tick_s = time.perf_counter() - started
         return sent
 
     # -- the scheduled loop ---------------------------------------------------------------------------

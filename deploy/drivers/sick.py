@@ -206,7 +206,7 @@ class SickLms(Device):
                     lambda: sp.request_baud(c.baud, c.address),
                     sp.REPLY_MODE,
                     c.reply_timeout_s,
-                    (self.session_baud,),
+                    (self.session_baud, c.baud),  # a lost reply: the LMS may already be at the new rate
                     _ok_zero,
                     c.baud,
                 )
@@ -322,7 +322,8 @@ class SickLms(Device):
         scans: list[LaserScan] = []
         for item in self.parser.feed(data):
             if isinstance(item, sp.Handshake):
-                if not item.ack and self._steps:
+                # a NAK refuses the request; while probing rates a 15h byte is as likely line noise
+                if not item.ack and self._steps and self._sent_at is not None and len(self._steps[0].host_bauds) == 1:
                     self._retry(now_s, "NAK")
                 continue
             self._mark_rx(now_s)

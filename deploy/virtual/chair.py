@@ -33,6 +33,9 @@ Two ways to run it:
   reads: deterministic and as fast as the simulation.
 
 Faults (:mod:`deploy.virtual.faults`) act on the streams while active; :attr:`trace` is the ground truth.
+The device profile (:mod:`deploy.virtual.profile`, ``easy`` or ``hostile``) sets how hard the devices
+are to please (byte pacing at the line rate, boot delays, power-on telegram, strict LMS ...); the
+simulated user reacts to a stop as a person would (:mod:`deploy.virtual.person`).
 """
 
 from __future__ import annotations
@@ -44,21 +47,26 @@ import os
 import select
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
 
 from classic.types import Command, GpsFix
 from deploy.config import ChairConfig, ControllerChoice, DevicesConf, LogConf, RouteConf, StartConf
+from deploy.drivers import sick_protocol as sp
 from deploy.drivers.base import serial_opener
 from deploy.drivers.gps import GpsConf
-from deploy.drivers.roboteq import RoboteqConf
-from deploy.drivers.roboteq_protocol import RoboteqDeviceEmulator
+from deploy.drivers.roboteq import RoboteqConf, RoboteqExpect
+from deploy.drivers.roboteq_protocol import EMULATOR_CONFIG, RoboteqDeviceEmulator
 from deploy.drivers.sick import SickConf
 from deploy.drivers.sick_protocol import FIRST_ERROR_VALUE, SickDeviceEmulator
 from deploy.runtime import SimClock
 from deploy.virtual import devices as vd
 from deploy.virtual.faults import DEVICES, FaultConf, Trace
+from deploy.virtual.person import StopReaction
+from deploy.virtual.profile import DeviceProfile
+from deploy.virtual.profile import profile as device_profile
 from deploy.virtual.pty_link import PtyLink
 
 log = logging.getLogger(__name__)
@@ -79,9 +87,11 @@ class VirtualChair:
         mode: str = "autonomous",
         faults: list[FaultConf] | tuple = (),
         stick_hold_s: float = 2.0,
+        profile: DeviceProfile | str = "easy",
     ):
         from wheelenv.env import SidewalkEnv
 
+        self.profile = device_profile(profile) if isinstance(profile, str) else profile
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.scenario, self.user, self.seed, self.mode = scenario, user, int(seed), mode
@@ -97,12 +107,34 @@ class VirtualChair:
             wheel_radius_m=chair.wheel_radius_m,
             track_m=chair.track_m,
             max_wheel_speed_m_s=chair.conf.max_speed_m_s,
+            expect=RoboteqExpect(**EMULATOR_CONFIG),
         )
         self.gps_conf = GpsConf(port=str(self.links["gps"].path))
         self.laser_conf = SickConf(port=str(self.links["laser"].path))
-        self.gps = vd.GpsDeviceEmulator()
-        self.sick = SickDeviceEmulator(baud=self.laser_conf.power_up_baud)
-        self.roboteq = RoboteqDeviceEmulator()
+        prof = self.profile
+        self.gps = vd.GpsDeviceEmulator(vd.GPS18_5HZ_SENTENCES if prof.gps_5hz_no_pgrme else vd.GPS_SENTENCES)
+        if prof.gps_pgrmc_fix_mode:
+            self.gps.pgrmc[0] = prof.gps_pgrmc_fix_mode
+        self.sick = SickDeviceEmulator(
+            baud=self.laser_conf.power_up_baud,
+            units=sp.UNITS_CM if prof.sick_units_cm else sp.UNITS_MM,
+            strict=prof.sick_strict,
+            power_up_mode=sp.MODE_CONTINUOUS_ALL if prof.sick_streams_at_power_up else sp.MODE_REQUEST,
+        )
+        self.sick.status = prof.sick_status
+        self.roboteq = RoboteqDeviceEmulator(interleave_echo=prof.roboteq_interleave_echo)
+        if prof.roboteq_unused_inputs_mv is not None:
+            used = {self.drive_conf.joystick_forward.channel, self.drive_conf.joystick_turn.channel}
+            for i in range(len(self.roboteq.analog_mv)):
+                if i + 1 not in used:
+                    self.roboteq.analog_mv[i] = prof.roboteq_unused_inputs_mv
+        self.person = StopReaction()
+        self._out: dict[str, deque] = {name: deque() for name in DEVICES}
+        """Paced output waiting for the line (hostile profile)."""
+        self._pumped_s: dict[str, float] = {}
+        self._boot_until: dict[str, float] = {}
+        self.scans_skipped = 0
+        self._lms_announced = False
         self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0x7FA17]))
         self._last_fix: GpsFix | None = self.env.frame.gps
         self._last_scan = b""
@@ -189,9 +221,51 @@ class VirtualChair:
 
     # ---- time ---------------------------------------------------------------------------------------
     def begin(self, t_s: float) -> None:
-        """Start the chair clock at ``t_s``: the first physics step is one period later."""
+        """Start the chair clock at ``t_s`` (power-up): the first physics step is one period later."""
         self.t_start_s = self.now_s = float(t_s)
         self._next_phys_s = self.t_start_s + self.period_s
+        self._pumped_s = dict.fromkeys(DEVICES, self.t_start_s)
+        self._boot_until = {n: self.t_start_s + self.profile.boot(n) for n in DEVICES}
+        self._lms_announced = False
+        self.sick.boot_until_s = self._boot_until["laser"]
+
+    def booting(self, name: str, t_s: float) -> bool:
+        return t_s < self._boot_until.get(name, -math.inf)
+
+    def _boot_done(self, t_s: float) -> None:
+        """At the end of the LMS' boot: its 90h power-on telegram (and the stream, if it streams at power-up)."""
+        until = self._boot_until.get("laser")
+        if not self._lms_announced and until is not None and t_s >= until and self.profile.boot("laser") > 0:
+            self._lms_announced = True
+            self._send("laser", self.sick.power_on(t_s, 0.0), t_s)
+
+    def device_baud(self, name: str) -> int:
+        """The baud rate the device talks at now."""
+        return {"laser": self.sick.baud, "gps": self.gps_conf.baud, "drive": self.drive_conf.baud}[name]
+
+    def _pump(self, t_s: float) -> None:
+        """Paced output: release what each line has carried since the last pump (10 bits a byte at the
+        baud each chunk was sent at)."""
+        for name, queue in self._out.items():
+            last = self._pumped_s.get(name, t_s)
+            while queue:
+                data, baud = queue[0]
+                rate = baud / 10.0
+                n = min(len(data), int((t_s - last) * rate + 1e-9))
+                if n <= 0:
+                    break
+                last += n / rate
+                self._deliver(name, bytes(data[:n]), baud)
+                del data[:n]
+                if not data:
+                    queue.popleft()
+            self._pumped_s[name] = last if queue else t_s
+
+    def _deliver(self, name: str, data: bytes, baud: int) -> None:
+        link = self.links[name]
+        if self.profile.garble_on_baud_mismatch and link.host_baud() not in (None, baud):
+            data = vd.garbage(self._rng, len(data))  # the host listens at another rate
+        link.write(data)
 
     def rel(self, t_s: float) -> float:
         return t_s - (self.t_start_s or 0.0)
@@ -206,9 +280,12 @@ class VirtualChair:
             self._collect_host_bytes()
             self._io(self.now_s)
             while self._next_phys_s <= t_s + 1e-9:
+                self._pump(self._next_phys_s)  # the line carried its bytes meanwhile
                 self._physics(self._next_phys_s)
                 self._next_phys_s += self.period_s
             self.now_s = max(self.now_s, t_s)
+            self._boot_done(self.now_s)
+            self._pump(self.now_s)
             for n, link in self.links.items():
                 if link.connected and n in base and link.written > sent0[n]:
                     link.wait_delivered(base[n] + link.written - sent0[n], SYNC_TIMEOUT_S)
@@ -237,13 +314,15 @@ class VirtualChair:
             if now >= end:
                 break
             fds = [link.master for link in self.links.values() if link.connected]
-            wait = min(self._next_phys_s - now, 0.05)
+            wait = min(self._next_phys_s - now, 0.005 if any(self._out.values()) else 0.05)
             if wait > 0:
                 select.select(fds, [], [], wait)
             with self._lock:
                 now = time.monotonic()
                 self.now_s = now
                 self._io(now)
+                self._boot_done(now)
+                self._pump(now)
                 if now >= self._next_phys_s:
                     self._physics(now)
                     self._next_phys_s += self.period_s
@@ -345,12 +424,13 @@ class VirtualChair:
             pulled = self._active("port_pulled", name, t_s) is not None
             if pulled and link.connected:
                 link.pull()
+                self._out[name].clear()
                 self._host_written[name] = self._chair_read[name] = 0
             elif not pulled and not link.connected:
                 link.restore()
                 self._host_written[name] = self._chair_read[name] = 0
 
-    def _send(self, name: str, data: bytes, t_s: float) -> None:
+    def _send(self, name: str, data: bytes, t_s: float, baud: int | None = None) -> None:
         if not data:
             return
         g = self._active("garbage", name, t_s)
@@ -362,7 +442,14 @@ class VirtualChair:
                 data = vd.corrupt_telegrams(data, self._rng, n, bad)
             else:
                 data = vd.corrupt_ascii(data, self._rng, n, bad)
-        self.links[name].write(data)
+        if self.booting(name, t_s):
+            return  # still booting: silent
+        if self.profile.pace_bytes:
+            if not self._out[name]:
+                self._pumped_s[name] = t_s  # an idle line starts now
+            self._out[name].append([bytearray(data), baud or self.device_baud(name)])
+        else:
+            self._deliver(name, data, baud or self.device_baud(name))
 
     # ---- device I/O ---------------------------------------------------------------------------------
     def _io(self, t_s: float) -> None:
@@ -376,12 +463,19 @@ class VirtualChair:
         if not data:
             return
         self._chair_read[name] += len(data)
+        if self.booting(name, t_s):
+            return  # deaf while booting
+        if name == "laser" and self.profile.garble_on_baud_mismatch:
+            host = self.links[name].host_baud()
+            if host is not None and host != self.sick.baud:
+                data = vd.garbage(self._rng, len(data))  # the LMS hears another rate: noise
         if name == "drive":
             if self._host_since_s is None:
                 self._host_since_s = t_s
             self._send(name, self.roboteq.feed(data, t_s), t_s)
         elif name == "laser":
-            self._send(name, self.sick.feed(data), t_s)
+            baud = self.sick.baud  # a reply to a baud change still goes out at the old rate
+            self._send(name, self.sick.feed(data, t_s), t_s, baud)
         else:
             self._send(name, self.gps.feed(data), t_s)
 
@@ -428,6 +522,8 @@ class VirtualChair:
         fwd, turn = frame.joystick.forward, frame.joystick.turn
         if t_s is None or self._host_since_s is None or t_s - self._host_since_s < self.stick_hold_s:
             fwd = turn = 0.0
+        elif t_s is not None:
+            fwd, turn = self.person.stick(t_s, fwd, turn, self.roboteq.motor == (0, 0))
         if t_s is not None and (stuck := self._active("joystick_stuck", "drive", t_s)) is not None:
             fwd, turn = stuck.params["forward"], stuck.params["turn"]
         db = c.joystick_deadband
@@ -466,7 +562,13 @@ class VirtualChair:
             return
         if scan is None:
             return
-        self._last_scan = self.sick.scan_bytes(scan_mm(scan.ranges_m, scan.max_range_m))
+        if self.profile.pace_bytes and self._out["laser"]:
+            self.scans_skipped += 1  # the line is still busy with the previous telegram
+            return
+        values = scan_mm(scan.ranges_m, scan.max_range_m)
+        if self.sick.units == sp.UNITS_CM:
+            values = np.where(values >= FIRST_ERROR_VALUE, values, np.round(values / 10.0)).astype(np.int64)
+        self._last_scan = self.sick.scan_bytes(values)
         self._send("laser", self._last_scan, t_s)
 
     # ---- results ------------------------------------------------------------------------------------
@@ -490,6 +592,9 @@ class VirtualChair:
             "distance_m": self.distance_m,
             "reached_goal": self.reached_goal,
             "falls": self.falls,
+            "profile": self.profile.name,
+            "scans_skipped": self.scans_skipped,
+            "stick_releases": self.person.releases,
             "ports": {n: str(link.path) for n, link in self.links.items()},
         }
 

@@ -33,6 +33,14 @@ TTY_BUFFER_BYTES = 4095
 """At most this many bytes wait in a tty's line discipline for the reader (N_TTY_BUF_SIZE - 1)."""
 
 
+_SPEEDS = {
+    getattr(termios, f"B{b}"): b
+    for b in (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 500000)
+    if hasattr(termios, f"B{b}")
+}
+"""termios speed constant -> baud."""
+
+
 class PtyLink:
     """A named pty whose slave path ``path`` a serial driver opens (module doc)."""
 
@@ -107,6 +115,16 @@ class PtyLink:
         self.written += sent
         self.dropped += len(data) - sent
         return sent
+
+    def host_baud(self) -> int | None:
+        """The baud rate the host set on its side of the pty (termios of the slave), None if unknown."""
+        if self._slave is None:
+            return None
+        try:
+            speed = termios.tcgetattr(self._slave)[5]
+        except termios.error:
+            return None
+        return _SPEEDS.get(speed)
 
     def host_pending(self) -> int:
         """Bytes delivered to the host side and not yet read by it (FIONREAD on the slave)."""

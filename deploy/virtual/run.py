@@ -11,11 +11,14 @@ runs :class:`~deploy.runtime.Runtime` on it through the real serial drivers and 
 - a ``runtime_kill`` fault: the chair here in real time, the runtime as a ``wheelnav deploy --config``
   subprocess (unchanged), SIGKILLed at the fault's time (:func:`run_killed`).
 
-Tick processing time is the wall time (``time.perf_counter``) from the start to the end of each
-``Runtime.tick`` (read every device, safety, build the Frame, controller, limiter, send, encode and
-queue the log messages), in both modes; the wait for the next tick is not in it, nor the log's disk
+Tick processing time (``tick_p99_ms``, every mode) is the wall time (``time.perf_counter``) from the
+start to the end of each ``Runtime.tick`` (read every device, safety, build the Frame, controller,
+limiter, send, encode and queue the log messages), in both modes; the wait for the next tick is not in
+it, nor the log's disk
 I/O (the writer thread); ``tick_cpu_*`` is the same span in the tick thread's CPU time
 (``time.thread_time``: what the tick computes, without the time the machine gave to others).
+In the subprocess (``runtime_kill``) mode it is read from the log: every ``/tick`` carries the
+previous tick's duration (``prev_tick_s``, the same span less the encoding of its own log messages).
 Deadline misses are the runtime's overruns (real time) or ticks that took longer than the
 period (lock-step, where simulated time does not pass while computing). The summary is the JSON that
 ``deploy --virtual --json`` prints.
@@ -78,14 +81,16 @@ def run_virtual(
     mode: str = "autonomous",
     stop_on_goal: bool = True,
     policy: str | None = None,
+    profile: str = "easy",
 ) -> dict:
-    """One virtual deployment (module doc); returns the summary dict."""
+    """One virtual deployment (module doc) with the devices of ``profile`` (deploy.virtual.profile);
+    returns the summary dict."""
     from deploy.config import load_chair_config
     from deploy.log import LogWriter, read_log
     from deploy.runtime import make_controller, open_devices
 
     faults = list(faults)
-    chair = VirtualChair(directory, scenario, user, seed, mode, faults)
+    chair = VirtualChair(directory, scenario, user, seed, mode, faults, profile=profile)
     try:
         yaml_path = chair.write_config(controller, policy)
         if duration_s is None:
@@ -124,6 +129,9 @@ def run_virtual(
         misses = sum(d > rt.period_s for d in rt.tick_s) if lockstep else rt.overruns
         return {
             "mode": "lockstep" if lockstep else "realtime",
+            "profile": chair.profile.name,
+            "stick_releases": chair.person.releases,
+            "scans_skipped": chair.scans_skipped,
             "scenario": scenario,
             "user": chair.env.user_conf.name,
             "seed": seed,
@@ -222,6 +230,7 @@ def run_killed(
     others = fault_reactions([f for f in faults if f.kind != "runtime_kill"], ticks, trace, chair.t_start_s)
     return {
         "mode": "realtime-subprocess",
+        "profile": chair.profile.name,
         "scenario": chair.scenario,
         "user": chair.env.user_conf.name,
         "seed": chair.seed,
@@ -229,7 +238,7 @@ def run_killed(
         "duration_s": chair.rel(t_kill),
         "ticks": len(ticks),
         "deadline_misses": sum(1 for m in contents.topic("/health") if m.data.get("event") == "overrun"),
-        "tick_p99_ms": None,
+        "tick_p99_ms": p99_ms([t["prev_tick_s"] for t in ticks if t.get("prev_tick_s") is not None]),
         "reached_goal": chair.reached_goal,
         "falls": chair.falls,
         "distance_m": chair.distance_m,

@@ -3,7 +3,7 @@ one command, with an optional faults file; prints ticks, deadline misses, tick p
 measured reaction to each fault and the log.
 
 ``wheelnav deploy --virtual [--scenario NAME] [--user PRESET] [--seed S] [--duration S] [--faults FILE]
-[--controller classical|learned] [--lockstep] [--json]``
+[--controller classical|learned] [--profile easy|hostile] [--lockstep] [--json]``
 """
 
 from __future__ import annotations
@@ -31,6 +31,12 @@ def add_virtual_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="step the chair from the runtime's simulated clock (deterministic, fast)",
     )
+    g.add_argument(
+        "--profile",
+        default="easy",
+        choices=("easy", "hostile"),
+        help="how hard the virtual devices are to please (deploy.virtual.profile)",
+    )
     g.add_argument("--dir", default=None, help="directory of the ptys, chair.yaml and logs (default: temp)")
     g.add_argument("--no-stop-on-goal", action="store_true", help="run all of --duration after the goal")
 
@@ -53,6 +59,7 @@ def run_virtual_command(args: argparse.Namespace) -> int:
         args.mode,
         stop_on_goal=not args.no_stop_on_goal,
         policy=args.policy,
+        profile=args.profile,
     )
     if args.json:
         print(json.dumps(summary, indent=2))

@@ -65,11 +65,14 @@ class SafetyConf:
     """Start-up and re-arm: the stick must read neutral this long (continuously) before motion."""
     startup_requires_fix: bool = True
     """Start-up also waits for a usable GPS fix (off: start on odometry, at the degraded speed)."""
-    laser_max_age_s: float = 0.2
-    """A scan older than this stops the chair: no curb detection without it."""
+    laser_max_age_s: float = 0.3
+    """A scan older than this stops the chair: no curb detection without it. A scan's age at the tick
+    (its time stamp is the start of its transmission, deploy.drivers.sick) is up to 13 ms of sweep
+    (75 Hz) + 97 ms on the wire (181 values at 38400 baud) + one 0.1 s poll period + jitter, about
+    0.21 s: 0.3 s leaves one period of slack (0.2 s would do over RS-422 at 500 kbaud: 3 ms)."""
     laser_frozen_repeats: int = 2
     """This many new scans in a row bit-identical to their predecessor = a frozen laser (stop); at
-    10 Hz the stop comes 0.2 s after the last real scan, the stale-laser bound (0: check off)."""
+    10 Hz the stop comes 0.2 s after the last real scan, before the stale-laser bound (0: check off)."""
     gps_max_age_s: float = 1.0
     """A fix older than this (5 epochs at 5 Hz) is stale."""
     gps_max_hdop: float = 8.0

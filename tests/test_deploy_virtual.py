@@ -130,6 +130,7 @@ def test_stuck_joystick_in_semi_autonomous_mode_stops_before_the_curb(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.realtime
 def test_runtime_killed_chair_stops_by_watchdog_and_log_readable(tmp_path):
     # real time, in a subprocess: on a loaded machine the chair may still be accelerating at the kill,
     # so "moving" is > 0.1 m/s; the stop bound below scales with the speed it had
@@ -140,7 +141,8 @@ def test_runtime_killed_chair_stops_by_watchdog_and_log_readable(tmp_path):
         " "
         f"{r['distance_m']:.2f} m; log lost {r['log_lost_s']:.2f} s ({s['log_frames']} frames)"
     )
-    assert r["v_at_onset_m_s"] > 0.1 and s["log_frames"] > 50
+    # >= 3 s of ticks before the kill (the subprocess' start-up takes longer on a loaded machine)
+    assert r["v_at_onset_m_s"] > 0.1 and s["log_frames"] >= 30 and s["tick_p99_ms"] is not None
     assert r["log_lost_s"] <= 1.0 and r["log_truncated"]
     t, d = stop_bound(r["v_at_onset_m_s"], 0.5)  # ^RWD 500 ms, then the chair's own ramp
     assert r["reaction"].startswith("RoboteQ serial watchdog") and r["time_to_safe_s"] <= t
@@ -171,6 +173,7 @@ def test_learned_controller_drives_the_virtual_chair(tmp_path):
     assert s["distance_m"] > 5.0
 
 
+@pytest.mark.realtime
 def test_realtime_mode_chair_in_its_own_process(tmp_path):
     """Real time: the chair in a forked process; its results come back, a pulled port hangs the host up."""
     pulled = FaultConf("port_pulled", 4.0, 1.0, {"device": "laser"})

@@ -319,6 +319,7 @@ class Runtime:
                 estop,
                 estimate if isinstance(estimate, Estimate) else None,
                 None if self._scan is None else self._scan.ranges_m,
+                {k: h.detail for k, h in health.items() if not h.ok},
             )
         )
         self.decision = decision

@@ -147,6 +147,8 @@ class SafetyInputs:
     """The controller's localiser estimate, if it exposes one."""
     laser_ranges: np.ndarray | None = None
     """The latest scan's ranges (m) (for the frozen-scan check), None if none."""
+    health_detail: Mapping[str, str] = field(default_factory=dict)
+    """Per device: why it is not healthy (its Health.detail), named in the reasons."""
 
 
 @dataclass(frozen=True)
@@ -295,7 +297,8 @@ class SafetySupervisor:
 
         gps_why = self.gps.update(t, inp.gps, inp.odometry)
         if not inp.health_ok.get("gps", False):
-            gps_why = gps_why or "GPS receiver not healthy"
+            detail = inp.health_detail.get("gps")
+            gps_why = gps_why or ("GPS receiver not healthy" + (f": {detail}" if detail else ""))
         degraded = self._degraded(t, gps_why)
 
         stops: list[str] = []
@@ -303,7 +306,8 @@ class SafetySupervisor:
         reset = False
         drive_ok = inp.health_ok.get("drive", False)
         if not drive_ok:
-            stops.append("motor controller silent or not configured")
+            why = inp.health_detail.get("drive")
+            stops.append(f"motor controller: {why}" if why else "motor controller silent or not configured")
             reset = self._drive_was_ok
         self._drive_was_ok = drive_ok
         laser_age = math.inf if inp.laser_t_s is None else t - inp.laser_t_s
@@ -311,6 +315,8 @@ class SafetySupervisor:
             stops.append(
                 f"laser stale ({laser_age:.2f} s > {c.laser_max_age_s:.2f} s)"
                 if laser_age > c.laser_max_age_s
+                else f"laser not healthy: {inp.health_detail['laser']}"
+                if inp.health_detail.get("laser")
                 else "laser not healthy"
             )
             brake = True

@@ -4,6 +4,7 @@ against the bound its mechanism gives (detection latency + braking at the chair'
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 
@@ -65,10 +66,17 @@ CASES = {
 }
 
 
+HOSTILE_DELAY = 6.0
+"""The hostile devices' boot (LMS 3 s, then its probe at four rates) delays the start by ~4 s."""
+
+
+@pytest.mark.parametrize("profile", ["easy", "hostile"])
 @pytest.mark.parametrize("name", list(CASES))
-def test_fault_reaction(tmp_path, name):
+def test_fault_reaction(tmp_path, name, profile):
     fault, reaction, reason, max_detect = CASES[name]
-    s = run(tmp_path, [fault], fault.at_s + fault.duration_s + TAIL)
+    if profile == "hostile":
+        fault = dataclasses.replace(fault, at_s=fault.at_s + HOSTILE_DELAY)
+    s = run(tmp_path, [fault], fault.at_s + fault.duration_s + TAIL, profile=profile)
     (r,) = s["faults"]
     print(
         f"\n{name}: {r['reaction']} ({'; '.join(r['reasons'])}) detect {r['detect_s']:.2f} s, safe after "
@@ -95,7 +103,7 @@ def test_fault_reaction(tmp_path, name):
         frames = [
             m.data["laser"]
             for m in read_log(s["log"]).topic("/frame")
-            if AT + 0.2 <= m.data["t_s"] <= AT + fault.duration_s - 0.1
+            if fault.at_s + 0.2 <= m.data["t_s"] <= fault.at_s + fault.duration_s - 0.1
         ]
         assert len(frames) >= 20 and all(f["ranges_mm"] == frames[0]["ranges_mm"] for f in frames)  # frozen
         assert len({f["t_s"] for f in frames}) == len(frames)  # yet every scan fresh: the age check passes

@@ -251,3 +251,20 @@ def test_frozen_laser_counts_identical_new_scans_and_clears():
     assert off.scan_repeats == 4 and not any("frozen" in r for r in d.reasons)
     with pytest.raises(ConfigError):
         SafetyConf(laser_frozen_repeats=-1)
+
+
+def test_a_device_fault_is_named_in_the_reasons_with_its_detail():
+    sup = SafetySupervisor(SafetyConf(startup_requires_fix=False))
+    why = "joystick forward input AI1 reads 0 mV, outside 250..4750 mV (broken wire or disabled input?)"
+    d = sup.update(
+        SafetyInputs(
+            1.0,
+            {"gps": True, "laser": False, "drive": False},
+            None,
+            0.95,
+            None,
+            health_detail={"drive": why, "laser": "LMS status: front window polluted"},
+        )
+    )
+    assert d.stop and f"motor controller: {why}" in d.reasons
+    assert "laser not healthy: LMS status: front window polluted" in d.reasons

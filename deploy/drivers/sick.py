@@ -185,8 +185,10 @@ class SickLms(Device):
 
     # ---- start-up plan -----------------------------------------------------------------------------
     def _probe_bauds(self) -> tuple[int, ...]:
+        """Power-up rate first; once configured (a reconnect, a silence) the session rate first."""
         c = self.conf
-        return tuple(dict.fromkeys((c.power_up_baud, c.baud, *sorted(sp.BAUD_MODES))))
+        first = (c.baud, c.power_up_baud) if self.lms_baud is not None else (c.power_up_baud, c.baud)
+        return tuple(dict.fromkeys((*first, *sorted(sp.BAUD_MODES))))
 
     def _stop_stream(self, name: str, bauds: tuple[int, ...]) -> _Step:
         c = self.conf
@@ -433,7 +435,7 @@ class SickLms(Device):
         self._tries = 0
         if step.name == "probe":
             self.lms_baud = self.session_baud
-            log.info("sick: LMS answers at %d baud", self.lms_baud)
+            log.info("sick: LMS answers at %d baud", self.session_baud)
             self._steps[:0] = self._after_probe()
         elif step.name == "read config":
             if self.refused:

@@ -449,9 +449,10 @@ def test_pulled_cable_reconnects_reconfigures_and_health_recovers():
     assert lms.poll(1.3) == []
     assert not lms.health(1.3).ok and lms.health(1.3).errors == 1
     link.unplugged = False
-    scans = run(lms, 1.4, 3.0, link=link, ranges=np.full(181, 1500))  # reopen at 1.8 s
+    # reopen at 1.8 s; the session rate probed first (1 s, no answer: it lost power), then 9600
+    scans = run(lms, 1.4, 4.0, link=link, ranges=np.full(181, 1500))
     assert link.opens == 2 and link.lms.baud == 38400 and link.lms.mode == sp.MODE_CONTINUOUS_ALL
-    assert scans and lms.health(3.0).ok and lms.health(3.0).reconnects == 1
+    assert scans and lms.health(4.0).ok and lms.health(4.0).reconnects == 1
 
 
 def test_silent_laser_is_unhealthy_after_its_timeout():

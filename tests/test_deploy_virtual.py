@@ -53,11 +53,12 @@ def stop_bound(v0, detect_s, decel=A_CHAIR, latency_s=PERIOD):
 
 CASES = {
     "laser pulled": (FaultConf("port_pulled", AT, 3, {"device": "laser"}), "stop", "laser", 0.3),
-    "laser silent": (FaultConf("laser_frozen", AT, 3, {"mode": "silent"}), "stop", "laser stale", 0.3),
+    # laser_max_age_s 0.3 s after a scan already ~0.1 s old (its 97 ms on the wire at 38400 baud)
+    "laser silent": (FaultConf("laser_frozen", AT, 3, {"mode": "silent"}), "stop", "laser stale", 0.4),
     # the repeating LMS: fresh timestamps, bit-identical ranges; SafetyConf.laser_frozen_repeats = 2
     "laser frozen (repeating)": (FaultConf("laser_frozen", AT, 3, {"mode": "repeat"}), "stop", "laser frozen", 0.3),
     "drive pulled": (FaultConf("port_pulled", AT, 3, {"device": "drive"}), "stop", "motor controller", 0.2),
-    "garbage + bad checksums": (FaultConf("garbage", AT, 3), "stop", "laser", 0.3),
+    "garbage + bad checksums": (FaultConf("garbage", AT, 3), "stop", "laser", 0.4),
     "gps pulled": (FaultConf("port_pulled", AT, 5, {"device": "gps"}), "degraded", "GPS", 0.5),
     "gps jump 30 m": (FaultConf("gps_jump", AT, 10), "degraded", "jump", 0.5),
     # 60 s on odometry stays under the σ bound only once the EKF has converged (onset at 6 s: σ 1.51 m

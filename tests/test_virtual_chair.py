@@ -100,6 +100,7 @@ def test_nmea_over_the_pty_at_5_hz_is_the_gps_models_bytes(chair):
 
 
 def test_drivers_read_back_the_simulated_sensors(chair):
+    chair.person.notice_s = math.inf  # the motors stay at zero here: the user must not let go
     clock, devs = rig(chair)
     out: dict = {}
     for _ in range(30):

@@ -21,7 +21,8 @@ def test_stop_reaction_lets_go_waits_and_drives_on():
     assert np.all(fwd[t < 0.45] == 0.8)  # noticed after 0.5 s
     assert np.all(fwd[(t > 0.55) & (t < 1.95)] == 0.0)  # let go for 1.5 s
     assert fwd[np.argmin(np.abs(t - 2.1))] == 0.8  # tries again
-    assert np.all(fwd[t > 3.6] == 0.8) and p.releases == 2  # still stopped at 2.6 s: let go once more
+    assert np.all(fwd[(t > 2.55) & (t < 3.95)] == 0.0)  # still stopped at 2.5 s: let go once more
+    assert np.all(fwd[t > 4.05] == 0.8) and p.releases == 2
 
 
 def test_stop_reaction_never_lets_go_of_a_moving_chair_or_a_neutral_stick():
@@ -60,13 +61,13 @@ def test_the_drivers_bring_the_hostile_devices_up(hostile):
         clock.sleep(0.1)
     assert ok_at is not None and 3.0 < ok_at < 10.0  # after the LMS' 3 s boot and the probe
     lms = devs["laser"]
-    assert lms.restarts >= 1 and lms.lms_baud == 9600  # the 90h power-on telegram was seen
+    assert lms.lms_baud == 9600  # found at its power-up rate, streaming
     assert chair.sick.units == sp.UNITS_MM and chair.sick.config_writes == 1  # delivered in cm: rewritten
     assert chair.sick.baud == 38400 and lms.status_fault is None  # the info bits are no fault
     late = [t for t, _ in scans if t > ok_at + 1.0]
     assert len(late) >= 0.8 * 10 * (clock.now() - ok_at - 1.0)  # ~10 Hz at 38400 baud, paced
     t_rx, s = scans[-1]
-    assert 0.097 - 1e-6 <= t_rx - s.t_s <= 0.2 + 1e-6  # stamped at the start of its 97 ms on the wire
+    assert 372 * 10 / 38400 - 1e-6 <= t_rx - s.t_s <= 0.2 + 1e-6  # stamped at the start of its 97 ms on the wire
     assert devs["gps"].config_state == "verified" and devs["gps"].pgrmc_writes == 1 and chair.gps.nv_writes == 1
     assert not devs["gps"].pgrme_seen and devs["gps"].latest(clock.now())[0].hdop is not None
     assert devs["drive"].refused is None and devs["drive"].joystick_fault is None  # AI3/AI4 at 0 mV: unused

@@ -47,6 +47,8 @@ CONTROLLERS: dict[str, str] = {
     "learned": "policies.learned:make_policy",
 }
 """Controller name -> ``"module:factory"`` (lazy import). ``learned`` is filled in by policies.learned."""
+MODEL_CONTROLLERS = ("learned",)
+"""Controllers that load a model file: checked by :func:`deploy.model_check.check_model` first."""
 
 
 # ---- clocks -------------------------------------------------------------------------------------------
@@ -145,6 +147,15 @@ def make_controller(choice: ControllerChoice):
     factory = getattr(module, attr, None)
     if factory is None:
         raise ConfigError(f"controller {choice.name!r}: {module_name} has no {attr}()")
+    if choice.name in MODEL_CONTROLLERS:
+        from deploy.model_check import check_model
+        from policies.learned import deploy_model_path
+
+        path = choice.policy or str(deploy_model_path())
+        digest = check_model(path, choice.policy_sha256)
+        controller = factory(dataclasses.replace(choice, policy=path))
+        controller.model_sha256 = digest  # recorded in the session log
+        return controller
     return factory(choice)
 
 
@@ -214,8 +225,11 @@ class Runtime:
         log_writer: LogWriter | None = None,
         route: Route | None = None,
         start: Pose2D | None = None,
+        truth=None,
     ):
         self.config = config
+        self.truth = truth
+        """Optional ``truth(t_s) -> Pose2D | None`` (simulation): logged on ``/pose/true``."""
         self.devices = devices
         self.controller = controller
         self.clock = clock
@@ -231,6 +245,8 @@ class Runtime:
         self.overruns = 0
         self.controller_errors = 0
         self.max_late_s = 0.0
+        self.last_tick_s: float | None = None
+        """Wall time (s) the last tick took (logged in the next /tick as ``prev_tick_s``)."""
         self._odo = Odometry(self.t0_s, 0.0, 0.0, 0.0)
         self._joy: Joystick | None = None
         self._scan: LaserScan | None = None
@@ -242,7 +258,12 @@ class Runtime:
         self.decision: Decision | None = None
         self.sent = Command.stop("start")
         self.frame: Frame | None = None
+        self._foxglove = None
         if self.log is not None:
+            from classic.localization.conf import gps_sigma_m
+            from deploy.foxglove import FoxgloveTopics
+
+            self._foxglove = FoxgloveTopics(self.log, lambda fix: gps_sigma_m(fix, config.safety.gps_sigma))
             self.log.write(
                 "/session",
                 self.t0_s,
@@ -251,6 +272,7 @@ class Runtime:
                     "config": to_mapping(config),
                     "controller": config.controller.name,
                     "policy": config.controller.policy,
+                    "policy_sha256": getattr(controller, "model_sha256", None),
                     "route": route_to_dict(self.route),
                     "start": dataclasses.asdict(self.start),
                     "t0_s": self.t0_s,
@@ -269,6 +291,7 @@ class Runtime:
     # -- one period ---------------------------------------------------------------------------------
     def tick(self, late_s: float = 0.0) -> Command:
         """Read, decide, send, log: one control period at the clock's current time."""
+        started = time.perf_counter()
         now = self.clock.now()
         d = self.devices
         d.gps.poll(now)
@@ -299,6 +322,7 @@ class Runtime:
                 estop,
                 estimate if isinstance(estimate, Estimate) else None,
                 None if self._scan is None else self._scan.ranges_m,
+                {k: h.detail for k, h in health.items() if not h.ok},
             )
         )
         self.decision = decision
@@ -344,13 +368,17 @@ class Runtime:
                     "index": self.ticks,
                     "late_s": late_s,
                     "overruns": self.overruns,
+                    "prev_tick_s": self.last_tick_s,
                     "raw": command_to_dict(raw),
                     "sent": command_to_dict(sent),
                     "wheels": [int(w) for w in wheels] if wheels is not None else [],
                     "decision": decision_to_dict(decision),
                 },
             )
+            est = estimate if isinstance(estimate, Estimate) else None
+            self._foxglove.write(now, fix, self._scan, est, None if self.truth is None else self.truth(now))
             self.log.maybe_flush(now, self.period_s)
+        self.last_tick_s = time.perf_counter() - started
         return sent
 
     # -- the scheduled loop ---------------------------------------------------------------------------

@@ -65,11 +65,14 @@ class SafetyConf:
     """Start-up and re-arm: the stick must read neutral this long (continuously) before motion."""
     startup_requires_fix: bool = True
     """Start-up also waits for a usable GPS fix (off: start on odometry, at the degraded speed)."""
-    laser_max_age_s: float = 0.2
-    """A scan older than this stops the chair: no curb detection without it."""
+    laser_max_age_s: float = 0.3
+    """A scan older than this stops the chair: no curb detection without it. A scan's age at the tick
+    (its time stamp is the start of its transmission, deploy.drivers.sick) is up to 13 ms of sweep
+    (75 Hz) + 97 ms on the wire (181 values at 38400 baud) + one 0.1 s poll period + jitter, about
+    0.21 s: 0.3 s leaves one period of slack (0.2 s would do over RS-422 at 500 kbaud: 3 ms)."""
     laser_frozen_repeats: int = 2
     """This many new scans in a row bit-identical to their predecessor = a frozen laser (stop); at
-    10 Hz the stop comes 0.2 s after the last real scan, the stale-laser bound (0: check off)."""
+    10 Hz the stop comes 0.2 s after the last real scan, before the stale-laser bound (0: check off)."""
     gps_max_age_s: float = 1.0
     """A fix older than this (5 epochs at 5 Hz) is stale."""
     gps_max_hdop: float = 8.0
@@ -144,6 +147,8 @@ class SafetyInputs:
     """The controller's localiser estimate, if it exposes one."""
     laser_ranges: np.ndarray | None = None
     """The latest scan's ranges (m) (for the frozen-scan check), None if none."""
+    health_detail: Mapping[str, str] = field(default_factory=dict)
+    """Per device: why it is not healthy (its Health.detail), named in the reasons."""
 
 
 @dataclass(frozen=True)
@@ -292,7 +297,8 @@ class SafetySupervisor:
 
         gps_why = self.gps.update(t, inp.gps, inp.odometry)
         if not inp.health_ok.get("gps", False):
-            gps_why = gps_why or "GPS receiver not healthy"
+            detail = inp.health_detail.get("gps")
+            gps_why = gps_why or ("GPS receiver not healthy" + (f": {detail}" if detail else ""))
         degraded = self._degraded(t, gps_why)
 
         stops: list[str] = []
@@ -300,7 +306,8 @@ class SafetySupervisor:
         reset = False
         drive_ok = inp.health_ok.get("drive", False)
         if not drive_ok:
-            stops.append("motor controller silent or not configured")
+            why = inp.health_detail.get("drive")
+            stops.append(f"motor controller: {why}" if why else "motor controller silent or not configured")
             reset = self._drive_was_ok
         self._drive_was_ok = drive_ok
         laser_age = math.inf if inp.laser_t_s is None else t - inp.laser_t_s
@@ -308,6 +315,8 @@ class SafetySupervisor:
             stops.append(
                 f"laser stale ({laser_age:.2f} s > {c.laser_max_age_s:.2f} s)"
                 if laser_age > c.laser_max_age_s
+                else f"laser not healthy: {inp.health_detail['laser']}"
+                if inp.health_detail.get("laser")
                 else "laser not healthy"
             )
             brake = True

@@ -4,6 +4,7 @@ against the bound its mechanism gives (detection latency + braking at the chair'
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import pytest
@@ -50,11 +51,12 @@ def stop_bound(v0, detect_s, decel=A_CHAIR, latency_s=PERIOD):
 
 CASES = {
     "laser pulled": (FaultConf("port_pulled", AT, 3, {"device": "laser"}), "stop", "laser", 0.3),
-    "laser silent": (FaultConf("laser_frozen", AT, 3, {"mode": "silent"}), "stop", "laser stale", 0.3),
+    # laser_max_age_s 0.3 s after a scan already ~0.1 s old (its 97 ms on the wire at 38400 baud)
+    "laser silent": (FaultConf("laser_frozen", AT, 3, {"mode": "silent"}), "stop", "laser stale", 0.4),
     # the repeating LMS: fresh timestamps, bit-identical ranges; SafetyConf.laser_frozen_repeats = 2
     "laser frozen (repeating)": (FaultConf("laser_frozen", AT, 3, {"mode": "repeat"}), "stop", "laser frozen", 0.3),
     "drive pulled": (FaultConf("port_pulled", AT, 3, {"device": "drive"}), "stop", "motor controller", 0.2),
-    "garbage + bad checksums": (FaultConf("garbage", AT, 3), "stop", "laser", 0.3),
+    "garbage + bad checksums": (FaultConf("garbage", AT, 3), "stop", "laser", 0.4),
     "gps pulled": (FaultConf("port_pulled", AT, 5, {"device": "gps"}), "degraded", "GPS", 0.5),
     "gps jump 30 m": (FaultConf("gps_jump", AT, 10), "degraded", "jump", 0.5),
     # 60 s on odometry stays under the σ bound only once the EKF has converged (onset at 6 s: σ 1.51 m
@@ -63,10 +65,17 @@ CASES = {
 }
 
 
+HOSTILE_DELAY = 6.0
+"""The hostile devices' boot (LMS 3 s, then its probe at four rates) delays the start by ~4 s."""
+
+
+@pytest.mark.parametrize("profile", ["easy", "hostile"])
 @pytest.mark.parametrize("name", list(CASES))
-def test_fault_reaction(tmp_path, name):
+def test_fault_reaction(tmp_path, name, profile):
     fault, reaction, reason, max_detect = CASES[name]
-    s = run(tmp_path, [fault], fault.at_s + fault.duration_s + TAIL)
+    if profile == "hostile":
+        fault = dataclasses.replace(fault, at_s=fault.at_s + HOSTILE_DELAY)
+    s = run(tmp_path, [fault], fault.at_s + fault.duration_s + TAIL, profile=profile)
     (r,) = s["faults"]
     print(
         f"\n{name}: {r['reaction']} ({'; '.join(r['reasons'])}) detect {r['detect_s']:.2f} s, safe after "
@@ -93,7 +102,7 @@ def test_fault_reaction(tmp_path, name):
         frames = [
             m.data["laser"]
             for m in read_log(s["log"]).topic("/frame")
-            if AT + 0.2 <= m.data["t_s"] <= AT + fault.duration_s - 0.1
+            if fault.at_s + 0.2 <= m.data["t_s"] <= fault.at_s + fault.duration_s - 0.1
         ]
         assert len(frames) >= 20 and all(f["ranges_mm"] == frames[0]["ranges_mm"] for f in frames)  # frozen
         assert len({f["t_s"] for f in frames}) == len(frames)  # yet every scan fresh: the age check passes
@@ -143,7 +152,8 @@ def test_runtime_killed_chair_stops_by_watchdog_and_log_readable(tmp_path):
         " "
         f"{r['distance_m']:.2f} m; log lost {r['log_lost_s']:.2f} s ({s['log_frames']} frames)"
     )
-    assert r["v_at_onset_m_s"] > 0.1 and s["log_frames"] > 20
+    # > 2 s of ticks before the kill (the subprocess' start-up takes longer on a loaded machine)
+    assert r["v_at_onset_m_s"] > 0.1 and s["log_frames"] > 20 and s["tick_p99_ms"] is not None
     assert r["log_lost_s"] <= 1.0 and r["log_truncated"]
     t, d = stop_bound(r["v_at_onset_m_s"], 0.5)  # ^RWD 500 ms, then the chair's own ramp
     assert r["reaction"].startswith("RoboteQ serial watchdog") and r["time_to_safe_s"] <= t

@@ -65,8 +65,13 @@ def test_ports_are_ptys_and_chair_yaml_points_at_them(chair):
 
 def test_gps_emulator_pgrmo_pgrmc_like_the_gps18():
     emu = GpsDeviceEmulator()
-    pgrmc = nmea_sentence("PGRMC,A,,,,,,,,A,,,,,").encode()
-    assert emu.feed(pgrmc) == pgrmc  # an accepted PGRMC is echoed
+    pgrmc = nmea_sentence("PGRMC,3,,,,,,,,A,,,,,").encode()
+    current = nmea_sentence("PGRMC,3,,100,,,,,,A,5,1,1,4,30").encode()
+    assert emu.feed(pgrmc) == current and emu.nv_writes == 1  # answered with the whole current configuration
+    erroneous = nmea_sentence("PGRMC,X,,,,,,,,A,,,,,").encode()
+    assert emu.feed(erroneous) == current and emu.nv_writes == 1  # refused: the values unchanged come back
+    assert emu.feed(nmea_sentence("PGRMCE").encode()) == current
+    emu.rejected = 0
     bad = bytearray(nmea_sentence("PGRMO,,2").encode())
     bad[-4] ^= 1  # checksum digit wrong: ignored
     assert emu.feed(bytes(bad)) == b"" and emu.rejected == 1 and len(emu.enabled) == 5
@@ -95,6 +100,7 @@ def test_nmea_over_the_pty_at_5_hz_is_the_gps_models_bytes(chair):
 
 
 def test_drivers_read_back_the_simulated_sensors(chair):
+    chair.person.notice_s = math.inf  # the motors stay at zero here: the user must not let go
     clock, devs = rig(chair)
     out: dict = {}
     for _ in range(30):
@@ -108,9 +114,10 @@ def test_drivers_read_back_the_simulated_sensors(chair):
     # laser: the start-up sequence ran (baud, variant, continuous), the scan is the simulated one in mm
     assert chair.sick.baud == 38400 and chair.sick.mode == 0x24
     scan = out["laser"][-1]
-    assert scan.t_s == pytest.approx(now) and scan.ranges_m.size == 181
-    expect = np.where(frame.laser.ranges_m >= 8.0, 8.0, np.round(frame.laser.ranges_m * 1000) / 1000)
-    assert np.allclose(scan.ranges_m, expect, atol=1e-12)
+    # stamped at the end of its reception less its 372 bytes at 38400 baud; no return = unknown (NaN)
+    assert scan.t_s == pytest.approx(now - 372 * 10 / 38400) and scan.ranges_m.size == 181
+    expect = np.where(frame.laser.ranges_m >= 8.0, np.nan, np.round(frame.laser.ranges_m * 1000) / 1000)
+    np.testing.assert_allclose(scan.ranges_m, expect, atol=1e-12)
     # GPS: the decoded epoch is the model's fix (to the 5 minute-decimals of the NMEA: < 2 cm)
     fix = devs["gps"].latest(now)[0]
     sim = frame.gps
@@ -201,7 +208,7 @@ def test_pulled_port_reconnects_the_driver_on_the_same_path(tmp_path):
         lost = [t for t, ok in health if not ok and t > 1.0]
         assert lost and 1.0 <= lost[0] <= 1.1 + 1e-9
         assert devs["laser"].reconnects == 1 and health[-1][1]  # back after the backoff, configured again
-        assert out["laser"][-1].t_s == pytest.approx(clock.now() - 0.1)
+        assert out["laser"][-1].t_s == pytest.approx(clock.now() - 0.1 - 372 * 10 / 38400)
     finally:
         chair.close()
 

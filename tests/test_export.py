@@ -42,6 +42,10 @@ def test_onnx_equals_torch_on_probes(random_model, tmp_path):
     assert np.max(np.abs(o.deltas(obs) - want)) <= 1e-5
     # one by one (the chair's path) as in a batch
     assert np.max(np.abs(np.stack([o.delta(x) for x in obs[:20]]) - want[:20])) <= 1e-5
+    # the hash the chair checks at start-up is written beside the export, and it is this file's
+    from deploy.model_check import check_model, shipped_hash
+
+    assert shipped_hash(out) == res["sha256"] == check_model(out)
 
 
 def test_onnx_and_torch_drive_the_same_episode(random_model, tmp_path):

@@ -11,6 +11,7 @@ compares onnxruntime with torch on probe observations; it raises if they differ 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import warnings
@@ -57,7 +58,9 @@ def probe_observations(n: int = 256, seed: int = 0) -> np.ndarray:
 
 
 def export_onnx(model_path: str | Path, out_path: str | Path, atol: float = 1e-5) -> dict:
-    """Write the ONNX twin of ``model_path``; returns {"out", "max_abs_diff", "probes", "bytes"}."""
+    """Write the ONNX twin of ``model_path`` and its ``<name>.sha256`` (sha256sum format, checked by the
+    chair's runtime at start-up: deploy.model_check); returns {"out", "max_abs_diff", "probes", "bytes",
+    "sha256", "spec"}."""
     import onnx
     import onnxruntime as ort
     import torch
@@ -96,12 +99,15 @@ def export_onnx(model_path: str | Path, out_path: str | Path, atol: float = 1e-5
     diff = float(np.max(np.abs(got - want)))
     if not diff <= atol:
         raise ConfigError(f"export: ONNX and torch differ by {diff:.3g} > {atol:g}")
+    digest = hashlib.sha256(out.read_bytes()).hexdigest()
+    out.with_name(out.name + ".sha256").write_text(f"{digest}  {out.name}\n")  # the chair checks it at start-up
     log.info("exported %s -> %s (max |onnx - torch| = %.3g over %d probes)", src, out, diff, len(probes))
     return {
         "out": str(out),
         "max_abs_diff": diff,
         "probes": len(probes),
         "bytes": out.stat().st_size,
+        "sha256": digest,
         "spec": torch_model.spec,
     }
 

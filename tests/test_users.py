@@ -31,6 +31,7 @@ from wheelenv.users import (
     sample_user,
     user_params,
 )
+from wheelenv.users.driver import DriverConf
 from wheelenv.users.impairments import LaggyPilot, NoisyPilot, Tremor
 from wheelenv.users.intent import Polyline
 
@@ -162,7 +163,8 @@ def test_drift_biases_the_steady_state_turn():
 
 
 def test_dropout_returns_neutral():
-    conf = UserConf("x", dropout=DropoutConf(rate_hz=0.2, duration_s=(1.0, 2.0)))
+    # the pose is held still: a driver who never reacts to making no headway (else it backs off)
+    conf = UserConf("x", dropout=DropoutConf(rate_hz=0.2, duration_s=(1.0, 2.0)), driver=DriverConf(stuck_s=1e6))
     user = SimulatedUser(conf, np.random.default_rng(1))
     user.reset(STRAIGHT * 50, Goal((1000.0, 0.0)), 0.0)
     flags, sticks = [], []

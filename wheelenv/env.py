@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import math
 from typing import Any, ClassVar
@@ -44,6 +45,28 @@ def _make(kwargs: dict) -> SidewalkEnv:
     return SidewalkEnv(**kwargs)
 
 
+def end_reason(reached: bool, fell: bool, collided: bool, blocked: bool, timed_out: bool) -> str | None:
+    """Why an episode ended: goal, fall, collision, blocked (the user gave up) or timeout; None: it runs on."""
+    for reason, flag in (("fall", fell), ("collision", collided), ("goal", reached), ("blocked", blocked)):
+        if flag:
+            return reason
+    return "timeout" if timed_out else None
+
+
+def reachable_goal(goal: Goal, layout) -> Goal:
+    """``goal`` with a door moved in to where the chair fits on the sidewalk (its centre at most the
+    chair's half-width + 0.1 m from the edge): a door in a wall or over a curb is reached from the
+    sidewalk, not by driving into it."""
+    if goal.kind != "door":
+        return goal
+    s, d = (float(v) for v in layout.station(*goal.xy_m))
+    limit = 0.5 * layout.conf.sidewalk.width_m - 0.45
+    if abs(d) <= limit:
+        return goal
+    x, y, _ = layout.point_at(min(max(s, 0.0), layout.length_m), math.copysign(max(limit, 0.0), d))
+    return dataclasses.replace(goal, xy_m=(x, y))
+
+
 class SidewalkEnv(gym.Env):
     """A powered wheelchair on a city sidewalk, commanded directly in (v, ω), seeing only its sensors.
 
@@ -79,7 +102,9 @@ class SidewalkEnv(gym.Env):
     ## Episode End
     Terminated when the user reaches their final goal, the chair falls (a wheel or castor more than
     ``fall_drop_m`` below the surface: off a curb or into a hole; or tilts past ``max_tilt_rad``) or
-    collides with an obstacle or a wall. Truncated at the scenario's time limit.
+    collides with an obstacle or a wall, or the user gives up (``info["blocked"]``: the way is closed
+    as far as they see). Truncated at the scenario's time limit. ``info["end_reason"]`` says which
+    (goal, fall, collision, blocked, timeout; None while it runs).
 
     ## Arguments
     ``scenario``: a bundled name (``wheelenv.scenarios.list_scenarios()``), a ``FILE.gpx``/``FILE.yaml``
@@ -109,8 +134,8 @@ class SidewalkEnv(gym.Env):
         self.conf = from_mapping(EnvConf, conf) if isinstance(conf, dict) else (conf or EnvConf())
         self._init_kwargs = {"scenario": scenario, "user": user, "render_mode": render_mode, "conf": self.conf}
         self.scenario_conf = scenario if isinstance(scenario, ScenarioConf) else scenario_conf(scenario)
-        self.user_spec = user if user is not None else self.scenario_conf.user
-        if self.user_spec not in ("train", "heldout"):
+        self.user_spec: str | UserConf = user if user is not None else self.scenario_conf.user
+        if not isinstance(self.user_spec, UserConf) and self.user_spec not in ("train", "heldout"):
             preset(self.user_spec)  # fail now on a bad name
         gps_preset(self.conf.gps_preset or self.scenario_conf.gps_preset)
         self.render_mode = render_mode
@@ -204,18 +229,18 @@ class SidewalkEnv(gym.Env):
         gps_conf = gps_preset(c.gps_preset or scen.conf.gps_preset)
         self.gps = GpsSimulator(gps_conf, AnchoredFrame(scen.route.frame), rng["gps"])
         self.laser = TiltedLaser(self.client_id, c.laser, rng["laser"])
-        self.user_conf: UserConf = (
-            sample_user(rng["user_conf"], self.user_spec)
-            if self.user_spec in ("train", "heldout")
-            else preset(self.user_spec)
-        )
+        spec = self.user_spec
+        if isinstance(spec, UserConf):
+            self.user_conf: UserConf = spec
+        else:
+            self.user_conf = sample_user(rng["user_conf"], spec) if spec in ("train", "heldout") else preset(spec)
         self.user = SimulatedUser(self.user_conf, rng["user"], c.stick_v_full_m_s, c.stick_omega_full_rad_s)
         goal = (
             Goal(tuple(path[-1].tolist()))
             if scen.conf.goal == "end" or scen.return_path_xy is not None
             else sample_goal(rng["goal"], path)
         )
-        self.user.reset(path, goal, 0.0)
+        self.user.reset(path, reachable_goal(goal, scen.layout), 0.0, scen.layout)
         self._leg_path = PathTracker(path)
         self._leg = 0
         self.observer = Observer(self.gps.frame, c.laser.num_beams, c.laser.max_range_m, c.obs_mode == "flat")
@@ -369,9 +394,11 @@ class SidewalkEnv(gym.Env):
             reached_goal=reached,
         )
         reward = float(sum(terms.values()))
-        terminated = reached or bool(falls) or bool(hits)
+        blocked = self.user.blocked
+        terminated = reached or bool(falls) or bool(hits) or blocked
         truncated = not terminated and self.t_s >= self._time_limit_s - 1e-9
         info = self._info(pose, (s, lat), falls, hits, terms, cost, reached)
+        info["end_reason"] = end_reason(reached, bool(falls), bool(hits), blocked, truncated)
         info["progress_m"] = progress
         if self.render_mode == "human":
             self.render()
@@ -471,7 +498,7 @@ class SidewalkEnv(gym.Env):
             return False
         if self.scenario.return_path_xy is not None and self._leg == 0:
             back = self.scenario.return_path_xy
-            self.user.reset(back, Goal(tuple(back[-1].tolist())), self.t_s)
+            self.user.reset(back, Goal(tuple(back[-1].tolist())), self.t_s, self.layout)
             self._leg_path = PathTracker(back)
             self._leg = 1
             self._goal_ref = None
@@ -522,6 +549,7 @@ class SidewalkEnv(gym.Env):
             "intent_forward": self._intent.forward,
             "intent_turn": self._intent.turn,
             "fall": bool(falls),
+            "blocked": self.user.blocked,
             "collision": bool(hits),
             "reached_goal": reached,
             "is_success": reached,

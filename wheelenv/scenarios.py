@@ -100,6 +100,10 @@ class CityConf:
     obstacle_kinds: tuple[str, ...] = ("pole", "bin", "bench", "bike", "box")
     clear_passage_m: float = 0.9
     """Obstacles sit at the edges and leave at least this much of the sidewalk free."""
+    min_passage_m: float = 1.0
+    """Every generated world leaves at least this free passage (m) along the whole path, all hazards
+    counted (``wheelenv.world.passage``; the chair's 0.7 m width + 0.3 m); else it is drawn again."""
+    max_redraws: int = 100
 
     def __post_init__(self) -> None:
         for name in ("block_m", "width_m", "curb_drop_m", "street_width_m"):
@@ -115,9 +119,11 @@ class CityConf:
         for name in ("loop_prob", "wall_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"CityConf.{name} must be in [0, 1]")
-        for name in ("obstacles_per_100m", "trees_per_100m", "holes_per_100m", "corner_jitter_m"):
+        for name in ("obstacles_per_100m", "trees_per_100m", "holes_per_100m", "corner_jitter_m", "min_passage_m"):
             if getattr(self, name) < 0.0:
                 raise ConfigError(f"CityConf.{name} must be >= 0")
+        if self.max_redraws < 0:
+            raise ConfigError("CityConf.max_redraws must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -168,6 +174,8 @@ class Scenario:
     """The path the user drives (start to goal), (M, 2); reversed back for out-and-back."""
     return_path_xy: np.ndarray | None = None
     """Out-and-back: the path back to the start after the turn."""
+    redraws: int = 0
+    """Generated worlds drawn and rejected (too narrow a passage) before this one."""
 
     @property
     def name(self) -> str:
@@ -305,7 +313,28 @@ def _sub_path(xy: np.ndarray, s0: float, s1: float) -> np.ndarray:
 
 # -- the city-block generator --------------------------------------------------------------------------
 def generate_city(conf: ScenarioConf, rng: np.random.Generator) -> Scenario:
-    """A random city walk drawn from ``rng``: a block loop or 1-3 streets with side-street crossings.
+    """A random city walk drawn from ``rng`` (:func:`draw_city`), drawn again (from the same generator)
+    while its narrowest free passage is below ``city.min_passage_m``; ``Scenario.redraws`` counts the
+    rejected draws. ConfigError after ``city.max_redraws`` of them."""
+    from wheelenv.world.passage import narrowest_passage
+
+    for redraws in range(conf.city.max_redraws + 1):
+        scenario = draw_city(conf, rng)
+        width, s_m = narrowest_passage(scenario.layout)
+        if width >= conf.city.min_passage_m:
+            if redraws:
+                log.debug("city world accepted after %d redraws", redraws)
+            accepted = dataclasses.replace(scenario, redraws=redraws)
+            accepted.__dict__["layout"] = scenario.layout  # the cached_property: not built twice
+            return accepted
+        log.debug("city world redrawn: free passage %.2f m at s = %.1f m", width, s_m)
+    raise ConfigError(
+        f"city generator: no world with a {conf.city.min_passage_m} m free passage in {conf.city.max_redraws + 1} draws"
+    )
+
+
+def draw_city(conf: ScenarioConf, rng: np.random.Generator) -> Scenario:
+    """One random city walk drawn from ``rng``: a block loop or 1-3 streets with side-street crossings.
 
     Sidewalk width and curb drop are uniform in the CityConf ranges; the edges follow one of the four
     §C.4.6 Den scenarios, an absent curb being a building wall or a flush verge; obstacles stand at the

@@ -238,7 +238,7 @@ def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
     out = meter.result(info)
     out["error"] = error
     if error is not None:
-        out["success"] = False
+        out["success"], out["end_reason"], out["held_by"] = False, "error", None
     out["rest_error_m"], out["rest_to_route_end_m"], out["settle_event"] = (
         _settle(env, policy, info, metric) if info["reached_goal"] else (None, None, None)
     )
@@ -364,6 +364,8 @@ EPISODE_KEYS = (
     "falls",
     "collisions",
     "events",
+    "end_reason",
+    "held_by",
     "distance_m",
     "time_s",
     "final_error_m",

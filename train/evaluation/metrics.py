@@ -19,6 +19,11 @@
   stick, Euclidean over (v/v_full, ω/ω_full)); ``overridden`` — share of steps it differed by more than
   ``override_tol`` (0.25); ``follow_rms`` — RMS of that difference;
 * ``jerk_rms_m_s3`` — RMS of the second difference of the true speed (comfort);
+* ``end_reason`` — goal, fall, collision, blocked (the simulated user gave up) or timeout;
+  ``held_by`` — for a timeout, what held the chair at the last step it stood still: ``user`` (stick
+  released), ``shield`` (a safety reflex overrode the stick), ``controller`` (the command differed from
+  the stick otherwise), ``stuck`` (the stick's command was executed and the chair did not move) or
+  ``none`` (it never stood still);
 * ``interventions`` — onsets of a safety reflex overriding the driver (policy ``step_info()["shield"]``);
   ``intervention_spells`` — the same onsets, with those that come less than ``spell_gap_s`` (1.0 s)
   after the shield last acted joined into one spell: a shield flag that toggles every tick or two while
@@ -86,6 +91,7 @@ class EpisodeMeter:
         self._last_shield_step: int | None = None  # the last step the shield acted on
         self.distance = 0.0
         self._xy: tuple[float, float] | None = None
+        self.held_by = "none"
 
     def start(self, info: dict) -> None:
         self._xy = (info["x_m"], info["y_m"])
@@ -115,12 +121,22 @@ class EpisodeMeter:
         self.agree += e <= c.agree_tol
         self.overridden += e > c.override_tol
         self.v.append(info["v_m_s"])
+        if abs(info["v_m_s"]) < 0.05 and abs(info["omega_rad_s"]) < 0.05:
+            self.held_by = self._holder(stick, e, step_info)
         if step_info.get("shield", False):
             last = self._last_shield_step
             gap = math.inf if last is None else self.n - last - 1  # steps without the shield before this
             self.interventions += gap >= 1
             self.spells += gap >= c.spell_gap_steps
             self._last_shield_step = self.n
+
+    def _holder(self, stick: tuple[float, float], follow_error: float, step_info: dict) -> str:
+        """What holds the chair still this step (see ``held_by``)."""
+        if abs(stick[0]) < 0.05 and abs(stick[1]) < 0.05:
+            return "user"
+        if follow_error > self.conf.override_tol:
+            return "shield" if step_info.get("shield", False) else "controller"
+        return "stuck"
 
     def result(self, info: dict) -> dict:
         c, n = self.conf, max(self.n, 1)
@@ -146,6 +162,8 @@ class EpisodeMeter:
             "interventions": self.interventions,
             "intervention_spells": self.spells,
             "events": list(info.get("events", ())),  # what ended it: "fall:hole:right_wheel", ...
+            "end_reason": info.get("end_reason") or "timeout",
+            "held_by": self.held_by if (info.get("end_reason") or "timeout") == "timeout" else None,
         }
 
 

@@ -11,7 +11,9 @@ acting at the last tick (for the env's ``info``).
   tick (defaults 0.8 and 0.3 — our choice, in the spirit of that paper).
 - Drift: a steady steering bias.
 - Inattention: spells (exponential durations) with no correction: the stick holds its last value or
-  sits at centre.
+  sits at centre, and no new hazard is noticed (``wheelenv.users.perception``).
+- Misjudge: the clearance the driver keeps is biased low (:class:`MisjudgeConf`; ``wheelenv.users.driver``
+  applies it; low vision is ``perception.LowVisionConf``).
 - Tremor: band-limited noise (Butterworth band-pass of white noise, 3-8 Hz by default, generated at
   ``internal_hz`` between ticks), scaled to an RMS stick amplitude. A 10 Hz loop sees it aliased, as a
   real 10 Hz joystick reader would.
@@ -78,6 +80,18 @@ class DriftConf:
     turn_bias: float = 0.15
     """Added to the turn axis (+ = pulls left)."""
     forward_bias: float = 0.0
+
+
+@dataclass(frozen=True)
+class MisjudgeConf:
+    """Misjudged clearance: the gap the user keeps from a hazard is biased low (applied by the driver)."""
+
+    clearance_bias_m: float = -0.15
+    """Added to the driver's kept and least clearances (m; clipped at 0)."""
+
+    def __post_init__(self) -> None:
+        if not -1.0 <= self.clearance_bias_m <= 0.0:
+            raise ValueError(f"clearance_bias_m {self.clearance_bias_m} must be in [-1, 0] m")
 
 
 @dataclass(frozen=True)

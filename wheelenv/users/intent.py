@@ -166,19 +166,29 @@ def pursuit_command(
     s = max(s, progress_s)
     gx, gy = goal.xy_m[0] - x, goal.xy_m[1] - y
     dist_goal = math.sqrt(gx * gx + gy * gy)
-    lookahead = conf.lookahead_m + conf.lookahead_time_s * max(speed_m_s, 0.0)
-    tx, ty = track.point_xy(s + lookahead)
-    dx, dy = tx - x, ty - y
+    tx, ty = track.point_xy(s + lookahead_m(conf, speed_m_s))
+    v, omega = pursue_point(conf, pose, (tx, ty), min(conf.cruise_m_s, conf.approach_gain_1_s * dist_goal))
+    return v, omega, s
+
+
+def lookahead_m(conf: IntentConf, speed_m_s: float) -> float:
+    """The pursuit lookahead (m) at the chair's true speed."""
+    return conf.lookahead_m + conf.lookahead_time_s * max(speed_m_s, 0.0)
+
+
+def pursue_point(conf: IntentConf, pose: Pose2D, target_xy, v_max_m_s: float) -> tuple[float, float]:
+    """(v m/s, ω rad/s) of pure pursuit from ``pose`` toward ``target_xy`` at most ``v_max_m_s``:
+    slower for a large heading error, on the spot when the target is behind."""
+    dx, dy = target_xy[0] - pose.x_m, target_xy[1] - pose.y_m
     d = math.hypot(dx, dy)
     if d < 1e-6:
-        return 0.0, 0.0, s
+        return 0.0, 0.0
     e = wrap_angle(math.atan2(dy, dx) - pose.theta_rad)
-    v = conf.cruise_m_s * max(0.0, math.cos(e))
-    v = min(v, conf.approach_gain_1_s * dist_goal)
+    v = min(conf.cruise_m_s * max(0.0, math.cos(e)), v_max_m_s)
     omega = 2.0 * max(v, conf.turn_speed_m_s) * math.sin(e) / max(d, 0.3)  # pure pursuit κ = 2 sin e / d
     if abs(e) > math.pi / 2:  # target behind: turn toward it on the spot, whichever way is shorter
         omega = math.copysign(2.0 * conf.turn_speed_m_s / max(d, 0.3), e)
-    return v, omega, s
+    return v, omega
 
 
 def sample_goal(

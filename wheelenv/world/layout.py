@@ -72,6 +72,35 @@ def _rect(cx: float, cy: float, heading: float, length: float, width: float) -> 
     return Polygon([(cx + c * u * length - s * v * width, cy + s * u * length + c * v * width) for u, v in pts])
 
 
+def station_on(path_xy, seg_dir, seg_len, s0, closed: bool, x, y) -> tuple[np.ndarray, np.ndarray]:
+    """(arc length s, signed lateral offset + left) of points (x, y) relative to the polyline ``path_xy``
+    with unit segment directions ``seg_dir``, lengths ``seg_len`` and start arc lengths ``s0``."""
+    pts = np.stack(np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float)), axis=-1)
+    flat = pts.reshape(-1, 2)
+    a = path_xy[:-1]
+    rel = flat[:, None, :] - a[None, :, :]
+    u = np.clip(np.einsum("psk,sk->ps", rel, seg_dir), 0.0, seg_len[None, :])
+    foot = a[None] + u[..., None] * seg_dir[None]
+    dist = np.linalg.norm(flat[:, None, :] - foot, axis=2)
+    k = np.argmin(dist, axis=1)
+    idx = np.arange(len(flat))
+    d = dist[idx, k]
+    uk = u[idx, k]
+    tangent = seg_dir[k].copy()
+    # at a vertex use the bisecting tangent so the side is right on both sides of a corner
+    at_start = uk <= 1e-9
+    at_end = uk >= seg_len[k] - 1e-9
+    prev_k = np.where(k > 0, k - 1, len(seg_len) - 1 if closed else 0)
+    next_k = np.where(k < len(seg_len) - 1, k + 1, 0 if closed else k)
+    tangent[at_start] += seg_dir[prev_k[at_start]]
+    tangent[at_end] += seg_dir[next_k[at_end]]
+    r = flat - foot[idx, k]
+    side = np.sign(tangent[:, 0] * r[:, 1] - tangent[:, 1] * r[:, 0])
+    s = s0[k] + uk
+    shape = pts.shape[:-1]
+    return s.reshape(shape), (side * d).reshape(shape)
+
+
 class Layout:
     """The world's geometry. Build with ``Layout(path_xy, conf)``."""
 
@@ -258,30 +287,7 @@ class Layout:
     # -- queries (all accept floats or arrays) -------------------------------------------------
     def station(self, x, y) -> tuple[np.ndarray, np.ndarray]:
         """(arc length s, signed lateral offset + left) of points relative to the path centreline."""
-        pts = np.stack(np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float)), axis=-1)
-        flat = pts.reshape(-1, 2)
-        a = self.path_xy[:-1]
-        rel = flat[:, None, :] - a[None, :, :]
-        u = np.clip(np.einsum("psk,sk->ps", rel, self._seg_dir), 0.0, self._seg_len[None, :])
-        foot = a[None] + u[..., None] * self._seg_dir[None]
-        dist = np.linalg.norm(flat[:, None, :] - foot, axis=2)
-        k = np.argmin(dist, axis=1)
-        idx = np.arange(len(flat))
-        d = dist[idx, k]
-        uk = u[idx, k]
-        tangent = self._seg_dir[k].copy()
-        # at a vertex use the bisecting tangent so the side is right on both sides of a corner
-        at_start = uk <= 1e-9
-        at_end = uk >= self._seg_len[k] - 1e-9
-        prev_k = np.where(k > 0, k - 1, len(self._seg_len) - 1 if self.closed else 0)
-        next_k = np.where(k < len(self._seg_len) - 1, k + 1, 0 if self.closed else k)
-        tangent[at_start] += self._seg_dir[prev_k[at_start]]
-        tangent[at_end] += self._seg_dir[next_k[at_end]]
-        r = flat - foot[idx, k]
-        side = np.sign(tangent[:, 0] * r[:, 1] - tangent[:, 1] * r[:, 0])
-        s = self._s0[k] + uk
-        shape = pts.shape[:-1]
-        return s.reshape(shape), (side * d).reshape(shape)
+        return station_on(self.path_xy, self._seg_dir, self._seg_len, self._s0, self.closed, x, y)
 
     def lateral_position(self, x, y):
         """Signed offset (m) from the path centreline, + left."""

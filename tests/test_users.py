@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -116,7 +117,10 @@ def test_sample_goal_kinds_and_determinism():
 
 
 def open_loop(conf: UserConf, seed=0, n=3000, dt=DT, wobble=False):
-    """Sticks at a fixed pose on a straight path (intent: forward 0.9, turn 0) or a slowly turning one."""
+    """Sticks at a fixed pose on a straight path (intent: forward 0.9, turn 0) or a slowly turning one.
+
+    The pose never moves: the user's driver must not react to making no headway (it would back off)."""
+    conf = dataclasses.replace(conf, driver=DriverConf(stuck_s=1e6))
     user = SimulatedUser(conf, np.random.default_rng(seed), VMAX, WMAX)
     user.reset(STRAIGHT * 50, Goal((1000.0, 0.0)), 0.0)
     out, want = [], []

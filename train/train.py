@@ -30,7 +30,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -61,7 +61,9 @@ class RandomisationConf:
     gps_presets: dict[str, float] = field(
         default_factory=lambda: {"gps18-waas": 0.5, "urban": 0.25, "gps18-nowaas": 0.15, "rtk": 0.1}
     )
-    user_pool: str = "train"
+    user_pool: str | tuple[Any, ...] = "train"
+    """``train`` / ``heldout`` (a random user of that pool per episode), a preset name, a users YAML file
+    or a list of entries as in one (preset names or mappings of UserConf fields; one drawn per episode)."""
     mass_kg: tuple[float, float] = (100.0, 140.0)
     wheel_torque_nm: tuple[float, float] = (34.0, 46.0)
     wheel_friction: tuple[float, float] = (0.7, 1.0)
@@ -69,13 +71,26 @@ class RandomisationConf:
     start_lateral_m: float = 0.2
     start_heading_rad: float = 0.15
 
+    def users(self):
+        """The env's ``user`` argument: a pool or preset name, or a tuple of users."""
+        from wheelenv.users import user_entry, users_from_file
+
+        pool = self.user_pool
+        if isinstance(pool, str) and pool.lower().endswith((".yaml", ".yml")):
+            return users_from_file(pool)
+        if isinstance(pool, str):
+            user_entry(pool, "RandomisationConf.user_pool")
+            return pool
+        if not pool:
+            raise ConfigError("RandomisationConf.user_pool: an empty list")
+        return tuple(user_entry(e, f"RandomisationConf.user_pool[{i}]") for i, e in enumerate(pool))
+
     def __post_init__(self) -> None:
         for name in ("scenarios", "gps_presets"):
             d = getattr(self, name)
             if not d or any(not w >= 0.0 for w in d.values()) or not sum(d.values()) > 0.0:
                 raise ConfigError(f"RandomisationConf.{name}: non-negative weights, not all zero")
-        if self.user_pool not in ("train", "heldout"):
-            raise ConfigError("RandomisationConf.user_pool must be train or heldout")
+        self.users()  # fail now on a bad pool, file or entry
         for name in ("mass_kg", "wheel_torque_nm", "wheel_friction", "castor_friction"):
             lo, hi = getattr(self, name)
             if not 0.0 <= lo <= hi:
@@ -216,7 +231,7 @@ class RandomisedEnv(gym.Env):
 
         self.tconf = conf
         self.rand = conf.randomisation
-        self.users = users or self.rand.user_pool
+        self.users = users or self.rand.users()
         self.scenarios = scenarios or self.rand.scenarios
         self.rng = np.random.default_rng(seed)
         self._envs: dict[str, gym.Env] = {}

@@ -134,9 +134,10 @@ class SidewalkEnv(gym.Env):
         self.conf = from_mapping(EnvConf, conf) if isinstance(conf, dict) else (conf or EnvConf())
         self._init_kwargs = {"scenario": scenario, "user": user, "render_mode": render_mode, "conf": self.conf}
         self.scenario_conf = scenario if isinstance(scenario, ScenarioConf) else scenario_conf(scenario)
-        self.user_spec: str | UserConf = user if user is not None else self.scenario_conf.user
-        if not isinstance(self.user_spec, UserConf) and self.user_spec not in ("train", "heldout"):
-            preset(self.user_spec)  # fail now on a bad name
+        self.user_spec = user if user is not None else self.scenario_conf.user
+        for entry in self.user_spec if isinstance(self.user_spec, tuple | list) else (self.user_spec,):
+            if not isinstance(entry, UserConf) and entry not in ("train", "heldout"):
+                preset(entry)  # fail now on a bad name
         gps_preset(self.conf.gps_preset or self.scenario_conf.gps_preset)
         self.render_mode = render_mode
         c = self.conf
@@ -230,6 +231,8 @@ class SidewalkEnv(gym.Env):
         self.gps = GpsSimulator(gps_conf, AnchoredFrame(scen.route.frame), rng["gps"])
         self.laser = TiltedLaser(self.client_id, c.laser, rng["laser"])
         spec = self.user_spec
+        if isinstance(spec, tuple | list):  # a list of users: one per episode, drawn by the seed
+            spec = spec[int(rng["user_conf"].integers(len(spec)))]
         if isinstance(spec, UserConf):
             self.user_conf: UserConf = spec
         else:

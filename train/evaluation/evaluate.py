@@ -39,7 +39,8 @@ class Job:
     index: int
     controller: str
     scenario: str
-    user: str
+    user: object
+    """A preset / pool name or a UserConf (a users file's mapping entry)."""
     seed: int
     trace: bool = False
 
@@ -48,7 +49,8 @@ class Job:
 class EvalSpec:
     controllers: tuple[str, ...] = ("manual", "classical", "blend")
     scenarios: tuple[str, ...] = THESIS
-    users: tuple[str, ...] = ("cooperative",)
+    users: tuple = ("cooperative",)
+    """Preset / pool names or UserConfs; episode i takes entry i mod n."""
     episodes: int = 10
     seed: int = 0
     workers: int | None = None
@@ -79,33 +81,32 @@ def resolve_scenarios(text: str) -> tuple[str, ...]:
     return tuple(out)
 
 
-def resolve_users(text: str) -> tuple[str, ...]:
-    import yaml
-
-    from wheelenv.users import PRESETS
+def resolve_users(text: str) -> tuple:
+    """Users of ``--users``: a set name, comma-separated names, or a YAML list file
+    (:func:`wheelenv.users.users_from_file`: preset names or mappings of UserConf fields)."""
+    from wheelenv.users import user_entry, users_from_file
 
     if text in USER_SETS:
         return USER_SETS[text]
-    names: list[str]
-    if Path(text).suffix.lower() in (".yaml", ".yml", ".txt"):
+    if Path(text).suffix.lower() in (".yaml", ".yml"):
         try:
-            data = yaml.safe_load(Path(text).read_text(encoding="utf-8"))
-        except (OSError, yaml.YAMLError) as exc:
-            raise ConfigError(f"--users: cannot read {text} ({exc})") from exc
-        if not isinstance(data, list) or not data:
-            raise ConfigError(f"--users: {text} must hold a non-empty list of user preset names")
-        names = [str(n) for n in data]
-    else:
-        names = [n.strip() for n in text.split(",") if n.strip()]
-    for n in names:
-        if n not in PRESETS and n not in ("train", "heldout"):
-            raise ConfigError(
-                f"--users: unknown user {n!r}; valid: cooperative, impaired, "
-                f"{', '.join(PRESETS)}, train, heldout or a YAML list"
-            )
+            return users_from_file(text)
+        except ConfigError as exc:
+            raise ConfigError(f"--users: {exc}") from None
+    names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
         raise ConfigError("--users: no user given")
-    return tuple(names)
+    try:
+        for n in names:
+            user_entry(n, "--users")  # fail now on a bad name
+        return tuple(names)
+    except ConfigError as exc:
+        raise ConfigError(f"{exc} (or cooperative, impaired, train, heldout, a YAML list file)") from None
+
+
+def user_name(user) -> str:
+    """A user entry's name: the pool or preset name, or its UserConf's name."""
+    return user if isinstance(user, str) else user.name
 
 
 LEARNED = {"learned": True, "learned-noshield": False}
@@ -336,7 +337,7 @@ def summarise(spec: EvalSpec, results: list[dict]) -> dict:
         "episodes": spec.episodes,
         "seed": spec.seed,
         "scenarios": list(spec.scenarios),
-        "users": list(spec.users),
+        "users": [user_name(u) for u in spec.users],
         "controllers": {},
         "by_scenario": {},
     }

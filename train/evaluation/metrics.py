@@ -121,7 +121,7 @@ class EpisodeMeter:
         self.agree += e <= c.agree_tol
         self.overridden += e > c.override_tol
         self.v.append(info["v_m_s"])
-        if abs(info["v_m_s"]) < 0.05 and abs(info["omega_rad_s"]) < 0.05:
+        if abs(info["v_m_s"]) < 0.05 and abs(info.get("omega_rad_s", 0.0)) < 0.05:
             self.held_by = self._holder(stick, e, step_info)
         if step_info.get("shield", False):
             last = self._last_shield_step

@@ -8,10 +8,12 @@ an evaluation on ``heldout`` users measures generalisation to unseen people.
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
+from classic.config import from_mapping
 from classic.errors import ConfigError
 from wheelenv.users.impairments import (
     DriftConf,
@@ -19,10 +21,12 @@ from wheelenv.users.impairments import (
     InattentionConf,
     LagConf,
     LaggyPilotConf,
+    MisjudgeConf,
     NoisyPilotConf,
     SpasmConf,
     TremorConf,
 )
+from wheelenv.users.perception import LowVisionConf
 from wheelenv.users.user import UserConf
 
 PRESETS: dict[str, UserConf] = {
@@ -35,6 +39,8 @@ PRESETS: dict[str, UserConf] = {
     "dropout": UserConf("dropout", dropout=DropoutConf()),
     "noisy-pilot": UserConf("noisy-pilot", noisy_pilot=NoisyPilotConf()),
     "laggy-pilot": UserConf("laggy-pilot", laggy_pilot=LaggyPilotConf()),
+    "low-vision": UserConf("low-vision", low_vision=LowVisionConf()),
+    "misjudging": UserConf("misjudging", misjudge=MisjudgeConf()),
     "impaired": UserConf(
         "impaired",
         lag=LagConf(0.5),
@@ -44,7 +50,8 @@ PRESETS: dict[str, UserConf] = {
         dropout=DropoutConf(rate_hz=0.02),
     ),
 }
-"""The named users (defaults of each impairment conf; ``impaired`` is a milder mixture of five)."""
+"""The named users (defaults of each impairment conf; ``impaired`` is a milder mixture of five). Every
+one sees the sidewalk and drives round what they notice (``perception``, ``driver``)."""
 
 
 def preset(name: str) -> UserConf:
@@ -71,6 +78,9 @@ COMBOS: dict[str, tuple[tuple[str, ...], ...]] = {
         ("drift", "tremor"),
         ("lag", "inattention"),
         ("laggy_pilot", "drift"),
+        ("low_vision",),
+        ("misjudge",),
+        ("low_vision", "tremor"),
     ),
     "heldout": (
         ("lag", "drift", "inattention", "tremor", "dropout"),
@@ -78,6 +88,9 @@ COMBOS: dict[str, tuple[tuple[str, ...], ...]] = {
         ("laggy_pilot", "spasm"),
         ("drift", "noisy_pilot"),
         ("inattention", "dropout"),
+        ("low_vision", "misjudge", "lag"),
+        ("low_vision", "inattention"),
+        ("misjudge", "drift", "tremor"),
     ),
 }
 """Impairment combinations each pool draws from (disjoint between pools)."""
@@ -95,6 +108,11 @@ PARAM_RANGES: dict[str, dict[str, tuple[float, float]]] = {
         "dropout.rate_hz": (0.01, 0.04),
         "noisy_pilot.prob": (0.1, 0.3),
         "laggy_pilot.prob": (0.3, 0.7),
+        "low_vision.range_factor": (0.6, 0.85),
+        "low_vision.extra_reaction_s": (0.2, 0.6),
+        "low_vision.miss_flush_prob": (0.05, 0.2),
+        "low_vision.miss_edge_prob": (0.05, 0.2),
+        "misjudge.abs_clearance_bias_m": (0.03, 0.08),
     },
     "heldout": {
         "tremor.amplitude": (0.22, 0.30),
@@ -108,6 +126,11 @@ PARAM_RANGES: dict[str, dict[str, tuple[float, float]]] = {
         "dropout.rate_hz": (0.05, 0.08),
         "noisy_pilot.prob": (0.35, 0.45),
         "laggy_pilot.prob": (0.75, 0.9),
+        "low_vision.range_factor": (0.3, 0.55),
+        "low_vision.extra_reaction_s": (0.7, 1.5),
+        "low_vision.miss_flush_prob": (0.25, 0.5),
+        "low_vision.miss_edge_prob": (0.25, 0.5),
+        "misjudge.abs_clearance_bias_m": (0.1, 0.2),
     },
 }
 """Interval of each impairment parameter per pool (disjoint between pools)."""
@@ -134,6 +157,11 @@ def _build(name: str, rng: np.random.Generator, r: dict[str, tuple[float, float]
         return NoisyPilotConf(u("noisy_pilot.prob"))
     if name == "laggy_pilot":
         return LaggyPilotConf(u("laggy_pilot.prob"))
+    if name == "low_vision":
+        keys = ("range_factor", "extra_reaction_s", "miss_flush_prob", "miss_edge_prob")
+        return LowVisionConf(*(u(f"low_vision.{k}") for k in keys))
+    if name == "misjudge":
+        return MisjudgeConf(-u("misjudge.abs_clearance_bias_m"))
     raise ConfigError(f"unknown impairment {name!r}")
 
 
@@ -173,4 +201,40 @@ def user_params(conf: UserConf) -> dict[str, float]:
         out["noisy_pilot.prob"] = conf.noisy_pilot.prob
     if conf.laggy_pilot:
         out["laggy_pilot.prob"] = conf.laggy_pilot.prob
+    if conf.low_vision:
+        for key in ("range_factor", "extra_reaction_s", "miss_flush_prob", "miss_edge_prob"):
+            out[f"low_vision.{key}"] = getattr(conf.low_vision, key)
+    if conf.misjudge:
+        out["misjudge.abs_clearance_bias_m"] = abs(conf.misjudge.clearance_bias_m)
     return out
+
+
+def users_from_file(path) -> tuple[UserConf | str, ...]:
+    """The users of a YAML list file: each entry a preset name, ``train`` / ``heldout`` (a random user
+    of that pool per episode) or a mapping of :class:`UserConf`'s fields (impairments as mappings of
+    their confs' fields). ConfigError (one line) on a bad file, entry, key or value."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"users file {path}: cannot read it ({' '.join(str(exc).split())})") from exc
+    if not isinstance(data, list) or not data:
+        raise ConfigError(f"users file {path}: expected a non-empty YAML list of users")
+    return tuple(user_entry(entry, f"{path}[{i}]") for i, entry in enumerate(data))
+
+
+def user_entry(entry, where: str = "user") -> UserConf | str:
+    """One user entry: a name (kept as given for the pools) or a mapping of UserConf fields."""
+    if isinstance(entry, str):
+        if entry in ("train", "heldout"):
+            return entry
+        try:
+            return preset(entry)
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+    if isinstance(entry, dict):
+        if "name" not in entry:
+            raise ConfigError(f"{where}: a user mapping needs a name")
+        return from_mapping(UserConf, entry, where=f"{where} ({entry['name']})")
+    raise ConfigError(f"{where}: expected a preset name or a mapping of user fields, got {type(entry).__name__}")

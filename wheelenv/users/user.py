@@ -10,6 +10,7 @@ import numpy as np
 
 from classic.errors import ConfigError
 from classic.types import Joystick, Pose2D
+from wheelenv.users.driver import DriverConf, LocalDriver
 from wheelenv.users.impairments import (
     ORDER,
     DriftConf,
@@ -23,7 +24,6 @@ from wheelenv.users.impairments import (
     SpasmConf,
     TremorConf,
 )
-from wheelenv.users.driver import DriverConf, LocalDriver
 from wheelenv.users.intent import Goal, IntentConf, Polyline, goal_track, pursuit_command, validate_path
 from wheelenv.users.perception import LowVisionConf, Perception, PerceptionConf, SeenWorld
 

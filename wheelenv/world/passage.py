@@ -4,7 +4,8 @@ Every obstacle footprint and hole is a box in the path's (arc length s, lateral 
 passage is the widest lateral gap of the sidewalk (± half its width, a wall ``wall_gap_m`` further out)
 left by the hazards within ``window_m`` / 2 of s: hazards closer together along the path than
 ``window_m`` are passed at one lateral offset (a 1.2 m chair does not weave through a tight chicane;
-the simulated user's driver groups them the same way). The width is piecewise constant in s, so it is evaluated once between consecutive breakpoints.
+the simulated user's driver groups them the same way). The width is piecewise constant in s, so it is
+evaluated once between consecutive breakpoints.
 """
 
 from __future__ import annotations

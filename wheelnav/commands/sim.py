@@ -73,8 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--user",
         default=None,
-        metavar="PRESET",
-        help="user preset (cooperative, tremor, laggy, ...), train or heldout; default: the scenario's",
+        metavar="PRESET|FILE",
+        help="user preset (cooperative, tremor, laggy, low-vision, ...), train, heldout or a users YAML "
+        "list (one entry drawn by the seed); default: the scenario's",
     )
     parser.add_argument(
         "--controller", default="manual", choices=sorted(CONTROLLERS), help="who drives (default manual)"
@@ -134,7 +135,12 @@ def run_episode(args: argparse.Namespace) -> dict:
             raise ConfigError(f"{path}: expected a {suffix} file name")
     render_mode = "human" if args.show and not record else ("rgb_array" if record else None)
     conf = EnvConf(render=RenderConf(camera=args.camera))
-    env = SidewalkEnv(args.scenario, args.user, render_mode=render_mode, conf=conf)
+    user = args.user
+    if user is not None and user.lower().endswith((".yaml", ".yml")):
+        from wheelenv.users import users_from_file
+
+        user = users_from_file(user)
+    env = SidewalkEnv(args.scenario, user, render_mode=render_mode, conf=conf)
     recorder = None
     try:
         controller = make_controller(args.controller, env)

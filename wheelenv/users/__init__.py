@@ -7,6 +7,7 @@ noticed (``perception``: what they see of the true world; ``driver``: how they d
 ``presets`` for the named users, ``sample_user`` and ``users_from_file``.
 """
 
+from wheelenv.users.driver import DriverConf
 from wheelenv.users.impairments import (
     DriftConf,
     DropoutConf,
@@ -18,7 +19,6 @@ from wheelenv.users.impairments import (
     SpasmConf,
     TremorConf,
 )
-from wheelenv.users.driver import DriverConf
 from wheelenv.users.intent import Goal, IntentConf, sample_goal
 from wheelenv.users.perception import LowVisionConf, PerceptionConf
 from wheelenv.users.presets import (

@@ -101,11 +101,17 @@ class SimulatedUser:
     # -- episode -----------------------------------------------------------------------------------
     def reset(self, path_xy, goal: Goal, t_s: float, layout=None) -> None:
         """Start an episode (or leg): the sidewalk path (ENU m), the private goal, the start time, and the
-        true world the user sees (a :class:`~wheelenv.world.layout.Layout`; None: nothing to see)."""
+        true world the user sees (a :class:`~wheelenv.world.layout.Layout` or a ready
+        :class:`~wheelenv.users.perception.SeenWorld`; None: nothing to see)."""
         self._path = Polyline(validate_path(path_xy))
         if not isinstance(goal, Goal):
             raise ConfigError(f"goal must be a Goal, got {type(goal).__name__}")
-        world = SeenWorld.from_layout(layout, self._path.pts) if layout is not None else SeenWorld.open(self._path.pts)
+        if isinstance(layout, SeenWorld):
+            world = layout
+        else:
+            world = (
+                SeenWorld.from_layout(layout, self._path.pts) if layout is not None else SeenWorld.open(self._path.pts)
+            )
         self.perception.reset(world)
         self.driver.reset(self._path, world, self.perception.edge_missed, t_s)
         self._direction = 1.0

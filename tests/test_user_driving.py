@@ -1,0 +1,300 @@
+"""Simulated users who see the sidewalk: perception, the local driver, users from files, drivable worlds."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from classic.errors import ConfigError
+from classic.types import Pose2D
+from wheelenv.users import (
+    Goal,
+    InattentionConf,
+    LowVisionConf,
+    MisjudgeConf,
+    PerceptionConf,
+    SimulatedUser,
+    UserConf,
+    users_from_file,
+)
+from wheelenv.users.perception import FLUSH, UPRIGHT, Edges, Perception, SeenWorld
+from wheelenv.world.conf import HoleConf, ObstacleConf, SidewalkConf, WorldConf
+from wheelenv.world.layout import Layout
+
+DT = 0.1
+PATH = np.array([[0.0, 0.0], [40.0, 0.0]])
+
+
+def square(cx: float, cy: float, half: float = 0.2) -> np.ndarray:
+    return np.array([[cx - half, cy - half], [cx + half, cy - half], [cx + half, cy + half], [cx - half, cy + half]])
+
+
+def world(*centres, kinds=None, half_width=1.0) -> SeenWorld:
+    kinds = kinds or [UPRIGHT] * len(centres)
+    return SeenWorld([square(x, y) for x, y in centres], kinds, PATH, Edges(-half_width, half_width))
+
+
+def notice_times(perception: Perception, poses, attentive=None) -> np.ndarray:
+    """The first time each hazard is noticed along ``poses`` (x, y, heading) at 10 Hz (inf: never)."""
+    first = np.full(len(perception.world), math.inf)
+    for k, (x, y, th) in enumerate(poses):
+        noticed = perception.update(k * DT, x, y, th, True if attentive is None else attentive[k])
+        first[noticed & ~np.isfinite(first)] = k * DT
+    return first
+
+
+# -- perception ------------------------------------------------------------------------------------
+def test_field_of_view_range_and_reaction_time():
+    # ahead at 8 m, behind at 3 m, 60 deg left at 5 m, ahead at 14 m (beyond 10 m), a hole ahead at 6 m
+    w = world((8.0, 0.0), (-3.0, 0.0), (2.5, 4.33), (14.0, 0.0), (6.0, 0.5), kinds=[0, 0, 0, 0, FLUSH])
+    p = Perception(
+        PerceptionConf(fov_deg=100.0, upright_range_m=10.0, flush_range_m=4.0, reaction_s=0.7), np.random.default_rng(0)
+    )
+    p.reset(w)
+    first = notice_times(p, [(0.0, 0.0, 0.0)] * 30)
+    assert first[0] == pytest.approx(0.7)  # seen at once, noticed after the reaction time
+    assert first[2] == pytest.approx(0.7)  # 60 deg off the heading: within ±100 deg
+    assert not np.isfinite(first[1])  # behind: out of view
+    assert not np.isfinite(first[3])  # 14 m: out of range
+    assert not np.isfinite(first[4])  # a flush hole 6 m away: beyond its 4 m range
+    # driving toward them at 1 m/s: seen when the footprint's bounding circle (r = 0.28 m) comes in range
+    p.reset(w)
+    first = notice_times(p, [(k * 0.1, 0.0, 0.0) for k in range(100)])
+    r = 0.2 * math.sqrt(2.0)
+    assert first[3] == pytest.approx(math.ceil((14.0 - r - 10.0) * 10) / 10 + 0.7)
+    assert first[4] == pytest.approx(math.ceil((6.0 - math.sqrt((4.0 + r) ** 2 - 0.25)) * 10) / 10 + 0.7)
+
+
+def test_low_vision_shortens_range_delays_and_misses_holes():
+    centres = [(6.0 + 0.5 * i, 0.0) for i in range(200)]
+    w = world(*centres, kinds=[FLUSH] * 200)
+    lv = LowVisionConf(range_factor=0.5, extra_reaction_s=0.8, miss_flush_prob=0.3, miss_edge_prob=0.0)
+    p = Perception(PerceptionConf(), np.random.default_rng(3), lv)
+    p.reset(w)
+    assert p.reaction_s == pytest.approx(1.5)
+    assert p.missed.mean() == pytest.approx(0.3, abs=0.1)
+    first = notice_times(p, [(0.0, 0.0, 0.0)] * 20)
+    assert not np.isfinite(first).any()  # 2 m range: the nearest hole (5.8 m) is not seen
+    p2 = Perception(PerceptionConf(), np.random.default_rng(3), lv)
+    p2.reset(w)
+    assert np.array_equal(p.missed, p2.missed)  # same seed, same misses
+
+
+def test_inattention_spell_notices_nothing_new():
+    w = world((5.0, 0.0))
+    p = Perception(PerceptionConf(reaction_s=0.5), np.random.default_rng(0))
+    p.reset(w)
+    attentive = [False] * 20 + [True] * 20
+    first = notice_times(p, [(0.0, 0.0, 0.0)] * 40, attentive)
+    assert first[0] == pytest.approx(2.0 + 0.5)  # seen only once the spell ends
+    # the user's inattention impairment feeds it: nothing is first seen on a tick after a spell's tick
+    conf = UserConf("i", inattention=InattentionConf(mean_attentive_s=2.0, mean_spell_s=2.0))
+    user = SimulatedUser(conf, np.random.default_rng(4))
+    long = np.array([[0.0, 0.0], [200.0, 0.0]])
+    hazards = SeenWorld([square(12.0 + 0.25 * i, 3.0) for i in range(400)], [0] * 400, long, Edges(-5.0, 5.0))
+    user.reset(long, Goal((200.0, 0.0)), 0.0, hazards)
+    in_spell = []
+    for k in range(900):
+        in_spell.append(user._inattention.active)  # the state perception reads at tick k
+        user.act(k * DT, Pose2D(0.1 * k, 0.0, 0.0), 1.0)
+    seen_ticks = np.round(user.perception.seen_at[np.isfinite(user.perception.seen_at)] / DT).astype(int)
+    assert 0.3 < np.mean(in_spell) < 0.7 and len(seen_ticks) > 100
+    assert not np.any(np.array(in_spell)[seen_ticks])
+
+
+# -- the driver, on a kinematic unicycle -------------------------------------------------------------
+def drive(conf: UserConf, layout: Layout, goal_x: float, steps=900, seed=0):
+    """Drive a unicycle under the user's stick (v = forward m/s, ω = turn rad/s); the trajectory, the user."""
+    user = SimulatedUser(conf, np.random.default_rng(seed))
+    path = layout.path_xy
+    user.reset(path, Goal((goal_x, 0.0)), 0.0, layout)
+    x, y, th, v = float(path[0, 0]), 0.0, 0.0, 0.0
+    xs = []
+    for k in range(steps):
+        js = user.act(k * DT, Pose2D(x, y, th), v)
+        v, w = js.forward, js.turn
+        x += v * DT * math.cos(th + 0.5 * w * DT)
+        y += v * DT * math.sin(th + 0.5 * w * DT)
+        th += w * DT
+        xs.append((x, y, th, v))
+        if user.arrived or user.blocked:
+            break
+    return np.array(xs), user
+
+
+def layout_with(obstacles=(), holes=(), width=2.4, length=30.0) -> Layout:
+    sw = SidewalkConf(width_m=width, curb_drop_m=0.12, right_edge="drop", left_edge="drop")
+    return Layout(np.array([[0.0, 0.0], [length, 0.0]]), WorldConf(sidewalk=sw, obstacles=obstacles, holes=holes))
+
+
+def clearance_to(traj: np.ndarray, cx: float, cy: float, r: float, half_width: float = 0.36) -> float:
+    """Least gap (m) between a disc (centre, radius) and the chair's side (a segment across the axle)."""
+    gaps = []
+    for x, y, th, _ in traj:
+        rel = np.array([cx - x, cy - y])
+        along = rel @ [math.cos(th), math.sin(th)]
+        if -0.3 <= along <= 0.8:  # beside the chair's body
+            gaps.append(abs(rel @ [-math.sin(th), math.cos(th)]) - half_width - r)
+    return min(gaps) if gaps else math.inf
+
+
+def test_steers_round_a_bin_with_its_clearance():
+    bin_ = ObstacleConf("bin", s_m=10.0, lateral_m=0.5)  # radius 0.3 m, left of the middle of 2.4 m
+    lay = layout_with(obstacles=(bin_,))
+    traj, user = drive(UserConf("c"), lay, 25.0)
+    assert user.arrived
+    gap = clearance_to(traj, 10.0, 0.5, 0.3)
+    assert 0.2 <= gap <= 0.45  # the 0.3 m kept clearance (a pursued path, not a rail)
+    assert np.all(np.abs(traj[:, 1]) < 1.2 - 0.36)  # stayed on the sidewalk
+    near = traj[(traj[:, 0] > 9.2) & (traj[:, 0] < 10.6), 3]
+    assert near.max() < 0.9 * 0.9  # slower beside it than the 0.9 m/s cruise
+    # a misjudging user keeps less
+    traj_m, _ = drive(UserConf("m", misjudge=MisjudgeConf(-0.2)), lay, 25.0)
+    assert clearance_to(traj_m, 10.0, 0.5, 0.3) < gap - 0.1
+
+
+def test_without_seeing_it_the_user_drives_into_it():
+    bin_ = ObstacleConf("bin", s_m=10.0, lateral_m=0.0)
+    lay = layout_with(obstacles=(bin_,))
+    blind = UserConf("blind", perception=PerceptionConf(upright_range_m=0.01, flush_range_m=0.01))
+    traj, _ = drive(blind, lay, 25.0, steps=200)
+    assert clearance_to(traj, 10.0, 0.0, 0.3) < 0.0  # through the bin: nothing noticed, nothing avoided
+
+
+def test_stops_before_a_hole_across_the_sidewalk_backs_off_and_gives_up():
+    hole = HoleConf(s_m=10.0, lateral_m=0.0, length_m=0.6, width_m=1.1, depth_m=0.1)
+    lay = layout_with(holes=(hole,), width=1.2)
+    traj, user = drive(UserConf("c"), lay, 25.0, steps=1200)
+    assert user.blocked and not user.arrived
+    assert traj[:, 0].max() < 10.0 - 0.3 - 0.8  # the axle stopped ~1.2 m before the hole's edge
+    assert np.any(traj[:, 3] < -0.1)  # backed off
+    assert user.driver.attempt == user.driver.conf.attempts + 1  # tried again, then gave up
+    js = user.act(len(traj) * DT, Pose2D(*traj[-1, :3]), 0.0)
+    assert (js.forward, js.turn) == (0.0, 0.0)  # given up: the stick released
+
+
+def test_backs_off_and_tries_the_other_side_when_stuck():
+    lay = layout_with(obstacles=(ObstacleConf("bin", s_m=10.0, lateral_m=0.3),))
+    user = SimulatedUser(UserConf("c"), np.random.default_rng(0))
+    user.reset(lay.path_xy, Goal((25.0, 0.0)), 0.0, lay)
+    sticks = []
+    for k in range(200):  # the chair is held where it stands (wedged): no headway however they push
+        js = user.act(k * DT, Pose2D(7.0, -0.2, 0.0), 0.0)
+        sticks.append(js.forward)
+    assert min(sticks) < 0.0  # after stuck_s it waited, then backed off
+    assert user.driver.side == 1.0  # the next try from the other (left) side
+    assert not user.blocked  # a held chair is not a closed way
+
+
+def test_same_seed_same_episode():
+    from wheelenv.env import SidewalkEnv
+    from wheelenv.shared_control import make_policy
+
+    def run(seed):
+        env = SidewalkEnv("city", "heldout")
+        policy = make_policy("manual", env)
+        env.reset(seed=seed)
+        policy.reset(env.route, env.start_pose, env.t_s)
+        out = []
+        for _ in range(150):
+            _, _, te, tr, info = env.step_command(policy.step(env.frame))
+            out.append((info["x_m"], info["y_m"], info["intent_forward"], info["user/avoiding"]))
+            if te or tr:
+                break
+        env.close()
+        return out, info["user"]
+
+    a, b = run(5), run(5)
+    assert a == b
+    assert run(6)[0] != a[0]
+
+
+# -- users from files -------------------------------------------------------------------------------
+USERS_YAML = """\
+- impaired
+- name: my-user
+  tremor: {amplitude: 0.35}
+  lag: {delay_s: 1.2}
+  drift: {turn_bias: -0.25}
+  inattention: {mean_attentive_s: 7.0, mean_spell_s: 3.0}
+  low_vision: {range_factor: 0.4}
+  perception: {fov_deg: 80.0}
+"""
+
+
+def test_users_file_entries(tmp_path):
+    f = tmp_path / "users.yaml"
+    f.write_text(USERS_YAML)
+    users = users_from_file(f)
+    assert users[0].name == "impaired"
+    mine = users[1]
+    assert mine.name == "my-user" and mine.tremor.amplitude == 0.35 and mine.lag.delay_s == 1.2
+    assert mine.low_vision.range_factor == 0.4 and mine.perception.fov_deg == 80.0
+    assert mine.inattention.mean_spell_s == 3.0 and mine.spasm is None
+    for bad, needle in (
+        ("- name: x\n  tremor: {amplitud: 0.3}\n", "amplitud"),
+        ("- name: x\n  lag: {delay_s: -1}\n", "delay_s"),
+        ("- nobody\n", "nobody"),
+        ("{}\n", "list"),
+    ):
+        f.write_text(bad)
+        with pytest.raises(ConfigError, match=needle):
+            users_from_file(f)
+
+
+def test_evaluate_users_file_cycles_entries_and_names_records(tmp_path):
+    f = tmp_path / "users.yaml"
+    f.write_text("- cooperative\n- name: shaky\n  tremor: {amplitude: 0.2}\n")
+    out = tmp_path / "ep.jsonl"
+    cmd = [sys.executable, "-m", "wheelnav", "evaluate", "--controllers", "manual", "--scenarios", "thesis-line"]
+    cmd += ["--users", str(f), "--episodes", "3", "--workers", "1", "--no-progress", "--episodes-out", str(out)]
+    subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=300)
+    records = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [r["user"] for r in records] == ["cooperative", "shaky", "cooperative"]
+    assert all(r["end_reason"] in ("goal", "fall", "collision", "blocked", "timeout") for r in records)
+    f.write_text("- name: shaky\n  tremor: {amplitude: 0.2, colour: red}\n")
+    bad = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2
+    lines = [line for line in bad.stderr.strip().splitlines() if not line.startswith("pybullet build time")]
+    assert len(lines) == 1 and "colour" in lines[0]
+
+
+# -- drivable worlds --------------------------------------------------------------------------------
+def test_every_city_world_leaves_a_free_passage():
+    from wheelenv.scenarios import load_scenario
+    from wheelenv.world.passage import narrowest_passage
+
+    redraws = 0
+    for seed in range(60):
+        scen = load_scenario("city", np.random.default_rng(seed))
+        width, _ = narrowest_passage(scen.layout)
+        assert width >= scen.conf.city.min_passage_m
+        redraws += scen.redraws
+    assert redraws > 0  # the check does reject worlds (else it tests nothing)
+
+
+def test_narrowest_passage_sees_a_hole_beside_a_bin():
+    from wheelenv.world.passage import narrowest_passage
+
+    lay = layout_with(
+        obstacles=(ObstacleConf("bin", s_m=10.0, lateral_m=0.8),),
+        holes=(HoleConf(s_m=11.0, lateral_m=-0.6, length_m=0.5, width_m=0.5, depth_m=0.1),),
+    )
+    width, s = narrowest_passage(lay)
+    assert width == pytest.approx((0.8 - 0.3) - (-0.6 + 0.25), abs=1e-6)
+    assert 9.0 <= s <= 12.0
+
+
+def test_cooperative_manual_reaches_the_goal_in_city_worlds():
+    from train.evaluation.evaluate import EvalSpec, evaluate
+
+    spec = EvalSpec(controllers=("manual",), scenarios=("city",), episodes=24, seed=500, workers=1, n_boot=10)
+    _, results = evaluate(spec, progress=False)
+    reasons = [r["end_reason"] for r in results]
+    assert reasons.count("goal") >= 23, reasons
+    assert not any(r["falls"] or r["collisions"] for r in results)

@@ -16,6 +16,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "env": ("train.benchmarks.env", "SidewalkEnv steps/s vs bare physics, memory, 2-process scaling"),
     "curbs": ("train.benchmarks.curbs", "curb and drop-off detection on tilted-laser scans of pybullet worlds"),
     "slip": ("train.benchmarks.slip", "the pybullet chair's wheel slip in turns, by command pattern"),
+    "users": ("train.benchmarks.users", "the simulated user's perception and driving cost per 10 Hz tick"),
 }
 
 

@@ -298,3 +298,35 @@ def test_cooperative_manual_reaches_the_goal_in_city_worlds():
     reasons = [r["end_reason"] for r in results]
     assert reasons.count("goal") >= 23, reasons
     assert not any(r["falls"] or r["collisions"] for r in results)
+
+
+# -- why an episode ended -----------------------------------------------------------------------------
+def test_end_reason_and_what_held_the_chair():
+    from train.evaluation.metrics import EpisodeMeter, MetricConf
+    from wheelenv.env import end_reason
+
+    assert end_reason(True, False, False, False, False) == "goal"
+    assert end_reason(False, True, True, False, False) == "fall"
+    assert end_reason(False, False, True, False, False) == "collision"
+    assert end_reason(False, False, False, True, False) == "blocked"
+    assert end_reason(False, False, False, False, True) == "timeout"
+    assert end_reason(False, False, False, False, False) is None
+
+    def info(v, reason=None):
+        return {"x_m": 0.0, "y_m": 0.0, "lateral_m": 0.0, "v_m_s": v, "omega_rad_s": 0.0, "t_s": 1.0}, reason
+
+    def run(steps):
+        meter = EpisodeMeter(MetricConf(), ("drop", "drop"), 1.0)
+        meter.start(info(0.0)[0])
+        for v, stick, command, shield in steps:
+            meter.step(info(v)[0], stick, command, {"shield": shield})
+        last = dict(info(0.0)[0], goal_xy_m=(5.0, 0.0), reached_goal=False, fall=False, collision=False)
+        return meter.result(dict(last, end_reason="timeout"))
+
+    moving = (0.5, (0.5, 0.0), (0.5, 0.0), False)
+    assert run([moving, (0.0, (0.5, 0.0), (0.0, 0.0), True)])["held_by"] == "shield"
+    assert run([(0.0, (0.5, 0.0), (0.0, 0.0), False)])["held_by"] == "controller"
+    assert run([(0.0, (0.5, 0.0), (0.5, 0.0), False)])["held_by"] == "stuck"
+    assert run([(0.0, (0.5, 0.0), (0.0, 0.0), True), (0.0, (0.0, 0.0), (0.0, 0.0), False)])["held_by"] == "user"
+    assert run([moving])["held_by"] == "none"
+    assert run([moving])["end_reason"] == "timeout"

@@ -561,6 +561,7 @@ class SidewalkEnv(gym.Env):
             "cost": cost,
             "episode_seed": self.episode_seed,
             "scenario": self.scenario.name,
+            "world_redraws": self.scenario.redraws,
             "user": self.user_conf.name,
         }
         gps = self.frame.gps if self.frame is not None else None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -31,6 +32,7 @@ from wheelenv.users import (
     sample_user,
     user_params,
 )
+from wheelenv.users.driver import DriverConf
 from wheelenv.users.impairments import LaggyPilot, NoisyPilot, Tremor
 from wheelenv.users.intent import Polyline
 
@@ -115,7 +117,10 @@ def test_sample_goal_kinds_and_determinism():
 
 
 def open_loop(conf: UserConf, seed=0, n=3000, dt=DT, wobble=False):
-    """Sticks at a fixed pose on a straight path (intent: forward 0.9, turn 0) or a slowly turning one."""
+    """Sticks at a fixed pose on a straight path (intent: forward 0.9, turn 0) or a slowly turning one.
+
+    The pose never moves: the user's driver must not react to making no headway (it would back off)."""
+    conf = dataclasses.replace(conf, driver=DriverConf(stuck_s=1e6))
     user = SimulatedUser(conf, np.random.default_rng(seed), VMAX, WMAX)
     user.reset(STRAIGHT * 50, Goal((1000.0, 0.0)), 0.0)
     out, want = [], []
@@ -162,7 +167,8 @@ def test_drift_biases_the_steady_state_turn():
 
 
 def test_dropout_returns_neutral():
-    conf = UserConf("x", dropout=DropoutConf(rate_hz=0.2, duration_s=(1.0, 2.0)))
+    # the pose is held still: a driver who never reacts to making no headway (else it backs off)
+    conf = UserConf("x", dropout=DropoutConf(rate_hz=0.2, duration_s=(1.0, 2.0)), driver=DriverConf(stuck_s=1e6))
     user = SimulatedUser(conf, np.random.default_rng(1))
     user.reset(STRAIGHT * 50, Goal((1000.0, 0.0)), 0.0)
     flags, sticks = [], []

@@ -27,8 +27,10 @@ def checkpoint_path(episodes_out: str | Path) -> Path:
 
 
 def job_key(job) -> list:
-    """What identifies a job across runs (its position in the job list may change with --episodes)."""
-    return [job.controller, job.scenario, job.user, int(job.seed)]
+    """What identifies a job across runs (its position in the job list may change with --episodes); a user
+    from a --users file is known by its entry's name."""
+    user = job.user if isinstance(job.user, str) else job.user.name
+    return [job.controller, job.scenario, user, int(job.seed)]
 
 
 def load_done(episodes_out: str | Path, jobs: list) -> dict[int, dict]:

@@ -35,7 +35,7 @@ from classic.types import Command, Estimate, Frame, Joystick, LaserScan, Odometr
 from deploy.config import ChairConfig, ControllerChoice
 from deploy.limiter import CommandLimiter
 from deploy.log import LOG_VERSION, LogWriter, command_to_dict, frame_to_dict
-from deploy.safety import Decision, SafetyInputs, SafetySupervisor
+from deploy.safety import Decision, SafetyInputs, SafetySupervisor, final_command
 
 log = logging.getLogger(__name__)
 
@@ -309,10 +309,7 @@ class Runtime:
             log.exception("controller failed at t=%.2f s", now)
             self._event(now, "controller", "error", False, f"{type(exc).__name__}: {exc}")
             raw = Command.stop("controller_error")
-        if decision.reset_motion:
-            self.limiter.reset()
-        request = Command.stop(f"safety:{decision.state}") if decision.stop else raw
-        sent = self.limiter.step(request, decision.speed_cap_m_s, stop=decision.brake)
+        sent = final_command(decision, self.limiter, raw)
         if decision.state == "estop" and not self._estop_sent:
             d.drive.emergency_stop(now)
             self._estop_sent = True
@@ -487,10 +484,7 @@ def replay(contents, controller: str | None = None, policy: str | None = None) -
         except Exception:  # as the runtime: a failing controller means stop
             raw = Command.stop("controller_error")
         d = tick["decision"]
-        if d["reset_motion"]:
-            limiter.reset()
-        request = Command.stop(f"safety:{d['state']}") if d["stop"] else raw
-        sent = limiter.step(request, d["speed_cap_m_s"], stop=d["brake"])
+        sent = final_command(Decision(**{**d, "reasons": tuple(d["reasons"])}), limiter, raw)
         logged_raw, logged_sent = command_from_dict(tick["raw"]), command_from_dict(tick["sent"])
         dv = max(dv, abs(raw.v_m_s - logged_raw.v_m_s))
         dw = max(dw, abs(raw.omega_rad_s - logged_raw.omega_rad_s))

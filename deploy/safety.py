@@ -48,7 +48,7 @@ import numpy as np
 from classic.errors import ConfigError
 from classic.gps.geo import distance_m
 from classic.localization import LocalizerConf, gps_sigma_m
-from classic.types import Estimate, GpsFix, Joystick, Odometry
+from classic.types import Command, Estimate, GpsFix, Joystick, Odometry
 
 log = logging.getLogger(__name__)
 
@@ -397,3 +397,14 @@ class SafetySupervisor:
             log.info("safety: %s (%s)", d.state, "; ".join(d.reasons) or "ok")
         self.decision = d
         return d
+
+
+def final_command(decision: Decision, limiter, raw: Command) -> Command:
+    """What the motors get: the controller's ``raw`` command under ``decision``, through ``limiter``
+    (a :class:`deploy.limiter.CommandLimiter`): zero on a stop, braking at the emergency deceleration
+    on a stop request, capped in the degraded mode; the limiter restarts from rest after the motor
+    controller stopped the motors itself. The chair's runtime, its replay and the simulator all use it."""
+    if decision.reset_motion:
+        limiter.reset()
+    request = Command.stop(f"safety:{decision.state}") if decision.stop else raw
+    return limiter.step(request, decision.speed_cap_m_s, stop=decision.brake)

@@ -14,9 +14,10 @@ from gymnasium import spaces
 
 from classic.config import from_mapping
 from classic.errors import ConfigError
-from classic.types import Command, Frame, GpsFix, Joystick, Odometry, Pose2D
+from classic.types import Command, Estimate, Frame, GpsFix, Joystick, Odometry, Pose2D
 from wheelenv.chair import CASTOR_LINKS, WHEEL_LINKS, Chair
 from wheelenv.env_conf import EnvConf, apply_reset_options
+from wheelenv.last_line import LastLine
 from wheelenv.observation import AnchoredFrame, Observer, observation_space
 from wheelenv.render import HumanViewer, camera_image
 from wheelenv.reward import PathTracker, reward_terms
@@ -230,7 +231,9 @@ class SidewalkEnv(gym.Env):
         station = self._tracker.reset(pose.x_m, pose.y_m)
         self._goal_ref: Goal | None = None
         self._remaining_m = self._goal_distance(pose)
-        self.frame = self._sense(Odometry(0.0, 0.0, 0.0, c.physics.control_dt_s), pose, 0.0)
+        self.last_line = LastLine(c.last_line, scen.route.xy_m, scen.route.frame) if c.last_line.enabled else None
+        self._estimate: Estimate | None = None
+        self.frame = self._checked(self._sense(Odometry(0.0, 0.0, 0.0, c.physics.control_dt_s), pose, 0.0))
         info = self._info(pose, station, [], [], {}, 0.0, False)
         return self.observer.observe(self.frame), info
 
@@ -296,11 +299,19 @@ class SidewalkEnv(gym.Env):
         return self.step_command(self.action_to_command(action))
 
     def apply_command(self, command: Command) -> tuple[float, float]:
-        """Send ``command`` to the motors (once per control step); returns the executed (v, ω)."""
+        """Send ``command`` to the motors (once per control step), through the last line of defence
+        (``conf.last_line``: the supervisor's decision on the last frame, then the final limiter) when
+        it is on; returns the executed (v, ω)."""
         if self.frame is None:
             raise ConfigError("SidewalkEnv.reset() must be called before stepping")
-        self._executed = self.chair.command(command.v_m_s, command.omega_rad_s)
+        sent = self.last_line.limit(command) if self.last_line is not None else command
+        self._executed = self.chair.command(sent.v_m_s, sent.omega_rad_s)
         return self._executed
+
+    def _checked(self, frame: Frame) -> Frame:
+        """``frame`` as the controller may see it: the supervisor's decision taken on it (an
+        implausible fix withheld), as on the chair; unchanged with the last line off."""
+        return self.last_line.check(frame, self._estimate) if self.last_line is not None else frame
 
     def tick(self) -> Frame:
         """Advance one control period of physics and read every sensor: the next Frame (``env.frame``)."""
@@ -311,7 +322,7 @@ class SidewalkEnv(gym.Env):
         left, right = self.chair.wheel_angles_rad()
         odo = self.encoders.from_wheel_angles(t, left, right, c.physics.control_dt_s)
         pose = self._read_state()
-        self.frame = self._sense(odo, pose, self._true_v[0])
+        self.frame = self._checked(self._sense(odo, pose, self._true_v[0]))
         return self.frame
 
     def _read_state(self) -> Pose2D:
@@ -330,10 +341,12 @@ class SidewalkEnv(gym.Env):
         self._true_v = (v, float(wz))
         return Pose2D(float(pos[0]), float(pos[1]), math.atan2(hy, hx))
 
-    def step_command(self, command: Command):
-        """One env step with a command in SI units (for shared-control wrappers)."""
+    def step_command(self, command: Command, estimate: Estimate | None = None):
+        """One env step with a command in SI units (for shared-control wrappers); ``estimate``: the
+        controller's localiser estimate, whose position σ the supervisor checks (as on the chair)."""
         if self.frame is None:
             raise ConfigError("SidewalkEnv.reset() must be called before stepping")
+        self._estimate = estimate
         prev_exec = self._executed
         prev_intent, prev_stick = self._intent, self.frame.joystick
         self.apply_command(command)
@@ -532,7 +545,10 @@ class SidewalkEnv(gym.Env):
             "scenario": self.scenario.name,
             "user": self.user_conf.name,
         }
-        gps = self.frame.gps if self.frame is not None else None
+        info["last_line"] = self.last_line is not None
+        if self.last_line is not None:
+            info.update(self.last_line.info())
+        gps = self._fix  # the receiver's latest fix, withheld from the controller or not
         if self.gps.last_error_m is not None and gps is not None and gps.has_fix:
             info["gps_error_m"] = math.hypot(*self.gps.last_error_m)
         info.update(self.user.info())

@@ -14,6 +14,7 @@ from typing import Any, Literal
 from classic.config import from_mapping, to_mapping
 from classic.errors import ConfigError
 from wheelenv.chair import ChairConf
+from wheelenv.last_line import LastLineConf
 from wheelenv.render import RenderConf
 from wheelenv.reward import RewardConf
 from wheelenv.sensors.gps import gps_preset
@@ -58,6 +59,8 @@ class EnvConf:
     """Override the scenario's time limit."""
     fall_drop_m: float = 0.04
     max_tilt_rad: float = 0.35
+    last_line: LastLineConf = field(default_factory=LastLineConf)
+    """deploy's safety supervisor and final limiter between the controller and the motors (wheelenv.last_line)."""
 
     def __post_init__(self) -> None:
         if abs(self.chair.control_dt_s - self.physics.control_dt_s) > 1e-9:
@@ -71,6 +74,7 @@ class EnvConf:
             raise ConfigError("EnvConf stick full scales must be > 0")
         if self.start_lateral_m < 0.0 or self.start_heading_rad < 0.0:
             raise ConfigError("EnvConf start perturbations must be >= 0")
+        self.last_line.check_period(self.physics.control_dt_s)
 
 
 def apply_reset_options(conf: EnvConf, options: dict[str, Any] | None) -> EnvConf:

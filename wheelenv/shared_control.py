@@ -320,7 +320,7 @@ class SharedControlEnv(gym.Env):
         blend = core.last_blend
         user = core.user
         stick_on = core.frame.joystick is not None and not core.frame.joystick.is_neutral(core.conf.contract.deadband)
-        _, _, terminated, truncated, info = self.base.step_command(cmd)
+        _, _, terminated, truncated, info = self.base.step_command(cmd, core.ctl.estimate)
         cc = core.conf.contract
         ev, ew = info["command_v_m_s"], info["command_omega_rad_s"]
         dv, dw = (ev - user.v_m_s) / cc.v_full_m_s, (ew - user.omega_rad_s) / cc.omega_full_rad_s

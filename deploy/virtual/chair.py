@@ -80,14 +80,16 @@ class VirtualChair:
         faults: list[FaultConf] | tuple = (),
         stick_hold_s: float = 2.0,
     ):
-        from wheelenv.env import SidewalkEnv
+        from wheelenv.env import EnvConf, SidewalkEnv
+        from wheelenv.last_line import LastLineConf
 
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.scenario, self.user, self.seed, self.mode = scenario, user, int(seed), mode
         self.faults = list(faults)
         self.stick_hold_s = float(stick_hold_s)
-        self.env = SidewalkEnv(scenario, user)
+        # the physical chair: the runtime on the serial side is its supervisor and limiter
+        self.env = SidewalkEnv(scenario, user, conf=EnvConf(last_line=LastLineConf(enabled=False)))
         self.env.reset(seed=self.seed)
         self.period_s = self.env.conf.physics.control_dt_s
         self.links = {name: PtyLink(name, self.directory) for name in DEVICES}

@@ -42,6 +42,7 @@ class Job:
     user: str
     seed: int
     trace: bool = False
+    last_line: bool = True
 
 
 @dataclass
@@ -54,6 +55,8 @@ class EvalSpec:
     workers: int | None = None
     trace_episodes: int = 0
     """Episodes per (controller, scenario) whose trajectories are kept (for plots)."""
+    last_line: bool = True
+    """deploy's safety supervisor and final limiter in the loop (wheelenv.last_line); off only on request."""
     n_boot: int = 2000
     metric: MetricConf = field(default_factory=MetricConf)
 
@@ -178,7 +181,15 @@ def make_jobs(spec: EvalSpec) -> list[Job]:
         for scen in spec.scenarios:
             for i in range(spec.episodes):
                 jobs.append(
-                    Job(len(jobs), ctl, scen, spec.users[i % len(spec.users)], spec.seed + i, i < spec.trace_episodes)
+                    Job(
+                        len(jobs),
+                        ctl,
+                        scen,
+                        spec.users[i % len(spec.users)],
+                        spec.seed + i,
+                        i < spec.trace_episodes,
+                        spec.last_line,
+                    )
                 )
     return jobs
 
@@ -187,19 +198,22 @@ def make_jobs(spec: EvalSpec) -> list[Job]:
 _ENVS: dict = {}
 
 
-def _env(scenario: str, user: str):
-    from wheelenv.env import SidewalkEnv
+def _env(scenario: str, user: str, last_line: bool = True):
+    from wheelenv.env import EnvConf, SidewalkEnv
+    from wheelenv.last_line import LastLineConf
 
-    key = (scenario, user)
+    key = (scenario, user, last_line)
     if key not in _ENVS:
-        _ENVS[key] = SidewalkEnv(scenario, user)
+        _ENVS[key] = SidewalkEnv(scenario, user, conf=EnvConf(last_line=LastLineConf(enabled=last_line)))
     return _ENVS[key]
 
 
 def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
     """One episode of ``job``: its metrics (and its trajectory when ``job.trace``)."""
+    from wheelenv.last_line import controller_estimate
+
     metric = metric or MetricConf()
-    env = _env(job.scenario, job.user)
+    env = _env(job.scenario, job.user, job.last_line)
     policy = make_controller_policy(job.controller, env)
     _obs, info = env.reset(seed=job.seed)
     policy.reset(env.route, env.start_pose, env.t_s)
@@ -219,7 +233,7 @@ def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
             error = f"{type(exc).__name__}: {exc}"
             log.warning("%s on %s seed %d: %s", job.controller, job.scenario, job.seed, error)
             break
-        _obs, _r, terminated, truncated, info = env.step_command(cmd)
+        _obs, _r, terminated, truncated, info = env.step_command(cmd, controller_estimate(policy))
         meter.step(
             info, (frame.joystick.forward, frame.joystick.turn), (cmd.v_m_s, cmd.omega_rad_s), policy.step_info()
         )
@@ -250,6 +264,7 @@ def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
             "user": env.user_conf.name,
             "seed": job.seed,
             "index": job.index,
+            "last_line": job.last_line,
             "start_xy_m": (env.start_pose.x_m, env.start_pose.y_m),
             "return_to_start_m": float(np.hypot(info["x_m"] - env.start_pose.x_m, info["y_m"] - env.start_pose.y_m)),
         }
@@ -284,11 +299,13 @@ def _settle(env, policy, info: dict, metric: MetricConf) -> tuple[float, float, 
     error (§3.8.3-3.8.4: back at the start within 60 / 50 cm) is where the chair stops, so the harness
     runs on (at most ``SETTLE_S``) after the end. Nothing else is counted from this phase.
     """
+    from wheelenv.last_line import controller_estimate
+
     gx, gy = info["goal_xy_m"]
     ex, ey = (float(v) for v in env.route.xy_m[-1])
     still, last = 0, info
     for _ in range(round(SETTLE_S / metric.dt_s)):
-        last = env.step_command(policy.step(env.frame))[-1]
+        last = env.step_command(policy.step(env.frame), controller_estimate(policy))[-1]
         if last["fall"] or last["collision"]:
             event = "fall" if last["fall"] else "collision"
             return (
@@ -337,6 +354,7 @@ def summarise(spec: EvalSpec, results: list[dict]) -> dict:
         "seed": spec.seed,
         "scenarios": list(spec.scenarios),
         "users": list(spec.users),
+        "last_line": spec.last_line,
         "controllers": {},
         "by_scenario": {},
     }
@@ -372,6 +390,8 @@ EPISODE_KEYS = (
     "overridden",
     "interventions",
     "intervention_spells",
+    "jerk_rms_m_s3",
+    "last_line",
     "error",
 )
 """The fields of :func:`write_episodes`' records (``time_s``: when the episode ended, s)."""

@@ -24,6 +24,8 @@ from scipy.stats import binomtest
 from classic.errors import ConfigError
 from train.evaluation.metrics import aggregate
 
+NO_LAST_LINE = "-nolastline"
+"""Suffix of a controller's name in records run without the last line of defence (``last_line: false``)."""
 REQUIRED_KEYS = ("controller", "scenario", "user", "seed", "falls", "collisions", "success")
 
 
@@ -90,6 +92,8 @@ def load_episodes(paths: list[str | Path]) -> list[dict]:
                 raise ConfigError(f"{where}: not JSON ({exc.msg})") from exc
             if not isinstance(record, dict) or any(k not in record for k in REQUIRED_KEYS):
                 raise ConfigError(f"{where}: an episode record needs {', '.join(REQUIRED_KEYS)}")
+            if record.get("last_line") is False:  # wheelnav evaluate --no-last-line
+                record["controller"] = f"{record['controller']}{NO_LAST_LINE}"
             key = (record["controller"], *episode_key(record))
             if key in seen:
                 raise ConfigError(f"{where}: episode {key} already read from {seen[key]}")

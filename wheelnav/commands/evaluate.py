@@ -48,6 +48,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="also write one JSON line per episode (seed, success, the events that ended it, ...)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    parser.add_argument(
+        "--no-last-line",
+        action="store_true",
+        help="leave out the chair's safety supervisor and final limiter (wheelenv.last_line; on by default): "
+        "the records say last_line false and compare names the controllers NAME-nolastline",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         workers=args.workers,
         trace_episodes=args.trace if args.plots else 0,
+        last_line=not args.no_last_line,
     )
     t0 = time.perf_counter()
     report, results = evaluate(spec, progress=not args.no_progress)

@@ -94,6 +94,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--max-steps", type=int, default=None, metavar="N", help="stop after N control steps")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument(
+        "--no-last-line",
+        action="store_true",
+        help="leave out the chair's safety supervisor and final limiter (wheelenv.last_line; on by default)",
+    )
 
 
 class _Recorder:
@@ -124,6 +129,7 @@ class _Recorder:
 def run_episode(args: argparse.Namespace) -> dict:
     """Run one episode as the arguments say; returns the summary dict."""
     from wheelenv.env import EnvConf, SidewalkEnv
+    from wheelenv.last_line import LastLineConf, controller_estimate
     from wheelenv.render import RenderConf
 
     if args.frame_every < 1:
@@ -133,7 +139,7 @@ def run_episode(args: argparse.Namespace) -> dict:
         if path and Path(path).suffix.lower() != suffix:
             raise ConfigError(f"{path}: expected a {suffix} file name")
     render_mode = "human" if args.show and not record else ("rgb_array" if record else None)
-    conf = EnvConf(render=RenderConf(camera=args.camera))
+    conf = EnvConf(render=RenderConf(camera=args.camera), last_line=LastLineConf(enabled=not args.no_last_line))
     env = SidewalkEnv(args.scenario, args.user, render_mode=render_mode, conf=conf)
     recorder = None
     try:
@@ -148,7 +154,9 @@ def run_episode(args: argparse.Namespace) -> dict:
         last = start
         terminated = truncated = False
         while not (terminated or truncated):
-            _obs, reward, terminated, truncated, info = env.step_command(controller.command(env.frame))
+            _obs, reward, terminated, truncated, info = env.step_command(
+                controller.command(env.frame), controller_estimate(controller)
+            )
             steps += 1
             ret += reward
             cost += info["cost"]
@@ -177,6 +185,7 @@ def run_episode(args: argparse.Namespace) -> dict:
             "user": env.user_conf.name,
             "controller": args.controller,
             "seed": args.seed,
+            "last_line": not args.no_last_line,
             "steps": steps,
             "time_s": round(env.t_s, 3),
             "distance_m": round(distance, 3),

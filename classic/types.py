@@ -79,7 +79,12 @@ class LaserScan:
     """One sweep of the tilted 2D laser (App. C): SICK convention, beam 0 at the right, 90° ahead.
 
     ``angles_rad[i]`` is measured counter-clockwise from the chair's right (-y) axis, so 0 is right,
-    pi/2 straight ahead and pi left. ``ranges_m[i]`` is ``max_range_m`` (or more) for no return.
+    pi/2 straight ahead and pi left. ``ranges_m[i]`` is ``max_range_m`` (or more, +inf) for no return:
+    nothing within range along the beam, which the curb detector reads as the thesis does (a deep drop
+    where ground was expected). ``ranges_m[i]`` is NaN for an *invalid* beam (dazzle, a scanner error
+    code, a zero range): unknown, never free and never ground; runs of them where ground was expected
+    are hazards, and a scan whose ROI is mostly unknown stops the chair
+    (:class:`classic.perception.conf.CurbConf` ``max_unknown_roi_fraction``).
     """
 
     t_s: float

@@ -5,7 +5,8 @@ les plus proches"; the thesis' diagram has no emergency stop, the project adds i
 
 1. ``estop`` — the emergency-stop input: stop, whatever else is true.
    (``no_laser`` has the same rank in the controller: without a fresh scan there is no curb or
-   obstacle detection, so the chair stops.)
+   obstacle detection, so the chair stops; so does a scan whose ROI is mostly unknown, more than
+   ``CurbConf.max_unknown_roi_fraction`` of its beams invalid (NaN: dazzle, error codes).)
 2. ``obstacle`` — a near obstacle in the chair's corridor (§C.4.4: closer than the laser's ground
    contact line): a direct reactive command, "non discutable" (§C.4.5). The speed is capped so the
    chair can still stop ``stop_distance_m`` from it (the obstacle is at least that far from the axle
@@ -256,6 +257,9 @@ def arbitrate(
         return Decision(Command.stop("estop"), "estop", ("emergency stop input",))
     if not laser_ok:
         return Decision(Command.stop("no_laser"), "no_laser", ("no fresh laser scan: no curb detection",))
+    if obs is not None and obs.unknown_roi_beams > curb_conf.max_unknown_roi_fraction * obs.roi_beams:
+        why = f"{obs.unknown_roi_beams} of {obs.roi_beams} ROI laser beams unknown (invalid): no curb detection"
+        return Decision(Command.stop("no_laser"), "no_laser", (why,))
     hazards = (*hazards_of(obs), *extra_hazards)
     d = _reflexes(mode, joystick, nav, obs, conf, curb_conf, geom, hazards)
     if not conf.swept_guard:

@@ -52,7 +52,11 @@ class CurbConf:
     """A run is an obstacle, not an edge, if sidewalk-level ground resumes within this lateral distance."""
     resume_beams: int = 3
     noreturn_min_beams: int = 2
-    """No-return beams where ground was expected form a negative obstacle only in runs this long."""
+    """No-return beams where ground was expected form a negative obstacle only in runs this long; the
+    same holds for unknown (NaN) beams, which are never ground (classic.types.LaserScan)."""
+    max_unknown_roi_fraction: float = 0.5
+    """More than this fraction of the ROI's beams unknown (NaN: dazzle, error codes) and the scan says
+    nothing about the curbs ahead: the arbiter stops the chair (``no_laser``), as for a stale scan."""
     corridor_margin_m: float = 0.10
     """Obstacles within the chair's half-width plus this count for the nearest distance ahead."""
     margin_min_m: float = 0.05
@@ -87,3 +91,5 @@ class CurbConf:
             raise ValueError("need sunk_threshold_m > 0")
         if self.step_window < 2:
             raise ValueError("need step_window >= 2")
+        if not 0.0 <= self.max_unknown_roi_fraction <= 1.0:
+            raise ValueError(f"max_unknown_roi_fraction {self.max_unknown_roi_fraction} must be in [0, 1]")

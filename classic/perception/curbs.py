@@ -73,6 +73,9 @@ class Obstacle:
     lateral_max_m: float
     edge: bool
     """True if ground does not resume beyond it: a sidewalk edge rather than a hole or pole."""
+    unknown: bool = False
+    """Every beam of the run is invalid (NaN): an unknown region, a hazard but not a measured drop (an
+    unknown run that ground does not follow bounds the curb estimates, as a wall, and is no Den1/Den2)."""
     drop_side: int = 0
     """Body-y side of an edge's lower level: -1 the walk outward to the right found it (the drop lies
     right of ``lateral_max_m``), +1 the left walk (left of ``lateral_min_m``), 0 both or neither (a drop
@@ -114,6 +117,9 @@ class CurbObservation:
     """Per-beam height above the fitted ground (NaN for no return)."""
     bounds_m: tuple[float, float] = (math.inf, math.inf)
     """Known-clear lateral extent (right, left), positive magnitudes: no edge estimate lies beyond."""
+    unknown_roi_beams: int = 0
+    """ROI beams whose range is invalid (NaN, classic.types.LaserScan): unknown, never ground."""
+    roi_beams: int = 0
 
 
 def _drop_side(o: Obstacle, right: set, left: set) -> int:
@@ -191,6 +197,7 @@ class CurbDetector:
             raise CurbError("laser scan has negative ranges")
         max_r = min(scan.max_range_m, geom.max_range_m)
         valid = np.isfinite(r) & (r < max_r * (1.0 - 1e-6)) & (r > 0.0)
+        unknown = np.isnan(r)  # invalid beams: never ground; in runs where ground was expected, hazards
         rv = np.where(valid, r, 0.0)
         u, v = rv * cosb0, rv * sinb0
         g = fit_ground(u, v, valid, roi, geom, conf)
@@ -226,9 +233,9 @@ class CurbDetector:
         hit = dirs * np.where(valid, r, land_t)[:, None] + self._mount
         neg = cls == -1
         haz = np.where((neg & ~(stepped & (r < land_t)))[:, None], land, hit)
-        obstacles = self._obstacles(cls, eff, r, expected, valid, haz)
-        right = self._side(np.arange(i90, -1, -1), cls, eff, haz, land, hit, valid, obstacles)
-        left = self._side(np.arange(i90, len(ang)), cls, eff, haz, land, hit, valid, obstacles)
+        obstacles = self._obstacles(cls, eff, r, expected, valid, haz, unknown)
+        right = self._side(np.arange(i90, -1, -1), cls, eff, haz, land, hit, valid, obstacles, unknown)
+        left = self._side(np.arange(i90, len(ang)), cls, eff, haz, land, hit, valid, obstacles, unknown)
         edges = right[2] | left[2]
         obstacles = [
             dataclasses.replace(o, edge=True, drop_side=_drop_side(o, right[2], left[2]))
@@ -256,9 +263,11 @@ class CurbDetector:
             ground=g,
             heights_m=heights,
             bounds_m=bounds,
+            unknown_roi_beams=int(np.count_nonzero(unknown & roi)),
+            roi_beams=int(np.count_nonzero(roi)),
         )
 
-    def _obstacles(self, cls, heights, r, expected, valid, haz) -> list[Obstacle]:
+    def _obstacles(self, cls, heights, r, expected, valid, haz, unknown) -> list[Obstacle]:
         out = []
         for sign, kind in ((-1, "negative"), (1, "positive")):
             for a, b in _runs(cls == sign):
@@ -282,15 +291,17 @@ class CurbDetector:
                         float(ay.min()),
                         float(ay.max()),
                         False,
+                        unknown=bool(unknown[idx].all()),
                     )
                 )
         return sorted(out, key=lambda o: o.first_beam)
 
-    def _side(self, order, cls, heights, haz, land, hit, valid, obstacles):
+    def _side(self, order, cls, heights, haz, land, hit, valid, obstacles, unknown):
         """Walk outward from 90°: (edge (beam, |y|, kind, depth) or None, last ground |y|, edge runs).
 
         Each run of off-level beams (``order`` positions k..m-1) is an edge unless sidewalk-level ground
-        resumes beyond it within ``edge_resume_m``; the first edge ends the walk."""
+        resumes beyond it within ``edge_resume_m``; the first edge ends the walk. Its kind: ``drop``,
+        ``wall``, or ``unknown`` for a run of invalid beams only (it bounds the estimate, as a wall)."""
         conf = self.conf
         c = cls[order]
         ay_land = np.abs(land[order, 1])
@@ -318,8 +329,9 @@ class CurbDetector:
             hv = heights[order[k:m]]
             hv = hv[np.isfinite(hv)]
             depth = -_median(hv) if c[k] == -1 and len(hv) else None
+            kind = "unknown" if unknown[order[k:m]].all() else "drop" if c[k] == -1 else "wall"
             return (
-                (int(order[k]), y, "drop" if c[k] == -1 else "wall", depth),
+                (int(order[k]), y, kind, depth),
                 (float(ay_land[kg]) if kg >= 0 else 0.0),
                 runs,
             )

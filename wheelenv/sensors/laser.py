@@ -22,6 +22,13 @@ gives the α that keeps R = 1.8 m (α = asin(h / R)).
 Sensor model: range noise N(0, σ) (SICK LMS 2xx statistical error, 1σ ≈ 5 mm), output quantised to
 the resolution (1 mm in mm mode, max range 8 m; the cm mode reaches ~30-80 m at 1 cm), beams without a
 return (or dropped, with probability ``dropout_prob``) read ``max_range_m``.
+
+Invalid-beam fault (off by default): a real LMS 2xx reports dazzle and measurement errors as error
+codes (>= 8183 in mm mode), which its driver turns into NaN, *unknown* (:class:`classic.types.LaserScan`).
+``invalid_beam_prob`` makes single beams NaN independently; ``dazzle_prob`` is the per-scan chance of
+a run of ``dazzle_beams`` consecutive NaN beams (the sun or a reflector in the scanner's eye),
+centred at a beam drawn uniformly in ``dazzle_centre_deg``. The fault's draws come after the noise
+and dropout draws of the same seeded stream, only when it is on: with it off the scans are unchanged.
 """
 
 from __future__ import annotations
@@ -72,6 +79,14 @@ class LaserConf:
     """Per-beam probability of no return (reads max range)."""
     ray_start_m: float = 0.05
     """Rays start this far out from the mount, so they begin outside the chair's own links."""
+    invalid_beam_prob: float = 0.0
+    """Per-beam probability of an invalid reading (NaN: an error code), independently per beam."""
+    dazzle_prob: float = 0.0
+    """Per-scan probability of a dazzle: a run of NaN beams."""
+    dazzle_beams: tuple[int, int] = (5, 30)
+    """Length of a dazzle run in beams, drawn uniformly in [lo, hi]."""
+    dazzle_centre_deg: tuple[float, float] = (60.0, 120.0)
+    """Beam angle range (SICK convention, 90 = ahead) the run's centre is drawn in."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.tilt_rad < math.pi / 2:
@@ -82,8 +97,14 @@ class LaserConf:
             raise ValueError("need resolution_deg > 0 and fov_deg in (0, 360]")
         if self.range_noise_std_m < 0.0 or self.range_resolution_m < 0.0:
             raise ValueError("range noise and resolution must be >= 0")
-        if not 0.0 <= self.dropout_prob <= 1.0:
-            raise ValueError(f"dropout_prob {self.dropout_prob} must be in [0, 1]")
+        for name in ("dropout_prob", "invalid_beam_prob", "dazzle_prob"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} {getattr(self, name)} must be in [0, 1]")
+        lo, hi = self.dazzle_beams
+        if not 1 <= lo <= hi:
+            raise ValueError(f"dazzle_beams {self.dazzle_beams} must be 1 <= lo <= hi")
+        if not self.dazzle_centre_deg[0] <= self.dazzle_centre_deg[1]:
+            raise ValueError(f"dazzle_centre_deg {self.dazzle_centre_deg} must be (lo, hi) with lo <= hi")
 
     @property
     def num_beams(self) -> int:
@@ -258,7 +279,20 @@ class TiltedLaser:
         if conf.dropout_prob > 0.0:
             lost |= u < conf.dropout_prob
         np.putmask(meas, lost, conf.max_range_m)
+        if conf.invalid_beam_prob > 0.0 or conf.dazzle_prob > 0.0:
+            self._invalidate(meas)
         return LaserScan(t_s=t_s, angles_rad=self.angles_rad, ranges_m=meas, max_range_m=conf.max_range_m)
+
+    def _invalidate(self, meas: np.ndarray) -> None:
+        """The invalid-beam fault (module doc): NaN in place, from the seeded stream."""
+        conf, n = self.conf, self._n
+        if conf.invalid_beam_prob > 0.0:
+            meas[self.rng.random(n) < conf.invalid_beam_prob] = np.nan
+        if conf.dazzle_prob > 0.0 and self.rng.random() < conf.dazzle_prob:
+            length = int(self.rng.integers(conf.dazzle_beams[0], conf.dazzle_beams[1] + 1))
+            centre = math.radians(float(self.rng.uniform(*conf.dazzle_centre_deg)))
+            k = int(np.argmin(np.abs(self.angles_rad - centre)))
+            meas[max(0, k - length // 2) : min(n, k - length // 2 + length)] = np.nan
 
 
 _BODY = itemgetter(0)

@@ -100,7 +100,7 @@ def test_tiny_run_same_numbers_with_one_and_two_workers_and_json_keys(capsys, tm
             if isinstance(value, float) and isinstance(other, float):
                 assert value == other, key  # bit for bit: same episodes whatever the worker count
             elif value is not None and not (isinstance(other, float) and math.isnan(other)):
-                assert value == (list(other) if isinstance(other, tuple) else other), key
+                assert value == json_safe(list(other) if isinstance(other, tuple) else other), key  # NaN: null
     # the same seeds for both controllers, distinct seeds across episodes
     assert [r["seed"] for r in results] == [5, 6, 5, 6]
     assert {r["user"] for r in results} == {"tremor"}

@@ -180,6 +180,7 @@ def test_tiny_training_run_checkpoints_provenance_validation_and_resume(tmp_path
     assert load_yaml(TrainConf, out / "config.yaml") == conf  # the exact config, reloadable
     v = yaml.safe_load((out / "versions.yaml").read_text())
     assert {"python", "torch", "stable_baselines3", "gymnasium", "pybullet", "git_commit"} <= set(v)
+    assert v["last_line"] is True  # the chair's supervisor and limiter in the loop by default
     assert (out / "final_model.zip").is_file() and (out / "best_model.zip").is_file()
     assert latest_checkpoint(out).name == "residual_128_steps.zip"
     rows = (out / "validation.csv").read_text().splitlines()

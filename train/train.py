@@ -14,7 +14,8 @@ preset, and the chair's mass, wheel torque and frictions. The safety cost (``inf
 reward through a Lagrange multiplier adapted to a per-episode cost budget (:mod:`train.callbacks`).
 
 ``out_dir`` gets (as rl-baselines3-zoo): ``config.yaml`` (the exact TrainConf), ``versions.yaml``
-(python and package versions, git commit, command line), ``train.log``-able stdout, ``progress.csv``
+(python and package versions, git commit, command line, ``last_line``: whether the chair's
+supervisor and limiter were in the loop, wheelenv.last_line), ``train.log``-able stdout, ``progress.csv``
 (SB3 logger; TensorBoard too when it is installed), ``checkpoints/``, ``best_model.zip`` (validation),
 ``final_model.zip`` and ``validation.csv``.
 """
@@ -339,8 +340,13 @@ def save_provenance(conf: TrainConf, out_dir: Path) -> None:
     import yaml
 
     out_dir.mkdir(parents=True, exist_ok=True)
+    from wheelenv.shared_control import SharedControlConf
+
     (out_dir / "config.yaml").write_text(yaml.safe_dump(to_mapping(conf), sort_keys=False))
-    (out_dir / "versions.yaml").write_text(yaml.safe_dump(versions(), sort_keys=False))
+    provenance = versions()
+    # whether the chair's last line of defence (wheelenv.last_line) was in the training loop
+    provenance["last_line"] = from_mapping(SharedControlConf, conf.env, where="train config env").env.last_line.enabled
+    (out_dir / "versions.yaml").write_text(yaml.safe_dump(provenance, sort_keys=False))
 
 
 def zero_init_action_net(model) -> None:

@@ -27,15 +27,15 @@ LEAD_S = 3.0
 
 @pytest.fixture(scope="module")
 def conf():
-    # shield off, the bare classical switch, hazard-dense blocks: the base collides within seconds on
-    # seeds 20000-20001 (measured 2026-12-24: ticks 129 and 80)
+    # shield off, the bare classical switch, hazard-dense blocks: the base falls or collides on some of
+    # seeds 20000-20003 (which ones depends on the simulated users; the test needs at least one)
     base = load_conf()
     return dataclasses.replace(
         base,
         shield=False,
         residual_base="classical",
         randomisation=dataclasses.replace(base.randomisation, scenarios={"city-dense": 1.0}),
-        failure_starts=FailureStartConf(share=1.0, lead_s=LEAD_S, episodes=2, seed=20_000),
+        failure_starts=FailureStartConf(share=1.0, lead_s=LEAD_S, episodes=4, seed=20_000),
     )
 
 
@@ -45,7 +45,8 @@ def starts(conf):
 
 
 def test_collect_keeps_each_episodes_first_event_and_the_tick_before_it(starts):
-    assert [s.seed for s in starts] == [20_000, 20_001]
+    seeds = [s.seed for s in starts]
+    assert seeds and seeds == sorted(set(seeds)) and set(seeds) <= set(range(20_000, 20_004))  # one per episode
     for s in starts:
         assert s.event in ("fall", "collision") and s.scenario == "city-dense"
         assert s.start_tick == max(s.event_tick - round(LEAD_S / 0.1), 0)
@@ -106,19 +107,31 @@ def test_a_tiny_training_run_starts_from_the_set(conf, starts, tmp_path):
     assert resolved.failure_starts.path == str(path)  # an existing set is checked and used, not collected again
     run = dataclasses.replace(
         conf,
-        total_steps=128,
+        total_steps=384,
         n_envs=1,
         progress_bar=False,
-        checkpoint_every_steps=128,
+        checkpoint_every_steps=384,
         failure_starts=dataclasses.replace(conf.failure_starts, path=str(path)),
         ppo=dataclasses.replace(conf.ppo, n_steps=64, batch_size=32, n_epochs=1, critic_warmup_steps=0),
         validation=dataclasses.replace(conf.validation, every_steps=0),
     )
+    # a training worker's env starts its episodes from the set: its base, left alone, meets the event at its tick
+    from train.train import make_env
+
+    env = make_env(run, 0)()
+    try:
+        _, info = env.reset()  # an unseeded reset (a seeded one is a plain episode of that seed)
+        assert info["failure_start"]
+        for _ in range(round(LEAD_S / 0.1)):
+            *_, terminated, _truncated, info = env.step(ZERO_DELTA)
+        assert terminated and (info["fall"] or info["collision"])
+    finally:
+        env.close()
     out = tmp_path / "run"
     s = train(run, out, vec="dummy")
-    assert s["steps"] == 128
-    # the episodes that ended were the collisions the starts lead into (share 1): each cost counted once
-    monitor = (out / "monitor.monitor.csv").read_text().splitlines()[2:]
-    assert monitor, "no episode ended in 128 steps from 3 s before a collision"
-    assert all(float(row.split(",")[3]) > 0 for row in monitor)  # episode_cost: the collision's
-    assert json.loads((out / "summary.json").read_text())["steps"] == 128
+    assert s["steps"] == 384
+    # an untrained actor's sampled residuals may steer clear of the event, so an episode need not end; one that
+    # ended has the replayed ticks' cost taken out: never below zero
+    for row in (out / "monitor.monitor.csv").read_text().splitlines()[2:]:
+        assert float(row.split(",")[3]) >= 0
+    assert json.loads((out / "summary.json").read_text())["steps"] == 384

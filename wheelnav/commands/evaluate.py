@@ -56,6 +56,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_backend_arguments(parser, "--workers processes", "--workers")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    parser.add_argument(
+        "--no-last-line",
+        action="store_true",
+        help="leave out the chair's safety supervisor and final limiter (wheelenv.last_line; on by default): "
+        "the records say last_line false and compare names the controllers NAME-nolastline",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -78,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         workers=args.workers,
         trace_episodes=args.trace if args.plots else 0,
+        last_line=not args.no_last_line,
     )
     check_backend_arguments(args)
     t0 = time.perf_counter()

@@ -101,6 +101,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--max-steps", type=int, default=None, metavar="N", help="stop after N control steps")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument(
+        "--no-last-line",
+        action="store_true",
+        help="leave out the chair's safety supervisor and final limiter (wheelenv.last_line; on by default)",
+    )
 
 
 class _Recorder:
@@ -131,6 +136,7 @@ class _Recorder:
 def run_episode(args: argparse.Namespace) -> dict:
     """Run one episode as the arguments say; returns the summary dict."""
     from wheelenv.env import EnvConf, SidewalkEnv
+    from wheelenv.last_line import LastLineConf, controller_estimate
     from wheelenv.render import RenderConf
 
     if args.frame_every < 1:
@@ -141,7 +147,10 @@ def run_episode(args: argparse.Namespace) -> dict:
             raise ConfigError(f"{path}: expected a {suffix} file name")
     use_map = args.camera == "map"
     render_mode = "human" if args.show and not record else ("rgb_array" if record and not use_map else None)
-    conf = EnvConf(render=RenderConf(camera="top" if use_map else args.camera))
+    conf = EnvConf(
+        render=RenderConf(camera="top" if use_map else args.camera),
+        last_line=LastLineConf(enabled=not args.no_last_line),
+    )
     user = args.user
     if user is not None and user.lower().endswith((".yaml", ".yml")):
         from wheelenv.users import users_from_file
@@ -172,7 +181,7 @@ def run_episode(args: argparse.Namespace) -> dict:
             cmd = controller.command(frame)
             if view is not None and steps % args.frame_every == 0:
                 recorder.add(view.frame(env.chair.pose(), frame, cmd, trail, caption))
-            _obs, reward, terminated, truncated, info = env.step_command(cmd)
+            _obs, reward, terminated, truncated, info = env.step_command(cmd, controller_estimate(controller))
             steps += 1
             ret += reward
             cost += info["cost"]
@@ -202,6 +211,7 @@ def run_episode(args: argparse.Namespace) -> dict:
             "user": env.user_conf.name,
             "controller": args.controller,
             "seed": args.seed,
+            "last_line": not args.no_last_line,
             "steps": steps,
             "time_s": round(env.t_s, 3),
             "distance_m": round(distance, 3),

@@ -45,6 +45,36 @@ def from_mapping(cls: type[T], data: typing.Mapping[str, Any] | None, where: str
         raise ConfigError(f"{where or cls.__name__}: {exc}") from exc
 
 
+def with_overrides(conf: T, data: typing.Mapping[str, Any] | None, where: str = "") -> T:
+    """A copy of the frozen dataclass ``conf`` with the fields ``data`` gives replaced: a nested dataclass
+    given as a mapping is overridden field by field (``{"nav": {"point_radius_m": 1.5}}`` keeps the rest
+    of ``conf.nav``). Unknown keys and bad values raise :class:`ConfigError` as :func:`from_mapping` does."""
+    cls = type(conf)
+    where = where or cls.__name__
+    if not data:
+        return conf
+    if not isinstance(data, typing.Mapping):
+        raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(data) - fields)
+    if unknown:
+        raise ConfigError(
+            f"{where}: unknown key(s) {', '.join(map(str, unknown))}; valid keys: {', '.join(sorted(fields))}"
+        )
+    changes = {}
+    for name, value in data.items():
+        current = getattr(conf, name)
+        if dataclasses.is_dataclass(current) and isinstance(value, typing.Mapping):
+            changes[name] = with_overrides(current, value, f"{where}.{name}")
+        else:
+            changes[name] = _convert(hints[name], value, f"{where}.{name}")
+    try:
+        return dataclasses.replace(conf, **changes)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from exc
+
+
 def _convert(hint: Any, value: Any, where: str) -> Any:
     origin = typing.get_origin(hint)
     args = typing.get_args(hint)

@@ -24,6 +24,9 @@ class Policy(abc.ABC):
     """A shared-control policy: ``reset(route, start, t_s)`` then ``step(frame) -> Command``."""
 
     name: str = "policy"
+    hands_off: bool = False
+    """True for a mode the user starts and then lets go of (``autonomous``, §3.8.3): the harness gives it a
+    released stick after the start (train.evaluation.evaluate)."""
 
     @abc.abstractmethod
     def reset(self, route: Route, start: Pose2D, t_s: float = 0.0) -> None:
@@ -35,7 +38,8 @@ class Policy(abc.ABC):
 
     def step_info(self) -> dict[str, Any]:
         """What the last :meth:`step` did, for metrics: ``alpha`` (authority given to the autonomy,
-        0..1), ``shield`` (True when a safety reflex changed the command), ``active`` (deciding layer)."""
+        0..1), ``shield`` (True when a safety reflex changed the command), ``active`` (deciding layer),
+        ``drives`` (what produced the executed command: ``navigator``, ``wall``, a reflex ...)."""
         return {}
 
 

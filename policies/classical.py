@@ -34,6 +34,7 @@ class ClassicalPolicy(Policy):
         conf = conf or ControllerConf()
         self.conf = dataclasses.replace(conf, mode=mode)
         self.name = "classical" if mode == "semi_autonomous" else mode
+        self.hands_off = mode == "autonomous"
         self.ctl = ClassicalController(self.conf)
         self._info: dict[str, Any] = {}
 
@@ -51,7 +52,9 @@ class ClassicalPolicy(Policy):
         else:
             j = frame.joystick
             alpha = 0.0 if j is not None and not j.is_neutral(self.conf.arbiter.deadband) else 1.0
-        self._info = {"alpha": alpha, "shield": active in REFLEXES, "active": active}
+        # the arbiter names the priority; under "navigator" the autonomy's own source (navigator / wall)
+        drives = self.ctl.autonomy_command.source if active == "navigator" else active
+        self._info = {"alpha": alpha, "shield": active in REFLEXES, "active": active, "drives": drives}
         return cmd
 
     def step_info(self) -> dict[str, Any]:

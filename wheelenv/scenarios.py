@@ -4,7 +4,9 @@ A scenario config (``wheelenv/scenarios/NAME.yaml``, loaded through ``classic.co
 into a frozen :class:`ScenarioConf`) names the route source (a bundled GPX, any GPX path, a straight
 line or the ``city`` generator), the §2.17 transposition of the route onto the sidewalk (side, offset),
 the world (sidewalk cross-section, obstacles, holes, crossings, GPS shadowing; walls are ``wall``
-edges), the GPS error preset, the default user and the time limit.
+edges), the GPS error preset, the default user, the time limit and the classical stack's settings for
+that test (``controller:``, overrides of :class:`classic.controller_conf.ControllerConf`: the thesis'
+R = 1.5 m on the line, §3.8.4; wall following on the wall, §C.4.7).
 
 ``load_scenario(name_or_path, rng)`` returns a concrete :class:`Scenario`: the route, the world path
 (sidewalk centreline, ENU metres about the route's datum), the user's path and the world conf. The
@@ -23,11 +25,12 @@ import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
-from classic.config import from_mapping, load_yaml
+from classic.config import from_mapping, load_yaml, with_overrides
+from classic.controller_conf import ControllerConf
 from classic.errors import ConfigError, WheelnavError
 from classic.navigation.route import Route, load_gpx
 from wheelenv.world.conf import (
@@ -145,14 +148,25 @@ class ScenarioConf:
     """Arc length of the start (the drive axle) along the user's path."""
     end_margin_m: float = 1.2
     """The user's path stops this far before the end of the sidewalk (room for the chair's front)."""
+    controller: dict[str, Any] = field(default_factory=dict)
+    """Overrides of the classical stack's :class:`ControllerConf` on this scenario (nested confs field by
+    field, e.g. ``{nav: {point_radius_m: 1.5}, wall_follow: true}``); every controller built on the
+    stack takes them (:func:`controller_settings`)."""
 
     def __post_init__(self) -> None:
+        if "mode" in (self.controller or {}):
+            raise ConfigError("ScenarioConf.controller: the mode is the controller's (--controllers), not a setting")
+        self.controller_settings(ControllerConf())  # validates the keys and values now
         if self.side != "center" and not self.offset_m > 0.0:
             raise ConfigError(f"ScenarioConf.offset_m must be > 0 for side {self.side}")
         if self.time_limit_s is not None and not self.time_limit_s > 0.0:
             raise ConfigError(f"ScenarioConf.time_limit_s must be > 0, got {self.time_limit_s}")
         if self.start_s_m < 0.0 or self.end_margin_m < 0.0:
             raise ConfigError("ScenarioConf.start_s_m and end_margin_m must be >= 0")
+
+    def controller_settings(self, base: ControllerConf) -> ControllerConf:
+        """``base`` with this scenario's ``controller`` overrides."""
+        return with_overrides(base, self.controller, f"scenario {self.name}: controller")
 
 
 @dataclass(frozen=True, eq=False)

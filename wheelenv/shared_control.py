@@ -88,10 +88,11 @@ def _proximity(weight: float, within_m: float, distance) -> float:
 def controller_conf_for(env: SidewalkEnv, base: ControllerConf | None = None) -> ControllerConf:
     """``base`` (default ControllerConf()) fitted to ``env``: the simulated laser's mount and the chair's
     half-width, the stick's full scale, and the path (the route itself when the scenario's route is the
-    sidewalk centreline, else the §2.17 transposition with the scenario's side and offset)."""
-    base = base or ControllerConf()
+    sidewalk centreline, else the §2.17 transposition with the scenario's side and offset), and the
+    scenario's own settings (``ScenarioConf.controller``: the thesis' R per test, wall following)."""
     c = env.conf
     scen: ScenarioConf = env.scenario_conf
+    base = scen.controller_settings(base or ControllerConf())
     geom = c.laser.scanner_geometry(c.reward.chair_half_width_m)
     arbiter = dataclasses.replace(
         base.arbiter, v_full_m_s=c.stick_v_full_m_s, omega_full_rad_s=c.stick_omega_full_rad_s

@@ -15,6 +15,7 @@ parameter ranges, the first combination being the ``impaired`` preset's five imp
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
@@ -25,7 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from classic.errors import ConfigError, WheelnavError
-from train.evaluation.metrics import EpisodeMeter, MetricConf, aggregate
+from classic.types import Joystick
+from train.evaluation.metrics import EpisodeMeter, MetricConf, aggregate, corridor_obstacles
 from train.evaluation.parallel import imap_progress
 
 log = logging.getLogger(__name__)
@@ -203,18 +205,26 @@ def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
     policy = make_controller_policy(job.controller, env)
     _obs, info = env.reset(seed=job.seed)
     policy.reset(env.route, env.start_pose, env.t_s)
-    sw = env.layout.conf.sidewalk
-    meter = EpisodeMeter(metric, (env.layout.right_edge_type, env.layout.left_edge_type), 0.5 * sw.width_m)
+    sw, lay = env.layout.conf.sidewalk, env.layout
+    ctl = getattr(policy, "ctl", None) or getattr(getattr(policy, "core", None), "ctl", None)
+    meter = EpisodeMeter(
+        metric,
+        (lay.right_edge_type, lay.left_edge_type),
+        0.5 * sw.width_m,
+        corridor_obstacles(
+            env.path_xy, [o.footprint for o in lay.obstacles] + [h.polygon for h in lay.holes], metric.corridor_half_m
+        ),
+        wall_target_m=None if ctl is None else ctl.conf.wall.target_distance_m,
+    )
     meter.start(info)
     trace = {"true": [], "est": [], "gps": [], "falls": []} if job.trace else None
-    ctl = getattr(policy, "ctl", None) or getattr(getattr(policy, "core", None), "ctl", None)
     last_fix = None
     done = False
     error = None
     while not done:
         frame = env.frame
         try:
-            cmd = policy.step(frame)
+            cmd = policy.step(released(frame) if policy.hands_off else frame)
         except WheelnavError as exc:  # the controller gave up: a failed episode, reported as such
             error = f"{type(exc).__name__}: {exc}"
             log.warning("%s on %s seed %d: %s", job.controller, job.scenario, job.seed, error)
@@ -272,6 +282,11 @@ def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
     return out
 
 
+def released(frame):
+    """``frame`` with the stick let go (a hands-off policy: the user started it and let go)."""
+    return dataclasses.replace(frame, joystick=Joystick(frame.joystick.t_s, 0.0, 0.0))
+
+
 SETTLE_S = 10.0
 """After the goal is reached, keep driving (the user has let go) until the chair stands still for 1 s."""
 
@@ -288,7 +303,8 @@ def _settle(env, policy, info: dict, metric: MetricConf) -> tuple[float, float, 
     ex, ey = (float(v) for v in env.route.xy_m[-1])
     still, last = 0, info
     for _ in range(round(SETTLE_S / metric.dt_s)):
-        last = env.step_command(policy.step(env.frame))[-1]
+        frame = env.frame
+        last = env.step_command(policy.step(released(frame) if policy.hands_off else frame))[-1]
         if last["fall"] or last["collision"]:
             event = "fall" if last["fall"] else "collision"
             return (
@@ -373,6 +389,15 @@ EPISODE_KEYS = (
     "interventions",
     "intervention_spells",
     "error",
+    "cross_track_rms_m",
+    "rest_error_m",
+    "rest_to_route_end_m",
+    "settle_event",
+    "wall_share",
+    "wall_offset_rms_m",
+    "wall_gap_m",
+    "obstacles_ahead",
+    "detours_clean",
 )
 """The fields of :func:`write_episodes`' records (``time_s``: when the episode ended, s)."""
 
@@ -432,6 +457,9 @@ COLUMNS = (
     ("t goal s", "time_to_goal_s", "{:.1f}"),
     ("interv/km", "interventions_per_km", "{:.1f}"),
     ("spells/km", "intervention_spells_per_km", "{:.1f}"),
+    ("wall", "wall_share", "{:.0%}"),
+    ("wall err m", "wall_offset_rms_m", "{:.2f}"),
+    ("detour clean", "detour_clean_share", "{:.0%}"),
 )
 
 

@@ -19,6 +19,16 @@
   stick, Euclidean over (v/v_full, ω/ω_full)); ``overridden`` — share of steps it differed by more than
   ``override_tol`` (0.25); ``follow_rms`` — RMS of that difference;
 * ``jerk_rms_m_s3`` — RMS of the second difference of the true speed (comfort);
+* ``wall_share`` — on a scenario with a wall edge, the share of steps the wall alignment (§C.4.7) drove
+  (policy ``step_info()["drives"] == "wall"``), None without a wall; ``wall_offset_rms_m`` — over those
+  steps, RMS of the true distance from the chair's reference point to the wall less the set distance
+  (``wall_target_m``, the controller's ``WallConf.target_distance_m``); ``wall_gap_m`` — their mean true
+  gap between the chair's side and the wall;
+* ``obstacles_ahead`` / ``detours_clean`` — obstacles and holes of the world lying in the chair's corridor
+  along the path (within ``corridor_half_m`` of it) that the chair came within ``approach_m`` of, and of
+  those the ones it passed (its station beyond the far side) with no ``obstacle`` decision (a near-obstacle
+  reflex onset or the swept guard, ``step_info()["active"]``) from ``approach_m`` before to the far side:
+  §C.4.3's planned detour that spares the reactive mode (:func:`corridor_obstacles`);
 * ``interventions`` — onsets of a safety reflex overriding the driver (policy ``step_info()["shield"]``);
   ``intervention_spells`` — the same onsets, with those that come less than ``spell_gap_s`` (1.0 s)
   after the shield last acted joined into one spell: a shield flag that toggles every tick or two while
@@ -54,6 +64,11 @@ class MetricConf:
     omega_full_rad_s: float = 1.0
     dt_s: float = 0.1
     spell_gap_s: float = 1.0
+    corridor_half_m: float = 0.45
+    """An obstacle within this of the path (m: the chair's half-width plus the arbiter's corridor margin)
+    lies ahead of the chair (``obstacles_ahead``)."""
+    approach_m: float = 3.0
+    """Along-path distance before an obstacle (m) from which an ``obstacle`` decision counts against it."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dt_s) and self.dt_s > 0.0):
@@ -67,11 +82,42 @@ class MetricConf:
         return max(1, round(self.spell_gap_s / self.dt_s))
 
 
+def corridor_obstacles(path_xy, polygons, corridor_half_m: float) -> list[tuple[float, float]]:
+    """(s_near, s_far) m along ``path_xy`` of each shapely polygon lying within ``corridor_half_m`` of the
+    path (the obstacles the chair would meet driving it), in path order."""
+    from shapely.geometry import LineString, Point
+
+    line = LineString(np.asarray(path_xy, float))
+    out = []
+    for poly in polygons:
+        if poly.distance(line) > corridor_half_m:
+            continue
+        s = [line.project(Point(float(x), float(y))) for x, y in np.asarray(poly.exterior.coords)[:, :2]]
+        out.append((float(min(s)), float(max(s))))
+    return sorted(out)
+
+
 class EpisodeMeter:
     """Accumulates one episode's metrics step by step (module docstring)."""
 
-    def __init__(self, conf: MetricConf, edge_kinds: tuple[str, str], half_width_m: float):
+    def __init__(
+        self,
+        conf: MetricConf,
+        edge_kinds: tuple[str, str],
+        half_width_m: float,
+        obstacles_s: Sequence[tuple[float, float]] = (),
+        wall_target_m: float | None = None,
+    ):
         self.conf = conf
+        self.obstacles_s = list(obstacles_s)
+        """(s_near, s_far) m of the obstacles in the corridor (:func:`corridor_obstacles`)."""
+        self._met = [False] * len(self.obstacles_s)  # came within approach_m
+        self._hit = [False] * len(self.obstacles_s)  # an obstacle decision while approaching / abreast
+        self._passed = [False] * len(self.obstacles_s)
+        self.wall_target = wall_target_m
+        self.wall_steps = 0
+        self.wall_err2 = 0.0
+        self.wall_gap = 0.0
         self.edges = edge_kinds  # (right, left): drop / wall / flush
         self.half = half_width_m
         self.n = 0
@@ -115,12 +161,36 @@ class EpisodeMeter:
         self.agree += e <= c.agree_tol
         self.overridden += e > c.override_tol
         self.v.append(info["v_m_s"])
+        self._wall_step(lat, step_info)
+        self._obstacle_step(info["s_m"], step_info)
         if step_info.get("shield", False):
             last = self._last_shield_step
             gap = math.inf if last is None else self.n - last - 1  # steps without the shield before this
             self.interventions += gap >= 1
             self.spells += gap >= c.spell_gap_steps
             self._last_shield_step = self.n
+
+    def _wall_step(self, lat: float, step_info: dict) -> None:
+        """§C.4.7: the wall side's true distance while the wall alignment drives."""
+        if "wall" not in self.edges or step_info.get("drives") != "wall":
+            return
+        to_wall = self.half + lat if self.edges[0] == "wall" else self.half - lat  # reference point to wall
+        self.wall_steps += 1
+        self.wall_gap += to_wall - self.conf.chair_half_width_m
+        if self.wall_target is not None:
+            self.wall_err2 += (to_wall - self.wall_target) ** 2
+
+    def _obstacle_step(self, s: float, step_info: dict) -> None:
+        """§C.4.3: was each obstacle ahead passed without an ``obstacle`` decision?"""
+        acting = step_info.get("active") == "obstacle"
+        for k, (near, far) in enumerate(self.obstacles_s):
+            if self._passed[k] or s < near - self.conf.approach_m:
+                continue
+            self._met[k] = True
+            if s > far:
+                self._passed[k] = True
+            elif acting:
+                self._hit[k] = True
 
     def result(self, info: dict) -> dict:
         c, n = self.conf, max(self.n, 1)
@@ -146,6 +216,15 @@ class EpisodeMeter:
             "interventions": self.interventions,
             "intervention_spells": self.spells,
             "events": list(info.get("events", ())),  # what ended it: "fall:hole:right_wheel", ...
+            "wall_share": self.wall_steps / n if "wall" in self.edges else None,
+            "wall_offset_rms_m": (
+                math.sqrt(self.wall_err2 / self.wall_steps)
+                if self.wall_steps and self.wall_target is not None
+                else None
+            ),
+            "wall_gap_m": self.wall_gap / self.wall_steps if self.wall_steps else None,
+            "obstacles_ahead": sum(self._met),
+            "detours_clean": sum(p and not h for p, h in zip(self._passed, self._hit, strict=True)),
         }
 
 
@@ -194,6 +273,8 @@ MEANS = (
     "follow_rms",
     "jerk_rms_m_s3",
 )
+WALL_MEANS = ("wall_share", "wall_offset_rms_m", "wall_gap_m")
+"""Means drawn after every other interval (so the intervals of reports made before they existed stay)."""
 RATES = (("falls_per_km", "falls"), ("collisions_per_km", "collisions"), ("interventions_per_km", "interventions"))
 
 
@@ -229,6 +310,14 @@ def aggregate(episodes: Sequence[dict], seed: int = 0, n_boot: int = 2000) -> di
         rows = np.stack([np.array([e["intervention_spells"] for e in episodes], dtype=float), dist], axis=1)
         out["intervention_spells_per_km"] = per_km(rows)
         out["intervention_spells_per_km_ci"] = list(bootstrap_ci(rows, per_km, rng, n_boot))
+    for key in WALL_MEANS:
+        vals = np.array([[e[key]] for e in episodes if e.get(key) is not None], dtype=float).reshape(-1, 1)
+        out[key] = _mean(vals) if len(vals) else None
+        out[f"{key}_ci"] = list(bootstrap_ci(vals, _mean, rng, n_boot)) if len(vals) else [None, None]
+    # §C.4.3: obstacles ahead passed by the planned detour without an obstacle decision (a ratio of sums)
+    ahead = sum(e.get("obstacles_ahead") or 0 for e in episodes)
+    out["obstacles_ahead"] = ahead
+    out["detour_clean_share"] = sum(e.get("detours_clean") or 0 for e in episodes) / ahead if ahead else None
     out["distance_km"] = float(dist.sum() / 1000.0)
     out["errors"] = int(sum(1 for e in episodes if e.get("error")))
     out["falls"] = int(sum(e["falls"] for e in episodes))

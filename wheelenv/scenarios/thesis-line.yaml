@@ -16,3 +16,5 @@ gps_preset: gps18-waas
 user: cooperative
 goal: end
 time_limit_s: 240.0
+controller:
+  nav: {point_radius_m: 1.5}   # test 4's R = 1.5 m (§3.8.4)

@@ -21,3 +21,5 @@ gps_preset: gps18-waas
 user: cooperative
 goal: end
 time_limit_s: 300.0
+controller:
+  nav: {point_radius_m: 1.0}   # test 3's R (§3.8.3, §C.4.2)

@@ -17,3 +17,5 @@ gps_preset: gps18-waas
 user: cooperative
 goal: end
 time_limit_s: 120.0
+controller:
+  wall_follow: true            # test 6: align with the wall where the detector reports one (§C.4.7)

@@ -15,6 +15,7 @@ from classic.arbitration.arbiter import (
     arbitrate,
     braking_distance_m,
     hazards_of,
+    near_detour_m,
     near_distance_m,
     nearest_in_corridor,
     stop_distance_m,
@@ -161,7 +162,7 @@ def test_margins_within_limits_leave_the_command_alone():
 
 def test_mixed_command_keeps_the_navigator_speed_under_a_reflex():
     """§C.3: v from NavPointToPoint, ω from the reflex."""
-    pole = obstacle("positive", 2.3, 0.1, 0.2)
+    pole = obstacle("positive", 1.5, 0.1, 0.2)  # within near_detour_m (1.83 m)
     d = decide("autonomous", nav=Command(0.3, 0.2), obs=observation(obstacles=[pole]))
     assert d.active == "obstacle"
     assert d.command.v_m_s == pytest.approx(0.3) and d.command.omega_rad_s == -CONF.reflex_omega_rad_s
@@ -594,3 +595,26 @@ def test_a_round_bin_nearer_than_its_reported_x_is_not_crept_into():
         assert cmd.v_m_s > 0.0 and dmin < d0 - 0.004  # creeps toward the real surface
     dmin, cmd = closest(ROUND)
     assert cmd.v_m_s == 0.0 and dmin >= d0 - 1e-9
+
+
+def test_planned_obstacles_are_near_below_the_scan_line_and_edges_at_once():
+    """§C.4.3-C.4.4: an obstacle that is not an edge (PlanAlgo's) seen on the scan line is far (the detour
+    passes it); it is near from the stopping distance at v_max on, where the reflex still stops the chair
+    in time; a drop edge is near at once."""
+    contact = GEOM.forward_m + GEOM.reference_range_m * math.cos(GEOM.tilt_rad)
+    near = near_detour_m(CONF, GEOM)
+    assert near == pytest.approx(stop_distance_m(CONF) + braking_distance_m(CONF.v_max_m_s, CONF))
+    assert near < contact < near_distance_m(CONF, GEOM)
+    assert approach_speed_m_s(near, CONF) == pytest.approx(CONF.v_max_m_s)  # beyond it any speed stops in time
+    for kind in ("positive", "negative"):
+        seen = obstacle(kind, contact, -0.1, 0.1)
+        d = decide("autonomous", nav=Command(0.8, 0.0), obs=observation(obstacles=[seen]))
+        assert d.active == "navigator", kind
+        closer = obstacle(kind, near - 0.05, -0.1, 0.1)
+        assert decide("autonomous", nav=Command(0.8, 0.0), obs=observation(obstacles=[closer])).active == "obstacle"
+    edge = Hazard("negative", contact, 0.0, -0.5, 0.5, True)
+    assert decide("autonomous", nav=Command(0.8, 0.0), extra_hazards=(edge,)).active == "obstacle"
+    # a far planned obstacle does not hide a nearer-than-near drop edge behind it from the reflex
+    far_box = obstacle("positive", 2.0, -0.1, 0.1)
+    d = decide("autonomous", nav=Command(0.8, 0.0), obs=observation(obstacles=[far_box]), extra_hazards=(edge,))
+    assert d.active == "obstacle"

@@ -304,3 +304,52 @@ def test_argument_resolution_and_errors():
     with pytest.raises(ConfigError, match="episodes-out"):
         write_episodes([], "/proc/no-such-dir/episodes.jsonl")
     assert json_safe({"a": [math.nan, 1.0], "b": (math.inf, "x")}) == {"a": [None, 1.0], "b": [None, "x"]}
+
+
+def test_wall_share_and_offset_against_hand_computation():
+    """§C.4.7 metrics: the share of steps the wall alignment drove, and over them the true distance to the
+    wall (left edge, 0.9 m from the centreline) against the set distance."""
+    meter = EpisodeMeter(MetricConf(), ("drop", "wall"), half_width_m=0.9, wall_target_m=1.0)
+    meter.start({"x_m": 0.0, "y_m": 0.0, "v_m_s": 0.0, "lateral_m": 0.0})
+    steps = [(-0.1, "wall"), (-0.2, "wall"), (0.0, "navigator"), (0.1, "curb")]
+    for k, (lat, drives) in enumerate(steps):
+        info = {"x_m": float(k + 1), "y_m": 0.0, "v_m_s": 0.5, "lateral_m": lat}
+        meter.step(info, (0.0, 0.0), (0.5, 0.0), {"drives": drives, "active": "navigator"})
+    r = meter.result(dict(info, goal_xy_m=(9.0, 0.0), reached_goal=True, fall=False, collision=False, t_s=0.4))
+    assert r["wall_share"] == pytest.approx(0.5)
+    # to the wall 1.0 and 1.1 m against 1.0 m; gap to the chair's side 0.65 and 0.75 m
+    assert r["wall_offset_rms_m"] == pytest.approx(math.sqrt((0.0**2 + 0.1**2) / 2))
+    assert r["wall_gap_m"] == pytest.approx(0.70)
+    plain = EpisodeMeter(MetricConf(), ("drop", "flush"), half_width_m=0.9)
+    plain.start({"x_m": 0.0, "y_m": 0.0, "v_m_s": 0.0, "lateral_m": 0.0})
+    assert (
+        plain.result(dict(info, goal_xy_m=(9.0, 0.0), reached_goal=True, fall=False, collision=False, t_s=0.4))[
+            "wall_share"
+        ]
+        is None
+    )
+
+
+def test_obstacles_ahead_passed_without_an_obstacle_decision():
+    """§C.4.3 metric: an obstacle in the corridor passed with no obstacle decision from approach_m before
+    it counts clean; one with a reflex onset there does not; one off the path or never reached is not counted."""
+    from shapely.geometry import box
+
+    from train.evaluation.metrics import corridor_obstacles
+
+    path = np.array([[0.0, 0.0], [30.0, 0.0]])
+    polys = [box(9.8, 0.2, 10.2, 0.6), box(19.8, -0.5, 20.2, -0.1), box(14.8, 1.0, 15.2, 1.4), box(40, 0, 41, 1)]
+    spans = corridor_obstacles(path, polys, MetricConf().corridor_half_m)
+    assert spans == [pytest.approx((9.8, 10.2)), pytest.approx((19.8, 20.2))]  # 1.0 m off: not ahead
+    meter = EpisodeMeter(MetricConf(), ("drop", "drop"), half_width_m=0.9, obstacles_s=spans)
+    meter.start({"x_m": 0.0, "y_m": 0.0, "v_m_s": 0.0, "lateral_m": 0.0})
+    for s in np.arange(0.0, 25.0, 0.5):
+        active = "obstacle" if 18.0 <= s <= 18.5 else "navigator"  # a reflex 1.5 m before the second
+        info = {"x_m": s, "y_m": 0.0, "v_m_s": 0.5, "lateral_m": 0.0, "s_m": s}
+        meter.step(info, (0.0, 0.0), (0.5, 0.0), {"active": active})
+    r = meter.result(dict(info, goal_xy_m=(30.0, 0.0), reached_goal=False, fall=False, collision=False, t_s=5.0))
+    assert r["obstacles_ahead"] == 2 and r["detours_clean"] == 1
+    m = aggregate(
+        [_ep(0, 100.0, obstacles_ahead=2, detours_clean=1), _ep(0, 100.0, obstacles_ahead=2, detours_clean=2)]
+    )
+    assert m["obstacles_ahead"] == 4 and m["detour_clean_share"] == pytest.approx(0.75)

@@ -191,3 +191,24 @@ def test_bad_input():
     with pytest.raises(ConfigError):
         PlanConf(side="middle")
     assert from_mapping(PlanConf, {"spacing_m": 3}).spacing_m == 3.0
+
+
+def test_detour_from_the_chair_plans_an_obstacle_seen_on_the_scan_line():
+    """§C.4.3 with the chair's position: an obstacle first seen on the tilted scan's ground line (2.19 m
+    ahead of the axle) is still planned around, from where the chair is; nearer than min_lead it is not."""
+    pts = line_points()
+    conf = PlanConf()
+    chair = (10.3, 0.0)  # between points 5 (x = 10) and 6, heading for point 6
+    obstacle, r = (10.3 + 2.19 + 0.15, 0.2), 0.15
+    assert isinstance(avoid_far_obstacle(pts, 6, obstacle, r, 1.0, 1.8, W, conf), Blocked)  # without it
+    out = avoid_far_obstacle(pts, 6, obstacle, r, 1.0, 1.8, W, conf, chair_xy=chair)
+    assert isinstance(out, Detour) and out.side == "left"
+    assert planned_clearance(out.points, obstacle, r) >= conf.clearance_m - 1e-9
+    ahead = out.points[out.first_index :]
+    assert np.all(ahead[:, 0] > chair[0]) and np.all(np.diff(ahead[:, 0]) > 0)  # ahead, still forward
+    s_near = obstacle[0] - r - conf.clearance_m - conf.chair_length_front_m
+    too_close = (s_near - conf.min_lead_m + 0.05, 0.0)
+    blocked = avoid_far_obstacle(pts, 6, obstacle, r, 1.0, 1.8, W, conf, chair_xy=too_close)
+    assert isinstance(blocked, Blocked) and "too close" in blocked.reason
+    with pytest.raises(PlanError):
+        avoid_far_obstacle(pts, 6, obstacle, r, 1.0, 1.8, W, conf, chair_xy=(math.nan, 0.0))

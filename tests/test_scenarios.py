@@ -126,3 +126,27 @@ def test_bad_scenarios_are_typed_errors(tmp_path):
         load_scenario(bad)
     with pytest.raises(ConfigError):
         CityConf(width_m=(3.0, 1.2))
+
+
+def test_scenario_controller_settings_per_thesis_test_and_validated():
+    """§3.8.4: R = 1.5 m on the line, 1 m on the square; §C.4.7: wall following on the wall; the rest of
+    the stack's conf as given; a misspelt key or a bad value is a clear error."""
+    from classic.controller_conf import ControllerConf
+
+    base = ControllerConf()
+    line = scenario_conf("thesis-line").controller_settings(base)
+    assert line.nav.point_radius_m == 1.5 and line.nav.cruise_m_s == base.nav.cruise_m_s
+    assert scenario_conf("thesis-square").controller_settings(base).nav.point_radius_m == 1.0
+    wall = scenario_conf("thesis-wall").controller_settings(base)
+    assert wall.wall_follow and not scenario_conf("thesis-corridor").controller_settings(base).wall_follow
+    from classic.config import from_mapping
+    from wheelenv.scenarios import ScenarioConf
+
+    for bad, words in (
+        ({"nav": {"point_radius": 1.5}}, "unknown key"),
+        ({"nav": {"point_radius_m": "big"}}, "expected a number"),
+        ({"mode": "manual"}, "mode"),
+        ({"wall_follow": "yes"}, "true or false"),
+    ):
+        with pytest.raises(ConfigError, match=words):
+            from_mapping(ScenarioConf, {"name": "x", "controller": bad})

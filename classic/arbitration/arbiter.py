@@ -7,7 +7,9 @@ les plus proches"; the thesis' diagram has no emergency stop, the project adds i
    (``no_laser`` has the same rank in the controller: without a fresh scan there is no curb or
    obstacle detection, so the chair stops.)
 2. ``obstacle`` — a near obstacle in the chair's corridor (§C.4.4: closer than the laser's ground
-   contact line): a direct reactive command, "non discutable" (§C.4.5). The speed is capped so the
+   contact line; an obstacle that is not an edge from :func:`near_detour_m`, below that line, so that one
+   first seen on the scan line is a far obstacle PlanAlgo's detour passes, §C.4.3; an edge from
+   :func:`near_distance_m`, at once): a direct reactive command, "non discutable" (§C.4.5). The speed is capped so the
    chair can still stop ``stop_distance_m`` from it (the obstacle is at least that far from the axle
    when the chair stops); the chair turns away from it (§B.4: an obstacle on the left -> turn right and
    vice versa; a drop edge: away from the side its lower level lies on, :attr:`Hazard.drop_side`, not
@@ -98,6 +100,24 @@ def near_distance_m(conf: ArbiterConf, geom: ScannerGeometry) -> float:
     return max(ground_ahead + 0.25, stop_distance_m(conf) + braking_distance_m(conf.v_max_m_s, conf))
 
 
+def near_detour_m(conf: ArbiterConf, geom: ScannerGeometry) -> float:
+    """§C.4.3-C.4.4: an obstacle PlanAlgo plans detours around (not an edge: a raised obstacle or a hole)
+    is near below this (m from the axle): closer than the laser's ground contact line, where the tilted
+    scan first meets it, so that an obstacle seen there is a far one the planned detour passes; never
+    nearer than the stopping distance from ``v_max_m_s`` (outside it ``approach_speed_m_s`` allows every
+    speed), never beyond :func:`near_distance_m`."""
+    if conf.near_detour_m is not None:
+        return min(conf.near_detour_m, near_distance_m(conf, geom))
+    return min(stop_distance_m(conf) + braking_distance_m(conf.v_max_m_s, conf), near_distance_m(conf, geom))
+
+
+def near_for(h: Hazard, conf: ArbiterConf, geom: ScannerGeometry) -> float:
+    """The near distance (m) of hazard ``h``: :func:`near_detour_m` for an obstacle that is not an edge
+    (PlanAlgo's, :class:`classic.navigation.stage.Navigation`), :func:`near_distance_m` for an edge (a
+    curb, a frontal drop, a wall: no detour goes round it, it is near as soon as the scan sees it)."""
+    return near_distance_m(conf, geom) if h.edge else near_detour_m(conf, geom)
+
+
 def approach_speed_m_s(distance_m: float, conf: ArbiterConf) -> float:
     """Largest speed (m/s) from which the chair stops ``stop_distance_m`` short of an obstacle at
     ``distance_m``: the positive root of v·t_l + v²/(2b) = room (0 when there is no room)."""
@@ -145,8 +165,9 @@ def spans_corridor(h: Hazard, geom: ScannerGeometry, conf: ArbiterConf) -> bool:
     return h.kind == "negative" and h.edge and h.lateral_min_m <= -half and h.lateral_max_m >= half
 
 
-def nearest_in_corridor(hazards, geom: ScannerGeometry, conf: ArbiterConf) -> Hazard | None:
-    ahead = [h for h in hazards if in_corridor(h, geom, conf)]
+def nearest_in_corridor(hazards, geom: ScannerGeometry, conf: ArbiterConf, near_only: bool = False) -> Hazard | None:
+    """The nearest hazard in the corridor (``near_only``: among those within their :func:`near_for`)."""
+    ahead = [h for h in hazards if in_corridor(h, geom, conf) and (not near_only or h.x_m <= near_for(h, conf, geom))]
     return min(ahead, key=lambda h: h.x_m) if ahead else None
 
 
@@ -165,7 +186,7 @@ def obstacle_reflex(
     hazard: Hazard, base: Command, right_bad: bool, left_bad: bool, conf: ArbiterConf, geom: ScannerGeometry
 ) -> tuple[Command, str] | None:
     """§C.4.4 / §B.4: the direct command for a near obstacle in the corridor, or None if not near."""
-    if hazard.x_m > near_distance_m(conf, geom):
+    if hazard.x_m > near_for(hazard, conf, geom):
         return None
     v_cap = min(conf.near_speed_m_s, approach_speed_m_s(hazard.x_m, conf))
     v = min(max(base.v_m_s, 0.0), v_cap)
@@ -307,7 +328,7 @@ def _reflexes(
             cmd = Command(cmd.v_m_s, w, "curb")
             return Decision(clip_command(cmd, conf), "curb", (*reasons, "reversing near an edge"))
         return Decision(base, base_name, tuple(reasons))
-    hazard = nearest_in_corridor(hazards, geom, conf)
+    hazard = nearest_in_corridor(hazards, geom, conf, near_only=True)
     if hazard is not None:
         out = obstacle_reflex(hazard, base, right_bad, left_bad, conf, geom)
         if out is not None:
@@ -336,7 +357,9 @@ __all__ = [
     "hazards_of",
     "in_corridor",
     "joystick_command",
+    "near_detour_m",
     "near_distance_m",
+    "near_for",
     "nearest_in_corridor",
     "obstacle_reflex",
     "spans_corridor",

@@ -43,6 +43,11 @@ class ArbiterConf:
     """Obstacles closer than this are "near" (§C.4.4); None: the larger of the laser's ground contact
     distance ahead (ScannerGeometry: forward_m + R cos α = 2.19 m) plus 0.25 m (so a drop seen on the
     scan line counts) and the stopping distance from ``v_max_m_s``."""
+    near_detour_m: float | None = None
+    """Obstacles that are not edges (raised ones, holes: PlanAlgo's) closer than this are near; None: the
+    stopping distance from ``v_max_m_s`` (1.0 + 0.2 + 0.625 = 1.83 m), below the scan's 2.19 m ground
+    contact line, so that the planned detour (§C.4.3) has the distance between them to take the obstacle
+    out of the corridor."""
     corridor_margin_m: float = 0.10
     """An obstacle is in the chair's path if it lies within its half-width plus this, laterally."""
     reflex_omega_rad_s: float = 0.5
@@ -120,7 +125,7 @@ class ArbiterConf:
             raise ConfigError(f"ArbiterConf.sweep_max_poses must be an integer >= 2, got {poses!r}")
         if self.deadband >= 1.0:
             raise ConfigError(f"ArbiterConf.deadband must be below 1, got {self.deadband}")
-        for name in ("stop_distance_m", "near_distance_m"):
+        for name in ("stop_distance_m", "near_distance_m", "near_detour_m"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"ArbiterConf.{name} must be None or > 0, got {value!r}")

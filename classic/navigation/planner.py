@@ -61,13 +61,18 @@ class PlanConf:
     the nominal deviation is allowed up to this (the project's bound, not the thesis'; it clears a
     0.3 m-radius obstacle on the path: 0.3 + clearance 0.3 + half-width 0.35 = 0.95 m)."""
 
+    min_lead_m: float = 0.5
+    """With the chair's position given, the detour is planned while the obstacle's near side (less the
+    clearance and the chair's front) is at least this far ahead of the chair (m): an obstacle first seen
+    on the scan's ground contact line (2.19 m ahead) is still a far one (§C.4.3)."""
+
     def __post_init__(self) -> None:
         if self.side not in ("right", "left"):
             raise ConfigError(f"PlanConf.side must be 'right' or 'left', got {self.side!r}")
         for name in ("offset_m", "spacing_m", "detour_gap_m", "detour_ramp_m"):
             if not getattr(self, name) > 0.0:
                 raise ConfigError(f"PlanConf.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("clearance_m", "edge_margin_m", "chair_length_front_m", "unknown_edge_lateral_m"):
+        for name in ("clearance_m", "edge_margin_m", "chair_length_front_m", "unknown_edge_lateral_m", "min_lead_m"):
             if not getattr(self, name) >= 0.0:
                 raise ConfigError(f"PlanConf.{name} must be >= 0, got {getattr(self, name)}")
 
@@ -151,6 +156,7 @@ def avoid_far_obstacle(
     margin_left_m: float,
     chair_half_width_m: float = 0.35,
     conf: PlanConf | None = None,
+    chair_xy=None,
 ) -> Detour | Blocked:
     """Four detour points around a far obstacle (§C.4.3, Fig C.8), or :class:`Blocked`.
 
@@ -224,8 +230,15 @@ def avoid_far_obstacle(
     s_far = s_obs + r + conf.clearance_m + conf.chair_length_front_m
     s_along = [s_near - conf.detour_gap_m, s_near, s_far, s_far + conf.detour_gap_m]
     s_start = s_along[0] - conf.detour_ramp_m  # leave the path here ...
+    s_min = _s_of(pts, s_cum, current_index)  # the first point must lie ahead of this
+    if chair_xy is not None:
+        s_chair = _chair_station(pts, s_cum, current_index, chair_xy)
+        s_min = s_chair + 0.5 * conf.min_lead_m
+        if s_near >= s_chair + conf.min_lead_m:
+            s_along[0] = max(s_along[0], 0.5 * (s_chair + s_near))
+            s_start = max(s_along[0] - conf.detour_ramp_m, s_chair)
     s_end = s_along[-1] + conf.detour_ramp_m  # ... and be back on it here
-    if s_along[0] < _s_of(pts, s_cum, current_index) - 1e-9 or s_end > s_cum[-1]:
+    if s_along[0] < s_min - 1e-9 or s_end > s_cum[-1]:
         log.info("far obstacle too close to the current point or to the end for a planned detour")
         return Blocked("obstacle too close for a planned detour (reactive mode)", room_left, room_right, needed)
     new = np.array([point_at(pts, s_cum, s) + lateral * _left_normal_at(pts, s_cum, s) for s in s_along])
@@ -244,6 +257,14 @@ def avoid_far_obstacle(
         room_right,
     )
     return Detour(out, side, float(lateral), current_index, room_left, room_right)
+
+
+def _chair_station(points: np.ndarray, s_cum: np.ndarray, current_index: int, chair_xy) -> float:
+    """Arc length (m) of the chair's position projected on the list about the current point."""
+    xy = np.asarray(chair_xy, dtype=float).reshape(-1)
+    if xy.shape != (2,) or not np.all(np.isfinite(xy)):
+        raise PlanError(f"chair_xy must be a finite (x, y), got {chair_xy!r}")
+    return _project(points, s_cum, current_index, xy)[0]
 
 
 def _s_of(points: np.ndarray, s_cum: np.ndarray, index: int) -> float:

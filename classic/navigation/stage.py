@@ -150,7 +150,15 @@ class Navigation:
             right = -obs.den1.y_m if obs.den1.y_m is not None else math.inf
             left = obs.den2.y_m if obs.den2.y_m is not None else math.inf
             plan = avoid_far_obstacle(
-                self.nav.points, self.nav.current_index, xy, radius, right, left, c.scanner.half_width_m, c.plan
+                self.nav.points,
+                self.nav.current_index,
+                xy,
+                radius,
+                right,
+                left,
+                c.scanner.half_width_m,
+                c.plan,
+                chair_xy=(pose.x_m, pose.y_m),
             )
             if isinstance(plan, Blocked):
                 if plan.reason.startswith("no room"):

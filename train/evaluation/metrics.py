@@ -162,7 +162,8 @@ class EpisodeMeter:
         self.overridden += e > c.override_tol
         self.v.append(info["v_m_s"])
         self._wall_step(lat, step_info)
-        self._obstacle_step(info["s_m"], step_info)
+        if self.obstacles_s:
+            self._obstacle_step(info["s_m"], step_info)
         if step_info.get("shield", False):
             last = self._last_shield_step
             gap = math.inf if last is None else self.n - last - 1  # steps without the shield before this

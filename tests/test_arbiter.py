@@ -598,20 +598,20 @@ def test_a_round_bin_nearer_than_its_reported_x_is_not_crept_into():
 
 
 def test_planned_obstacles_are_near_below_the_scan_line_and_edges_at_once():
-    """§C.4.3-C.4.4: an obstacle that is not an edge (PlanAlgo's) seen on the scan line is far (the detour
-    passes it); it is near from the stopping distance at v_max on, where the reflex still stops the chair
-    in time; a drop edge is near at once."""
+    """§C.4.3-C.4.4: a raised obstacle that is not an edge (PlanAlgo's) seen on the scan line is far (the
+    detour passes it); it is near from the stopping distance at v_max on, where the reflex still stops the
+    chair in time; a hole and a drop edge are near at once."""
     contact = GEOM.forward_m + GEOM.reference_range_m * math.cos(GEOM.tilt_rad)
     near = near_detour_m(CONF, GEOM)
     assert near == pytest.approx(stop_distance_m(CONF) + braking_distance_m(CONF.v_max_m_s, CONF))
     assert near < contact < near_distance_m(CONF, GEOM)
     assert approach_speed_m_s(near, CONF) == pytest.approx(CONF.v_max_m_s)  # beyond it any speed stops in time
-    for kind in ("positive", "negative"):
-        seen = obstacle(kind, contact, -0.1, 0.1)
-        d = decide("autonomous", nav=Command(0.8, 0.0), obs=observation(obstacles=[seen]))
-        assert d.active == "navigator", kind
-        closer = obstacle(kind, near - 0.05, -0.1, 0.1)
-        assert decide("autonomous", nav=Command(0.8, 0.0), obs=observation(obstacles=[closer])).active == "obstacle"
+    seen = obstacle("positive", contact, -0.1, 0.1)
+    assert decide("autonomous", nav=Command(0.8, 0.0), obs=observation(obstacles=[seen])).active == "navigator"
+    closer = obstacle("positive", near - 0.05, -0.1, 0.1)
+    assert decide("autonomous", nav=Command(0.8, 0.0), obs=observation(obstacles=[closer])).active == "obstacle"
+    hole = obstacle("negative", contact, -0.1, 0.1)  # a hole is near at once: a wheel in it is a fall
+    assert decide("autonomous", nav=Command(0.8, 0.0), obs=observation(obstacles=[hole])).active == "obstacle"
     edge = Hazard("negative", contact, 0.0, -0.5, 0.5, True)
     assert decide("autonomous", nav=Command(0.8, 0.0), extra_hazards=(edge,)).active == "obstacle"
     # a far planned obstacle does not hide a nearer-than-near drop edge behind it from the reflex

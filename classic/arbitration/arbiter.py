@@ -6,21 +6,20 @@ les plus proches"; the thesis' diagram has no emergency stop, the project adds i
 1. ``estop`` — the emergency-stop input: stop, whatever else is true.
    (``no_laser`` has the same rank in the controller: without a fresh scan there is no curb or
    obstacle detection, so the chair stops.)
-2. ``obstacle`` — a near obstacle in the chair's corridor (§C.4.4: closer than the laser's ground
-   contact line; an obstacle that is not an edge from :func:`near_detour_m`, below that line, so that one
-   first seen on the scan line is a far obstacle PlanAlgo's detour passes, §C.4.3; an edge from
-   :func:`near_distance_m`, at once): a direct reactive command, "non discutable" (§C.4.5). The speed is capped so the
-   chair can still stop ``stop_distance_m`` from it (the obstacle is at least that far from the axle
-   when the chair stops); the chair turns away from it (§B.4: an obstacle on the left -> turn right and
-   vice versa; a drop edge: away from the side its lower level lies on, :attr:`Hazard.drop_side`, not
-   from its extent's centre, which for an edge seen at an angle lies on the safe side), never toward an
-   edge whose margin is violated; with no side free it only stops.
-   Drops (negative obstacles) in the corridor count too: no command drives over a detected drop.
-   A drop edge across the whole corridor (a frontal drop: the street beyond an outer corner, see
-   :class:`classic.perception.curb_margins.FrontalDropDetector`) has no side to turn away from: the speed is
-   capped the same way and the driver's own yaw rate is kept (the user or the navigator turns the
-   chair along the sidewalk; at the stopping distance the chair only turns in place), less any turn
-   toward a known drop side.
+2. ``obstacle`` — a near obstacle in the chair's corridor (§C.4.4: closer than the laser's ground contact
+   line; a raised obstacle that is not an edge from :func:`near_detour_m`, below that line, so that one
+   first seen on the scan line is a far obstacle PlanAlgo's detour passes, §C.4.3; a drop or an edge from
+   :func:`near_distance_m`, at once): a direct reactive command, "non discutable" (§C.4.5). The speed is
+   capped so the chair can still stop ``stop_distance_m`` from it (the obstacle is at least that far from
+   the axle when the chair stops); the chair turns away from it (§B.4: an obstacle on the left -> turn right
+   and vice versa; a drop edge: away from the side its lower level lies on, :attr:`Hazard.drop_side`, not
+   from its extent's centre, which for an edge seen at an angle lies on the safe side), never toward an edge
+   whose margin is violated; with no side free it only stops. Drops (negative obstacles) in the corridor
+   count too: no command drives over a detected drop. A drop edge across the whole corridor (a frontal drop:
+   the street beyond an outer corner, see :class:`classic.perception.curb_margins.FrontalDropDetector`) has
+   no side to turn away from: the speed is capped the same way and the driver's own yaw rate is kept (the
+   user or the navigator turns the chair along the sidewalk; at the stopping distance the chair only turns
+   in place), less any turn toward a known drop side.
 3. ``curb`` — a violated Den1/Den2 margin (§C.4.6): MRDD below the allowed limit turns left, MRDG
    turns right (the yaw rate of :func:`classic.perception.curbs.margin_command`); any turn toward the violated
    edge is removed (the commanded ω is bounded on that side by the correction) and the speed is capped
@@ -101,21 +100,21 @@ def near_distance_m(conf: ArbiterConf, geom: ScannerGeometry) -> float:
 
 
 def near_detour_m(conf: ArbiterConf, geom: ScannerGeometry) -> float:
-    """§C.4.3-C.4.4: an obstacle PlanAlgo plans detours around (not an edge: a raised obstacle or a hole)
-    is near below this (m from the axle): closer than the laser's ground contact line, where the tilted
-    scan first meets it, so that an obstacle seen there is a far one the planned detour passes; never
-    nearer than the stopping distance from ``v_max_m_s`` (outside it ``approach_speed_m_s`` allows every
-    speed), never beyond :func:`near_distance_m`."""
+    """§C.4.3-C.4.4: a raised obstacle PlanAlgo plans detours around (not an edge) is near below this (m from
+    the axle): closer than the laser's ground contact line, where the tilted scan first meets it, so that an
+    obstacle seen there is a far one the planned detour passes; never nearer than the stopping distance from
+    ``v_max_m_s`` (outside it ``approach_speed_m_s`` allows every speed), never beyond :func:`near_distance_m`."""
     if conf.near_detour_m is not None:
         return min(conf.near_detour_m, near_distance_m(conf, geom))
     return min(stop_distance_m(conf) + braking_distance_m(conf.v_max_m_s, conf), near_distance_m(conf, geom))
 
 
 def near_for(h: Hazard, conf: ArbiterConf, geom: ScannerGeometry) -> float:
-    """The near distance (m) of hazard ``h``: :func:`near_detour_m` for an obstacle that is not an edge
-    (PlanAlgo's, :class:`classic.navigation.stage.Navigation`), :func:`near_distance_m` for an edge (a
-    curb, a frontal drop, a wall: no detour goes round it, it is near as soon as the scan sees it)."""
-    return near_distance_m(conf, geom) if h.edge else near_detour_m(conf, geom)
+    """The near distance (m) of hazard ``h``: :func:`near_detour_m` for a raised obstacle that is not an
+    edge (one PlanAlgo plans around), :func:`near_distance_m` for a drop (a hole included: a wheel in it
+    is a fall; thesis-corridor, 2026-12-24: near from 1.83 m, 8 of 20 episodes fell into its hole) and
+    for an edge (a curb, a frontal drop, a wall: no detour goes round it)."""
+    return near_detour_m(conf, geom) if h.kind == "positive" and not h.edge else near_distance_m(conf, geom)
 
 
 def approach_speed_m_s(distance_m: float, conf: ArbiterConf) -> float:

@@ -44,7 +44,8 @@ class ArbiterConf:
     distance ahead (ScannerGeometry: forward_m + R cos α = 2.19 m) plus 0.25 m (so a drop seen on the
     scan line counts) and the stopping distance from ``v_max_m_s``."""
     near_detour_m: float | None = None
-    """Obstacles that are not edges (raised ones, holes: PlanAlgo's) closer than this are near; None: the
+    """Raised obstacles that are not edges (PlanAlgo's) closer than this are near (drops keep
+    ``near_distance_m``); None: the
     stopping distance from ``v_max_m_s`` (1.0 + 0.2 + 0.625 = 1.83 m), below the scan's 2.19 m ground
     contact line, so that the planned detour (§C.4.3) has the distance between them to take the obstacle
     out of the corridor."""

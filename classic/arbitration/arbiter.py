@@ -112,8 +112,7 @@ def near_detour_m(conf: ArbiterConf, geom: ScannerGeometry) -> float:
 def near_for(h: Hazard, conf: ArbiterConf, geom: ScannerGeometry) -> float:
     """The near distance (m) of hazard ``h``: :func:`near_detour_m` for a raised obstacle that is not an
     edge (one PlanAlgo plans around), :func:`near_distance_m` for a drop (a hole included: a wheel in it
-    is a fall; thesis-corridor, 2026-12-24: near from 1.83 m, 8 of 20 episodes fell into its hole) and
-    for an edge (a curb, a frontal drop, a wall: no detour goes round it)."""
+    is a fall) and for an edge (a curb, a frontal drop, a wall: no detour goes round it)."""
     return near_detour_m(conf, geom) if h.kind == "positive" and not h.edge else near_distance_m(conf, geom)
 
 

@@ -81,7 +81,7 @@ class ClassicalController:
 
     def __init__(self, conf: ControllerConf | None = None):
         self.conf = conf or ControllerConf()
-        self.localization = Localization(self.conf.localizer)
+        self.localization = Localization(self.conf.localizer, self.conf.kidnap)
         self.perception = Perception(self.conf)
         self.navigation = Navigation(self.conf)
         self.route: Route | None = None
@@ -115,9 +115,13 @@ class ClassicalController:
             raise ControllerError("step() before reset()")
         c = self.conf
         odometry = self.localization.update(frame)
+        if self.localization.restart_due(frame.t_s):
+            self._restart_after_kidnap(frame.t_s)
         pose, odo_pose = self.estimate.pose, self.localization.odometry_pose
         laser_ok = self.perception.update(frame, odometry, odo_pose)
         self.autonomy_command = self.navigation.update(frame, odometry, pose, self.perception, self.localization.fixes)
+        if self.localization.lost:  # §3.7.2: carried off; stopped until the restart
+            self.autonomy_command = Command.stop("kidnapped")
         self.guard_hazards = self.perception.guard_hazards(odo_pose)
         self.decision = arbitrate(
             c.mode,
@@ -147,6 +151,17 @@ class ClassicalController:
             )
         )
         return cmd
+
+    def _restart_after_kidnap(self, t_s: float) -> None:
+        """§3.7.2: the position from GPS, the heading from the route's bearing there, fresh memories (they
+        were kept about the pose before the transport), the navigator at the nearest point ahead."""
+        jump_m = self.localization.watch.jump_m
+        if not self.localization.restart(t_s, self.navigation.bearing_near):
+            return
+        self.perception.reset()
+        before = self.nav_index
+        self.navigation.rejoin(self.estimate.pose, self.conf.kidnap.rejoin_factor * jump_m)
+        log.warning("restarted after a transport of ~%.0f m: point %d -> %d", jump_m, before, self.nav_index)
 
     # ------------------------------------------------------------------ what the tick left, for plots / obs
     @property

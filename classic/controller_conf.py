@@ -11,6 +11,7 @@ from typing import Literal
 from classic.arbitration.conf import MODES, ArbiterConf, Mode
 from classic.errors import ConfigError
 from classic.localization import LocalizerConf
+from classic.localization.kidnap import KidnapWatchConf
 from classic.navigation.navigator import NavConf
 from classic.navigation.planner import PlanConf
 from classic.navigation.wall import WallConf
@@ -27,6 +28,8 @@ class ControllerConf:
     path: Literal["plan", "route"] = "plan"
     """``plan``: plan_route onto the sidewalk (PlanConf side/offset); ``route``: the route is the path."""
     localizer: LocalizerConf = field(default_factory=LocalizerConf)
+    kidnap: KidnapWatchConf = field(default_factory=KidnapWatchConf)
+    """§3.7.2: when persistent GPS rejections mean the chair was carried off; stop, restart, rejoin."""
     nav: NavConf = field(default_factory=NavConf)
     plan: PlanConf = field(default_factory=PlanConf)
     curb: CurbConf = field(default_factory=CurbConf)

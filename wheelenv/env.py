@@ -16,7 +16,8 @@ from classic.config import from_mapping
 from classic.errors import ConfigError
 from classic.types import Command, Frame, GpsFix, Joystick, Odometry, Pose2D
 from wheelenv.chair import CASTOR_LINKS, WHEEL_LINKS, Chair
-from wheelenv.env_conf import EnvConf, apply_reset_options
+from wheelenv.env_conf import EnvConf, apply_reset_options, kidnap_option
+from wheelenv.kidnap import set_down_pose
 from wheelenv.observation import AnchoredFrame, Observer, observation_space
 from wheelenv.render import HumanViewer, camera_image
 from wheelenv.reward import PathTracker, reward_terms
@@ -90,7 +91,8 @@ class SidewalkEnv(gym.Env):
     ``reset(seed=, options=)``: ``options`` may hold ``chair`` (a :class:`ChairConf`, or a mapping of
     fields overriding ``conf.chair``'s: this episode's mass, wheel torque and frictions, e.g. for domain
     randomisation; the command limits of :data:`wheelenv.env_conf.CHAIR_LIMITS` must equal ``conf.chair``'s) and
-    ``gps_preset`` (a preset name of ``wheelenv.sensors.gps``). They hold for that episode only
+    ``gps_preset`` (a preset name of ``wheelenv.sensors.gps``) and ``kidnap`` (a
+    :class:`wheelenv.kidnap.KidnapConf` or a mapping of it, None for none: replaces the scenario's). They hold for that episode only
     (``episode_conf``); a reset without them returns to ``conf``. Any other key, or a bad value, raises
     ConfigError before anything is reset.
     """
@@ -168,6 +170,7 @@ class SidewalkEnv(gym.Env):
     # -- episode ------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         self.episode_conf = apply_reset_options(self.conf, options)
+        kidnap = kidnap_option(options, None)  # checked before anything is reset
         super().reset(seed=seed)
         self.episode_seed = int(self.np_random.integers(0, 2**63 - 1))
         rng = dict(
@@ -179,6 +182,10 @@ class SidewalkEnv(gym.Env):
         )
         scen = self._fixed or load_scenario(self.scenario_conf, rng["scenario"])
         self.scenario = scen
+        self.kidnap = kidnap if options and "kidnap" in options else scen.conf.kidnap
+        """This episode's transport (§3.7.2, :mod:`wheelenv.kidnap`), None: none."""
+        self.kidnapped_at: Pose2D | None = None
+        """Where the chair was set down (None: not yet, or no kidnapping this episode)."""
         self._build_world(scen)
         c = self.episode_conf
         path = scen.user_path_xy
@@ -336,6 +343,8 @@ class SidewalkEnv(gym.Env):
             raise ConfigError("SidewalkEnv.reset() must be called before stepping")
         prev_exec = self._executed
         prev_intent, prev_stick = self._intent, self.frame.joystick
+        if self.kidnap is not None and self.kidnapped_at is None and self.t_s >= self.kidnap.at_s - 1e-9:
+            self._transport()
         self.apply_command(command)
         self.tick()
         pose = self._pose
@@ -378,6 +387,21 @@ class SidewalkEnv(gym.Env):
         return self.observer.observe(self.frame), reward, terminated, truncated, info
 
     # -- internals ----------------------------------------------------------------------------------
+    def _transport(self) -> None:
+        """§3.7.2: lift the chair and set it down at rest elsewhere (:mod:`wheelenv.kidnap`); the wheel
+        encoders are re-zeroed with the wheels, so the odometry measures nothing of the move."""
+        pose = self._pose
+        down = set_down_pose(self.scenario.user_path_xy, pose.x_m, pose.y_m, self.kidnap)
+        self.chair.reset(down.x_m, down.y_m, down.theta_rad, float(self.layout.surface_z(down.x_m, down.y_m)))
+        self.encoders.set_wheel_angles(*self.chair.wheel_angles_rad())
+        self._executed = (0.0, 0.0)
+        self._pose = self._read_state()
+        self._tracker.reset(self._pose.x_m, self._pose.y_m)
+        self._leg_path.reset(self._pose.x_m, self._pose.y_m)
+        self._fall_detector.reference = None
+        self.kidnapped_at = down
+        log.info("kidnap at %.1f s: chair set down at (%.1f, %.1f) m", self.t_s, down.x_m, down.y_m)
+
     def _sense(self, odo: Odometry, pose: Pose2D, v_true: float) -> Frame:
         t = self.t_s
         self._pose = pose

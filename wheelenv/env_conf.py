@@ -14,6 +14,7 @@ from typing import Any, Literal
 from classic.config import from_mapping, to_mapping
 from classic.errors import ConfigError
 from wheelenv.chair import ChairConf
+from wheelenv.kidnap import KidnapConf
 from wheelenv.render import RenderConf
 from wheelenv.reward import RewardConf
 from wheelenv.sensors.gps import gps_preset
@@ -21,7 +22,7 @@ from wheelenv.sensors.laser import LaserConf
 from wheelenv.sensors.odometry import OdometryConf
 from wheelenv.world.physics import PhysicsConf
 
-RESET_OPTIONS = ("chair", "gps_preset")
+RESET_OPTIONS = ("chair", "gps_preset", "kidnap")
 """Keys of ``SidewalkEnv.reset(options=...)`` (class docstring, Arguments)."""
 CHAIR_LIMITS = (
     "max_speed_m_s",
@@ -103,3 +104,14 @@ def apply_reset_options(conf: EnvConf, options: dict[str, Any] | None) -> EnvCon
             raise ConfigError(f"reset option gps_preset must be a preset name, got {gps!r}")
         gps_preset(gps)
     return dataclasses.replace(c, chair=chair, gps_preset=gps)
+
+
+def kidnap_option(options: dict[str, Any] | None, default: KidnapConf | None) -> KidnapConf | None:
+    """The episode's kidnapping: the ``kidnap`` reset option (a KidnapConf, a mapping of it, or None for
+    none) when given, else the scenario's ``default``."""
+    if not options or "kidnap" not in options:
+        return default
+    value = options["kidnap"]
+    if value is None or isinstance(value, KidnapConf):
+        return value
+    return from_mapping(KidnapConf, value, where="reset option kidnap")

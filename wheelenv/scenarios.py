@@ -30,6 +30,7 @@ import numpy as np
 from classic.config import from_mapping, load_yaml
 from classic.errors import ConfigError, WheelnavError
 from classic.navigation.route import Route, load_gpx
+from wheelenv.kidnap import KidnapConf
 from wheelenv.world.conf import (
     CrossingConf,
     HoleConf,
@@ -145,6 +146,8 @@ class ScenarioConf:
     """Arc length of the start (the drive axle) along the user's path."""
     end_margin_m: float = 1.2
     """The user's path stops this far before the end of the sidewalk (room for the chair's front)."""
+    kidnap: KidnapConf | None = None
+    """§3.7.2: lift the chair mid-route and set it down elsewhere (:mod:`wheelenv.kidnap`); None: never."""
 
     def __post_init__(self) -> None:
         if self.side != "center" and not self.offset_m > 0.0:

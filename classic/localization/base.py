@@ -72,9 +72,15 @@ class Localizer:
         self.bias.anchor(fix, known_xy)
         return True
 
-    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None) -> bool:
-        """Kidnapping restart (§3.7.2): take the position from GPS, reset odometry; heading if known."""
+    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None) -> bool:
+        """Kidnapping restart (§3.7.2): take the position from GPS, reset odometry; heading ``theta_rad``
+        (σ ``sigma_theta_rad``, default the start's) if known."""
         raise NotImplementedError
+
+    def gps_offset_m(self, fix: GpsFix) -> float | None:
+        """Distance (m) from the estimate to where ``fix`` puts the chair; None: this kind cannot say
+        (no kidnapping detection)."""
+        return None
 
     # -- helpers ------------------------------------------------------------------------------------
     def _R(self, fix: GpsFix) -> np.ndarray:

@@ -36,7 +36,7 @@ class OdometryLocalizer(Localizer):
     def _update(self, fix: GpsFix) -> bool:
         return False
 
-    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None) -> bool:
+    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None) -> bool:
         """Restart dead reckoning at the raw GPS position (there is no bias estimate)."""
         z = self.bias.raw(fix)
         if z is None:
@@ -47,7 +47,7 @@ class OdometryLocalizer(Localizer):
         if theta is not None:
             x[2] = theta
         s = gps_sigma_m(fix, self.conf)
-        st = self.conf.init_sigma_theta_rad if theta is not None else math.pi
+        st = (sigma_theta_rad or self.conf.init_sigma_theta_rad) if theta is not None else math.pi
         self.ekf.set_state(x, np.diag([s * s, s * s, st * st]))
         return True
 
@@ -78,8 +78,8 @@ class GpsOnlyLocalizer(OdometryLocalizer):
         self._sigma = gps_sigma_m(fix, self.conf)
         return True
 
-    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None) -> bool:
-        if not super().restart_from_gps(fix, theta_rad):
+    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None) -> bool:
+        if not super().restart_from_gps(fix, theta_rad, sigma_theta_rad):
             return False
         self._last_fix_key = None
         return self.update_gps(fix)

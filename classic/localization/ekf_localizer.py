@@ -179,10 +179,20 @@ class EkfLocalizer(Localizer):
         self._last_fix_key = (fix.t_s, fix.utc_s)
         return True
 
-    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None) -> bool:
+    def gps_offset_m(self, fix: GpsFix) -> float | None:
+        """Distance (m) from the estimated position to the position ``fix`` implies (bias-corrected);
+        None before the bias is anchored or without a position."""
+        if not self._bias_ready or not fix.has_fix:
+            return None
+        z = self._measure(fix)
+        if z is None:
+            return None
+        return float(np.hypot(*(self._corrected(z) - self.ekf.kf.x[0:2, 0])))
+
+    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None) -> bool:
         """Kidnapping restart (§3.7.2): position from GPS (minus the bias), odometry reset.
 
-        The heading is ``theta_rad`` if given, else the fix's course when moving, else it is taken from
+        The heading is ``theta_rad`` if given (σ ``sigma_theta_rad``, default ``init_sigma_theta_rad``), else the fix's course when moving, else it is taken from
         GPS once the chair has driven ``conf.acquire_dist_m`` (until then its variance is π²).
         """
         if not fix.has_fix:
@@ -201,7 +211,7 @@ class EkfLocalizer(Localizer):
         theta = self._heading_from_fix(fix, theta_rad)
         x, P = self.ekf.x, self.ekf.P
         x[0:2] = self._corrected(z)
-        sigma_theta = self.conf.init_sigma_theta_rad if theta is not None else math.pi
+        sigma_theta = (sigma_theta_rad or self.conf.init_sigma_theta_rad) if theta is not None else math.pi
         if theta is not None:
             x[2] = theta
             self._acquire = None

@@ -5,15 +5,21 @@
 ``update_gps``-es once per new fix (one not equal to the last tick's), and it keeps the *odometry pose*:
 the localizer's prediction steps alone chained from the start pose, which no GPS correction moves (the
 frame the perception stage keeps its memories in). ENU metres about the route's datum, radians CCW.
+
+Kidnapping (§3.7.2, :mod:`classic.localization.kidnap`): a :class:`KidnapWatch` sees every fix's gating
+decision; once it declares the chair lost, fixes are no longer fused (only the latest is kept) until
+:meth:`Localization.restart` re-takes the position from it; the controller stops the chair meanwhile.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from classic.gps.bias import LocalFrame
 from classic.localization import LocalizerConf, make_localizer
 from classic.localization.base import Localizer
+from classic.localization.kidnap import KidnapWatch, KidnapWatchConf
 from classic.types import Estimate, Frame, GpsFix, Odometry, Pose2D, wrap_angle
 
 
@@ -35,11 +41,14 @@ def _fix_key(fix: GpsFix | None):
 class Localization:
     """``reset(frame, start)``, then ``update(frame)`` every tick; :attr:`estimate`, :attr:`odometry_pose`."""
 
-    def __init__(self, conf: LocalizerConf):
+    def __init__(self, conf: LocalizerConf, kidnap: KidnapWatchConf | None = None):
         self.conf = conf
         self.localizer: Localizer | None = None
         self.fixes = 0
         """GPS fixes the localizer accepted this episode."""
+        self.watch = KidnapWatch(kidnap or KidnapWatchConf())
+        self.restarts: list[float] = []
+        """Times (s) of this episode's kidnapping restarts."""
 
     def reset(self, frame: LocalFrame, start: Pose2D, t_s: float = 0.0) -> None:
         """New episode: a new localizer about ``frame`` (the route's datum), at the known ``start`` pose."""
@@ -49,7 +58,35 @@ class Localization:
         self._last_odo_t: float | None = None
         self._last_fix = None
         self.fixes = 0
+        self.watch.reset()
+        self.restarts = []
+        self._latest_fix: GpsFix | None = None
         self.estimate: Estimate = self.localizer.estimate()
+
+    @property
+    def lost(self) -> bool:
+        """The chair was carried off (kidnapping): stop it until :meth:`restart`."""
+        return self.watch.lost
+
+    def restart_due(self, t_s: float) -> bool:
+        """Lost, the chair still, and a fix to restart from."""
+        return self._latest_fix is not None and self.watch.restart_due(t_s)
+
+    def restart(self, t_s: float, heading_at: Callable[[float, float], float | None]) -> bool:
+        """§3.7.2 restart from the latest fix: the position from it, the heading ``heading_at(x, y)`` of that
+        position (rad; None: acquired from GPS once driving); the odometry pose is not moved. True when the
+        localizer restarted."""
+        fix = self._latest_fix
+        if not self.localizer.restart_from_gps(fix):
+            return False
+        p = self.localizer.estimate().pose
+        theta = heading_at(p.x_m, p.y_m)
+        if theta is not None:  # the same fix again, now with the heading
+            self.localizer.restart_from_gps(fix, theta, self.watch.conf.restart_sigma_theta_rad)
+        self.watch.reset()
+        self.restarts.append(float(t_s))
+        self.estimate = self.localizer.estimate()
+        return True
 
     @property
     def odometry_pose(self) -> Pose2D:
@@ -67,11 +104,17 @@ class Localization:
             self._last_odo_t = odo.t_s
             self._odo = compose(self._odo, before, self.localizer.estimate().pose)
             new_odo = odo
+            self.watch.odometry(odo)
         key = _fix_key(frame.gps)
         if key is not None and key != self._last_fix:
             self._last_fix = key
-            if self.localizer.update_gps(frame.gps):
-                self.fixes += 1
+            if frame.gps.has_fix:
+                self._latest_fix = frame.gps
+            if not self.watch.lost:
+                accepted = self.localizer.update_gps(frame.gps)
+                self.fixes += accepted
+                if frame.gps.has_fix:
+                    self.watch.fix(frame.gps.t_s, accepted, None if accepted else self.localizer.gps_offset_m(frame.gps))
         self.estimate = self.localizer.estimate()
         return new_odo
 

@@ -81,6 +81,23 @@ class Navigation:
         """The navigator's current point."""
         return self.nav.current_index
 
+    def bearing_near(self, x_m: float, y_m: float) -> float | None:
+        """The direction (rad CCW from east) of the point list's segment nearest (x, y) m; None without one."""
+        pts = self.nav.points
+        if len(pts) < 2:
+            return None
+        a, d = pts[:-1], np.diff(pts, axis=0)
+        l2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
+        p = np.array([x_m, y_m])
+        f = np.clip(np.einsum("ij,ij->i", p - a, d) / l2, 0.0, 1.0)
+        k = int(np.argmin(np.hypot(*(a + f[:, None] * d - p).T)))
+        return math.atan2(d[k, 1], d[k, 0])
+
+    def rejoin(self, pose: Pose2D, within_m: float) -> None:
+        """After a restart (§3.7.2): the nearest point ahead of ``pose`` within ``within_m`` m along the list."""
+        self.nav.rejoin(pose, travelled_m=within_m)
+        self._stick_on = False
+
     # ------------------------------------------------------------------ the tick
     def update(
         self, frame: Frame, odometry: Odometry | None, pose: Pose2D, perception: Perception, fixes: int

@@ -237,6 +237,7 @@ def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
                 trace["falls"].append((info["x_m"], info["y_m"], "fall" if info["fall"] else "collision"))
     out = meter.result(info)
     out["error"] = error
+    out["kidnap_recover_s"] = _kidnap_recover_s(env, ctl)
     if error is not None:
         out["success"] = False
     out["rest_error_m"], out["rest_to_route_end_m"], out["settle_event"] = (
@@ -270,6 +271,14 @@ def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
             "holes": [np.asarray(h.polygon.exterior.coords) for h in lay.holes],
         }
     return out
+
+
+def _kidnap_recover_s(env, ctl) -> float | None:
+    """Seconds from the env's transport (§3.7.2) to the controller's restart; None when there was no
+    transport, no classical controller, or no restart (a kidnapping not recovered)."""
+    if getattr(env, "kidnapped_at", None) is None or ctl is None or not ctl.localization.restarts:
+        return None
+    return ctl.localization.restarts[0] - env.kidnap.at_s
 
 
 SETTLE_S = 10.0
@@ -373,6 +382,8 @@ EPISODE_KEYS = (
     "interventions",
     "intervention_spells",
     "error",
+    "rest_to_route_end_m",
+    "kidnap_recover_s",
 )
 """The fields of :func:`write_episodes`' records (``time_s``: when the episode ended, s)."""
 

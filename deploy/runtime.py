@@ -309,6 +309,7 @@ class Runtime:
             log.exception("controller failed at t=%.2f s", now)
             self._event(now, "controller", "error", False, f"{type(exc).__name__}: {exc}")
             raw = Command.stop("controller_error")
+        self._kidnap_events(now)
         if decision.reset_motion:
             self.limiter.reset()
         request = Command.stop(f"safety:{decision.state}") if decision.stop else raw
@@ -415,6 +416,19 @@ class Runtime:
         }
 
     # -- internals ------------------------------------------------------------------------------------
+    def _kidnap_events(self, now: float) -> None:
+        """Log the controller's kidnapping state changes (§3.7.2: lost and stopped, restarted from GPS)."""
+        loc = getattr(self.controller, "localization", None)
+        if loc is None or not hasattr(loc, "lost"):
+            return
+        lost, restarts = bool(loc.lost), len(loc.restarts)
+        was_lost, was_restarts = getattr(self, "_kidnap_state", (False, 0))
+        if lost and not was_lost:
+            self._event(now, "localization", "kidnapped", False, "GPS persistently rejected: stopped to restart")
+        if restarts > was_restarts:
+            self._event(now, "localization", "restarted", True, "position from GPS, route rejoined ahead")
+        self._kidnap_state = (lost, restarts)
+
     def _health_events(self, now: float, health: dict) -> None:
         for name, h in health.items():
             if self._health_ok.get(name) != h.ok:

@@ -532,3 +532,35 @@ def test_chair_yaml_and_deploy_cli_on_loop_ports(tmp_path, capsys):
         m.data["sent"]["v_m_s"] == 0.0 and m.data["decision"]["state"] == "startup" for m in logged.topic("/tick")
     )
     assert logged.session["start"]["theta_rad"] == pytest.approx(0.0)  # bearing 90° = east
+
+
+def test_kidnapped_chair_stops_restarts_from_gps_and_rejoins_ahead():
+    """§3.7.2 on the chair: carried 15 m along the route (the wheels see nothing), the autonomous
+    controller stops, restarts from GPS once still, and drives on from the nearest point ahead."""
+    rt, world, clock = make_chair(config("autonomous"))
+    ctl = rt.controller
+    run_until(rt, clock, lambda: rt.decision.state in ("idle", "run"))
+    run_until(rt, clock, lambda: world.odo_m > 3.0, limit_s=30.0)
+    pts = ctl.path_points(ROUTE)
+    k = int(np.argmin(np.hypot(pts[:, 0] - world.x, pts[:, 1] - world.y)))
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    j = k + int(np.searchsorted(np.cumsum(seg[k:]), 15.0))  # 15 m on along the path
+    index_before = ctl.nav_index
+    world.advance_to(clock.now())
+    world.x, world.y = float(pts[j][0]), float(pts[j][1])  # the transport: no wheel counts
+    odo_at_kidnap = world.odo_m
+    t_lost = run_until(rt, clock, lambda: ctl.localization.lost, limit_s=10.0)
+    world.advance_to(clock.now())
+    odo_at_lost = world.odo_m  # the supervisor held the jumped fixes back 2 s, the watch 2 s more (degraded)
+    run_until(rt, clock, lambda: bool(ctl.localization.restarts), limit_s=10.0)
+    world.advance_to(clock.now())
+    assert world.odo_m - odo_at_lost < 0.5  # stopped once lost: only the braking
+    est = ctl.estimate.pose
+    assert math.hypot(est.x_m - world.x, est.y_m - world.y) < 1.0
+    assert ctl.nav_index > index_before + 5  # rejoined ahead, not back where it was lifted
+    run_until(rt, clock, lambda: world.odo_m > odo_at_kidnap + 3.0, limit_s=30.0)  # and drives on
+    assert not ctl.localization.lost
+    print(
+        f"\nkidnap 15 m: lost after {odo_at_lost - odo_at_kidnap:.2f} m driven, restarted "
+        f"{ctl.localization.restarts[0] - t_lost:.1f} s later, point {index_before} -> {ctl.nav_index}"
+    )

@@ -1,0 +1,87 @@
+"""Kidnapping (§3.7.2): the watch that declares the chair carried off, and the simulator's transport."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from classic.errors import ConfigError
+from classic.localization.kidnap import KidnapWatch, KidnapWatchConf
+from classic.types import Odometry
+from wheelenv.kidnap import KidnapConf, set_down_pose
+
+
+def _still(t):
+    return Odometry(t, 0.0, 0.0, 0.1)
+
+
+def test_watch_declares_lost_only_after_persistent_far_rejections():
+    w = KidnapWatch(KidnapWatchConf(jump_m=5.0, after_s=2.0, min_fixes=2))
+    for t in np.arange(0.0, 1.9, 0.2):  # far, but not yet for 2 s
+        w.fix(float(t), False, 12.0)
+    assert not w.lost
+    w.fix(1.9, True, None)  # an accepted fix ends the streak
+    for t in np.arange(2.0, 4.5, 0.2):
+        w.fix(float(t), False, 4.0)  # rejected but near: a GPS glitch, the localizer's recovery handles it
+    assert not w.lost
+    for t in np.arange(5.0, 7.1, 0.2):
+        w.fix(float(t), False, 15.0)
+    assert w.lost and w.jump_m == 15.0
+
+
+def test_restart_waits_for_the_chair_to_be_still():
+    w = KidnapWatch(KidnapWatchConf(still_s=1.0))
+    w.odometry(_still(0.0))
+    assert not w.restart_due(5.0)  # not lost: nothing to restart
+    for t in (1.0, 2.0, 3.1):
+        w.fix(t, False, 20.0)
+    assert w.lost
+    w.odometry(Odometry(3.2, 0.5, 0.0, 0.1))  # still rolling (braking)
+    assert not w.restart_due(3.5)
+    w.odometry(_still(3.6))
+    assert not w.restart_due(4.0) and w.restart_due(4.7)
+    w.reset()
+    assert not w.lost and not w.restart_due(10.0)
+
+
+def test_watch_conf_rejects_bad_values():
+    with pytest.raises(ConfigError, match="jump_m"):
+        KidnapWatchConf(jump_m=0.0)
+    with pytest.raises(ConfigError, match="min_fixes"):
+        KidnapWatchConf(min_fixes=0)
+    with pytest.raises(ConfigError, match="at_s"):
+        KidnapConf(at_s=-1.0, move_m=10.0)
+
+
+def test_set_down_pose_moves_along_the_path_and_turns():
+    path = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    p = set_down_pose(path, 4.0, 0.3, KidnapConf(at_s=1.0, move_m=8.0, turn_deg=10.0))
+    assert (p.x_m, p.y_m) == pytest.approx((10.0, 2.0))
+    assert p.theta_rad == pytest.approx(math.radians(100.0))
+    end = set_down_pose(path, 4.0, 0.0, KidnapConf(at_s=1.0, move_m=100.0))  # clamped to the end
+    assert (end.x_m, end.y_m) == pytest.approx((10.0, 10.0))
+
+
+def test_env_transport_is_unseen_by_the_wheels():
+    from classic.types import Command
+    from wheelenv.env import SidewalkEnv
+
+    env = SidewalkEnv("thesis-line")
+    try:
+        with pytest.raises(ConfigError, match="kidnap"):
+            env.reset(seed=1, options={"kidnap": {"at_s": 1.0, "move": 3.0}})
+        env.reset(seed=1, options={"kidnap": {"at_s": 1.0, "move_m": 6.0, "turn_deg": 0.0}})
+        for _ in range(10):
+            _o, _r, _te, _tr, info = env.step_command(Command(0.5, 0.0, "test"))
+        before = (info["x_m"], info["y_m"])
+        _o, _r, _te, _tr, info = env.step_command(Command(0.0, 0.0, "test"))  # from t = 1.0 s: carried off
+        assert env.kidnapped_at is not None
+        assert math.hypot(info["x_m"] - before[0], info["y_m"] - before[1]) > 5.0
+        assert abs(env.frame.odometry.v_m_s) * env.frame.odometry.dt_s < 0.05  # the wheels saw nothing
+        assert not info["fall"] and not info["collision"]
+        env.reset(seed=1)  # the scenario has no kidnapping: none
+        assert env.kidnap is None
+    finally:
+        env.close()

@@ -263,6 +263,17 @@ class Runtime:
         """End :meth:`run` after the current tick."""
         self._stop_requested = True
 
+    def confirm_known_point(self, xy_m=None) -> bool:
+        """§2.18.2, the user's confirmation that the chair is parked at the known point ``xy_m`` (route
+        ENU m; None: the start): the controller re-takes the GPS bias there. False when it refused (the
+        chair moving, no fresh fix) or has no localisation stage; logged as a ``localization`` event."""
+        loc = getattr(self.controller, "localization", None)
+        now = self.clock.now()
+        done = loc is not None and loc.confirm_known_point(now, xy_m)
+        where = "the start" if xy_m is None else f"({float(xy_m[0]):.1f}, {float(xy_m[1]):.1f}) m"
+        self._event(now, "localization", "anchored" if done else "anchor_refused", bool(done), f"known point {where}")
+        return bool(done)
+
     # -- one period ---------------------------------------------------------------------------------
     def tick(self, late_s: float = 0.0) -> Command:
         """Read, decide, send, log: one control period at the clock's current time."""

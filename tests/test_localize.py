@@ -513,3 +513,35 @@ def test_course_over_ground_separates_heading_from_gps_drift(use_course):
         errs.append(abs(loc.estimate().pose.theta_rad - truth[2]))
     late = float(np.mean(errs[300:]))
     assert (late < 0.012) if use_course else (late > 0.02)
+
+
+def test_confirmed_known_point_reanchors_the_bias_only_when_parked():
+    """§2.18.2: a user-confirmed known point re-takes the bias from the fix there; refused while moving."""
+    from classic.localization.stage import Localization
+    from classic.types import Frame, Joystick
+
+    frame = EnuFrame(45.5, -73.6)
+    loc = Localization(LocalizerConf(kind="improved"))
+    loc.reset(frame, Pose2D(0.0, 0.0, 0.0))
+    bias = np.array([1.2, -0.8])
+
+    def tick(t, v, xy):
+        lat, lon = frame.to_geodetic(xy[0] + bias[0], xy[1] + bias[1])
+        fix = GpsFix(t, utc_s=t, lat_deg=lat, lon_deg=lon, quality=1, hdop=0.9)
+        loc.update(Frame(t, Odometry(t, v, 0.0, 0.1), Joystick(t, 0.0, 0.0), fix, None, False))
+
+    x = 0.0
+    for k in range(1, 201):  # 20 s east at 0.5 m/s, then the receiver's bias steps by 0.6 m
+        x += 0.05
+        tick(k * 0.1, 0.5, (x, 0.0))
+    bias += np.array([0.6, 0.0])
+    tick(20.1, 0.5, (x + 0.05, 0.0))
+    assert not loc.confirm_known_point(20.1, (x + 0.05, 0.0))  # moving: refused
+    x += 0.05
+    for k in range(202, 222):
+        tick(k * 0.1, 0.0, (x, 0.0))  # parked 2 s at a surveyed point
+    age_before = loc.anchor_age_s(22.1)
+    assert loc.confirm_known_point(22.1, (x, 0.0))
+    assert loc.anchor_age_s(22.1) < age_before
+    assert loc.localizer.bias_xy == pytest.approx(bias, abs=0.05)
+    assert loc.estimate.pose.x_m == pytest.approx(x, abs=1e-6)

@@ -564,3 +564,18 @@ def test_kidnapped_chair_stops_restarts_from_gps_and_rejoins_ahead():
         f"\nkidnap 15 m: lost after {odo_at_lost - odo_at_kidnap:.2f} m driven, restarted "
         f"{ctl.localization.restarts[0] - t_lost:.1f} s later, point {index_before} -> {ctl.nav_index}"
     )
+
+
+def test_confirmed_known_point_reanchors_only_when_parked():
+    """§2.18.2 on the chair: the user's confirmation re-takes the GPS bias when parked, not while driving."""
+    rt, world, clock = make_chair(config("manual"))
+    drive_full_ahead(rt, world, clock)
+    assert not rt.confirm_known_point((world.x, world.y))  # moving: refused
+    world.stick = (0.0, 0.0)
+    rt.run(3.0)
+    loc = rt.controller.localization
+    age = loc.anchor_age_s(clock.now())
+    assert rt.confirm_known_point((world.x, world.y))
+    assert loc.anchor_age_s(clock.now()) < age
+    est = rt.controller.estimate.pose
+    assert math.hypot(est.x_m - world.x, est.y_m - world.y) < 0.05

@@ -98,9 +98,13 @@ class KidnapWatch:
         else:
             self._still_since = None
 
+    def still_for(self, t_s: float, seconds: float) -> bool:
+        """The odometry has measured no motion for ``seconds`` at ``t_s``."""
+        return self._still_since is not None and t_s - self._still_since >= seconds - 1e-9
+
     def restart_due(self, t_s: float) -> bool:
         """Lost, and still for ``still_s`` at ``t_s``: restart the localisation now."""
-        return self.lost and self._still_since is not None and t_s - self._still_since >= self.conf.still_s
+        return self.lost and self.still_for(t_s, self.conf.still_s)
 
 
 __all__ = ["KidnapWatch", "KidnapWatchConf"]

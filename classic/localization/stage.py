@@ -6,6 +6,12 @@
 the localizer's prediction steps alone chained from the start pose, which no GPS correction moves (the
 frame the perception stage keeps its memories in). ENU metres about the route's datum, radians CCW.
 
+Re-anchoring (§2.18.2): :meth:`Localization.confirm_known_point` re-takes the GPS bias when the chair is
+parked at a known point (the start, or a route point the user confirms): only while the odometry is
+still and with a fix no older than ``LocalizerConf.max_fix_age_s``. Nothing re-anchors by itself: the
+chair cannot know it stands on a surveyed point; an anchor older than ``BiasConf.refresh_s`` (30 min) is
+reported (:attr:`Localization.anchor_age_s`, and the thesis filter's warning).
+
 Kidnapping (§3.7.2, :mod:`classic.localization.kidnap`): a :class:`KidnapWatch` sees every fix's gating
 decision; once it declares the chair lost, fixes are no longer fused (only the latest is kept) until
 :meth:`Localization.restart` re-takes the position from it; the controller stops the chair meanwhile.
@@ -55,6 +61,7 @@ class Localization:
         self.localizer = make_localizer(self.conf, frame)
         self.localizer.reset(start, t_s)
         self._odo = (float(start.x_m), float(start.y_m), float(start.theta_rad))
+        self._start_xy = (float(start.x_m), float(start.y_m))
         self._last_odo_t: float | None = None
         self._last_fix = None
         self.fixes = 0
@@ -62,6 +69,23 @@ class Localization:
         self.restarts = []
         self._latest_fix: GpsFix | None = None
         self.estimate: Estimate = self.localizer.estimate()
+
+    def anchor_age_s(self, t_s: float) -> float | None:
+        """Seconds since the GPS bias was last anchored (None: not yet)."""
+        a = self.localizer.bias.anchor_t_s
+        return None if a is None else float(t_s - a)
+
+    def confirm_known_point(self, t_s: float, xy_m=None) -> bool:
+        """§2.18.2: the chair is parked at the known point ``xy_m`` (m; None: the start): re-take the bias
+        from the latest fix. False (nothing changed) while moving, lost, or without a fresh fix."""
+        fix = self._latest_fix
+        if fix is None or t_s - fix.t_s > self.conf.max_fix_age_s or self.lost or not self.watch.still_for(t_s, 1.0):
+            return False
+        xy = self._start_xy if xy_m is None else tuple(float(v) for v in xy_m)
+        if not self.localizer.anchor(fix, xy):
+            return False
+        self.estimate = self.localizer.estimate()
+        return True
 
     @property
     def lost(self) -> bool:

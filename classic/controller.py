@@ -96,12 +96,19 @@ class ClassicalController:
         """The point list (M, 2) ENU m the navigator follows (``conf.path``)."""
         return self.navigation.path_points(route)
 
-    def reset(self, route: Route, start: Pose2D, t_s: float = 0.0) -> None:
-        """New episode: the route (its datum is the ENU origin) and the chair's known start pose."""
+    def reset(self, route: Route, start: Pose2D | None, t_s: float = 0.0) -> None:
+        """New episode: the route (its datum is the ENU origin) and the chair's known start pose; None
+        (§B.3 step 2): the chair stays stopped until the first fix taken at rest places it, headed along
+        the route's nearest segment there, and the navigator starts from the nearest point ahead."""
         self.route = route
-        self.localization.reset(route.frame, start, t_s)
-        self.perception.reset()
         self.navigation.reset(route, t_s)
+        if start is None:
+            pts = self.navigation.nav.points
+            start = Pose2D(float(pts[0][0]), float(pts[0][1]), math.atan2(*(pts[1] - pts[0])[::-1]))
+            self.localization.reset(route.frame, start, t_s, start_known=False)
+        else:
+            self.localization.reset(route.frame, start, t_s)
+        self.perception.reset()
         self.history.clear()
         self.guard_hazards = ()
         self.decision = None
@@ -120,8 +127,8 @@ class ClassicalController:
         pose, odo_pose = self.estimate.pose, self.localization.odometry_pose
         laser_ok = self.perception.update(frame, odometry, odo_pose)
         self.autonomy_command = self.navigation.update(frame, odometry, pose, self.perception, self.localization.fixes)
-        if self.localization.lost:  # §3.7.2: carried off; stopped until the restart
-            self.autonomy_command = Command.stop("kidnapped")
+        if self.localization.lost:  # §3.7.2 carried off, or §B.3 the start not yet placed: stopped
+            self.autonomy_command = Command.stop("kidnapped" if self.localization.start_known else "locating")
         self.guard_hazards = self.perception.guard_hazards(odo_pose)
         self.decision = arbitrate(
             c.mode,
@@ -155,13 +162,17 @@ class ClassicalController:
     def _restart_after_kidnap(self, t_s: float) -> None:
         """§3.7.2: the position from GPS, the heading from the route's bearing there, fresh memories (they
         were kept about the pose before the transport), the navigator at the nearest point ahead."""
-        jump_m = self.localization.watch.jump_m
+        jump_m, start = self.localization.watch.jump_m, not self.localization.start_known
         if not self.localization.restart(t_s, self.navigation.bearing_near):
             return
         self.perception.reset()
         before = self.nav_index
-        self.navigation.rejoin(self.estimate.pose, self.conf.kidnap.rejoin_factor * jump_m)
-        log.warning("restarted after a transport of ~%.0f m: point %d -> %d", jump_m, before, self.nav_index)
+        self.navigation.rejoin(self.estimate.pose, None if start else self.conf.kidnap.rejoin_factor * jump_m)
+        if start:
+            p = self.estimate.pose
+            log.info("start pose from the first fix: (%.1f, %.1f) m, heading %.0f deg", p.x_m, p.y_m, math.degrees(p.theta_rad))
+        else:
+            log.warning("restarted after a transport of ~%.0f m: point %d -> %d", jump_m, before, self.nav_index)
 
     # ------------------------------------------------------------------ what the tick left, for plots / obs
     @property

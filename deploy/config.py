@@ -40,6 +40,8 @@ class StartConf:
     Either ``lat_deg``/``lon_deg`` or ``x_m``/``y_m`` (ENU metres about the route's first point);
     neither: the first point of the controller's path. ``theta_rad`` (CCW from east) or
     ``bearing_deg`` (clockwise from north); neither: along the path's first segment.
+    ``from_gps: true`` (§B.3 step 2, nothing else given): no start pose; the controller places the chair
+    from the first fix taken at rest, headed along the route's nearest segment (no bias anchor).
     """
 
     x_m: float | None = None
@@ -48,8 +50,12 @@ class StartConf:
     lon_deg: float | None = None
     theta_rad: float | None = None
     bearing_deg: float | None = None
+    from_gps: bool = False
 
     def __post_init__(self) -> None:
+        given = (self.x_m, self.lat_deg, self.theta_rad, self.bearing_deg)
+        if self.from_gps and any(v is not None for v in given):
+            raise ConfigError("start: from_gps takes the pose from the first fix; give no position or heading")
         if (self.x_m is None) != (self.y_m is None) or (self.lat_deg is None) != (self.lon_deg is None):
             raise ConfigError("start: give x_m with y_m, lat_deg with lon_deg")
         if self.x_m is not None and self.lat_deg is not None:

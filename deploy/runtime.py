@@ -145,9 +145,11 @@ def make_controller(choice: ControllerChoice):
     return factory(choice)
 
 
-def resolve_start(config: ChairConfig, route: Route, controller) -> Pose2D:
-    """The start pose in the route's ENU frame (see deploy.config.StartConf)."""
+def resolve_start(config: ChairConfig, route: Route, controller) -> Pose2D | None:
+    """The start pose in the route's ENU frame (see deploy.config.StartConf); None with ``from_gps``."""
     s = config.route.start
+    if s.from_gps:
+        return None
     path = controller.path_points(route) if hasattr(controller, "path_points") else route.xy_m
     if s.lat_deg is not None:
         x, y = route.frame.to_local(s.lat_deg, s.lon_deg)
@@ -219,6 +221,7 @@ class Runtime:
         self.log = log_writer
         self.route = route or load_gpx(config.route.gpx, config.route.kind)
         self.start = start or resolve_start(config, self.route, controller)
+        """None: placed by the controller from the first fix (StartConf.from_gps, §B.3 step 2)."""
         self.period_s = config.period_s
         self.limiter = CommandLimiter(config.limiter)
         self.safety = SafetySupervisor(config.safety, config.mode, self.route.xy_m, self.route.frame)
@@ -249,7 +252,7 @@ class Runtime:
                     "controller": config.controller.name,
                     "policy": config.controller.policy,
                     "route": route_to_dict(self.route),
-                    "start": dataclasses.asdict(self.start),
+                    "start": None if self.start is None else dataclasses.asdict(self.start),
                     "t0_s": self.t0_s,
                 },
             )
@@ -498,7 +501,8 @@ def replay(contents, controller: str | None = None, policy: str | None = None) -
     if controller is not None:
         choice = dataclasses.replace(choice, name=controller, policy=policy or choice.policy)
     ctl = make_controller(choice)
-    ctl.reset(route_from_dict(session["route"]), Pose2D(**session["start"]), float(session["t0_s"]))
+    start = None if session["start"] is None else Pose2D(**session["start"])
+    ctl.reset(route_from_dict(session["route"]), start, float(session["t0_s"]))
     limiter = CommandLimiter(config.limiter)
     frames, ticks = contents.topic("/frame"), contents.topic("/tick")
     raw_bad = sent_bad = 0

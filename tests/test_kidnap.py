@@ -85,3 +85,32 @@ def test_env_transport_is_unseen_by_the_wheels():
         assert env.kidnap is None
     finally:
         env.close()
+
+
+def test_unknown_start_is_placed_from_the_first_fix_and_the_route_bearing():
+    """§B.3 step 2: no start pose given: stopped until the first fix at rest places the chair, heading
+    along the route there; then it drives the route (no fall) with an estimate within the GPS bias."""
+    from classic.controller import ClassicalController
+    from classic.controller_conf import ControllerConf
+    from wheelenv.env import SidewalkEnv
+
+    env = SidewalkEnv("thesis-square")
+    try:
+        env.reset(seed=3)
+        ctl = ClassicalController(ControllerConf(mode="autonomous"))
+        ctl.reset(env.route, None, env.t_s)
+        assert not ctl.localization.start_known
+        first = ctl.step(env.frame)
+        assert first.v_m_s == 0.0 and ctl.autonomy_command.source == "locating"
+        moved, last = 0.0, (env.start_pose.x_m, env.start_pose.y_m)
+        for _ in range(300):  # 30 s
+            _o, _r, terminated, _tr, info = env.step_command(ctl.step(env.frame))
+            assert not info["fall"] and not info["collision"]
+            moved += math.hypot(info["x_m"] - last[0], info["y_m"] - last[1])
+            last = (info["x_m"], info["y_m"])
+        assert ctl.localization.start_known and not ctl.localization.restarts  # placed, not a kidnapping
+        est = ctl.estimate.pose
+        assert math.hypot(est.x_m - info["x_m"], est.y_m - info["y_m"]) < 3.0
+        assert moved > 10.0
+    finally:
+        env.close()

@@ -579,3 +579,23 @@ def test_confirmed_known_point_reanchors_only_when_parked():
     assert loc.anchor_age_s(clock.now()) < age
     est = rt.controller.estimate.pose
     assert math.hypot(est.x_m - world.x, est.y_m - world.y) < 0.05
+
+
+def test_start_from_gps_places_the_chair_before_it_drives():
+    """§B.3 step 2 on the chair: ``start: {from_gps: true}``: no pose given; the first fix at rest places it."""
+    from deploy.config import StartConf
+
+    conf = config("autonomous")
+    conf = dataclasses.replace(conf, route=dataclasses.replace(conf.route, start=StartConf(from_gps=True)))
+    rt, world, clock = make_chair(conf)
+    rt2 = Runtime(conf, rt.devices, rt.controller, clock, None, route=ROUTE)  # the config's start: none
+    assert rt2.start is None and not rt2.controller.localization.start_known
+    run_until(rt2, clock, lambda: rt2.controller.localization.start_known, limit_s=15.0)
+    est = rt2.controller.estimate.pose
+    assert math.hypot(est.x_m - world.x, est.y_m - world.y) < 1.0  # the fake GPS has no bias
+    rt2.run(5.0)  # no bias anchor: the position σ is the GPS bias' (~1.8 m), the supervisor holds it
+    assert world.odo_m == 0.0 and any("position sigma" in r for r in rt2.decision.reasons)
+    assert rt2.confirm_known_point()  # the user confirms it stands at the route's start (§2.18.2)
+    run_until(rt2, clock, lambda: world.odo_m > 2.0, limit_s=30.0)
+    with pytest.raises(ConfigError, match="from_gps"):
+        StartConf(from_gps=True, bearing_deg=90.0)

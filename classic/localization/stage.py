@@ -56,8 +56,13 @@ class Localization:
         self.restarts: list[float] = []
         """Times (s) of this episode's kidnapping restarts."""
 
-    def reset(self, frame: LocalFrame, start: Pose2D, t_s: float = 0.0) -> None:
-        """New episode: a new localizer about ``frame`` (the route's datum), at the known ``start`` pose."""
+    def reset(self, frame: LocalFrame, start: Pose2D, t_s: float = 0.0, start_known: bool = True) -> None:
+        """New episode: a new localizer about ``frame`` (the route's datum), at the known ``start`` pose.
+
+        ``start_known=False`` (§B.3 step 2, no start pose given): ``start`` is only provisional; the stage
+        starts *lost* and the first fix taken with the chair still places it (:meth:`restart`), with no
+        bias anchor (the improved filter's bias states keep their prior, so the position σ is the GPS
+        bias' ~1.8 m until a known point is confirmed)."""
         self.localizer = make_localizer(self.conf, frame)
         self.localizer.reset(start, t_s)
         self._odo = (float(start.x_m), float(start.y_m), float(start.theta_rad))
@@ -66,6 +71,9 @@ class Localization:
         self._last_fix = None
         self.fixes = 0
         self.watch.reset()
+        self.watch.lost = not start_known
+        self.start_known = start_known
+        """False while the start pose is still to be taken from the first fix (§B.3 step 2)."""
         self.restarts = []
         self._latest_fix: GpsFix | None = None
         self.estimate: Estimate = self.localizer.estimate()
@@ -108,7 +116,9 @@ class Localization:
         if theta is not None:  # the same fix again, now with the heading
             self.localizer.restart_from_gps(fix, theta, self.watch.conf.restart_sigma_theta_rad)
         self.watch.reset()
-        self.restarts.append(float(t_s))
+        if self.start_known:
+            self.restarts.append(float(t_s))
+        self.start_known = True
         self.estimate = self.localizer.estimate()
         return True
 

@@ -93,8 +93,9 @@ class Navigation:
         k = int(np.argmin(np.hypot(*(a + f[:, None] * d - p).T)))
         return math.atan2(d[k, 1], d[k, 0])
 
-    def rejoin(self, pose: Pose2D, within_m: float) -> None:
-        """After a restart (§3.7.2): the nearest point ahead of ``pose`` within ``within_m`` m along the list."""
+    def rejoin(self, pose: Pose2D, within_m: float | None) -> None:
+        """After a restart (§3.7.2): the nearest point ahead of ``pose`` within ``within_m`` m along the list
+        (None: the navigator's ``rejoin_window_m``)."""
         self.nav.rejoin(pose, travelled_m=within_m)
         self._stick_on = False
 

@@ -170,7 +170,12 @@ class ClassicalController:
         self.navigation.rejoin(self.estimate.pose, None if start else self.conf.kidnap.rejoin_factor * jump_m)
         if start:
             p = self.estimate.pose
-            log.info("start pose from the first fix: (%.1f, %.1f) m, heading %.0f deg", p.x_m, p.y_m, math.degrees(p.theta_rad))
+            log.info(
+                "start pose from the first fix: (%.1f, %.1f) m, heading %.0f deg",
+                p.x_m,
+                p.y_m,
+                math.degrees(p.theta_rad),
+            )
         else:
             log.warning("restarted after a transport of ~%.0f m: point %d -> %d", jump_m, before, self.nav_index)
 

@@ -104,7 +104,7 @@ def test_unknown_start_is_placed_from_the_first_fix_and_the_route_bearing():
         assert first.v_m_s == 0.0 and ctl.autonomy_command.source == "locating"
         moved, last = 0.0, (env.start_pose.x_m, env.start_pose.y_m)
         for _ in range(300):  # 30 s
-            _o, _r, terminated, _tr, info = env.step_command(ctl.step(env.frame))
+            _o, _r, _te, _tr, info = env.step_command(ctl.step(env.frame))
             assert not info["fall"] and not info["collision"]
             moved += math.hypot(info["x_m"] - last[0], info["y_m"] - last[1])
             last = (info["x_m"], info["y_m"])

@@ -90,9 +90,10 @@ class SidewalkEnv(gym.Env):
 
     ``reset(seed=, options=)``: ``options`` may hold ``chair`` (a :class:`ChairConf`, or a mapping of
     fields overriding ``conf.chair``'s: this episode's mass, wheel torque and frictions, e.g. for domain
-    randomisation; the command limits of :data:`wheelenv.env_conf.CHAIR_LIMITS` must equal ``conf.chair``'s) and
+    randomisation; the command limits of :data:`wheelenv.env_conf.CHAIR_LIMITS` must equal ``conf.chair``'s),
     ``gps_preset`` (a preset name of ``wheelenv.sensors.gps``) and ``kidnap`` (a
-    :class:`wheelenv.kidnap.KidnapConf` or a mapping of it, None for none: replaces the scenario's). They hold for that episode only
+    :class:`wheelenv.kidnap.KidnapConf` or a mapping of it, None for none: replaces the scenario's,
+    §3.7.2). They hold for that episode only
     (``episode_conf``); a reset without them returns to ``conf``. Any other key, or a bad value, raises
     ConfigError before anything is reset.
     """

@@ -72,7 +72,9 @@ class Localizer:
         self.bias.anchor(fix, known_xy)
         return True
 
-    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None) -> bool:
+    def restart_from_gps(
+        self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None
+    ) -> bool:
         """Kidnapping restart (§3.7.2): take the position from GPS, reset odometry; heading ``theta_rad``
         (σ ``sigma_theta_rad``, default the start's) if known."""
         raise NotImplementedError

@@ -36,7 +36,9 @@ class OdometryLocalizer(Localizer):
     def _update(self, fix: GpsFix) -> bool:
         return False
 
-    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None) -> bool:
+    def restart_from_gps(
+        self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None
+    ) -> bool:
         """Restart dead reckoning at the raw GPS position (there is no bias estimate)."""
         z = self.bias.raw(fix)
         if z is None:
@@ -78,7 +80,9 @@ class GpsOnlyLocalizer(OdometryLocalizer):
         self._sigma = gps_sigma_m(fix, self.conf)
         return True
 
-    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None) -> bool:
+    def restart_from_gps(
+        self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None
+    ) -> bool:
         if not super().restart_from_gps(fix, theta_rad, sigma_theta_rad):
             return False
         self._last_fix_key = None

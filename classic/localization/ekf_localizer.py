@@ -189,11 +189,14 @@ class EkfLocalizer(Localizer):
             return None
         return float(np.hypot(*(self._corrected(z) - self.ekf.kf.x[0:2, 0])))
 
-    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None) -> bool:
+    def restart_from_gps(
+        self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None
+    ) -> bool:
         """Kidnapping restart (§3.7.2): position from GPS (minus the bias), odometry reset.
 
-        The heading is ``theta_rad`` if given (σ ``sigma_theta_rad``, default ``init_sigma_theta_rad``), else the fix's course when moving, else it is taken from
-        GPS once the chair has driven ``conf.acquire_dist_m`` (until then its variance is π²).
+        The heading is ``theta_rad`` if given (σ ``sigma_theta_rad``, default ``init_sigma_theta_rad``),
+        else the fix's course when moving, else it is taken from GPS once the chair has driven
+        ``conf.acquire_dist_m`` (until then its variance is π²).
         """
         if not fix.has_fix:
             return False

@@ -148,7 +148,9 @@ class Localization:
                 accepted = self.localizer.update_gps(frame.gps)
                 self.fixes += accepted
                 if frame.gps.has_fix:
-                    self.watch.fix(frame.gps.t_s, accepted, None if accepted else self.localizer.gps_offset_m(frame.gps))
+                    self.watch.fix(
+                        frame.gps.t_s, accepted, None if accepted else self.localizer.gps_offset_m(frame.gps)
+                    )
         self.estimate = self.localizer.estimate()
         return new_odo
 

@@ -238,19 +238,25 @@ class PoseEkf:
 
         Innovation ``y = wrap(z - θ⁻)``, ``s = P_θθ + r``; applied only when ``y² / s <= gate``.
         """
+        h = np.zeros(self.dim)
+        h[2] = 1.0
+        nis, applied = self.update_scalar(h, wrap_angle(float(z_theta_rad) - float(self.kf.x[2, 0])), r_rad2, gate)
+        self.kf.x[2, 0] = wrap_angle(self.kf.x[2, 0])
+        return nis, applied
+
+    def update_scalar(self, h: np.ndarray, y: float, r: float, gate: float = math.inf) -> tuple[float, bool]:
+        """A scalar linear(ised) measurement with row ``h`` (dim,) and innovation ``y``, variance ``r``;
+        Joseph form (App. A eq. A.11), applied only when the NIS ``y² / s <= gate``; returns (NIS, applied)."""
         P = self.kf.P
-        x = self.kf.x
-        y = wrap_angle(float(z_theta_rad) - float(x[2, 0]))
-        s = float(P[2, 2]) + r_rad2
+        ph = P @ h
+        s = float(h @ ph) + r
         nis = y * y / s
         if nis > gate:
             return nis, False
-        k = P[:, 2:3] / s  # K = P hᵀ s⁻¹ with h = e_θ
-        x += k * y
-        x[2, 0] = wrap_angle(x[2, 0])
-        ikh = np.eye(self.dim)
-        ikh[:, 2] -= k[:, 0]
-        P = ikh @ P @ ikh.T + r_rad2 * (k @ k.T)  # Joseph form (App. A eq. A.11)
+        k = (ph / s)[:, None]  # K = P hᵀ s⁻¹
+        self.kf.x += k * y
+        ikh = np.eye(self.dim) - k @ h[None, :]
+        P = ikh @ P @ ikh.T + r * (k @ k.T)
         self.kf.P = 0.5 * (P + P.T)
         return nis, True
 

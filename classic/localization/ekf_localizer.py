@@ -24,6 +24,7 @@ from classic.localization.ekf import (
     dead_reckon,
     pose_cov_from_fix,
 )
+from classic.localization.sidewalk import SidewalkLine, normal_row
 from classic.types import Estimate, GpsFix, Odometry, Pose2D, wrap_angle
 
 # The logger keeps its pre-split name so log configuration, filters and log lines stay unchanged.
@@ -244,6 +245,17 @@ class EkfLocalizer(Localizer):
             log.info("heading acquired after restart: %.1f deg", math.degrees(x[2]))
         self.ekf.set_state(x, pose_cov_from_fix(P, R, sigma_theta, self.improved))
         return True
+
+    def update_lateral(self, a_xy: np.ndarray, u_xy: np.ndarray, offset_m: float, sigma_m: float) -> bool:
+        """The sidewalk as a landmark (:mod:`classic.localization.sidewalk`): the chair measured ``offset_m``
+        (m, left +) from the line through ``a_xy`` along the unit ``u_xy``, σ ``sigma_m``; χ² (1 dof) gate
+        at ``gate_prob``. False when gated out, not finite, or during a heading acquisition."""
+        if self._acquire is not None or not math.isfinite(offset_m) or not sigma_m > 0.0:
+            return False
+        x = self.ekf.kf.x[:, 0]
+        y = offset_m - SidewalkLine.offset(a_xy, u_xy, float(x[0]), float(x[1]))
+        _nis, applied = self.ekf.update_scalar(normal_row(u_xy, self.ekf.dim), y, sigma_m * sigma_m, self.gate_1dof)
+        return applied
 
     def estimate(self) -> Estimate:
         x, P = self.ekf.kf.x[:, 0], self.ekf.kf.P

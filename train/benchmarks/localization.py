@@ -25,6 +25,7 @@ import numpy as np
 
 from classic.errors import ConfigError
 from classic.localization import LocalizerConf, make_localizer
+from classic.localization.sidewalk import SidewalkConf, SidewalkLine
 from classic.navigation.route import Route, load_gpx
 from classic.types import Pose2D
 from wheelenv.sensors.gps import GpsSimulator, gps_preset
@@ -54,6 +55,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed", type=float, default=0.8, help="driving speed, m/s (default 0.8)")
     parser.add_argument("--park-s", type=float, default=10.0, help="parked at the start, s (default 10)")
     parser.add_argument("--plots", metavar="DIR", help="write thesis-style PNG figures (seed 0) here")
+    parser.add_argument(
+        "--sidewalk-sigma",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="fuse the sidewalk's lateral offset (σ M m, classic.localization.sidewalk) in the improved EKF "
+        "(default 0: off)",
+    )
+    parser.add_argument("--sidewalk-hz", type=float, default=1.0, help="sidewalk measurements per second (default 1)")
 
 
 def load_route(name: str) -> Route:
@@ -91,12 +101,15 @@ def run_seed(
     park_s: float = 10.0,
     history: bool = False,
     confs: dict[str, LocalizerConf] | None = None,
+    sidewalk: SidewalkConf | None = None,
 ) -> dict:
     """One drive: per method the error (m) and NEES per tick, the step times (s); truth and fixes.
 
     ``confs`` overrides a method's :class:`LocalizerConf` (default: that kind with default settings).
+    ``sidewalk``: the improved EKF also fuses the chair's offset from the route line (the sidewalk's
+    reference), the true offset plus white noise of σ ``sidewalk.sigma_m``, at ``sidewalk.rate_hz``.
     """
-    kin_rng, gps_rng, odo_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
+    kin_rng, gps_rng, odo_rng, side_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
     tx, ty, tth, tv, tw = drive(route, speed_m_s, kin_rng)
     n_park = round(park_s / DT_S)
     x = np.concatenate([np.full(n_park, tx[0]), tx])
@@ -123,6 +136,8 @@ def run_seed(
     step_s = {m: 0.0 for m in METHODS}
     fixes = []
     perf = time.perf_counter
+    line = None if sidewalk is None else SidewalkLine(route.xy_m, sidewalk.corner_m)
+    every = 0 if sidewalk is None else max(round(1.0 / (sidewalk.rate_hz * DT_S)), 1)
     for i in range(n):
         fix = gps.sample(float(t[i]), float(x[i]), float(y[i]))
         if fix is not None and fix.has_fix:
@@ -138,6 +153,8 @@ def run_seed(
                 loc.predict(odo)
             if fix is not None:
                 loc.update_gps(fix)
+            if line is not None and m == "improved_ekf" and i % every == 0 and v[i - 1] > 0.0:
+                _sidewalk_update(loc, line, sidewalk, x[i], y[i], side_rng)
             est = loc.estimate()
             step_s[m] += perf() - t0
             p = est.pose
@@ -159,6 +176,15 @@ def run_seed(
         "locs": locs,
         "gps_err": None,
     }
+
+
+def _sidewalk_update(loc, line: SidewalkLine, conf: SidewalkConf, x_m: float, y_m: float, rng) -> None:
+    """One simulated sidewalk measurement: the segment nearest the estimate, the true offset + noise."""
+    p = loc.estimate().pose
+    ref = line.reference(p.x_m, p.y_m)
+    if ref is not None:
+        z = SidewalkLine.offset(*ref, float(x_m), float(y_m)) + float(rng.normal(0.0, conf.sigma_m))
+        loc.update_lateral(*ref, z, conf.sigma_m)
 
 
 def summarize(runs: list[dict]) -> dict:
@@ -186,6 +212,12 @@ def measure(args: argparse.Namespace) -> dict:
         raise ConfigError("--speed must be > 0 and --park-s >= 0")
     route = load_route(args.route)
     gps_preset(args.gps)  # ConfigError for an unknown preset, before any work
+    sidewalk = None
+    sigma = getattr(args, "sidewalk_sigma", 0.0)
+    if sigma < 0:
+        raise ConfigError("--sidewalk-sigma must be >= 0")
+    if sigma > 0:
+        sidewalk = SidewalkConf(sigma_m=sigma, rate_hz=getattr(args, "sidewalk_hz", 1.0))
     from tqdm import tqdm
 
     runs = []
@@ -196,10 +228,13 @@ def measure(args: argparse.Namespace) -> dict:
         disable=args.seeds < 3 or not sys.stderr.isatty(),
     ):
         plots = bool(args.plots) and seed == 0
-        runs.append(run_seed(route, args.gps, seed, args.speed, args.park_s, history=plots))
+        runs.append(run_seed(route, args.gps, seed, args.speed, args.park_s, history=plots, sidewalk=sidewalk))
     if args.plots:
         write_plots(runs[0], route, Path(args.plots), f"{args.route}, {args.gps}")
-    return {"route": args.route, "gps": args.gps, "seeds": args.seeds, "methods": summarize(runs)}
+    out = {"route": args.route, "gps": args.gps, "seeds": args.seeds, "methods": summarize(runs)}
+    if sidewalk is not None:
+        out["sidewalk"] = {"sigma_m": sidewalk.sigma_m, "rate_hz": sidewalk.rate_hz}
+    return out
 
 
 def format_table(result: dict) -> str:

@@ -21,7 +21,7 @@ def test_reference_segment_offset_sign_and_no_measurement_at_corners():
     assert SidewalkLine.offset(a, u, 10.0, 0.4) == pytest.approx(0.4)  # left of the direction: +
     assert SidewalkLine.offset(a, u, 10.0, -0.3) == pytest.approx(-0.3)
     assert line.reference(19.5, 0.2) is None and line.reference(20.2, 1.0) is None  # at the corner
-    a2, u2 = line.reference(19.6, 10.0)
+    _a2, u2 = line.reference(19.6, 10.0)
     assert u2 == pytest.approx([0.0, 1.0])
     with pytest.raises(ConfigError, match="sigma_m"):
         SidewalkConf(sigma_m=0.0)

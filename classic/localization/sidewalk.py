@@ -11,7 +11,6 @@ ENU metres about the route's datum.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

@@ -20,15 +20,16 @@ def _still(t):
 def test_watch_declares_lost_only_after_persistent_far_rejections():
     w = KidnapWatch(KidnapWatchConf(jump_m=5.0, after_s=2.0, min_fixes=2))
     for t in np.arange(0.0, 1.9, 0.2):  # far, but not yet for 2 s
-        w.fix(float(t), False, 12.0)
+        assert w.fix(float(t), 12.0)  # held back from the localizer
     assert not w.lost
-    w.fix(1.9, True, None)  # an accepted fix ends the streak
+    assert not w.fix(1.9, None)  # a fix with no offset (or a near one) ends the streak
     for t in np.arange(2.0, 4.5, 0.2):
-        w.fix(float(t), False, 4.0)  # rejected but near: a GPS glitch, the localizer's recovery handles it
+        assert not w.fix(float(t), 4.0)  # near: a GPS glitch, for the localizer's gate and recovery
     assert not w.lost
     for t in np.arange(5.0, 7.1, 0.2):
-        w.fix(float(t), False, 15.0)
+        w.fix(float(t), 15.0)
     assert w.lost and w.jump_m == 15.0
+    assert not w.fix(7.2, 15.0)  # once lost the caller holds every fix anyway
 
 
 def test_restart_waits_for_the_chair_to_be_still():
@@ -36,7 +37,7 @@ def test_restart_waits_for_the_chair_to_be_still():
     w.odometry(_still(0.0))
     assert not w.restart_due(5.0)  # not lost: nothing to restart
     for t in (1.0, 2.0, 3.1):
-        w.fix(t, False, 20.0)
+        w.fix(t, 20.0)
     assert w.lost
     w.odometry(Odometry(3.2, 0.5, 0.0, 0.1))  # still rolling (braking)
     assert not w.restart_due(3.5)

@@ -1,11 +1,12 @@
 """Kidnapping detection (§3.7.2): the chair was carried somewhere else (a bus, a lift, a helper).
 
 The wheels saw nothing, so the odometry still believes the old pose, and the GPS disagrees with it:
-every fix lands far outside the χ² gate. :class:`KidnapWatch` declares the chair *lost* when the fixes
-have been rejected for ``after_s`` seconds in a row (at least ``min_fixes`` of them), each at least
-``jump_m`` metres from the estimate (a GPS glitch or a bias step is smaller, and shorter: those the
-localizer's own recovery handles after ``LocalizerConf.recover_after_s``, which must be longer than
-``after_s``). Once lost, the controller stops the chair; when the odometry has been still for
+every fix lands far outside the χ² gate. :class:`KidnapWatch` declares the chair *lost* when every fix
+for ``after_s`` seconds (at least ``min_fixes`` of them) was at least ``jump_m`` metres from the estimate
+(bias-corrected). Such far fixes are held back from the localizer while the streak lasts (its own
+recovery, after ``LocalizerConf.recover_after_s`` of rejections, would re-take the bias and absorb the
+transport); a nearer fix ends the streak. A GPS error step of ``jump_m`` or more lasting ``after_s`` is
+therefore also treated as a transport (stop, restart from GPS). Once lost, the controller stops the chair; when the odometry has been still for
 ``still_s`` (the chair at rest where it was set down) the watch asks for the restart: the position
 from the latest fix (the localizer's ``restart_from_gps``), the heading from the route's bearing
 there (σ ``restart_sigma_theta_rad``), the navigator rejoining the route at the nearest point ahead.
@@ -68,19 +69,21 @@ class KidnapWatch:
         self._count = 0
         self._still_since: float | None = None
 
-    def fix(self, t_s: float, accepted: bool, offset_m: float | None) -> None:
-        """A new fix at ``t_s`` was accepted or rejected, ``offset_m`` from the estimate (None: unknown)."""
+    def fix(self, t_s: float, offset_m: float | None) -> bool:
+        """A new fix at ``t_s``, ``offset_m`` from the estimate (None: unknown). True when it is *far*
+        (``jump_m`` or more): a kidnapping candidate the caller holds back from the localizer, whose own
+        recovery would otherwise take the transport for a GPS bias change."""
         c = self.conf
         if not c.enabled or self.lost:
-            return
-        if accepted or offset_m is None or offset_m < c.jump_m:
+            return False
+        if offset_m is None or offset_m < c.jump_m:
             self._since, self._count, self.jump_m = None, 0, 0.0
-            return
+            return False
         if self._since is None:
             self._since = t_s
         self._count += 1
         self.jump_m = max(self.jump_m, offset_m)
-        if self._count >= c.min_fixes and t_s - self._since >= c.after_s:
+        if self._count >= c.min_fixes and t_s - self._since >= c.after_s - 1e-9:
             self.lost = True
             log.warning(
                 "kidnapped? GPS %.1f m from the estimate for %.1f s (%d fixes): stopping to restart",
@@ -88,6 +91,7 @@ class KidnapWatch:
                 t_s - self._since,
                 self._count,
             )
+        return True
 
     def odometry(self, odo: Odometry) -> None:
         """A new odometry sample: tracks how long the chair has been still while lost."""

@@ -145,12 +145,9 @@ class Localization:
             if frame.gps.has_fix:
                 self._latest_fix = frame.gps
             if not self.watch.lost:
-                accepted = self.localizer.update_gps(frame.gps)
-                self.fixes += accepted
-                if frame.gps.has_fix:
-                    self.watch.fix(
-                        frame.gps.t_s, accepted, None if accepted else self.localizer.gps_offset_m(frame.gps)
-                    )
+                offset = self.localizer.gps_offset_m(frame.gps) if frame.gps.has_fix else None
+                if not self.watch.fix(frame.gps.t_s, offset):  # a far fix is held: a kidnapping candidate
+                    self.fixes += self.localizer.update_gps(frame.gps)
         self.estimate = self.localizer.estimate()
         return new_odo
 

@@ -274,11 +274,12 @@ def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
 
 
 def _kidnap_recover_s(env, ctl) -> float | None:
-    """Seconds from the env's transport (§3.7.2) to the controller's restart; None when there was no
-    transport, no classical controller, or no restart (a kidnapping not recovered)."""
-    if getattr(env, "kidnapped_at", None) is None or ctl is None or not ctl.localization.restarts:
+    """Seconds from the env's transport (§3.7.2) to the controller's first restart after it; None when
+    there was no transport, no classical controller, or no restart after it (not recovered)."""
+    if getattr(env, "kidnapped_at", None) is None or ctl is None:
         return None
-    return ctl.localization.restarts[0] - env.kidnap.at_s
+    after = [t for t in ctl.localization.restarts if t >= env.kidnap.at_s]
+    return after[0] - env.kidnap.at_s if after else None
 
 
 SETTLE_S = 10.0

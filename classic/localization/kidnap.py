@@ -7,9 +7,10 @@ for ``after_s`` seconds (at least ``min_fixes`` of them) was at least ``jump_m``
 recovery, after ``LocalizerConf.recover_after_s`` of rejections, would re-take the bias and absorb the
 transport); a nearer fix ends the streak. A GPS error step of ``jump_m`` or more lasting ``after_s`` is
 therefore also treated as a transport (stop, restart from GPS). Once lost, the controller stops the
-chair; when the odometry has been still for ``still_s`` (the chair at rest where it was set down) the watch asks for the restart: the position
-from the latest fix (the localizer's ``restart_from_gps``), the heading from the route's bearing
-there (σ ``restart_sigma_theta_rad``), the navigator rejoining the route at the nearest point ahead.
+chair; when the odometry has been still for ``still_s`` (the chair at rest where it was set down) the
+watch asks for the restart: the position from the latest fix (the localizer's ``restart_from_gps``),
+the heading from the route's bearing there (σ ``restart_sigma_theta_rad``), the navigator rejoining
+the route at the nearest point ahead.
 """
 
 from __future__ import annotations

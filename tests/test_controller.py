@@ -428,6 +428,9 @@ class _JumpyLocalizer:
         self.pose = Pose2D(self.pose.x_m + 0.1, self.pose.y_m, self.pose.theta_rad + 0.01)
         return True
 
+    def gps_offset_m(self, fix):
+        return None  # the Localizer interface: this double cannot say (no kidnapping detection)
+
     def estimate(self):
         return Estimate(0.0, self.pose, np.eye(3) * 0.01)
 

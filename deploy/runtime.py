@@ -159,9 +159,11 @@ def make_controller(choice: ControllerChoice):
     return factory(choice)
 
 
-def resolve_start(config: ChairConfig, route: Route, controller) -> Pose2D:
-    """The start pose in the route's ENU frame (see deploy.config.StartConf)."""
+def resolve_start(config: ChairConfig, route: Route, controller) -> Pose2D | None:
+    """The start pose in the route's ENU frame (see deploy.config.StartConf); None with ``from_gps``."""
     s = config.route.start
+    if s.from_gps:
+        return None
     path = controller.path_points(route) if hasattr(controller, "path_points") else route.xy_m
     if s.lat_deg is not None:
         x, y = route.frame.to_local(s.lat_deg, s.lon_deg)
@@ -236,6 +238,7 @@ class Runtime:
         self.log = log_writer
         self.route = route or load_gpx(config.route.gpx, config.route.kind)
         self.start = start or resolve_start(config, self.route, controller)
+        """None: placed by the controller from the first fix (StartConf.from_gps, §B.3 step 2)."""
         self.period_s = config.period_s
         self.limiter = CommandLimiter(config.limiter)
         self.safety = SafetySupervisor(config.safety, config.mode, self.route.xy_m, self.route.frame)
@@ -274,7 +277,7 @@ class Runtime:
                     "policy": config.controller.policy,
                     "policy_sha256": getattr(controller, "model_sha256", None),
                     "route": route_to_dict(self.route),
-                    "start": dataclasses.asdict(self.start),
+                    "start": None if self.start is None else dataclasses.asdict(self.start),
                     "t0_s": self.t0_s,
                 },
             )
@@ -287,6 +290,17 @@ class Runtime:
     def request_stop(self) -> None:
         """End :meth:`run` after the current tick."""
         self._stop_requested = True
+
+    def confirm_known_point(self, xy_m=None) -> bool:
+        """§2.18.2, the user's confirmation that the chair is parked at the known point ``xy_m`` (route
+        ENU m; None: the start): the controller re-takes the GPS bias there. False when it refused (the
+        chair moving, no fresh fix) or has no localisation stage; logged as a ``localization`` event."""
+        loc = getattr(self.controller, "localization", None)
+        now = self.clock.now()
+        done = loc is not None and loc.confirm_known_point(now, xy_m)
+        where = "the start" if xy_m is None else f"({float(xy_m[0]):.1f}, {float(xy_m[1]):.1f}) m"
+        self._event(now, "localization", "anchored" if done else "anchor_refused", bool(done), f"known point {where}")
+        return bool(done)
 
     # -- one period ---------------------------------------------------------------------------------
     def tick(self, late_s: float = 0.0) -> Command:
@@ -336,6 +350,7 @@ class Runtime:
             log.exception("controller failed at t=%.2f s", now)
             self._event(now, "controller", "error", False, f"{type(exc).__name__}: {exc}")
             raw = Command.stop("controller_error")
+        self._kidnap_events(now)
         sent = final_command(decision, self.limiter, raw)
         if decision.state == "estop" and not self._estop_sent:
             d.drive.emergency_stop(now)
@@ -443,6 +458,19 @@ class Runtime:
         }
 
     # -- internals ------------------------------------------------------------------------------------
+    def _kidnap_events(self, now: float) -> None:
+        """Log the controller's kidnapping state changes (§3.7.2: lost and stopped, restarted from GPS)."""
+        loc = getattr(self.controller, "localization", None)
+        if loc is None or not hasattr(loc, "lost"):
+            return
+        lost, restarts = bool(loc.lost), len(loc.restarts)
+        was_lost, was_restarts = getattr(self, "_kidnap_state", (False, 0))
+        if lost and not was_lost:
+            self._event(now, "localization", "kidnapped", False, "GPS persistently rejected: stopped to restart")
+        if restarts > was_restarts:
+            self._event(now, "localization", "restarted", True, "position from GPS, route rejoined ahead")
+        self._kidnap_state = (lost, restarts)
+
     def _health_events(self, now: float, health: dict) -> None:
         for name, h in health.items():
             if self._health_ok.get(name) != h.ok:
@@ -501,7 +529,8 @@ def replay(contents, controller: str | None = None, policy: str | None = None) -
     if controller is not None:
         choice = dataclasses.replace(choice, name=controller, policy=policy or choice.policy)
     ctl = make_controller(choice)
-    ctl.reset(route_from_dict(session["route"]), Pose2D(**session["start"]), float(session["t0_s"]))
+    start = None if session["start"] is None else Pose2D(**session["start"])
+    ctl.reset(route_from_dict(session["route"]), start, float(session["t0_s"]))
     limiter = CommandLimiter(config.limiter)
     frames, ticks = contents.topic("/frame"), contents.topic("/tick")
     raw_bad = sent_bad = 0

@@ -532,3 +532,70 @@ def test_chair_yaml_and_deploy_cli_on_loop_ports(tmp_path, capsys):
         m.data["sent"]["v_m_s"] == 0.0 and m.data["decision"]["state"] == "startup" for m in logged.topic("/tick")
     )
     assert logged.session["start"]["theta_rad"] == pytest.approx(0.0)  # bearing 90° = east
+
+
+def test_kidnapped_chair_stops_restarts_from_gps_and_rejoins_ahead():
+    """§3.7.2 on the chair: carried 15 m along the route (the wheels see nothing), the autonomous
+    controller stops, restarts from GPS once still, and drives on from the nearest point ahead."""
+    rt, world, clock = make_chair(config("autonomous"))
+    ctl = rt.controller
+    run_until(rt, clock, lambda: rt.decision.state in ("idle", "run"))
+    run_until(rt, clock, lambda: world.odo_m > 3.0, limit_s=30.0)
+    pts = ctl.path_points(ROUTE)
+    k = int(np.argmin(np.hypot(pts[:, 0] - world.x, pts[:, 1] - world.y)))
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    j = k + int(np.searchsorted(np.cumsum(seg[k:]), 15.0))  # 15 m on along the path
+    index_before = ctl.nav_index
+    world.advance_to(clock.now())
+    world.x, world.y = float(pts[j][0]), float(pts[j][1])  # the transport: no wheel counts
+    odo_at_kidnap = world.odo_m
+    t_lost = run_until(rt, clock, lambda: ctl.localization.lost, limit_s=10.0)
+    world.advance_to(clock.now())
+    odo_at_lost = world.odo_m  # the supervisor held the jumped fixes back 2 s, the watch 2 s more (degraded)
+    run_until(rt, clock, lambda: bool(ctl.localization.restarts), limit_s=10.0)
+    world.advance_to(clock.now())
+    assert world.odo_m - odo_at_lost < 0.5  # stopped once lost: only the braking
+    est = ctl.estimate.pose
+    assert math.hypot(est.x_m - world.x, est.y_m - world.y) < 1.0
+    assert ctl.nav_index > index_before + 5  # rejoined ahead, not back where it was lifted
+    run_until(rt, clock, lambda: world.odo_m > odo_at_kidnap + 3.0, limit_s=30.0)  # and drives on
+    assert not ctl.localization.lost
+    print(
+        f"\nkidnap 15 m: lost after {odo_at_lost - odo_at_kidnap:.2f} m driven, restarted "
+        f"{ctl.localization.restarts[0] - t_lost:.1f} s later, point {index_before} -> {ctl.nav_index}"
+    )
+
+
+def test_confirmed_known_point_reanchors_only_when_parked():
+    """§2.18.2 on the chair: the user's confirmation re-takes the GPS bias when parked, not while driving."""
+    rt, world, clock = make_chair(config("manual"))
+    drive_full_ahead(rt, world, clock)
+    assert not rt.confirm_known_point((world.x, world.y))  # moving: refused
+    world.stick = (0.0, 0.0)
+    rt.run(3.0)
+    loc = rt.controller.localization
+    age = loc.anchor_age_s(clock.now())
+    assert rt.confirm_known_point((world.x, world.y))
+    assert loc.anchor_age_s(clock.now()) < age
+    est = rt.controller.estimate.pose
+    assert math.hypot(est.x_m - world.x, est.y_m - world.y) < 0.05
+
+
+def test_start_from_gps_places_the_chair_before_it_drives():
+    """§B.3 step 2 on the chair: ``start: {from_gps: true}``: no pose given; the first fix at rest places it."""
+    from deploy.config import StartConf
+
+    conf = config("autonomous")
+    conf = dataclasses.replace(conf, route=dataclasses.replace(conf.route, start=StartConf(from_gps=True)))
+    rt, world, clock = make_chair(conf)
+    rt2 = Runtime(conf, rt.devices, rt.controller, clock, None, route=ROUTE)  # the config's start: none
+    assert rt2.start is None and not rt2.controller.localization.start_known
+    run_until(rt2, clock, lambda: rt2.controller.localization.start_known, limit_s=15.0)
+    est = rt2.controller.estimate.pose
+    assert math.hypot(est.x_m - world.x, est.y_m - world.y) < 1.0  # the fake GPS has no bias
+    rt2.run(5.0)  # no bias anchor: the position σ is the GPS bias' (~1.8 m), the supervisor holds it
+    assert world.odo_m == 0.0 and any("position sigma" in r for r in rt2.decision.reasons)
+    assert rt2.confirm_known_point()  # the user confirms it stands at the route's start (§2.18.2)
+    run_until(rt2, clock, lambda: world.odo_m > 2.0, limit_s=30.0)
+    with pytest.raises(ConfigError, match="from_gps"):
+        StartConf(from_gps=True, bearing_deg=90.0)

@@ -34,6 +34,7 @@ from classic.controller_conf import ControllerConf
 from classic.errors import ConfigError, WheelnavError
 from classic.navigation.gpx import load_gpx
 from classic.navigation.route import Route
+from wheelenv.kidnap import KidnapConf
 from wheelenv.world.conf import (
     CrossingConf,
     HoleConf,
@@ -159,6 +160,8 @@ class ScenarioConf:
     """Overrides of the classical stack's :class:`ControllerConf` on this scenario (nested confs field by
     field, e.g. ``{nav: {point_radius_m: 1.5}, wall_follow: true}``); every controller built on the
     stack takes them (:func:`controller_settings`)."""
+    kidnap: KidnapConf | None = None
+    """§3.7.2: lift the chair mid-route and set it down elsewhere (:mod:`wheelenv.kidnap`); None: never."""
 
     def __post_init__(self) -> None:
         if "mode" in (self.controller or {}):

@@ -74,8 +74,16 @@ class Localizer(abc.ABC):
         return True
 
     @abc.abstractmethod
-    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None) -> bool:
-        """Kidnapping restart (§3.7.2): take the position from GPS, reset odometry; heading if known."""
+    def restart_from_gps(
+        self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None
+    ) -> bool:
+        """Kidnapping restart (§3.7.2): take the position from GPS, reset odometry; heading ``theta_rad``
+        (σ ``sigma_theta_rad``, default the start's) if known."""
+
+    def gps_offset_m(self, fix: GpsFix) -> float | None:
+        """Distance (m) from the estimate to where ``fix`` puts the chair; None: this kind cannot say
+        (no kidnapping detection)."""
+        return None
 
     # -- helpers ------------------------------------------------------------------------------------
     def _R(self, fix: GpsFix) -> np.ndarray:

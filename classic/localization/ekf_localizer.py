@@ -24,6 +24,7 @@ from classic.localization.ekf import (
     dead_reckon,
     pose_cov_from_fix,
 )
+from classic.localization.sidewalk import SidewalkLine, normal_row
 from classic.types import Estimate, GpsFix, Odometry, Pose2D, wrap_angle
 
 # The logger keeps its pre-split name so log configuration, filters and log lines stay unchanged.
@@ -179,11 +180,24 @@ class EkfLocalizer(Localizer):
         self._last_fix_key = (fix.t_s, fix.utc_s)
         return True
 
-    def restart_from_gps(self, fix: GpsFix, theta_rad: float | None = None) -> bool:
+    def gps_offset_m(self, fix: GpsFix) -> float | None:
+        """Distance (m) from the estimated position to the position ``fix`` implies (bias-corrected);
+        None before the bias is anchored or without a position."""
+        if not self._bias_ready or not fix.has_fix:
+            return None
+        z = self._measure(fix)
+        if z is None:
+            return None
+        return float(np.hypot(*(self._corrected(z) - self.ekf.kf.x[0:2, 0])))
+
+    def restart_from_gps(
+        self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None
+    ) -> bool:
         """Kidnapping restart (§3.7.2): position from GPS (minus the bias), odometry reset.
 
-        The heading is ``theta_rad`` if given, else the fix's course when moving, else it is taken from
-        GPS once the chair has driven ``conf.acquire_dist_m`` (until then its variance is π²).
+        The heading is ``theta_rad`` if given (σ ``sigma_theta_rad``, default ``init_sigma_theta_rad``),
+        else the fix's course when moving, else it is taken from GPS once the chair has driven
+        ``conf.acquire_dist_m`` (until then its variance is π²).
         """
         if not fix.has_fix:
             return False
@@ -201,7 +215,7 @@ class EkfLocalizer(Localizer):
         theta = self._heading_from_fix(fix, theta_rad)
         x, P = self.ekf.x, self.ekf.P
         x[0:2] = self._corrected(z)
-        sigma_theta = self.conf.init_sigma_theta_rad if theta is not None else math.pi
+        sigma_theta = (sigma_theta_rad or self.conf.init_sigma_theta_rad) if theta is not None else math.pi
         if theta is not None:
             x[2] = theta
             self._acquire = None
@@ -231,6 +245,17 @@ class EkfLocalizer(Localizer):
             log.info("heading acquired after restart: %.1f deg", math.degrees(x[2]))
         self.ekf.set_state(x, pose_cov_from_fix(P, R, sigma_theta, self.improved))
         return True
+
+    def update_lateral(self, a_xy: np.ndarray, u_xy: np.ndarray, offset_m: float, sigma_m: float) -> bool:
+        """The sidewalk as a landmark (:mod:`classic.localization.sidewalk`): the chair measured ``offset_m``
+        (m, left +) from the line through ``a_xy`` along the unit ``u_xy``, σ ``sigma_m``; χ² (1 dof) gate
+        at ``gate_prob``. False when gated out, not finite, or during a heading acquisition."""
+        if self._acquire is not None or not math.isfinite(offset_m) or not sigma_m > 0.0:
+            return False
+        x = self.ekf.kf.x[:, 0]
+        y = offset_m - SidewalkLine.offset(a_xy, u_xy, float(x[0]), float(x[1]))
+        _nis, applied = self.ekf.update_scalar(normal_row(u_xy, self.ekf.dim), y, sigma_m * sigma_m, self.gate_1dof)
+        return applied
 
     def estimate(self) -> Estimate:
         x, P = self.ekf.kf.x[:, 0], self.ekf.kf.P

@@ -5,15 +5,27 @@
 ``update_gps``-es once per new fix (one not equal to the last tick's), and it keeps the *odometry pose*:
 the localizer's prediction steps alone chained from the start pose, which no GPS correction moves (the
 frame the perception stage keeps its memories in). ENU metres about the route's datum, radians CCW.
+
+Re-anchoring (§2.18.2): :meth:`Localization.confirm_known_point` re-takes the GPS bias when the chair is
+parked at a known point (the start, or a route point the user confirms): only while the odometry is
+still and with a fix no older than ``LocalizerConf.max_fix_age_s``. Nothing re-anchors by itself: the
+chair cannot know it stands on a surveyed point; an anchor older than ``BiasConf.refresh_s`` (30 min) is
+reported (:attr:`Localization.anchor_age_s`, and the thesis filter's warning).
+
+Kidnapping (§3.7.2, :mod:`classic.localization.kidnap`): a :class:`KidnapWatch` sees every fix's gating
+decision; once it declares the chair lost, fixes are no longer fused (only the latest is kept) until
+:meth:`Localization.restart` re-takes the position from it; the controller stops the chair meanwhile.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from classic.gps.bias import LocalFrame
 from classic.localization import LocalizerConf, make_localizer
 from classic.localization.base import Localizer
+from classic.localization.kidnap import KidnapWatch, KidnapWatchConf
 from classic.types import Estimate, Frame, GpsFix, Odometry, Pose2D, wrap_angle
 
 
@@ -35,21 +47,80 @@ def _fix_key(fix: GpsFix | None):
 class Localization:
     """``reset(frame, start)``, then ``update(frame)`` every tick; :attr:`estimate`, :attr:`odometry_pose`."""
 
-    def __init__(self, conf: LocalizerConf):
+    def __init__(self, conf: LocalizerConf, kidnap: KidnapWatchConf | None = None):
         self.conf = conf
         self.localizer: Localizer | None = None
         self.fixes = 0
         """GPS fixes the localizer accepted this episode."""
+        self.watch = KidnapWatch(kidnap or KidnapWatchConf())
+        self.restarts: list[float] = []
+        """Times (s) of this episode's kidnapping restarts."""
 
-    def reset(self, frame: LocalFrame, start: Pose2D, t_s: float = 0.0) -> None:
-        """New episode: a new localizer about ``frame`` (the route's datum), at the known ``start`` pose."""
+    def reset(self, frame: LocalFrame, start: Pose2D, t_s: float = 0.0, start_known: bool = True) -> None:
+        """New episode: a new localizer about ``frame`` (the route's datum), at the known ``start`` pose.
+
+        ``start_known=False`` (§B.3 step 2, no start pose given): ``start`` is only provisional; the stage
+        starts *lost* and the first fix taken with the chair still places it (:meth:`restart`), with no
+        bias anchor (the improved filter's bias states keep their prior, so the position σ is the GPS
+        bias' ~1.8 m until a known point is confirmed)."""
         self.localizer = make_localizer(self.conf, frame)
         self.localizer.reset(start, t_s)
         self._odo = (float(start.x_m), float(start.y_m), float(start.theta_rad))
+        self._start_xy = (float(start.x_m), float(start.y_m))
         self._last_odo_t: float | None = None
         self._last_fix = None
         self.fixes = 0
+        self.watch.reset()
+        self.watch.lost = not start_known
+        self.start_known = start_known
+        """False while the start pose is still to be taken from the first fix (§B.3 step 2)."""
+        self.restarts = []
+        self._latest_fix: GpsFix | None = None
         self.estimate: Estimate = self.localizer.estimate()
+
+    def anchor_age_s(self, t_s: float) -> float | None:
+        """Seconds since the GPS bias was last anchored (None: not yet)."""
+        a = self.localizer.bias.anchor_t_s
+        return None if a is None else float(t_s - a)
+
+    def confirm_known_point(self, t_s: float, xy_m=None) -> bool:
+        """§2.18.2: the chair is parked at the known point ``xy_m`` (m; None: the start): re-take the bias
+        from the latest fix. False (nothing changed) while moving, lost, or without a fresh fix."""
+        fix = self._latest_fix
+        if fix is None or t_s - fix.t_s > self.conf.max_fix_age_s or self.lost or not self.watch.still_for(t_s, 1.0):
+            return False
+        xy = self._start_xy if xy_m is None else tuple(float(v) for v in xy_m)
+        if not self.localizer.anchor(fix, xy):
+            return False
+        self.estimate = self.localizer.estimate()
+        return True
+
+    @property
+    def lost(self) -> bool:
+        """The chair was carried off (kidnapping): stop it until :meth:`restart`."""
+        return self.watch.lost
+
+    def restart_due(self, t_s: float) -> bool:
+        """Lost, the chair still, and a fix to restart from."""
+        return self._latest_fix is not None and self.watch.restart_due(t_s)
+
+    def restart(self, t_s: float, heading_at: Callable[[float, float], float | None]) -> bool:
+        """§3.7.2 restart from the latest fix: the position from it, the heading ``heading_at(x, y)`` of that
+        position (rad; None: acquired from GPS once driving); the odometry pose is not moved. True when the
+        localizer restarted."""
+        fix = self._latest_fix
+        if not self.localizer.restart_from_gps(fix):
+            return False
+        p = self.localizer.estimate().pose
+        theta = heading_at(p.x_m, p.y_m)
+        if theta is not None:  # the same fix again, now with the heading
+            self.localizer.restart_from_gps(fix, theta, self.watch.conf.restart_sigma_theta_rad)
+        self.watch.reset()
+        if self.start_known:
+            self.restarts.append(float(t_s))
+        self.start_known = True
+        self.estimate = self.localizer.estimate()
+        return True
 
     @property
     def odometry_pose(self) -> Pose2D:
@@ -67,11 +138,16 @@ class Localization:
             self._last_odo_t = odo.t_s
             self._odo = compose(self._odo, before, self.localizer.estimate().pose)
             new_odo = odo
+            self.watch.odometry(odo)
         key = _fix_key(frame.gps)
         if key is not None and key != self._last_fix:
             self._last_fix = key
-            if self.localizer.update_gps(frame.gps):
-                self.fixes += 1
+            if frame.gps.has_fix:
+                self._latest_fix = frame.gps
+            if not self.watch.lost:
+                offset = self.localizer.gps_offset_m(frame.gps) if frame.gps.has_fix else None
+                if not self.watch.fix(frame.gps.t_s, offset):  # a far fix is held: a kidnapping candidate
+                    self.fixes += self.localizer.update_gps(frame.gps)
         self.estimate = self.localizer.estimate()
         return new_odo
 

@@ -263,6 +263,7 @@ def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
                 trace["falls"].append((info["x_m"], info["y_m"], "fall" if info["fall"] else "collision"))
     out = meter.result(info)
     out["error"] = error
+    out["kidnap_recover_s"] = _kidnap_recover_s(env, ctl)
     if error is not None:
         out["success"], out["end_reason"], out["held_by"] = False, "error", None
     out["rest_error_m"], out["rest_to_route_end_m"], out["settle_event"] = (
@@ -303,6 +304,15 @@ def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
 def released(frame):
     """``frame`` with the stick let go (a hands-off policy: the user started it and let go)."""
     return dataclasses.replace(frame, joystick=Joystick(frame.joystick.t_s, 0.0, 0.0))
+
+
+def _kidnap_recover_s(env, ctl) -> float | None:
+    """Seconds from the env's transport (§3.7.2) to the controller's first restart after it; None when
+    there was no transport, no classical controller, or no restart after it (not recovered)."""
+    if getattr(env, "kidnapped_at", None) is None or ctl is None:
+        return None
+    after = [t for t in ctl.localization.restarts if t >= env.kidnap.at_s]
+    return after[0] - env.kidnap.at_s if after else None
 
 
 SETTLE_S = 10.0
@@ -446,6 +456,7 @@ EPISODE_KEYS = (
     "wall_gap_m",
     "obstacles_ahead",
     "detours_clean",
+    "kidnap_recover_s",
 )
 """The fields of :func:`write_episodes`' records (``time_s``: when the episode ended, s)."""
 

@@ -1,0 +1,117 @@
+"""Kidnapping (§3.7.2): the watch that declares the chair carried off, and the simulator's transport."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from classic.errors import ConfigError
+from classic.localization.kidnap import KidnapWatch, KidnapWatchConf
+from classic.types import Odometry
+from wheelenv.kidnap import KidnapConf, set_down_pose
+
+
+def _still(t):
+    return Odometry(t, 0.0, 0.0, 0.1)
+
+
+def test_watch_declares_lost_only_after_persistent_far_rejections():
+    w = KidnapWatch(KidnapWatchConf(jump_m=5.0, after_s=2.0, min_fixes=2))
+    for t in np.arange(0.0, 1.9, 0.2):  # far, but not yet for 2 s
+        assert w.fix(float(t), 12.0)  # held back from the localizer
+    assert not w.lost
+    assert not w.fix(1.9, None)  # a fix with no offset (or a near one) ends the streak
+    for t in np.arange(2.0, 4.5, 0.2):
+        assert not w.fix(float(t), 4.0)  # near: a GPS glitch, for the localizer's gate and recovery
+    assert not w.lost
+    for t in np.arange(5.0, 7.1, 0.2):
+        w.fix(float(t), 15.0)
+    assert w.lost and w.jump_m == 15.0
+    assert not w.fix(7.2, 15.0)  # once lost the caller holds every fix anyway
+
+
+def test_restart_waits_for_the_chair_to_be_still():
+    w = KidnapWatch(KidnapWatchConf(still_s=1.0))
+    w.odometry(_still(0.0))
+    assert not w.restart_due(5.0)  # not lost: nothing to restart
+    for t in (1.0, 2.0, 3.1):
+        w.fix(t, 20.0)
+    assert w.lost
+    w.odometry(Odometry(3.2, 0.5, 0.0, 0.1))  # still rolling (braking)
+    assert not w.restart_due(3.5)
+    w.odometry(_still(3.6))
+    assert not w.restart_due(4.0) and w.restart_due(4.7)
+    w.reset()
+    assert not w.lost and not w.restart_due(10.0)
+
+
+def test_watch_conf_rejects_bad_values():
+    with pytest.raises(ConfigError, match="jump_m"):
+        KidnapWatchConf(jump_m=0.0)
+    with pytest.raises(ConfigError, match="min_fixes"):
+        KidnapWatchConf(min_fixes=0)
+    with pytest.raises(ConfigError, match="at_s"):
+        KidnapConf(at_s=-1.0, move_m=10.0)
+
+
+def test_set_down_pose_moves_along_the_path_and_turns():
+    path = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    p = set_down_pose(path, 4.0, 0.3, KidnapConf(at_s=1.0, move_m=8.0, turn_deg=10.0))
+    assert (p.x_m, p.y_m) == pytest.approx((10.0, 2.0))
+    assert p.theta_rad == pytest.approx(math.radians(100.0))
+    end = set_down_pose(path, 4.0, 0.0, KidnapConf(at_s=1.0, move_m=100.0))  # clamped to the end
+    assert (end.x_m, end.y_m) == pytest.approx((10.0, 10.0))
+
+
+def test_env_transport_is_unseen_by_the_wheels():
+    from classic.types import Command
+    from wheelenv.env import SidewalkEnv
+
+    env = SidewalkEnv("thesis-line")
+    try:
+        with pytest.raises(ConfigError, match="kidnap"):
+            env.reset(seed=1, options={"kidnap": {"at_s": 1.0, "move": 3.0}})
+        env.reset(seed=1, options={"kidnap": {"at_s": 1.0, "move_m": 6.0, "turn_deg": 0.0}})
+        for _ in range(10):
+            _o, _r, _te, _tr, info = env.step_command(Command(0.5, 0.0, "test"))
+        before = (info["x_m"], info["y_m"])
+        _o, _r, _te, _tr, info = env.step_command(Command(0.0, 0.0, "test"))  # from t = 1.0 s: carried off
+        assert env.kidnapped_at is not None
+        assert math.hypot(info["x_m"] - before[0], info["y_m"] - before[1]) > 5.0
+        assert abs(env.frame.odometry.v_m_s) * env.frame.odometry.dt_s < 0.05  # the wheels saw nothing
+        assert not info["fall"] and not info["collision"]
+        env.reset(seed=1)  # the scenario has no kidnapping: none
+        assert env.kidnap is None
+    finally:
+        env.close()
+
+
+def test_unknown_start_is_placed_from_the_first_fix_and_the_route_bearing():
+    """§B.3 step 2: no start pose given: stopped until the first fix at rest places the chair, heading
+    along the route there; then it drives the route (no fall) with an estimate within the GPS bias."""
+    from classic.controller import ClassicalController
+    from classic.controller_conf import ControllerConf
+    from wheelenv.env import SidewalkEnv
+
+    env = SidewalkEnv("thesis-square")
+    try:
+        env.reset(seed=3)
+        ctl = ClassicalController(ControllerConf(mode="autonomous"))
+        ctl.reset(env.route, None, env.t_s)
+        assert not ctl.localization.start_known
+        first = ctl.step(env.frame)
+        assert first.v_m_s == 0.0 and ctl.autonomy_command.source == "locating"
+        moved, last = 0.0, (env.start_pose.x_m, env.start_pose.y_m)
+        for _ in range(300):  # 30 s
+            _o, _r, _te, _tr, info = env.step_command(ctl.step(env.frame))
+            assert not info["fall"] and not info["collision"]
+            moved += math.hypot(info["x_m"] - last[0], info["y_m"] - last[1])
+            last = (info["x_m"], info["y_m"])
+        assert ctl.localization.start_known and not ctl.localization.restarts  # placed, not a kidnapping
+        est = ctl.estimate.pose
+        assert math.hypot(est.x_m - info["x_m"], est.y_m - info["y_m"]) < 3.0
+        assert moved > 10.0
+    finally:
+        env.close()

@@ -10,17 +10,9 @@ import numpy as np
 import pytest
 
 from classic.errors import ConfigError
-from train.evaluation.evaluate import (
-    EPISODE_KEYS,
-    EvalSpec,
-    evaluate,
-    json_safe,
-    resolve_controllers,
-    resolve_scenarios,
-    resolve_users,
-    write_episodes,
-)
+from train.evaluation.evaluate import EvalSpec, evaluate, resolve_controllers, resolve_scenarios, resolve_users
 from train.evaluation.metrics import EpisodeMeter, MetricConf, aggregate, bootstrap_ci
+from train.evaluation.records import EPISODE_KEYS, json_safe, write_episodes
 from wheelnav.cli import main
 
 KEYS = (

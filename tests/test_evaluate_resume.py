@@ -9,6 +9,7 @@ import train.evaluation.evaluate as ev
 from classic.errors import ConfigError
 from train.evaluation.checkpoint import checkpoint_path
 from train.evaluation.evaluate import EvalSpec, evaluate
+from train.evaluation.records import write_episodes
 
 SPEC = EvalSpec(
     controllers=("manual", "classical"),
@@ -27,7 +28,7 @@ class SimulatedInterruptError(Exception):
 def test_stopped_after_two_episodes_and_resumed_gives_the_uninterrupted_file(tmp_path, monkeypatch):
     whole = tmp_path / "whole.jsonl"
     report, _ = evaluate(SPEC, progress=False, checkpoint=whole)
-    ev.write_episodes(_, whole)
+    write_episodes(_, whole)
 
     part = tmp_path / "part.jsonl"
     real = ev.run_episode
@@ -51,7 +52,7 @@ def test_stopped_after_two_episodes_and_resumed_gives_the_uninterrupted_file(tmp
         ev, "run_episode", lambda job, metric=None: (ran.append((job.controller, job.seed)), real(job, metric))[1]
     )
     resumed, results = evaluate(SPEC, progress=False, checkpoint=part, resume=True)
-    ev.write_episodes(results, part)
+    write_episodes(results, part)
     assert ran == [("classical", 3), ("classical", 4)]  # only the two the checkpoint lacked
     assert part.read_text() == whole.read_text()
     assert resumed == report

@@ -11,7 +11,8 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
-from train.evaluation.evaluate import EPISODE_KEYS, EvalSpec, evaluate  # noqa: E402
+from train.evaluation.evaluate import EvalSpec, evaluate  # noqa: E402
+from train.evaluation.records import EPISODE_KEYS  # noqa: E402
 
 
 @pytest.fixture(scope="module")

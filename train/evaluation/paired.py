@@ -8,7 +8,7 @@ binomial test, McNemar's exact test) gives the p-value. Pairing removes the vari
 episodes, which is most of it: two controllers whose 95 % intervals overlap can still differ clearly.
 
 Input: the JSON Lines files of ``wheelnav evaluate --episodes-out`` (one record per episode,
-:data:`train.evaluation.evaluate.EPISODE_KEYS`), from one run or several (a checkpoint evaluated today against
+:data:`train.evaluation.records.EPISODE_KEYS`), from one run or several (a checkpoint evaluated today against
 the classical stack evaluated last week), paired by (scenario, user, seed).
 """
 

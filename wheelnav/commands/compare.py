@@ -28,7 +28,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from train.evaluation.evaluate import json_safe
     from train.evaluation.paired import (
         compare_all,
         load_episodes,
@@ -37,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
         summary_table,
     )
     from train.evaluation.paired_ratio import paired_ratios, ratio_table
+    from train.evaluation.records import json_safe
 
     records = load_episodes(args.episodes)
     comparisons = compare_all(records, args.reference)

@@ -65,16 +65,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from train.evaluation.evaluate import (
-        EvalSpec,
-        evaluate,
-        format_table,
-        json_safe,
-        resolve_controllers,
-        resolve_scenarios,
-        resolve_users,
-        write_episodes,
-    )
+    from train.evaluation.evaluate import EvalSpec, evaluate, resolve_controllers, resolve_scenarios, resolve_users
+    from train.evaluation.records import format_table, json_safe, write_episodes
 
     spec = EvalSpec(
         controllers=resolve_controllers(args.controllers),

@@ -93,7 +93,7 @@ def demo_steps(out: str = "out/demo", records: Path = RECORDS) -> list[tuple[str
         ),
         (
             "classical vs learned on 200 held-out impaired city episodes each: from the stored records in "
-            "docs/records/ (measured 2026-12-23, not re-run here), paired by seed",
+            "docs/records/ (measured 2026-12-23 under the previous simulated users, not re-run here), paired by seed",
             ["compare", "--summary", "--reference", "classical", *impaired_city_records(records)],
         ),
     ]

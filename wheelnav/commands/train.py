@@ -43,9 +43,12 @@ def _seed_list(text: str) -> tuple[int, ...]:
     return seeds
 
 
-def run_seeds(conf, seeds: tuple[int, ...], out: Path, resume: bool) -> list[dict]:
-    """The recipe ``conf`` trained once per seed into ``out/seed-S``; a failure-start set without a path is
-    collected once into ``out``. Each seed's summary, in order."""
+def run_seeds(
+    conf, seeds: tuple[int, ...], out: Path, resume: bool, vec: str = "subproc", ray_address: str | None = None
+) -> list[dict]:
+    """The recipe ``conf`` trained once per seed into ``out/seed-S`` (``vec``, ``ray_address``: as
+    :func:`train.train.train`); a failure-start set without a path is collected once into ``out``. Each
+    seed's summary, in order."""
     import dataclasses
 
     from train.train import latest_checkpoint, train
@@ -58,7 +61,8 @@ def run_seeds(conf, seeds: tuple[int, ...], out: Path, resume: bool) -> list[dic
         run_dir = out / f"seed-{seed}"
         again = resume and latest_checkpoint(run_dir) is not None
         print(f"wheelnav train: seed {seed} -> {run_dir}{' (resumed)' if again else ''}", flush=True)
-        summaries.append({"seed": seed, **train(dataclasses.replace(conf, seed=seed), run_dir, resume=again)})
+        run = train(dataclasses.replace(conf, seed=seed), run_dir, resume=again, vec=vec, ray_address=ray_address)
+        summaries.append({"seed": seed, **run})
     return summaries
 
 
@@ -78,15 +82,15 @@ def run(args: argparse.Namespace) -> int:
     if args.seeds is not None and args.seed is not None:
         raise ConfigError("give --seed or --seeds, not both")
     out = Path(args.out or f"runs/residual-{datetime.now():%Y%m%d-%H%M%S}")
+    check_backend_arguments(args)
+    vec = "ray" if args.backend == "ray" else "subproc"
     if args.seeds is not None:
         print(f"wheelnav train: {conf.total_steps} steps x {len(args.seeds)} seeds -> {out}", flush=True)
-        summaries = run_seeds(conf, args.seeds, out, args.resume)
+        summaries = run_seeds(conf, args.seeds, out, args.resume, vec, args.ray_address)
         (out / "seeds.json").write_text(json.dumps(summaries, indent=2))
         print(json.dumps(summaries, indent=2))
         return 0
     print(f"wheelnav train: {conf.total_steps} steps, {conf.n_envs} envs, seed {conf.seed} -> {out}", flush=True)
-    check_backend_arguments(args)
-    vec = "ray" if args.backend == "ray" else "subproc"
     summary = train(conf, out, resume=args.resume, vec=vec, ray_address=args.ray_address)
     print(json.dumps(summary, indent=2))
     return 0

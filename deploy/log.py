@@ -90,7 +90,7 @@ SCHEMAS: dict[str, dict] = {
             "policy": {"type": ["string", "null"]},
             "policy_sha256": {"type": ["string", "null"]},
             "route": {"type": "object"},
-            "start": {"type": "object"},
+            "start": {"type": ["object", "null"]},
             "t0_s": _NUM,
         },
     },

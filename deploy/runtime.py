@@ -317,6 +317,8 @@ class Runtime:
                 odometry.append(sample)
             elif isinstance(sample, Joystick):
                 self._joy = sample
+        if getattr(d.drive, "joystick_fault", None):
+            self._joy = None  # an implausible stick is unknown: never the last good reading (no re-arm on it)
         new_odo = merge_odometry(odometry)
         if new_odo is not None:
             self._odo = new_odo

@@ -599,3 +599,20 @@ def test_start_from_gps_places_the_chair_before_it_drives():
     run_until(rt2, clock, lambda: world.odo_m > 2.0, limit_s=30.0)
     with pytest.raises(ConfigError, match="from_gps"):
         StartConf(from_gps=True, bearing_deg=90.0)
+
+
+def test_an_implausible_joystick_is_unknown_not_its_last_good_reading():
+    """A short on the forward input (≈ 5.1 V, outside the plausibility window) while the stick was
+    neutral: the runtime drops the stick (no joystick sample) rather than keep the last neutral one, so the
+    neutral time the supervisor needs to re-arm starts only once the input is plausible again."""
+    rt, world, clock = make_chair(config("manual"))
+    run_until(rt, clock, lambda: rt.decision.state in ("idle", "run"))
+    rt.run(1.0)  # neutral for a while: the re-arm timer has run
+    world.stick = (1.3, 0.0)  # 2500 + 2000 x 1.3 = 5100 mV: a short
+    run_until(rt, clock, lambda: rt.devices.drive.joystick_fault is not None)
+    rt.run(0.5)
+    assert rt._joy is None and rt.decision.state not in ("idle", "run")
+    world.stick = (0.0, 0.0)
+    t_clear = clock.now()
+    t_armed = run_until(rt, clock, lambda: rt.decision.state in ("idle", "run"))
+    assert t_armed - t_clear >= rt.config.safety.startup_neutral_s

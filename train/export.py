@@ -11,7 +11,6 @@ compares onnxruntime with torch on probe observations; it raises if they differ 
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import warnings
@@ -20,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from classic.errors import ConfigError
+from deploy.model_check import sha256_of
 from policies.contract import OBS_SIZE
 
 log = logging.getLogger(__name__)
@@ -99,7 +99,7 @@ def export_onnx(model_path: str | Path, out_path: str | Path, atol: float = 1e-5
     diff = float(np.max(np.abs(got - want)))
     if not diff <= atol:
         raise ConfigError(f"export: ONNX and torch differ by {diff:.3g} > {atol:g}")
-    digest = hashlib.sha256(out.read_bytes()).hexdigest()
+    digest = sha256_of(out)
     out.with_name(out.name + ".sha256").write_text(f"{digest}  {out.name}\n")  # the chair checks it at start-up
     log.info("exported %s -> %s (max |onnx - torch| = %.3g over %d probes)", src, out, diff, len(probes))
     return {

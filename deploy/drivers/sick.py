@@ -172,6 +172,8 @@ class SickLms(Device):
         """The rate the LMS answered the probe at."""
         self.session_baud = self.conf.power_up_baud
         self.status_fault: str | None = None
+        self.units_fault: str | None = None
+        """A telegram in other units than chair.yaml's: kept until a restart (the status byte does not clear it)."""
         """Why the latest status byte (or the units) makes the scanner unusable, None if it does not."""
         self.status_warning: str | None = None
         self.refused: str | None = None
@@ -316,7 +318,7 @@ class SickLms(Device):
         self._tries = 0
         self._send_at = now_s
         self._insert_next = []
-        self.status_fault = None
+        self.status_fault = self.units_fault = None
         log.info("sick: start-up (%s)", why)
         self._send_step(now_s)
 
@@ -365,6 +367,8 @@ class SickLms(Device):
             return False, f"configuring: {self._steps[0].name} (try {self._tries + 1})"
         if self.status_fault:
             return False, f"LMS status: {self.status_fault}"
+        if self.units_fault:
+            return False, self.units_fault
         return True, ""
 
     def _health_state(self, now_s: float) -> tuple[bool, str]:
@@ -460,7 +464,9 @@ class SickLms(Device):
             return None
         if values.units != c.units_code:
             self.bad_scans += 1
-            self.status_fault = f"scan in {_units_name(values.units)}, chair.yaml wants {c.units}"
+            if self.units_fault is None:
+                log.error("sick: scan in %s, chair.yaml wants %s", _units_name(values.units), c.units)
+            self.units_fault = f"scan in {_units_name(values.units)}, chair.yaml wants {c.units}"
             return None
         self.scans += 1
         byte_s = BITS_PER_BYTE / self.session_baud

@@ -183,14 +183,12 @@ class FailureStartWrapper(gym.Wrapper):
         self.rng = np.random.default_rng(seed)
         self._replay_cost = 0.0
         self._active = False
-        self.replay_failures = 0
 
     def reset(self, *, seed: int | None = None, options=None):
         self._replay_cost, self._active = 0.0, False
         if seed is not None:
             self.rng = np.random.default_rng([seed, 1])
-            inner = self.env.reset(seed=seed, options=options)
-            return inner
+            return self.env.reset(seed=seed, options=options)
         if self.starts and self.rng.random() < self.share:
             start = self.starts[int(self.rng.integers(len(self.starts)))]
             result = self.replay(start)
@@ -210,7 +208,6 @@ class FailureStartWrapper(gym.Wrapper):
                 obs, _, terminated, truncated, info = self.env.step(ZERO_DELTA)
                 cost += float(info["cost"])
                 if terminated or truncated:
-                    self.replay_failures += 1
                     log.warning(
                         "failure start seed %d ended at tick %d before %d", start.seed, tick + 1, start.start_tick
                     )

@@ -107,9 +107,14 @@ def episode_key(record: dict) -> tuple:
     return (record["scenario"], record["user"], int(record["seed"]))
 
 
+def episode_events(record: dict) -> int:
+    """Falls + collisions of one episode record (an errored episode's missing counts are 0)."""
+    return int(record["falls"] or 0) + int(record["collisions"] or 0)
+
+
 def had_event(record: dict) -> bool:
     """A fall or a collision ended or marked the episode (an errored episode counts as neither)."""
-    return int(record["falls"] or 0) + int(record["collisions"] or 0) > 0
+    return episode_events(record) > 0
 
 
 def by_controller(records: list[dict]) -> dict[str, dict[tuple, dict]]:

@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from classic.errors import ConfigError
-from train.evaluation.paired import PairedCount, by_controller, had_event, sign_test_p
+from train.evaluation.paired import PairedCount, by_controller, episode_events, had_event, sign_test_p
 
 
 @dataclass(frozen=True)
@@ -51,11 +51,6 @@ class PairedRatio:
 
     def as_dict(self) -> dict:
         return asdict(self)
-
-
-def episode_events(record: dict) -> int:
-    """Falls + collisions of one episode record."""
-    return int(record["falls"] or 0) + int(record["collisions"] or 0)
 
 
 def ratio_of_sums(ev_ref: np.ndarray, km_ref: np.ndarray, ev_oth: np.ndarray, km_oth: np.ndarray) -> np.ndarray:

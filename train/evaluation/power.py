@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from classic.errors import ConfigError
+from train.evaluation.paired import episode_events
 
 log = logging.getLogger(__name__)
 
@@ -66,9 +67,7 @@ def event_rows(records: Sequence[dict]) -> np.ndarray:
         raise ConfigError(f"power: {len(bad)} reference episodes errored (seeds {bad[:5]}); re-run them first")
     if not records:
         raise ConfigError("power: no reference episodes")
-    rows = np.array(
-        [[int(r["falls"] or 0) + int(r["collisions"] or 0), float(r["distance_m"])] for r in records], dtype=float
-    )
+    rows = np.array([[episode_events(r), float(r["distance_m"])] for r in records], dtype=float)
     if rows[:, 1].sum() <= 0:
         raise ConfigError("power: the reference episodes drove no distance")
     return rows

@@ -126,9 +126,13 @@ class ClassicalController:
             self._restart_after_kidnap(frame.t_s)
         pose, odo_pose = self.estimate.pose, self.localization.odometry_pose
         laser_ok = self.perception.update(frame, odometry, odo_pose)
-        self.autonomy_command = self.navigation.update(frame, odometry, pose, self.perception, self.localization.fixes)
-        if self.localization.lost:  # §3.7.2 carried off, or §B.3 the start not yet placed: stopped
+        if self.localization.lost:  # §3.7.2 carried off, or §B.3 the start not yet placed: stopped, and no
+            # planning on a pose that is not known (the navigator rejoins the route after the restart)
             self.autonomy_command = Command.stop("kidnapped" if self.localization.start_known else "locating")
+        else:
+            self.autonomy_command = self.navigation.update(
+                frame, odometry, pose, self.perception, self.localization.fixes
+            )
         self.guard_hazards = self.perception.guard_hazards(odo_pose)
         self.decision = arbitrate(
             c.mode,

@@ -9,7 +9,7 @@ import pytest
 
 from classic.errors import ConfigError
 from classic.localization.kidnap import KidnapWatch, KidnapWatchConf
-from classic.types import Odometry
+from classic.types import Command, Odometry
 from wheelenv.kidnap import KidnapConf, set_down_pose
 
 
@@ -113,5 +113,24 @@ def test_unknown_start_is_placed_from_the_first_fix_and_the_route_bearing():
         est = ctl.estimate.pose
         assert math.hypot(est.x_m - info["x_m"], est.y_m - info["y_m"]) < 3.0
         assert moved > 10.0
+    finally:
+        env.close()
+
+
+def test_the_lift_earns_no_progress_reward():
+    """On the step of the transport the env's progress term is what the chair drove, not the distance it was
+    carried."""
+    from wheelenv.env import SidewalkEnv
+
+    env = SidewalkEnv("kidnap-square", "cooperative")
+    try:
+        env.reset(seed=3)
+        at = env.kidnap.at_s
+        info = {}
+        while env.t_s < at - 1e-9:
+            *_, info = env.step_command(Command(0.5, 0.0, "test"))
+        *_, info = env.step_command(Command(0.5, 0.0, "test"))
+        assert env.kidnapped_at is not None
+        assert abs(info["progress_m"]) < 0.2  # at most a tick's driving, not the ~15 m lift
     finally:
         env.close()

@@ -447,6 +447,9 @@ class SidewalkEnv(gym.Env):
         self._tracker.reset(self._pose.x_m, self._pose.y_m)
         self._leg_path.reset(self._pose.x_m, self._pose.y_m)
         self._fall_detector.reference = None
+        self._goal_ref = None  # the remaining distance restarts from the new place: no progress reward for the lift
+        self._remaining_m = self._goal_distance(self._pose)
+        self.user.relocate()
         self.kidnapped_at = down
         log.info("kidnap at %.1f s: chair set down at (%.1f, %.1f) m", self.t_s, down.x_m, down.y_m)
 

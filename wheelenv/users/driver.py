@@ -104,6 +104,10 @@ class LocalDriver:
         self.min_clearance_m = max(conf.min_clearance_m + clearance_bias_m, 0.0)
         """The clearances actually kept (a misjudging user's are biased low)."""
 
+    def relocate(self) -> None:
+        """The chair is somewhere else on the path (carried): find the station afresh on the next tick."""
+        self._s = None
+
     def reset(self, path: Polyline, world: SeenWorld, edge_missed: tuple[bool, bool], t_s: float) -> None:
         self.path, self.world = path, world
         c, e = self.conf, world.edges

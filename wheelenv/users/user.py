@@ -151,6 +151,13 @@ class SimulatedUser:
         return self._track_goal if self._track_goal is not None else self._root_goal
 
     # -- control -----------------------------------------------------------------------------------
+    def relocate(self) -> None:
+        """The chair was carried elsewhere (a kidnapping, §3.7.2): the user finds their place on the path
+        and on their track again from the next tick, as at the start of a leg (goals, arrivals, impairments
+        and what they have noticed are kept)."""
+        self._track_goal = None
+        self.driver.relocate()
+
     def intent(self, t_s: float, true_pose: Pose2D, true_speed: float) -> Joystick:
         """The unimpaired stick command toward the goal (advances only the path progress)."""
         if self._path is None:

@@ -128,8 +128,9 @@ class Blocked:
         return False
 
 
-def _project(points: np.ndarray, s_cum: np.ndarray, first: int, p: np.ndarray) -> tuple[float, float, int]:
-    """(arc length, signed lateral offset + left, segment) of p's projection on points[first-1:]."""
+def project_on_path(points: np.ndarray, s_cum: np.ndarray, first: int, p: np.ndarray) -> tuple[float, float, int]:
+    """(arc length m, signed lateral offset m, + left, segment index) of p's projection on points[first-1:]
+    (``s_cum``: the arc length at each point, :func:`classic.navigation.navigator.path_arclength`)."""
     i0 = max(first - 1, 0)
     a, b = points[i0:-1], points[i0 + 1 :]
     d = b - a
@@ -190,7 +191,7 @@ def avoid_far_obstacle(
     if not 0 <= current_index < len(pts):
         raise PlanError(f"current_index {current_index} outside the list of {len(pts)} points")
     s_cum = path_arclength(pts)
-    s_obs, c, _ = _project(pts, s_cum, current_index, obs)
+    s_obs, c, _ = project_on_path(pts, s_cum, current_index, obs)
     r, w = float(obstacle_radius_m), float(chair_half_width_m)
     # lateral room between the obstacle and each edge, and what the chair needs to pass there
     room_left = margin_left_m - (c + r)
@@ -264,7 +265,7 @@ def _chair_station(points: np.ndarray, s_cum: np.ndarray, current_index: int, ch
     xy = np.asarray(chair_xy, dtype=float).reshape(-1)
     if xy.shape != (2,) or not np.all(np.isfinite(xy)):
         raise PlanError(f"chair_xy must be a finite (x, y), got {chair_xy!r}")
-    return _project(points, s_cum, current_index, xy)[0]
+    return project_on_path(points, s_cum, current_index, xy)[0]
 
 
 def _s_of(points: np.ndarray, s_cum: np.ndarray, index: int) -> float:

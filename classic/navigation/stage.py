@@ -33,8 +33,8 @@ import numpy as np
 
 from classic.arbitration.arbiter import in_corridor, stop_distance_m
 from classic.errors import WheelnavError
-from classic.navigation.navigator import NavPointToPoint
-from classic.navigation.planner import Blocked, avoid_far_obstacle, plan_route
+from classic.navigation.navigator import NavPointToPoint, path_arclength
+from classic.navigation.planner import Blocked, avoid_far_obstacle, plan_route, project_on_path
 from classic.navigation.route import Route
 from classic.navigation.wall import WallError, fit_wall, wall_command
 from classic.perception.stage import Perception
@@ -86,12 +86,9 @@ class Navigation:
         pts = self.nav.points
         if len(pts) < 2:
             return None
-        a, d = pts[:-1], np.diff(pts, axis=0)
-        l2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
-        p = np.array([x_m, y_m])
-        f = np.clip(np.einsum("ij,ij->i", p - a, d) / l2, 0.0, 1.0)
-        k = int(np.argmin(np.hypot(*(a + f[:, None] * d - p).T)))
-        return math.atan2(d[k, 1], d[k, 0])
+        _, _, k = project_on_path(pts, path_arclength(pts), 0, np.array([x_m, y_m]))
+        d = pts[k + 1] - pts[k]
+        return math.atan2(d[1], d[0])
 
     def rejoin(self, pose: Pose2D, within_m: float | None) -> None:
         """After a restart (§3.7.2): the nearest point ahead of ``pose`` within ``within_m`` m along the list

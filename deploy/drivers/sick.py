@@ -173,7 +173,8 @@ class SickLms(Device):
         self.session_baud = self.conf.power_up_baud
         self.status_fault: str | None = None
         self.units_fault: str | None = None
-        """A telegram in other units than chair.yaml's: kept until a restart (the status byte does not clear it)."""
+        """The last telegram came in other units than chair.yaml's (not cleared by its status byte: by a
+        telegram in the right units, or a restart)."""
         """Why the latest status byte (or the units) makes the scanner unusable, None if it does not."""
         self.status_warning: str | None = None
         self.refused: str | None = None
@@ -468,6 +469,9 @@ class SickLms(Device):
                 log.error("sick: scan in %s, chair.yaml wants %s", _units_name(values.units), c.units)
             self.units_fault = f"scan in {_units_name(values.units)}, chair.yaml wants {c.units}"
             return None
+        if self.units_fault is not None:
+            log.info("sick: scans in %s again", c.units)
+            self.units_fault = None
         self.scans += 1
         byte_s = BITS_PER_BYTE / self.session_baud
         t_s = now_s - (t.trailing + t.size) * byte_s

@@ -203,13 +203,14 @@ def test_episode_meter_against_hand_computation():
     assert fell["falls"] == 1 and fell["events"] == ["fall:hole:right_wheel"]
 
 
-def _spells(flags, conf=None):
+def _spells(flags, conf=None, felt=True, record=False):
+    """(interventions, intervention_spells) of a shield flag sequence; the reflex stops a driver asking
+    for 0.5 (felt) or passes the stick on (not felt)."""
     meter = EpisodeMeter(conf or MetricConf(), ("flush", "flush"), 0.9)
     meter.start({"x_m": 0.0, "y_m": 0.0, "v_m_s": 0.0})
     for k, flag in enumerate(flags):
-        meter.step(
-            {"x_m": 0.1 * k, "y_m": 0.0, "v_m_s": 0.0, "lateral_m": 0.0}, (0.0, 0.0), (0.0, 0.0), {"shield": flag}
-        )
+        cmd = (0.0, 0.0) if flag and felt else (0.5, 0.0)
+        meter.step({"x_m": 0.1 * k, "y_m": 0.0, "v_m_s": 0.0, "lateral_m": 0.0}, (0.5, 0.0), cmd, {"shield": flag})
     r = meter.result(
         {
             "x_m": 0.0,
@@ -221,7 +222,16 @@ def _spells(flags, conf=None):
             "t_s": 0.1 * len(flags),
         }
     )
-    return r["interventions"], r["intervention_spells"]
+    return r if record else (r["interventions"], r["intervention_spells"])
+
+
+def test_a_reflex_that_passes_the_stick_on_is_no_intervention():
+    on, off = [True], [False]
+    flags = on * 5 + off * 10 + on * 5
+    assert _spells(flags, felt=False) == (0, 0)
+    r = _spells(flags, felt=False, record=True)
+    assert r["shield_spells"] == 2  # still counted as reflex decisions
+    assert _spells(flags) == (2, 2) and _spells(flags, record=True)["shield_spells"] == 2
 
 
 def test_intervention_spells_join_a_flickering_shield_and_keep_separate_ones():

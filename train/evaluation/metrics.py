@@ -34,9 +34,13 @@
   those the ones it passed (its station beyond the far side) with no ``obstacle`` decision (a near-obstacle
   reflex onset or the swept guard, ``step_info()["active"]``) from ``approach_m`` before to the far side:
   §C.4.3's planned detour that spares the reactive mode (:func:`corridor_obstacles`);
-* ``interventions`` — onsets of a safety reflex overriding the driver (policy ``step_info()["shield"]``);
-  ``intervention_spells`` — the same onsets, with those that come less than ``spell_gap_s`` (1.0 s)
-  after the shield last acted joined into one spell: a shield flag that toggles every tick or two while
+* ``interventions`` — onsets of a safety reflex overriding the driver: a step where a reflex decides
+  (policy ``step_info()["shield"]``) *and* the executed command differs from the stick's by more than
+  ``agree_tol`` (the follow error below), after a step without such an override. A reflex that decides
+  but passes the driver's command on (the curb margin forbidding a turn toward the edge while the
+  driver already drives parallel to it) is not felt and not counted; ``shield_spells`` counts every
+  reflex decision, felt or not, in spells as below. ``intervention_spells`` — the felt onsets, with those
+  that come less than ``spell_gap_s`` (1.0 s) after the last felt override joined into one spell: a shield flag that toggles every tick or two while
   the executed command stays the same (a residual that copies a holding reflex, which the shield then
   re-decides) counts once, as the driver feels it; a reflex that lets go for 1 s and acts again counts
   twice. The chair's 1 m/s² ramp needs about that long to hand a perceptible change back to the driver.
@@ -134,7 +138,9 @@ class EpisodeMeter:
         self.v: list[float] = []
         self.interventions = 0
         self.spells = 0
-        self._last_shield_step: int | None = None  # the last step the shield acted on
+        self.shield_spells = 0
+        self._last_shield_step: int | None = None  # the last step a reflex decided
+        self._last_felt_step: int | None = None  # the last step a reflex changed the command perceptibly
         self.distance = 0.0
         self._xy: tuple[float, float] | None = None
         self.held_by = "none"
@@ -175,9 +181,14 @@ class EpisodeMeter:
         if step_info.get("shield", False):
             last = self._last_shield_step
             gap = math.inf if last is None else self.n - last - 1  # steps without the shield before this
-            self.interventions += gap >= 1
-            self.spells += gap >= c.spell_gap_steps
+            self.shield_spells += gap >= c.spell_gap_steps
             self._last_shield_step = self.n
+            if e > c.agree_tol:  # a reflex the driver feels: the chair does not do what the stick says
+                last = self._last_felt_step
+                gap = math.inf if last is None else self.n - last - 1
+                self.interventions += gap >= 1
+                self.spells += gap >= c.spell_gap_steps
+                self._last_felt_step = self.n
 
     def _holder(self, stick: tuple[float, float], follow_error: float, step_info: dict) -> str:
         """What holds the chair still this step (see ``held_by``)."""
@@ -232,6 +243,7 @@ class EpisodeMeter:
             "jerk_rms_m_s3": float(np.sqrt(np.mean(jerk * jerk))),
             "interventions": self.interventions,
             "intervention_spells": self.spells,
+            "shield_spells": self.shield_spells,
             "events": list(info.get("events", ())),  # what ended it: "fall:hole:right_wheel", ...
             "end_reason": info.get("end_reason") or "timeout",
             "held_by": self.held_by if (info.get("end_reason") or "timeout") == "timeout" else None,

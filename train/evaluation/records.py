@@ -31,6 +31,7 @@ EPISODE_KEYS = (
     "overridden",
     "interventions",
     "intervention_spells",
+    "shield_spells",
     "jerk_rms_m_s3",
     "last_line",
     "error",

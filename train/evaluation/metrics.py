@@ -40,10 +40,11 @@
   but passes the driver's command on (the curb margin forbidding a turn toward the edge while the
   driver already drives parallel to it) is not felt and not counted; ``shield_spells`` counts every
   reflex decision, felt or not, in spells as below. ``intervention_spells`` — the felt onsets, with those
-  that come less than ``spell_gap_s`` (1.0 s) after the last felt override joined into one spell: a shield flag that toggles every tick or two while
-  the executed command stays the same (a residual that copies a holding reflex, which the shield then
-  re-decides) counts once, as the driver feels it; a reflex that lets go for 1 s and acts again counts
-  twice. The chair's 1 m/s² ramp needs about that long to hand a perceptible change back to the driver.
+  that come less than ``spell_gap_s`` (1.0 s) after the last felt override joined into one spell: a
+  shield flag that toggles every tick or two while the executed command stays the same (a residual
+  that copies a holding reflex, which the shield then re-decides) counts once, as the driver feels it;
+  a reflex that lets go for 1 s and acts again counts twice. The chair's 1 m/s² ramp needs about that
+  long to hand a perceptible change back to the driver.
 
 :func:`aggregate` turns a list of them into per-controller figures with 95 % percentile-bootstrap
 intervals (seeded; rates per km are ratio estimators resampled by episode). ``falls_collisions_per_km``

@@ -24,6 +24,7 @@ from typing import Literal
 import numpy as np
 
 from classic.perception.conf import CurbConf
+from classic.perception.pair_lines import pair_lines
 from classic.perception.scanner import ScannerGeometry
 
 log = logging.getLogger(__name__)
@@ -82,14 +83,7 @@ def _score_pairs(data: _FitData, i: np.ndarray, j: np.ndarray, geom: ScannerGeom
 
     Returns (cos ψ, sin ψ, D, cost, i, j) of the admissible pairs only.
     """
-    P = data.P
-    du, dv = P[j, 0] - P[i, 0], P[j, 1] - P[i, 1]
-    norm = np.hypot(du, dv) + 1e-12
-    nx, ny = dv / norm, -du / norm
-    dist = nx * P[i, 0] + ny * P[i, 1]
-    flip = np.where(dist < 0.0, -1.0, 1.0)
-    nx, ny, dist = nx * flip, ny * flip, np.abs(dist)
-    pitch, roll, H = geom.line_attitude(nx, ny, dist)
+    nx, ny, dist, pitch, roll, H = pair_lines(data.P, i, j, geom)
     ok = np.flatnonzero((dist > H) & (np.abs(pitch) <= conf.max_pitch_rad) & (np.abs(roll) <= conf.max_roll_rad))
     nx, ny, dist, H, pitch, roll = nx[ok], ny[ok], dist[ok], H[ok], pitch[ok], roll[ok]
     # z_k(beam) = H (1 - (u cos ψ + v sin ψ) / D), as one matrix product

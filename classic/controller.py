@@ -35,7 +35,7 @@ from classic.navigation.route import Route
 from classic.navigation.stage import Navigation
 from classic.perception.curbs import CurbObservation
 from classic.perception.stage import Perception
-from classic.types import Command, Estimate, Frame, Hazard, Pose2D
+from classic.types import Command, Estimate, Frame, HazardSet, Pose2D
 
 log = logging.getLogger(__name__)
 
@@ -86,8 +86,11 @@ class ClassicalController:
         self.navigation = Navigation(self.conf)
         self.route: Route | None = None
         self.history: collections.deque[Tick] = collections.deque(maxlen=self.conf.history_len)
-        self.guard_hazards: tuple[Hazard, ...] = ()
+        self.guard_hazards: HazardSet = HazardSet.points(False, (), (), False, ())
         """This tick's :meth:`Perception.guard_hazards`: what the swept guard was given beside the scan's."""
+        self.arbiter_drops: HazardSet = HazardSet.points(True, (), (), True, ())
+        """This tick's :meth:`Perception.drop_hazards` (all, not only ahead): what the arbiter was given
+        (the shared-control contract's shield and observation reuse them)."""
         self.autonomy_command: Command = Command.stop("navigator")
         self.decision: Decision | None = None
         self._ready = False
@@ -110,7 +113,8 @@ class ClassicalController:
             self.localization.reset(route.frame, start, t_s)
         self.perception.reset()
         self.history.clear()
-        self.guard_hazards = ()
+        self.guard_hazards = HazardSet.points(False, (), (), False, ())
+        self.arbiter_drops = HazardSet.points(True, (), (), True, ())
         self.decision = None
         self.autonomy_command = Command.stop("navigator")
         self._ready = True
@@ -134,6 +138,7 @@ class ClassicalController:
                 frame, odometry, pose, self.perception, self.localization.fixes
             )
         self.guard_hazards = self.perception.guard_hazards(odo_pose)
+        self.arbiter_drops = self.perception.drop_hazards(odo_pose, ahead_only=False)
         self.decision = arbitrate(
             c.mode,
             frame.joystick,
@@ -143,7 +148,7 @@ class ClassicalController:
             c.curb,
             c.scanner,
             estop=frame.estop,
-            extra_hazards=self.perception.drop_hazards(odo_pose, ahead_only=False),
+            extra_hazards=self.arbiter_drops,
             guard_hazards=self.guard_hazards,
             laser_ok=laser_ok,
         )
@@ -218,7 +223,7 @@ class ClassicalController:
     def nav_index(self) -> int:
         return self.navigation.index
 
-    def drop_hazards(self, ahead_only: bool = True) -> tuple[Hazard, ...]:
+    def drop_hazards(self, ahead_only: bool = True) -> HazardSet:
         """The drop hazards seen from the chair now (:meth:`Perception.drop_hazards`; the observation's
         view, ahead of the axle only, by default)."""
         return self.perception.drop_hazards(self.odometry_pose, ahead_only)

@@ -9,6 +9,7 @@ Bearings in degrees clockwise from north appear only at the geodesy boundary (``
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -181,7 +182,7 @@ def wrap_angle(angle_rad: float) -> float:
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@dataclass(frozen=True, init=False)
+@dataclass(frozen=True)
 class Hazard:
     """An obstacle for the reflexes, in the body frame: the point nearest the chair's axis and the
     lateral extent (m). ``kind`` negative = a drop / hole, positive = a pole, a wall."""
@@ -196,24 +197,80 @@ class Hazard:
     """For a drop edge: the body-y side its lower level lies on (-1 right, +1 left, 0 unknown: a drop
     across the whole scan, a hole); see :attr:`classic.perception.curbs.Obstacle.drop_side`."""
 
-    def __init__(
-        self,
-        kind: Literal["negative", "positive"],
-        x_m: float,
-        y_m: float,
-        lateral_min_m: float,
-        lateral_max_m: float,
-        edge: bool = False,
-        drop_side: int = 0,
-    ):
-        # the frozen dataclass's own __init__ sets each field through object.__setattr__; one dict update
-        # is about twice as fast, and the controller builds hundreds of hazards per tick (the memories)
-        self.__dict__.update(
-            kind=kind,
-            x_m=x_m,
-            y_m=y_m,
-            lateral_min_m=lateral_min_m,
-            lateral_max_m=lateral_max_m,
-            edge=edge,
-            drop_side=drop_side,
+
+class HazardSet(Sequence):
+    """Hazards as arrays (one row each, in order): what the controller hands the arbiter and its swept
+    guard each tick (the remembered points are hundreds), a read-only sequence of :class:`Hazard`
+    (indexing, iteration and ``==`` against a tuple of Hazard build them one at a time).
+
+    ``negative`` (N,) bool (kind negative, else positive), ``x_m``, ``y_m``, ``lateral_min_m``,
+    ``lateral_max_m`` (N,) m, body frame, ``edge`` (N,) bool, ``drop_side`` (N,) int."""
+
+    __slots__ = ("drop_side", "edge", "lateral_max_m", "lateral_min_m", "negative", "x_m", "y_m")
+
+    def __init__(self, negative, x_m, y_m, lateral_min_m, lateral_max_m, edge, drop_side):
+        self.negative = np.asarray(negative, dtype=bool)
+        self.x_m, self.y_m = np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float)
+        self.lateral_min_m = np.asarray(lateral_min_m, dtype=float)
+        self.lateral_max_m = np.asarray(lateral_max_m, dtype=float)
+        self.edge = np.asarray(edge, dtype=bool)
+        self.drop_side = np.asarray(drop_side, dtype=np.int64)
+
+    @classmethod
+    def points(cls, negative: bool, x_m, y_m, edge, drop_side) -> HazardSet:
+        """Point hazards of one kind (lateral extent: the point), e.g. a memory's."""
+        x_m, y_m = np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float)
+        return cls(np.full(len(x_m), negative), x_m, y_m, y_m, y_m, np.broadcast_to(edge, len(x_m)), drop_side)
+
+    @classmethod
+    def of(cls, hazards) -> HazardSet:
+        """A HazardSet as is; any other iterable of :class:`Hazard` as one."""
+        if isinstance(hazards, HazardSet):
+            return hazards
+        hz = tuple(hazards)
+        cols = [[h.x_m, h.y_m, h.lateral_min_m, h.lateral_max_m] for h in hz]
+        a = np.asarray(cols, dtype=float).reshape(len(hz), 4)
+        neg = [h.kind == "negative" for h in hz]
+        return cls(neg, a[:, 0], a[:, 1], a[:, 2], a[:, 3], [bool(h.edge) for h in hz], [h.drop_side for h in hz])
+
+    @classmethod
+    def concat(cls, *parts) -> HazardSet:
+        """The parts (HazardSets or iterables of Hazard) one after the other."""
+        sets = [cls.of(p) for p in parts]
+        if len(sets) == 1:
+            return sets[0]
+        return cls(*(np.concatenate([getattr(s, f) for s in sets]) for f in cls._FIELDS))
+
+    _FIELDS = ("negative", "x_m", "y_m", "lateral_min_m", "lateral_max_m", "edge", "drop_side")
+
+    def __len__(self) -> int:
+        return len(self.x_m)
+
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return tuple(self)[k]
+        k = range(len(self))[k]  # IndexError past the end, negative from it
+        return Hazard(
+            "negative" if self.negative[k] else "positive",
+            float(self.x_m[k]),
+            float(self.y_m[k]),
+            float(self.lateral_min_m[k]),
+            float(self.lateral_max_m[k]),
+            bool(self.edge[k]),
+            int(self.drop_side[k]),
         )
+
+    def __iter__(self):
+        kinds = ["negative" if n else "positive" for n in self.negative.tolist()]
+        cols = (getattr(self, f).tolist() for f in self._FIELDS[1:])
+        return map(Hazard, kinds, *cols)
+
+    def __eq__(self, other) -> bool:
+        if isinstance(other, (HazardSet, tuple, list)):
+            return tuple(self) == tuple(other)
+        return NotImplemented
+
+    __hash__ = None  # mutable arrays inside: not hashable
+
+    def __repr__(self) -> str:
+        return f"HazardSet({list(self)!r})"

@@ -26,6 +26,7 @@ real chair execute the same code.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -38,7 +39,7 @@ from classic.controller import ClassicalController
 from classic.controller_conf import ControllerConf
 from classic.errors import ConfigError
 from classic.navigation.route import Route
-from classic.types import Command, Frame, Joystick, Pose2D, wrap_angle
+from classic.types import Command, Frame, HazardSet, Joystick, Pose2D, wrap_angle
 
 ACTION_NAMES = ("alpha", "dv", "domega")
 
@@ -396,9 +397,9 @@ class ObservationBuilder:
         out = np.ones(2 * SECTORS)
         if ctl.curb is None:
             return out
-        drops = ctl.drop_hazards() if drops is None else drops
-        hazards = (*hazards_of(ctl.curb), *drops)
-        for h in hazards:
+        drops = HazardSet.of(ctl.drop_hazards() if drops is None else drops)
+        solid = (drops[int(k)] for k in np.flatnonzero(~drops.edge))  # remembered drops: edges, all skipped
+        for h in itertools.chain(hazards_of(ctl.curb), solid):
             if h.edge:
                 continue
             bearing = math.atan2(h.y_m, h.x_m) + 0.5 * math.pi  # SICK angle: 0 right, π left
@@ -450,9 +451,10 @@ class SharedAutonomy:
         self.frame = frame
         self.classical = self.ctl.step(frame)
         self.user = user_command(frame.joystick, self.conf.contract)
-        # once per tick, for the shield (all remembered drops: its swept guard needs those beside and
-        # behind the chair too) and the obs (its sectors skip edge hazards, which every remembered drop is)
-        self._drops = self.ctl.drop_hazards(ahead_only=False)
+        # the drops the controller's own arbitration was given this tick, for the shield (all remembered
+        # drops: its swept guard needs those beside and behind the chair too) and the obs (its sectors
+        # skip edge hazards, which every remembered drop is)
+        self._drops = self.ctl.arbiter_drops
         return self.builder.build(frame, self.ctl, self.classical, self.prev_action, self._drops)
 
     def command(self, action) -> Command:

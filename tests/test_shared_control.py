@@ -154,7 +154,8 @@ def _hole_scan(t, y):
 
 def test_shield_holds_the_user_at_a_remembered_hole_for_30_s(monkeypatch):
     """Issue 5 through the contract: a user at α = 0 holding full stick toward a 0.6 m hole that has
-    passed under the scan line; the shield (the perception stage's drop_hazards, once per tick) stops the
+    passed under the scan line; the shield (the perception stage's drop_hazards, once per tick: the
+    controller's, which the contract reuses) stops the
     chair's front short of the edge and still holds it 30 s later."""
     import math
 
@@ -179,7 +180,7 @@ def test_shield_holds_the_user_at_a_remembered_hole_for_30_s(monkeypatch):
         v = cmd.v_m_s
         y += v * 0.1
         rows.append((t, y, v, cmd.source))
-    assert len(calls) == 2 * len(rows)  # the controller's own step() and the contract's, once each a tick
+    assert len(calls) == len(rows)  # the controller's own step() alone: the contract reuses its drops
     assert max(r[1] for r in rows) + 0.85 <= 6.0  # the chair's front never reaches the hole
     late = [r for r in rows if r[0] >= 15.0]
     assert late[0][1] > 4.9 and all(r[2] < 1e-3 and r[3] == "obstacle" for r in late)

@@ -55,6 +55,8 @@ import logging
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from classic.arbitration.conf import MODES, ArbiterConf, Mode
 from classic.arbitration.footprint import footprint_boxes, hazard_points, sweep_duration_s, swept_guard
 from classic.errors import ConfigError
@@ -62,7 +64,7 @@ from classic.perception.conf import CurbConf
 from classic.perception.curb_margins import margin_command
 from classic.perception.curbs import CurbObservation
 from classic.perception.scanner import ScannerGeometry
-from classic.types import Command, Hazard, Joystick
+from classic.types import Command, Hazard, HazardSet, Joystick
 
 log = logging.getLogger(__name__)
 
@@ -164,9 +166,16 @@ def spans_corridor(h: Hazard, geom: ScannerGeometry, conf: ArbiterConf) -> bool:
 
 
 def nearest_in_corridor(hazards, geom: ScannerGeometry, conf: ArbiterConf, near_only: bool = False) -> Hazard | None:
-    """The nearest hazard in the corridor (``near_only``: among those within their :func:`near_for`)."""
-    ahead = [h for h in hazards if in_corridor(h, geom, conf) and (not near_only or h.x_m <= near_for(h, conf, geom))]
-    return min(ahead, key=lambda h: h.x_m) if ahead else None
+    """The nearest hazard in the corridor (``near_only``: among those within their :func:`near_for`);
+    the first of equally near ones. ``hazards``: a :class:`classic.types.HazardSet` or Hazards."""
+    hz = HazardSet.of(hazards)
+    half = geom.half_width_m + conf.corridor_margin_m
+    x = hz.x_m
+    ahead = (x > 0.0) & (hz.lateral_min_m <= half) & (hz.lateral_max_m >= -half)  # in_corridor
+    if near_only:  # near_for of each
+        ahead &= x <= np.where(~hz.negative & ~hz.edge, near_detour_m(conf, geom), near_distance_m(conf, geom))
+    idx = np.flatnonzero(ahead)
+    return hz[int(idx[np.argmin(x[idx])])] if len(idx) else None
 
 
 def violated_sides(obs: CurbObservation | None, curb_conf: CurbConf) -> tuple[bool, bool, float]:
@@ -278,11 +287,11 @@ def arbitrate(
     if obs is not None and obs.unknown_roi_beams > curb_conf.max_unknown_roi_fraction * obs.roi_beams:
         why = f"{obs.unknown_roi_beams} of {obs.roi_beams} ROI laser beams unknown (invalid): no curb detection"
         return Decision(Command.stop("no_laser"), "no_laser", (why,))
-    hazards = (*hazards_of(obs), *extra_hazards)
+    hazards = HazardSet.concat(hazards_of(obs), extra_hazards)
     d = _reflexes(mode, joystick, nav, obs, conf, curb_conf, geom, hazards)
     if not conf.swept_guard:
         return d
-    out = swept_guard(d.command, (*hazards, *guard_hazards), conf)
+    out = swept_guard(d.command, HazardSet.concat(hazards, guard_hazards), conf)
     if out is None:
         return d
     cmd, why = out

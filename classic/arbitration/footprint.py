@@ -12,14 +12,12 @@ Everything is vectorised numpy over candidates × poses × points; deterministic
 
 from __future__ import annotations
 
-import itertools
 import math
-import operator
 
 import numpy as np
 
 from classic.arbitration.conf import ArbiterConf
-from classic.types import Command
+from classic.types import Command, HazardSet
 
 Box = tuple[float, float, float]
 """(x_min_m, x_max_m, half_y_m): the box x_min <= x <= x_max, |y| <= half_y of the body frame."""
@@ -77,24 +75,20 @@ def sweep_duration_s(v_m_s, conf: ArbiterConf):
     return np.maximum(conf.latency_s + np.abs(v_m_s) / (2.0 * conf.decel_m_s2), conf.sweep_min_s)
 
 
-_EXTENT = operator.attrgetter("x_m", "lateral_min_m", "lateral_max_m")
-_KIND = operator.attrgetter("kind")
-_EDGE = operator.attrgetter("edge")
-
-
 def hazard_points(
     hazards: tuple, reach_m: float, spacing_m: float, round_depth_m: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(points (M, 2) m, negative (M,) bool): body-frame points of the hazards within ``reach_m`` of the
+    """(points (M, 2) m, negative (M,) bool): body-frame points of the hazards (a
+    :class:`classic.types.HazardSet` or Hazards) within ``reach_m`` of the
     axle, each hazard's lateral extent as evenly spaced points at most ``spacing_m`` apart: at its x, or
     for a positive non-edge hazard on the near half of an ellipse across the extent, min(half-width,
     ``round_depth_m``) deep toward the chair (ArbiterConf.round_depth_m)."""
-    m = len(hazards)
-    if not m:
+    hz = HazardSet.of(hazards)
+    if not len(hz):
         return np.empty((0, 2)), np.empty(0, dtype=bool)
-    a = np.fromiter(itertools.chain.from_iterable(map(_EXTENT, hazards)), float, 3 * m).reshape(m, 3)
-    neg = np.fromiter(map(operator.eq, map(_KIND, hazards), itertools.repeat("negative")), bool, m)
-    solid = ~neg & ~np.fromiter(map(bool, map(_EDGE, hazards)), bool, m)
+    a = np.column_stack([hz.x_m, hz.lateral_min_m, hz.lateral_max_m])
+    neg = hz.negative
+    solid = ~neg & ~hz.edge
     # (a solid hazard's ellipse comes up to round_depth_m nearer than its x: screen with that margin)
     depth_margin = np.where(solid, max(round_depth_m, 0.0), 0.0)
     keep = (np.abs(a[:, 0]) - depth_margin <= reach_m) & (a[:, 1] <= reach_m) & (a[:, 2] >= -reach_m)  # also drops NaN
@@ -172,7 +166,7 @@ def swept_guard(cmd: Command, hazards, conf: ArbiterConf) -> tuple[Command, str]
         return None
     body, _ = footprint_boxes(conf)
     reach = reach_radius_m(body) + abs(v) * sweep_duration_s(v, conf) + conf.sweep_clearance_m + 2.0 * conf.sweep_step_m
-    pts, neg = hazard_points(tuple(hazards), reach, conf.sweep_step_m, conf.round_depth_m)
+    pts, neg = hazard_points(hazards, reach, conf.sweep_step_m, conf.round_depth_m)
     if not len(pts):
         return None
     unsafe, closest, near = _unsafe(np.array([[v, w]]), pts, neg, conf)

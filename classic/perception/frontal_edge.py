@@ -27,7 +27,7 @@ import numpy as np
 
 from classic.errors import ConfigError
 from classic.perception.hazard_memory import lateral_sides
-from classic.types import Hazard, Pose2D
+from classic.types import Hazard, HazardSet, Pose2D
 
 
 @dataclass(frozen=True)
@@ -130,16 +130,13 @@ def frontal_hazard(x_bound_m: float, line: EdgeLine | None, pose: Pose2D, half_w
     return Hazard("negative", max(x, 1e-3), 0.0, -half_width_m, half_width_m, True, side)
 
 
-def edge_hazards(line: EdgeLine | None, pose: Pose2D) -> tuple[Hazard, ...]:
+def edge_hazards(line: EdgeLine | None, pose: Pose2D) -> HazardSet:
     """The edge ``line``'s points seen from the odometry ``pose`` as point drop hazards (body frame, m;
-    for the swept guard, which checks a turn in place against them too); () without a line."""
+    for the swept guard, which checks a turn in place against them too); none without a line."""
     if line is None:
-        return ()
+        return HazardSet.points(True, (), (), True, ())
     ex, ey, es = line.body(pose)
-    return tuple(
-        Hazard("negative", float(x), float(y), float(y), float(y), True, int(side))
-        for x, y, side in zip(ex, ey, es, strict=True)
-    )
+    return HazardSet.points(True, ex, ey, True, es)
 
 
 __all__ = ["EdgeLine", "EdgeLineConf", "edge_hazards", "fit_edge_line", "frontal_hazard"]

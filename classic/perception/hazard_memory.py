@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from classic.errors import ConfigError
-from classic.types import Hazard, Pose2D
+from classic.types import HazardSet, Pose2D
 
 
 @dataclass(frozen=True)
@@ -120,21 +120,22 @@ class HazardMemory:
         ahead_only: bool = False,
         sides: bool = False,
         edge: bool | None = None,
-    ) -> tuple[Hazard, ...]:
+    ) -> HazardSet:
         """The points within ``within_m`` of the odometry ``pose`` (only those ahead of the axle with
         ``ahead_only``) as point hazards of ``kind``, body frame (m), in memory order; ``edge`` the
         memory's flags (None) or that value for all, ``drop_side`` from :meth:`drop_sides` with ``sides``
-        (else 0). Built from lists, not numpy scalars: the controller asks for hundreds each tick."""
+        (else 0). Arrays (:class:`classic.types.HazardSet`): the controller asks for hundreds each tick."""
+        negative = kind == "negative"
         if not len(self.xy):
-            return ()
+            return HazardSet.points(negative, (), (), False, ())
         bx, by = self.body(pose)
         near = np.hypot(bx, by) <= within_m
         if ahead_only:
             near &= bx > 0.0
-        x, y = bx[near].tolist(), by[near].tolist()
-        side = self.drop_sides(pose)[near].tolist() if sides else [0] * len(x)
-        flags = self.edge[near].tolist() if edge is None else [edge] * len(x)
-        return tuple(map(Hazard, [kind] * len(x), x, y, y, y, flags, side))
+        side = self.drop_sides(pose)[near] if sides else 0
+        flags = self.edge[near] if edge is None else edge
+        x = bx[near]
+        return HazardSet.points(negative, x, by[near], flags, np.broadcast_to(side, len(x)))
 
     def drop_sides(self, pose: Pose2D, min_lateral: float = 0.5) -> np.ndarray:
         """(N,) int: the body-y side (-1 right, +1 left) each point's lower level lies on, seen from the

@@ -33,7 +33,7 @@ from classic.perception.curb_margins import CurbTracker, FrontalDrop, FrontalDro
 from classic.perception.curbs import CurbDetector, CurbObservation, Obstacle
 from classic.perception.frontal_edge import EdgeLine, edge_hazards, fit_edge_line, frontal_hazard
 from classic.perception.hazard_memory import HazardMemory, MemoryConf
-from classic.types import Frame, Hazard, LaserScan, Odometry, Pose2D
+from classic.types import Frame, HazardSet, LaserScan, Odometry, Pose2D
 
 if TYPE_CHECKING:  # the controller's conf imports every stage's conf; a type only here
     from classic.controller_conf import ControllerConf
@@ -156,7 +156,7 @@ class Perception:
         """Upper bound (m) of the distance ahead to the frontal drop, less the travel since its scan."""
         return max(self.frontal.distance_m - self._scan_travel_m, 1e-3)
 
-    def drop_hazards(self, odometry_pose: Pose2D, ahead_only: bool = True) -> tuple[Hazard, ...]:
+    def drop_hazards(self, odometry_pose: Pose2D, ahead_only: bool = True) -> HazardSet:
         """The drop hazards beside the current scan's, seen from the chair now: a frontal drop across the
         corridor (lateral extent: the chair's half-width plus the arbiter's corridor margin, first), then
         each remembered drop point within ``drop_memory_m`` as a point hazard (body frame, m; edge=True, with
@@ -171,18 +171,19 @@ class Perception:
         memory = self.drops.hazards(
             odometry_pose, self.conf.drop_memory_m, "negative", ahead_only=ahead_only, sides=True, edge=True
         )
-        return (*out, *memory)
+        return HazardSet.concat(out, memory) if out else memory
 
-    def obstacle_hazards(self, odometry_pose: Pose2D) -> tuple[Hazard, ...]:
+    def obstacle_hazards(self, odometry_pose: Pose2D) -> HazardSet:
         """Each remembered raised-obstacle point within ``obstacle_memory_m``, seen from the chair now, as
         a point hazard (body frame, m; the swept guard's alone: the reflexes are given the scan's)."""
         return self.obstacles.hazards(odometry_pose, self.conf.obstacle_memory_m, "positive")
 
-    def guard_hazards(self, odometry_pose: Pose2D) -> tuple[Hazard, ...]:
+    def guard_hazards(self, odometry_pose: Pose2D) -> HazardSet:
         """What the swept guard checks beside the scan's hazards: the remembered obstacle points and, while
         a frontal drop holds, the points of its edge line (body frame, m)."""
         edge = self.frontal_edge if self.frontal.active else None
-        return (*self.obstacle_hazards(odometry_pose), *edge_hazards(edge, odometry_pose))
+        memory = self.obstacle_hazards(odometry_pose)
+        return memory if edge is None else HazardSet.concat(memory, edge_hazards(edge, odometry_pose))
 
 
 __all__ = ["Perception"]

@@ -46,7 +46,7 @@ from typing import Literal
 import numpy as np
 
 from classic.errors import ConfigError
-from classic.gps.geo import distance_m
+from classic.gps.geo import distance_m, distance_upper_bound_m
 from classic.localization import LocalizerConf, gps_sigma_m
 from classic.types import Command, Estimate, GpsFix, Joystick, Odometry
 
@@ -191,10 +191,13 @@ class GpsMonitor:
     def _sigma(self, fix: GpsFix) -> float:
         return gps_sigma_m(fix, self.conf.gps_sigma)
 
-    def _gate(self, a: GpsFix, b: GpsFix, odo_m: float) -> tuple[float, float]:
-        d = distance_m(a.lat_deg, a.lon_deg, b.lat_deg, b.lon_deg)
+    def _gate(self, a: GpsFix, b: GpsFix, odo_m: float) -> tuple[float | None, float]:
+        """(geodesic distance a-b m, or None when it is certainly within the gate; the gate m)."""
         sigma = math.hypot(self._sigma(a), self._sigma(b))
-        return d, odo_m + self.conf.gps_jump_sigmas * sigma + self.conf.gps_jump_slack_m
+        gate = odo_m + self.conf.gps_jump_sigmas * sigma + self.conf.gps_jump_slack_m
+        if distance_upper_bound_m(a.lat_deg, a.lon_deg, b.lat_deg, b.lon_deg) < gate - 1e-6:
+            return None, gate  # the usual case: no need for the exact geodesic (GeographicLib, ~15 nm)
+        return distance_m(a.lat_deg, a.lon_deg, b.lat_deg, b.lon_deg), gate
 
     def update(self, t_s: float, fix: GpsFix | None, odometry: Odometry | None) -> str | None:
         """None when the latest fix is usable now, else why not."""
@@ -229,13 +232,13 @@ class GpsMonitor:
             self._accept(fix)
             return None
         d, gate = self._gate(self._ref, fix, self._odo_since_ref_m)
-        if d <= gate:
+        if d is None or d <= gate:
             self._accept(fix)
             return None
         # a jump: the reference stays; consistent jumped fixes for gps_recover_s become the reference
         if self._candidate is not None:
             dc, gate_c = self._gate(self._candidate, fix, self._odo_since_candidate_m)
-            if dc > gate_c:
+            if dc is not None and dc > gate_c:
                 self._candidate = None
         if self._candidate is None:
             self.jumps += 1
@@ -253,6 +256,15 @@ class GpsMonitor:
         self._odo_since_ref_m = 0.0
         self._candidate = None
         self._candidate_since = None
+
+
+def position_sigma_bound_m(estimate: Estimate) -> float:
+    """An upper bound (m) on :func:`position_sigma_m` without the eigen-solver: the square root of
+    Gershgorin's bound on the top eigenvalue of the symmetrised cov[0:2, 0:2]; inf unless all finite."""
+    (xx, xy), (yx, yy) = np.asarray(estimate.cov, float)[0:2, 0:2].tolist()
+    if not all(map(math.isfinite, (xx, xy, yx, yy))):
+        return math.inf
+    return math.sqrt(max(0.0, max(xx, yy) + abs(0.5 * (xy + yx))))
 
 
 def position_sigma_m(estimate: Estimate) -> float:
@@ -326,7 +338,10 @@ class SafetySupervisor:
         if inp.joystick is None:
             stops.append("no joystick reading")
         if inp.estimate is not None:
-            sigma = position_sigma_m(inp.estimate)
+            # the eigenvalue only when the bound does not already say it is within (a 0.1 % margin for
+            # the solver's rounding)
+            within = position_sigma_bound_m(inp.estimate) <= 0.999 * c.max_position_sigma_m
+            sigma = 0.0 if within else position_sigma_m(inp.estimate)
             if sigma > c.max_position_sigma_m:
                 stops.append(f"position sigma {sigma:.2f} m > {c.max_position_sigma_m:.2f} m")
         elif degraded and self._gps_bad_since is not None and t - self._gps_bad_since > c.max_dead_reckoning_s:

@@ -278,3 +278,20 @@ def test_thesis_bias_subtraction():
         lat0, lon0, ref.lat_deg, ref.lon_deg, first.lat_deg, first.lon_deg, x0_m=p0.x_m, y0_m=p0.y_m
     )
     assert math.hypot(at0.x_m, at0.y_m) < 1e-12
+
+
+def test_distance_upper_bound_is_never_below_the_geodesic_and_is_tight_nearby():
+    """The GPS gate's cheap test (deploy.safety) may only skip GeographicLib when the bound is within
+    the gate: it must never read below the geodesic, anywhere (poles, the antimeridian, antipodes)."""
+    rng = np.random.default_rng(3)
+    lat1 = np.concatenate([rng.uniform(-90, 90, 400), [90.0, -90.0, 0.0, 45.5, 89.9999]])
+    lon1 = np.concatenate([rng.uniform(-180, 180, 400), [0.0, 10.0, 179.9999, -73.6, -180.0]])
+    for k, (a, b) in enumerate(zip(lat1, lon1, strict=True)):
+        scale = 10.0 ** rng.uniform(-7, 2) if k % 2 else 180.0  # metres apart up to across the globe
+        c = float(np.clip(a + rng.normal(0, scale), -90, 90))
+        d = float((b + rng.normal(0, scale) + 180.0) % 360.0 - 180.0)
+        assert geo.distance_upper_bound_m(a, b, c, d) >= geo.distance_m(a, b, c, d)
+    near = geo.direct(45.5, -73.6, 30.0, 2.0)
+    assert geo.distance_upper_bound_m(45.5, -73.6, near.lat_deg, near.lon_deg) <= 2.0 * 1.006
+    assert geo.distance_upper_bound_m(95.0, 0.0, 45.0, 0.0) == math.inf
+    assert geo.distance_upper_bound_m(45.0, math.nan, 45.0, 0.0) == math.inf

@@ -268,3 +268,17 @@ def test_a_device_fault_is_named_in_the_reasons_with_its_detail():
     )
     assert d.stop and f"motor controller: {why}" in d.reasons
     assert "laser not healthy: LMS status: front window polluted" in d.reasons
+
+
+def test_the_position_sigma_bound_is_never_below_the_eigenvalue():
+    """The supervisor skips the eigen-solver only when this bound is 0.1 % inside the limit."""
+    from deploy.safety import position_sigma_bound_m
+
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        m = rng.normal(0.0, 10.0 ** rng.uniform(-3, 1), (3, 3))
+        cov = m @ m.T + (rng.normal(0.0, 1e-3, (3, 3)) if rng.random() < 0.3 else 0.0)  # some not symmetric
+        est = Estimate(0.0, Pose2D(0.0, 0.0, 0.0), cov)
+        assert position_sigma_bound_m(est) >= position_sigma_m(est)
+    nan = Estimate(0.0, Pose2D(0.0, 0.0, 0.0), np.full((3, 3), np.nan))
+    assert position_sigma_bound_m(nan) == math.inf

@@ -123,6 +123,26 @@ def distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
     return inverse(lat1, lon1, lat2, lon2).distance_m
 
 
+_MAX_CURVATURE_RADIUS_M = _ELL.semimajor_axis / math.sqrt(1.0 - _ELL.eccentricity**2)
+"""a / sqrt(1 - e^2): the largest radius of curvature on WGS84, meridional or prime-vertical (at the poles)."""
+
+
+def distance_upper_bound_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
+    """An upper bound (m) on :func:`distance_m`, without GeographicLib: the length of the straight path
+    from point 1 to point 2 in (latitude, longitude), ``sqrt(M² dφ² + N² cos²φ dλ²)`` integrated along it,
+    bounded by taking both radii of curvature at their largest (:data:`_MAX_CURVATURE_RADIUS_M`) and cos φ
+    at its largest on the way; plus 1e-9 relative and 1 µm for the rounding. For points metres apart at
+    45° it exceeds the geodesic by < 0.6 %: a cheap test before the exact one (a GPS gate). inf for a
+    point that is not a valid latitude / longitude (the exact computation then raises GeoError)."""
+    if not (abs(lat1) <= 90.0 and abs(lat2) <= 90.0 and math.isfinite(lon1) and math.isfinite(lon2)):
+        return math.inf
+    dlon = abs(lon2 - lon1) % 360.0
+    dlon = min(dlon, 360.0 - dlon)  # the shorter way round
+    cos_max = 1.0 if (lat1 <= 0.0) != (lat2 <= 0.0) else math.cos(math.radians(min(abs(lat1), abs(lat2))))
+    path = math.hypot(math.radians(lat2 - lat1), cos_max * math.radians(dlon))
+    return _MAX_CURVATURE_RADIUS_M * path * (1.0 + 1e-9) + 1e-6
+
+
 def bearing_deg(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
     """Initial bearing from point 1 to point 2, degrees clockwise from north, [0, 360)."""
     return inverse(lat1, lon1, lat2, lon2).azi1_deg

@@ -7,9 +7,13 @@ import numpy as np
 import pytest
 from test_curbs import GEOM, _random_sidewalk, cast, scan_of
 
+import classic.perception.curbs as curbs
 import classic.perception.ground_fit as ground_fit
+from classic.perception.conf import CurbConf
+from classic.perception.curb_steps import step_drops_reference
 from classic.perception.curbs import CurbDetector
 from classic.perception.pair_lines import pair_lines, pair_lines_reference
+from classic.perception.step_kernel import step_drops
 
 
 def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
@@ -48,7 +52,38 @@ def test_pair_lines_of_no_pairs_are_empty():
     assert all(len(x) == 0 for x in pair_lines(P, empty, empty, GEOM))
 
 
-def test_curb_detection_with_the_kernel_equals_the_reference(monkeypatch):
+def _step_inputs(rng, n=181):
+    """Heights above the fit and the chair's plane (m) with steps up and down, a ramp, noise; lateral
+    positions; returns with gaps (invalid beams): what the step test sees."""
+    z = np.cumsum(rng.choice([-0.06, 0.05, -0.1], n) * (rng.random(n) < 0.08))
+    z = z + np.linspace(0.0, rng.uniform(-0.1, 0.1), n) + rng.normal(0.0, rng.choice([0.0, 0.003, 0.01]), n)
+    z_chair = z + rng.choice([0.0, rng.uniform(-0.1, 0.1)])
+    if rng.random() < 0.3:  # the chair's level 5 cm above the fitted ground, which the sides step down to
+        band = np.abs(np.arange(n) - n // 2) < rng.integers(5, 40)
+        z = np.where(band, 0.05, 0.0) + rng.normal(0.0, 0.002, n)
+        z_chair = z - 0.05
+    y = np.tan(np.radians(np.linspace(-60.0, 60.0, n))) * 1.8 + rng.normal(0.0, 0.01, n)
+    valid = rng.random(n) > rng.choice([0.0, 0.05, 0.3])
+    z, z_chair = np.where(valid, z, np.nan), np.where(valid, z_chair, np.nan)
+    return z, z_chair, y, valid, int(rng.integers(n // 2 - 3, n // 2 + 4))
+
+
+@pytest.mark.parametrize("window", [2, 4, 6])
+def test_step_drops_kernel_matches_the_numpy_reference_bit_for_bit(window):
+    rng = np.random.default_rng(window)
+    conf = CurbConf(step_window=window)
+    marked_any = below_any = 0
+    for _ in range(300):
+        args = _step_inputs(rng, int(rng.choice([181, 40, 2 * window, 2 * window - 1])))
+        m1, l1, b1 = step_drops(*args, conf)
+        m2, l2, b2 = step_drops_reference(*args, conf)
+        assert np.array_equal(m1, m2) and _same_bits(l1, l2) and b1 == b2
+        marked_any += bool(m1.any())
+        below_any += b1
+    assert marked_any > 40 and below_any > 20  # the cases compared include drops found and the chair's level
+
+
+def test_curb_detection_with_the_kernels_equals_the_references(monkeypatch):
     rng = np.random.default_rng(5)
     scans = []
     for k in range(40):
@@ -56,6 +91,7 @@ def test_curb_detection_with_the_kernel_equals_the_reference(monkeypatch):
         scans.append(scan_of(cast(sw, **pose), rng, 0.01 * (k % 3), t_s=0.1 * k))
     fast = [CurbDetector(GEOM).detect(s) for s in scans]
     monkeypatch.setattr(ground_fit, "pair_lines", pair_lines_reference)
+    monkeypatch.setattr(curbs, "step_drops", step_drops_reference)
     ref = [CurbDetector(GEOM).detect(s) for s in scans]
     for a, b in zip(fast, ref, strict=True):
         assert repr(a) == repr(b) and _same_bits(a.heights_m, b.heights_m)

@@ -4,7 +4,8 @@ Heights are in metres: ``z`` above the fitted ground (:func:`classic.perception.
 above the chair's own plane (the level chair's ground line from the mount's height and tilt); ``y`` is
 the beams' lateral position (m, body y). Thresholds are those of :class:`classic.perception.curbs.CurbConf`.
 
-- Step test (:func:`step_drops`): a fall of >= ``drop_threshold_m`` (4 cm) between neighbouring beams,
+- Step test (:func:`step_drops_reference`; compiled: :func:`classic.perception.step_kernel.step_drops`):
+  a fall of >= ``drop_threshold_m`` (4 cm) between neighbouring beams,
   measured at the edge's lateral position between the lines fitted to ``step_window`` beams on each side
   (:func:`window_lines`), from sidewalk-level ground (fitted level, the chair's level, or the smooth
   surface straight ahead, :func:`ahead_windows`) marks the surface beyond a negative obstacle up to the
@@ -78,8 +79,11 @@ def ahead_windows(zc: np.ndarray, zc_chair: np.ndarray, idx: np.ndarray, i90: in
     return out
 
 
-def step_drops(z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.ndarray, i90: int, conf: CurbConf):
+def step_drops_reference(
+    z: np.ndarray, z_chair: np.ndarray, y: np.ndarray, valid: np.ndarray, i90: int, conf: CurbConf
+):
     """Local step test: (beams beyond a drop step, their depth below the ground the step starts from (< 0)).
+    The numpy reference of the compiled :func:`classic.perception.step_kernel.step_drops`.
 
     ``z`` are the heights above the fitted ground, ``z_chair`` above the plane the chair stands on (the
     level chair's nominal ground), ``y`` the beams' lateral positions (m). Walking outward from 90° on
@@ -162,7 +166,7 @@ def fitted_ground_below_chair(
     z: np.ndarray, z_chair: np.ndarray, valid: np.ndarray, stepped: np.ndarray, i90: int, conf: CurbConf
 ) -> np.ndarray:
     """Beams on the fitted ground but ``drop_threshold_m`` below the chair's plane, for a scan where the
-    chair's own level steps down onto the fitted ground (``step_drops``' third output, the fit offset
+    chair's own level steps down onto the fitted ground (``step_drops_reference``' third output, the fit offset
     below the chair): that ground is a lower level (a frontal curb absorbed as pitch), so all of it below
     the chair's level is a drop. None when that lower ground is straight ahead (:func:`ahead_on_fit`):
     the chair is heading onto it, a curb cut (vertical sides in a sidewalk whose sides drop to the street)

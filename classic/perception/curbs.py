@@ -39,12 +39,13 @@ import numpy as np
 
 from classic.errors import WheelnavError
 from classic.perception.conf import CurbConf
-from classic.perception.curb_steps import fitted_ground_below_chair, step_drops, sunk_below_chair
+from classic.perception.curb_steps import fitted_ground_below_chair, sunk_below_chair
 from classic.perception.ground_fit import GroundFit, _median, _run_bounds, fit_ground
 from classic.perception.ground_fit import _ground_from_line as _ground_from_line  # re-exports for tests
 from classic.perception.ground_fit import _main_run as _main_run
 from classic.perception.ground_fit import _tls_line as _tls_line
 from classic.perception.scanner import ScannerGeometry
+from classic.perception.step_kernel import step_drops
 from classic.types import LaserScan
 
 EdgeSource = Literal["measured", "estimated", "provisional"]
@@ -141,7 +142,7 @@ def _has_run(mask: np.ndarray, length: int) -> bool:
     if len(mask) < length:
         return False
     cs = np.concatenate(([0], np.cumsum(mask)))
-    return bool(np.any(cs[length:] - cs[:-length] == length))
+    return bool((cs[length:] - cs[:-length] == length).any())
 
 
 def margins(den1_y: float | None, den2_y: float | None, geom: ScannerGeometry):
@@ -168,7 +169,7 @@ class CurbDetector:
     def _beam_table(self, ang: np.ndarray) -> tuple:
         """(cos β, sin β, degrees, ROI mask, body directions (N, 3), index of 90°) of these angles, cached."""
         cached = self._beams
-        if cached is not None and len(cached[0]) == len(ang) and np.array_equal(cached[0], ang):
+        if cached is not None and cached[0].tobytes() == ang.tobytes():  # (cheaper than np.array_equal)
             return cached[1:]
         if np.any(np.diff(ang) <= 0.0):
             raise CurbError("laser scan needs >= 3 beams with strictly increasing angles")
@@ -193,7 +194,7 @@ class CurbDetector:
         if ang.ndim != 1 or len(ang) < 3 or r.shape != ang.shape:
             raise CurbError("laser scan needs >= 3 beams with strictly increasing angles, one range each")
         cosb0, sinb0, deg, roi, dirs, i90 = self._beam_table(ang)
-        if np.any(r < 0.0):
+        if (r < 0.0).any():
             raise CurbError("laser scan has negative ranges")
         max_r = min(scan.max_range_m, geom.max_range_m)
         valid = np.isfinite(r) & (r < max_r * (1.0 - 1e-6)) & (r > 0.0)
@@ -307,7 +308,7 @@ class CurbDetector:
         ay_land = np.abs(land[order, 1])
         ay_haz = np.abs(haz[order, 1])
         ground = c == 0
-        gpos = np.flatnonzero(ground)
+        gpos = ground.nonzero()[0]
         for k, last in _runs((c == -1) | (c == 1)):
             m = last + 1
             ok = ground[m:] & (ay_land[m:] <= ay_haz[k:m].max() + conf.edge_resume_m)

@@ -84,7 +84,7 @@ def _score_pairs(data: _FitData, i: np.ndarray, j: np.ndarray, geom: ScannerGeom
     Returns (cos ψ, sin ψ, D, cost, i, j) of the admissible pairs only.
     """
     nx, ny, dist, pitch, roll, H = pair_lines(data.P, i, j, geom)
-    ok = np.flatnonzero((dist > H) & (np.abs(pitch) <= conf.max_pitch_rad) & (np.abs(roll) <= conf.max_roll_rad))
+    ok = ((dist > H) & (np.abs(pitch) <= conf.max_pitch_rad) & (np.abs(roll) <= conf.max_roll_rad)).nonzero()[0]
     nx, ny, dist, H, pitch, roll = nx[ok], ny[ok], dist[ok], H[ok], pitch[ok], roll[ok]
     # z_k(beam) = H (1 - (u cos ψ + v sin ψ) / D), as one matrix product
     A = np.stack([nx, ny], axis=1) * (H / dist)[:, None]
@@ -142,7 +142,7 @@ def _candidate_search(data: _FitData, geom: ScannerGeometry, conf: CurbConf):
     k = int(np.argmin(cost))
     if not np.isfinite(cost[k]):
         return None
-    ties = np.flatnonzero(cost == cost[k])
+    ties = (cost == cost[k]).nonzero()[0]
     if len(ties) > 1:  # equal cost: the line nearest the nominal ground
         dev = np.abs(dist[ties] / geom.reference_range_m - 1.0) + np.abs(np.arctan2(ny[ties], nx[ties]))
         k = int(ties[np.argmin(dev)])
@@ -153,7 +153,7 @@ def fit_ground(u, v, valid, fit_mask, geom: ScannerGeometry, conf: CurbConf) -> 
     """Robust ground line: best-supported two-point line within the pitch/roll bounds, then TLS refits."""
     d0 = geom.reference_range_m
     h = geom.height_m
-    sel = np.flatnonzero(valid & fit_mask)
+    sel = (valid & fit_mask).nonzero()[0]
     P_all = np.stack([u, v], axis=1)
     best = None
     if len(sel) >= conf.fit_min_points:
@@ -213,7 +213,7 @@ def _main_run(mask: np.ndarray) -> np.ndarray:
         return mask.copy()
     group = np.concatenate(([0], np.cumsum(s[1:] - e[:-1] > 3)))  # runs <= 3 beams apart merge
     g = int(np.argmax(np.bincount(group, weights=e - s + 1)))  # the first of the most supported
-    members = np.flatnonzero(group == g)
+    members = (group == g).nonzero()[0]
     a, b = s[members[0]], e[members[-1]]
     keep[a : b + 1] = mask[a : b + 1]
     return keep
@@ -223,7 +223,7 @@ def _run_bounds(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """First and last indices (arrays) of the True runs of a 1-D boolean array."""
     m = np.zeros(len(mask) + 2, dtype=bool)
     m[1:-1] = mask
-    edges = np.flatnonzero(m[1:] != m[:-1])
+    edges = (m[1:] != m[:-1]).nonzero()[0]
     return edges[::2], edges[1::2] - 1
 
 

@@ -91,7 +91,7 @@ class HazardMemory:
         side = np.zeros(len(add)) if drop_side is None else np.asarray(drop_side, dtype=float).reshape(-1)
         xy = np.vstack([self.xy, add])
         direction = np.vstack([self.drop_dir, np.column_stack([-s * side, c * side])])  # body (0, side)
-        seen = np.vstack([self._seen, np.tile([pose.x_m, pose.y_m], (len(add), 1))])
+        seen = np.vstack([self._seen, np.full((len(add), 2), (pose.x_m, pose.y_m), dtype=float)])
         t = np.concatenate([self._t, np.full(len(add), float(t_s))])
         edge = np.concatenate([self.edge, np.asarray(edge, dtype=bool).reshape(-1)])
         if len(add):  # one point per cell: the latest (a re-detection refreshes its stamps)

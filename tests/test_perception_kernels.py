@@ -42,7 +42,8 @@ def test_pair_lines_match_the_numpy_reference_bit_for_bit(seed):
     rng = np.random.default_rng(seed)
     P = _scan_plane_points(rng, int(rng.integers(20, 70)))
     i, j = np.triu_indices(len(P), k=1)
-    fast, ref = pair_lines(P, i, j, GEOM), pair_lines_reference(P, i, j, GEOM)
+    with np.errstate(divide="ignore", invalid="ignore"):  # the zero-length pair: 0 / 0 in both
+        fast, ref = pair_lines(P, i, j, GEOM), pair_lines_reference(P, i, j, GEOM)
     assert all(_same_bits(a, b) for a, b in zip(fast, ref, strict=True))
 
 

@@ -290,6 +290,52 @@ def test_narrowest_passage_sees_a_hole_beside_a_bin():
     assert 9.0 <= s <= 12.0
 
 
+def test_a_goal_against_a_bench_moves_along_the_sidewalk_to_where_the_chair_fits():
+    import shapely
+
+    from wheelenv.goal_placement import GOAL_CLEARANCE_M, reachable_goal
+    from wheelenv.users import Goal
+
+    lay = layout_with(obstacles=(ObstacleConf("bench", s_m=15.0, lateral_m=-0.5),))
+    bench = lay.obstacles[0].footprint
+    stop = Goal((float(bench.bounds[0]) - 0.16, -0.3), kind="stop")  # 0.16 m before the bench (seed 4005)
+    moved = reachable_goal(stop, lay)
+    assert bench.distance(shapely.Point(moved.xy_m)) >= GOAL_CLEARANCE_M - 1e-9
+    assert moved.xy_m[1] == pytest.approx(-0.3) and moved.kind == "stop"  # same side of the path
+    assert abs(moved.xy_m[0] - stop.xy_m[0]) <= 4.0  # the nearest station that fits, not anywhere
+    # a change of mind's later goal is placed the same way; the route's own end and a clear goal stay
+    change = Goal((30.0, 0.0), change_at_s=5.0, then=stop)
+    assert reachable_goal(change, lay).then == moved and reachable_goal(change, lay).xy_m == (30.0, 0.0)
+    clear = Goal((5.0, 0.0), kind="stop")
+    assert reachable_goal(clear, lay) is clear
+    assert reachable_goal(Goal(stop.xy_m), lay).xy_m == stop.xy_m
+
+
+def test_city_goals_lie_where_the_chair_can_reach_them():
+    import shapely
+
+    from wheelenv.env import SidewalkEnv
+    from wheelenv.goal_placement import GOAL_CLEARANCE_M
+
+    env = SidewalkEnv("city", "cooperative")
+    try:
+        checked = 0
+        for seed in range(40):
+            env.reset(seed=seed)
+            lay = env.layout
+            shapes = [o.footprint for o in lay.obstacles] + [h.polygon for h in lay.holes]
+            goal = env.user._root_goal
+            while goal is not None:
+                if goal.kind != "end" and shapes:
+                    gap = shapely.union_all(shapes).distance(shapely.Point(goal.xy_m))
+                    assert gap >= GOAL_CLEARANCE_M - 1e-9, (seed, goal)
+                    checked += 1
+                goal = goal.then
+        assert checked >= 5  # doors and stops were drawn (else this tests nothing)
+    finally:
+        env.close()
+
+
 def test_cooperative_manual_reaches_the_goal_in_city_worlds():
     from train.evaluation.evaluate import EvalSpec, evaluate
 

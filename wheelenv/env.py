@@ -7,7 +7,6 @@ best in one place (its configs are in ``wheelenv.env_conf``, the world in ``whee
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import logging
 import math
 from typing import Any, ClassVar
@@ -22,6 +21,7 @@ from classic.errors import ConfigError
 from classic.types import Command, Estimate, Frame, GpsFix, Joystick, Odometry, Pose2D
 from wheelenv.chair import CASTOR_LINKS, WHEEL_LINKS, Chair
 from wheelenv.env_conf import EnvConf, apply_reset_options, kidnap_option
+from wheelenv.goal_placement import reachable_goal
 from wheelenv.kidnap import set_down_pose
 from wheelenv.last_line import LastLine
 from wheelenv.observation import AnchoredFrame, Observer, observation_space
@@ -57,20 +57,6 @@ def end_reason(reached: bool, fell: bool, collided: bool, blocked: bool, timed_o
         if flag:
             return reason
     return "timeout" if timed_out else None
-
-
-def reachable_goal(goal: Goal, layout) -> Goal:
-    """``goal`` with a door moved in to where the chair fits on the sidewalk (its centre at most the
-    chair's half-width + 0.1 m from the edge): a door in a wall or over a curb is reached from the
-    sidewalk, not by driving into it."""
-    if goal.kind != "door":
-        return goal
-    s, d = (float(v) for v in layout.station(*goal.xy_m))
-    limit = 0.5 * layout.conf.sidewalk.width_m - 0.45
-    if abs(d) <= limit:
-        return goal
-    x, y, _ = layout.point_at(min(max(s, 0.0), layout.length_m), math.copysign(max(limit, 0.0), d))
-    return dataclasses.replace(goal, xy_m=(x, y))
 
 
 class SidewalkEnv(gym.Env):

@@ -618,3 +618,15 @@ def test_planned_obstacles_are_near_below_the_scan_line_and_edges_at_once():
     far_box = obstacle("positive", 2.0, -0.1, 0.1)
     d = decide("autonomous", nav=Command(0.8, 0.0), obs=observation(obstacles=[far_box]), extra_hazards=(edge,))
     assert d.active == "obstacle"
+
+
+def test_a_turn_on_the_spot_is_allowed_before_a_drop_across_the_corridor():
+    # a curb across the chair's path 1.5 m ahead, its street on the right (cooperative city seed 4047: the
+    # chair faced the street at a corner and refused every turn back)
+    curb = dataclasses.replace(obstacle("negative", 1.5, -1.0, 1.0, True), drop_side=-1)
+    obs = observation(obstacles=[curb])
+    d = decide("semi_autonomous", stick=(0.0, -1.0), obs=obs)
+    assert d.active == "obstacle" and d.command.v_m_s == 0.0 and d.command.omega_rad_s < 0.0
+    # driving on while turning toward the street stays forbidden
+    d = decide("semi_autonomous", stick=(0.6, -1.0), obs=obs)
+    assert d.command.omega_rad_s >= 0.0

@@ -191,7 +191,10 @@ def obstacle_reflex(
     drop_side = hazard.drop_side if hazard.kind == "negative" and hazard.edge else 0
     if spans_corridor(hazard, geom, conf):
         w = base.omega_rad_s
-        if drop_side:  # an edge seen at an angle: never toward the side its lower level lies on
+        if drop_side and v > 0.0:  # an edge seen at an angle: never drive toward the side its lower level
+            # lies on. A turn on the spot does not drive toward it: the swept guard checks what the castors
+            # sweep (cooperative city seed 4047: turned to face the street at a corner, the chair refused
+            # every turn back for 330 s)
             w = max(w, 0.0) if drop_side < 0 else min(w, 0.0)
         w = max(w, 0.0) if right_bad and not left_bad else (min(w, 0.0) if left_bad and not right_bad else w)
         return Command(v, w, "obstacle"), f"drop across the corridor {hazard.x_m:.2f} m ahead"

@@ -22,6 +22,9 @@ from wheelenv.users import (
     UserConf,
     users_from_file,
 )
+from wheelenv.users.driver import (
+    DriverConf,
+)
 from wheelenv.users.perception import FLUSH, UPRIGHT, Edges, Perception, SeenWorld
 from wheelenv.world.conf import HoleConf, ObstacleConf, SidewalkConf, WorldConf
 from wheelenv.world.layout import Layout
@@ -189,6 +192,21 @@ def test_backs_off_and_tries_the_other_side_when_stuck():
     assert min(sticks) < 0.0  # after stuck_s it waited, then backed off
     assert user.driver.side == 1.0  # the next try from the other (left) side
     assert not user.blocked  # a held chair is not a closed way
+
+
+def test_backing_off_stops_short_of_a_noticed_bench_behind():
+    lay = layout_with(obstacles=(ObstacleConf("bin", s_m=10.0, lateral_m=0.3), ObstacleConf("bench", s_m=4.6)))
+    user = SimulatedUser(UserConf("c"), np.random.default_rng(0))
+    user.reset(lay.path_xy, Goal((25.0, 0.0)), 0.0, lay)
+    user.perception.noticed_at[:] = 0.0  # both seen on the way here
+    x, sticks = 7.0, []
+    for k in range(300):  # wedged until it backs off; then it moves back under its stick
+        js = user.act(k * DT, Pose2D(x, 0.0, 0.0), 0.0)
+        sticks.append(js.forward)
+        x += min(js.forward, 0.0) * DT
+    bench_end = max(lay.obstacles[1].footprint.exterior.xy[0])
+    assert min(sticks) < 0.0  # it did back off
+    assert x - DriverConf().rear_m >= bench_end  # and stopped before the bench, not into it
 
 
 def test_same_seed_same_episode():

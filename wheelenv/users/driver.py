@@ -15,7 +15,8 @@ frame of the user's path (arc length s, lateral d + left) with the hazards of a
   backs off ``backoff_m`` and tries again from the other side; after ``attempts`` tries it gives up:
   :attr:`blocked` (the stick released, the episode ends ``blocked``);
 - when the chair makes no headway for ``stuck_s`` although they push (wedged, or held), it also waits,
-  backs off and tries the other side, but does not give up for that.
+  backs off and tries the other side, but does not give up for that;
+- backing off stops short of a hazard they have noticed behind the chair.
 
 Without a noticed hazard ahead it passes the route intent through unchanged.
 """
@@ -57,6 +58,8 @@ class DriverConf:
     """Speed fraction of the cruise at a hazard, and through a squeeze or a narrow gap."""
     narrow_play_m: float = 0.3
     """A free gap with less lateral play than this is narrow."""
+    behind_m: float = 0.3
+    """Backing off stops this far short of a noticed hazard behind the chair's rear (``rear_m``)."""
     stop_gap_m: float = 1.2
     wait_s: float = 2.0
     backoff_m: float = 1.0
@@ -183,7 +186,8 @@ class LocalDriver:
                 self.state, self._since, self._back_from = "back", t_s, s
             return 0.0, 0.0
         if self.state == "back":
-            if abs(s - self._back_from) >= c.backoff_m or t_s - self._since >= 2.0 * c.backoff_m / c.backoff_m_s:
+            done = abs(s - self._back_from) >= c.backoff_m or t_s - self._since >= 2.0 * c.backoff_m / c.backoff_m_s
+            if done or self._behind(s, d, direction, noticed):
                 self.state, self._mark = "drive", (t_s, s)
             else:
                 return -c.backoff_m_s, 0.0
@@ -214,6 +218,15 @@ class LocalDriver:
             v = min(v, max(want[0], 0.0))
         self._headway(t_s, s, v)
         return v, omega
+
+    def _behind(self, s: float, d: float, direction: float, noticed: np.ndarray) -> bool:
+        """A noticed hazard right behind the chair (within ``rear_m`` + ``behind_m`` of the axle, across its
+        width): backing off stops there (people remember the bench they have just passed)."""
+        w, c = self.world, self.conf
+        back = np.where(direction > 0, s - w.s_hi, w.s_lo - s)  # axle to the hazard's near end, behind
+        reach = c.chair_half_width_m + self.min_clearance_m
+        across = (w.d_lo - reach < d) & (d < w.d_hi + reach)
+        return bool(np.any(noticed & across & (back > -c.rear_m) & (back < c.rear_m + c.behind_m)))
 
     def _headway(self, t_s: float, s: float, v_wanted: float) -> None:
         """Watch for no progress while pushing: then wait, back off and try the other side."""

@@ -22,6 +22,9 @@ from wheelenv.users import (
     UserConf,
     users_from_file,
 )
+from wheelenv.users.driver import (
+    DriverConf,
+)
 from wheelenv.users.perception import FLUSH, UPRIGHT, Edges, Perception, SeenWorld
 from wheelenv.world.conf import HoleConf, ObstacleConf, SidewalkConf, WorldConf
 from wheelenv.world.layout import Layout
@@ -191,6 +194,21 @@ def test_backs_off_and_tries_the_other_side_when_stuck():
     assert not user.blocked  # a held chair is not a closed way
 
 
+def test_backing_off_stops_short_of_a_noticed_bench_behind():
+    lay = layout_with(obstacles=(ObstacleConf("bin", s_m=10.0, lateral_m=0.3), ObstacleConf("bench", s_m=4.6)))
+    user = SimulatedUser(UserConf("c"), np.random.default_rng(0))
+    user.reset(lay.path_xy, Goal((25.0, 0.0)), 0.0, lay)
+    user.perception.noticed_at[:] = 0.0  # both seen on the way here
+    x, sticks = 7.0, []
+    for k in range(300):  # wedged until it backs off; then it moves back under its stick
+        js = user.act(k * DT, Pose2D(x, 0.0, 0.0), 0.0)
+        sticks.append(js.forward)
+        x += min(js.forward, 0.0) * DT
+    bench_end = max(lay.obstacles[1].footprint.exterior.xy[0])
+    assert min(sticks) < 0.0  # it did back off
+    assert x - DriverConf().rear_m >= bench_end  # and stopped before the bench, not into it
+
+
 def test_same_seed_same_episode():
     from wheelenv.env import SidewalkEnv
     from wheelenv.shared_control import make_policy
@@ -288,6 +306,52 @@ def test_narrowest_passage_sees_a_hole_beside_a_bin():
     width, s = narrowest_passage(lay)
     assert width == pytest.approx((0.8 - 0.3) - (-0.6 + 0.25), abs=1e-6)
     assert 9.0 <= s <= 12.0
+
+
+def test_a_goal_against_a_bench_moves_along_the_sidewalk_to_where_the_chair_fits():
+    import shapely
+
+    from wheelenv.goal_placement import GOAL_CLEARANCE_M, reachable_goal
+    from wheelenv.users import Goal
+
+    lay = layout_with(obstacles=(ObstacleConf("bench", s_m=15.0, lateral_m=-0.5),))
+    bench = lay.obstacles[0].footprint
+    stop = Goal((float(bench.bounds[0]) - 0.16, -0.3), kind="stop")  # 0.16 m before the bench (seed 4005)
+    moved = reachable_goal(stop, lay)
+    assert bench.distance(shapely.Point(moved.xy_m)) >= GOAL_CLEARANCE_M - 1e-9
+    assert moved.xy_m[1] == pytest.approx(-0.3) and moved.kind == "stop"  # same side of the path
+    assert abs(moved.xy_m[0] - stop.xy_m[0]) <= 4.0  # the nearest station that fits, not anywhere
+    # a change of mind's later goal is placed the same way; the route's own end and a clear goal stay
+    change = Goal((30.0, 0.0), change_at_s=5.0, then=stop)
+    assert reachable_goal(change, lay).then == moved and reachable_goal(change, lay).xy_m == (30.0, 0.0)
+    clear = Goal((5.0, 0.0), kind="stop")
+    assert reachable_goal(clear, lay) is clear
+    assert reachable_goal(Goal(stop.xy_m), lay).xy_m == stop.xy_m
+
+
+def test_city_goals_lie_where_the_chair_can_reach_them():
+    import shapely
+
+    from wheelenv.env import SidewalkEnv
+    from wheelenv.goal_placement import GOAL_CLEARANCE_M
+
+    env = SidewalkEnv("city", "cooperative")
+    try:
+        checked = 0
+        for seed in range(40):
+            env.reset(seed=seed)
+            lay = env.layout
+            shapes = [o.footprint for o in lay.obstacles] + [h.polygon for h in lay.holes]
+            goal = env.user._root_goal
+            while goal is not None:
+                if goal.kind != "end" and shapes:
+                    gap = shapely.union_all(shapes).distance(shapely.Point(goal.xy_m))
+                    assert gap >= GOAL_CLEARANCE_M - 1e-9, (seed, goal)
+                    checked += 1
+                goal = goal.then
+        assert checked >= 5  # doors and stops were drawn (else this tests nothing)
+    finally:
+        env.close()
 
 
 def test_cooperative_manual_reaches_the_goal_in_city_worlds():

@@ -28,28 +28,63 @@ def test_watch_declares_lost_only_after_persistent_far_rejections():
     assert not w.lost
     for t in np.arange(5.0, 7.1, 0.2):
         w.fix(float(t), 15.0)
-    assert w.lost and w.jump_m == 15.0
-    assert not w.fix(7.2, 15.0)  # once lost the caller holds every fix anyway
+    assert w.lost and w.suspected and w.jump_m == 15.0
+    assert w.fix(7.2, 15.0)  # suspected: far fixes are still held back from the localizer
 
 
-def test_restart_waits_for_the_chair_to_be_still():
-    w = KidnapWatch(KidnapWatchConf(still_s=1.0))
+def _suspect(w: KidnapWatch, offset_m: float = 20.0) -> None:
     w.odometry(_still(0.0))
-    assert not w.restart_due(5.0)  # not lost: nothing to restart
     for t in (1.0, 2.0, 3.1):
-        w.fix(t, 20.0)
-    assert w.lost
+        w.fix(t, offset_m)
+    assert w.lost and w.suspected
+
+
+def _fixes_at_rest(w: KidnapWatch, t0: float, t1: float, offset_m=20.0, v_m_s: float = 0.0) -> None:
+    for t in np.arange(t0, t1, 0.2):
+        w.odometry(Odometry(float(t), v_m_s, 0.0, 0.2))
+        w.fix(float(t), offset_m(t) if callable(offset_m) else offset_m)
+
+
+def test_restart_waits_for_the_chair_at_rest_and_the_displacement_to_persist():
+    w = KidnapWatch(KidnapWatchConf(still_s=1.0, confirm_s=3.0))
+    assert not w.restart_due(5.0)  # not lost: nothing to restart
+    _suspect(w)
     w.odometry(Odometry(3.2, 0.5, 0.0, 0.1))  # still rolling (braking)
+    w.fix(3.2, 20.0)
     assert not w.restart_due(3.5)
-    w.odometry(_still(3.6))
-    assert not w.restart_due(4.0) and w.restart_due(4.7)
+    _fixes_at_rest(w, 3.4, 7.0)  # still from 3.4 s: the confirmation starts at 4.4 s
+    assert w.lost and not w.restart_due(7.0)
+    _fixes_at_rest(w, 7.0, 7.8)
+    assert w.restart_due(7.8)
     w.reset()
     assert not w.lost and not w.restart_due(10.0)
+
+
+def test_a_gps_error_step_that_ends_while_confirming_is_no_transport():
+    w = KidnapWatch(KidnapWatchConf(still_s=1.0, confirm_s=3.0))
+    _suspect(w)
+    _fixes_at_rest(w, 3.2, 5.0)
+    assert not w.fix(5.0, 1.0)  # back near the estimate: the caller gives this fix to the localizer
+    assert not w.lost and w.false_alarms == 1 and not w.restart_due(9.0)
+
+
+def test_inconsistent_or_moving_fixes_never_confirm():
+    w = KidnapWatch(KidnapWatchConf(still_s=1.0, confirm_s=3.0, consistent_m=2.0))
+    _suspect(w)
+    _fixes_at_rest(w, 3.2, 12.0, offset_m=lambda t: 8.0 if round(t * 5) % 2 else 20.0)  # no one place
+    assert w.lost and not w.restart_due(12.0)
+    w = KidnapWatch(KidnapWatchConf(still_s=1.0, confirm_s=3.0))
+    _suspect(w)
+    _fixes_at_rest(w, 3.2, 5.0)
+    _fixes_at_rest(w, 5.0, 12.0, v_m_s=0.3)  # the odometry says it moves: not carried, never confirmed
+    assert w.lost and not w.restart_due(12.0)
 
 
 def test_watch_conf_rejects_bad_values():
     with pytest.raises(ConfigError, match="jump_m"):
         KidnapWatchConf(jump_m=0.0)
+    with pytest.raises(ConfigError, match="confirm_s"):
+        KidnapWatchConf(confirm_s=0.0)
     with pytest.raises(ConfigError, match="min_fixes"):
         KidnapWatchConf(min_fixes=0)
     with pytest.raises(ConfigError, match="at_s"):

@@ -204,18 +204,21 @@ def make_policy(name: str, env: SidewalkEnv) -> Policy:
 class EnvController:
     """A Policy driving a SidewalkEnv as a ``wheelnav sim`` controller (``command(frame) -> Command``).
 
-    It resets the policy at the first frame of every episode (the env's route and start pose).
+    It resets the policy at the first frame of every episode (the env's route and start pose; with
+    ``start_known`` False, the route only: §B.3 step 2, the classical stack takes its start from GPS).
     """
 
     def __init__(self, policy: Policy, env: SidewalkEnv):
         self.policy, self.env = policy, env
+        self.start_known = True
+        """False: the policy is reset without the start pose (ClassicalPolicy: placed from the first fix)."""
         self._episode = None
         self._last_t = None
 
     def command(self, frame: Frame) -> Command:
         key = (self.env.episode_seed, id(self.env.scenario))
         if key != self._episode or self._last_t is None or frame.t_s <= self._last_t:
-            self.policy.reset(self.env.route, self.env.start_pose, frame.t_s)
+            self.policy.reset(self.env.route, self.env.start_pose if self.start_known else None, frame.t_s)
             self._episode = key
         self._last_t = frame.t_s
         return self.policy.step(frame)

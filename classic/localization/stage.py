@@ -71,6 +71,7 @@ class Localization:
         self._last_fix = None
         self.fixes = 0
         self.watch.reset()
+        self.watch.false_alarms = 0
         self.watch.lost = not start_known
         self.start_known = start_known
         """False while the start pose is still to be taken from the first fix (§B.3 step 2)."""
@@ -144,7 +145,7 @@ class Localization:
             self._last_fix = key
             if frame.gps.has_fix:
                 self._latest_fix = frame.gps
-            if not self.watch.lost:
+            if not self.watch.lost or self.watch.suspected:
                 offset = self.localizer.gps_offset_m(frame.gps) if frame.gps.has_fix else None
                 if not self.watch.fix(frame.gps.t_s, offset):  # a far fix is held: a kidnapping candidate
                     self.fixes += self.localizer.update_gps(frame.gps)

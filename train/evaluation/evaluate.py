@@ -262,6 +262,9 @@ def run_episode(job: Job, metric: MetricConf | None = None) -> dict:
     out = meter.result(info)
     out["error"] = error
     out["kidnap_recover_s"] = _kidnap_recover_s(env, ctl)
+    # §3.7.2 restarts after a (suspected and confirmed) transport, and suspicions a near fix ended
+    out["restarts"] = None if ctl is None else len(ctl.localization.restarts)
+    out["kidnap_false_alarms"] = None if ctl is None else ctl.localization.watch.false_alarms
     if error is not None:
         out["success"], out["end_reason"], out["held_by"] = False, "error", None
     out["rest_error_m"], out["rest_to_route_end_m"], out["settle_event"] = (

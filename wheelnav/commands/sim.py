@@ -99,6 +99,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="record every N-th control step (default 2: 5 frames/s of sim time)",
     )
+    parser.add_argument(
+        "--start-from-gps",
+        action="store_true",
+        help="classical / autonomous: give the controller no start pose (§B.3 step 2); it waits at rest for "
+        "a fix, places itself there headed along the route's nearest segment and starts from the nearest point "
+        "ahead",
+    )
     parser.add_argument("--max-steps", type=int, default=None, metavar="N", help="stop after N control steps")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument(
@@ -160,6 +167,12 @@ def run_episode(args: argparse.Namespace) -> dict:
     recorder = view = None
     try:
         controller = make_controller(args.controller, env)
+        if getattr(args, "start_from_gps", False):
+            if not hasattr(getattr(controller, "policy", None), "ctl"):
+                raise ConfigError(
+                    f"--start-from-gps needs the classical or autonomous controller, not {args.controller}"
+                )
+            controller.start_known = False
         _obs, info = env.reset(seed=args.seed)
         start = (info["x_m"], info["y_m"])
         if record:
@@ -212,6 +225,7 @@ def run_episode(args: argparse.Namespace) -> dict:
             "controller": args.controller,
             "seed": args.seed,
             "last_line": not args.no_last_line,
+            "start_from_gps": bool(getattr(args, "start_from_gps", False)),
             "steps": steps,
             "time_s": round(env.t_s, 3),
             "distance_m": round(distance, 3),

@@ -44,6 +44,8 @@ EPISODE_KEYS = (
     "obstacles_ahead",
     "detours_clean",
     "kidnap_recover_s",
+    "restarts",
+    "kidnap_false_alarms",
 )
 """The fields of :func:`write_episodes`' records (``time_s``: when the episode ended, s)."""
 

@@ -113,7 +113,6 @@ class ClassicalController:
         self.guard_hazards = ()
         self.decision = None
         self.autonomy_command = Command.stop("navigator")
-        self._v_now_m_s: float | None = None  # the odometry's last speed (m/s): the near distance follows it
         self._ready = True
 
     # ------------------------------------------------------------------ the tick
@@ -123,8 +122,6 @@ class ClassicalController:
             raise ControllerError("step() before reset()")
         c = self.conf
         odometry = self.localization.update(frame)
-        if odometry is not None and math.isfinite(odometry.v_m_s):
-            self._v_now_m_s = abs(float(odometry.v_m_s))
         if self.localization.restart_due(frame.t_s):
             self._restart_after_kidnap(frame.t_s)
         pose, odo_pose = self.estimate.pose, self.localization.odometry_pose
@@ -149,7 +146,6 @@ class ClassicalController:
             extra_hazards=self.perception.drop_hazards(odo_pose, ahead_only=False),
             guard_hazards=self.guard_hazards,
             laser_ok=laser_ok,
-            v_now_m_s=self._v_now_m_s,
         )
         cmd = self.decision.command
         self.history.append(

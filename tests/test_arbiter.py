@@ -618,24 +618,3 @@ def test_planned_obstacles_are_near_below_the_scan_line_and_edges_at_once():
     far_box = obstacle("positive", 2.0, -0.1, 0.1)
     d = decide("autonomous", nav=Command(0.8, 0.0), obs=observation(obstacles=[far_box]), extra_hazards=(edge,))
     assert d.active == "obstacle"
-
-
-def test_the_near_distance_of_a_plannable_obstacle_follows_the_chairs_speed():
-    # §C.4.3: a raised obstacle that is not an edge is near from the stopping distance; given the measured
-    # speed, from the stopping distance at that speed (+ the margin): a detour driven slowly has more room
-    from classic.arbitration.arbiter import braking_distance_m, near_detour_m, stop_distance_m
-
-    box = obstacle("positive", 1.5, -0.1, 0.2)
-    obs = observation(obstacles=(box,))
-    slow = Command(0.5, 0.0, "navigator")
-    assert near_detour_m(CONF, GEOM) == pytest.approx(stop_distance_m(CONF) + braking_distance_m(1.0, CONF))
-    at_half = stop_distance_m(CONF) + braking_distance_m(0.5, CONF) + CONF.near_speed_margin_m
-    assert near_detour_m(CONF, GEOM, 0.5) == pytest.approx(at_half) and at_half < 1.5
-    assert decide(nav=slow, obs=obs).active == "obstacle"  # no speed given: the v_max distance (1.83 m)
-    assert decide(nav=slow, obs=obs, v_now_m_s=0.5).active == "navigator"
-    assert decide(nav=slow, obs=obs, v_now_m_s=0.9).active == "obstacle"  # faster now than commanded
-    assert decide(nav=NAV, obs=obs, v_now_m_s=0.5).active == "obstacle"  # commanded faster than now
-    edge = obstacle("positive", 1.5, -0.1, 0.2, edge=True)  # edges keep the scan line's distance
-    assert decide(nav=slow, obs=observation(obstacles=(edge,)), v_now_m_s=0.5).active == "obstacle"
-    hole = obstacle("negative", 1.5, -0.1, 0.2)  # and so do holes (a wheel in one is a fall)
-    assert decide(nav=slow, obs=observation(obstacles=(hole,)), v_now_m_s=0.5).active == "obstacle"

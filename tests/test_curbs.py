@@ -631,19 +631,3 @@ def test_beam_cache_follows_the_scan_angles():
     assert shared.detect(scans[1]).den1.beam > 90  # the 0.5° scan's indices, not the 1° ones
     with pytest.raises(CurbError):  # a cached valid scan does not excuse a bad one of the same length
         shared.detect(LaserScan(0.0, GEOM.angles_rad[::-1].copy(), np.ones(181), 8.0))
-
-
-@pytest.mark.parametrize("side", [-1, 1])
-def test_an_obstacle_standing_at_a_drop_edge_is_an_obstacle_and_the_drop_beyond_it_the_edge(side):
-    # a box on the thesis' plates next to their side (test 5): its beams run straight into the drop's, no
-    # ground between; it is not the edge (PlanAlgo plans round obstacles, not edges), the drop beyond is
-    x_line = GEOM.forward_m + GEOM.reference_range_m * math.cos(GEOM.tilt_rad)
-    sw = Sidewalk(poles=((x_line - 0.2, side * 0.62, 0.12),))
-    obs = detect(sw)
-    raised = [o for o in obs.positive if o.lateral_min_m * side > 0]
-    assert len(raised) == 1 and not raised[0].edge
-    assert min(abs(raised[0].lateral_min_m), abs(raised[0].lateral_max_m)) == pytest.approx(0.5, abs=0.04)
-    den = obs.den2 if side > 0 else obs.den1
-    assert den.source == "measured" and abs(den.y_m) == pytest.approx(0.75, abs=0.06)
-    drops = [o for o in obs.negative if o.lateral_min_m * side > 0]
-    assert drops and all(o.edge for o in drops)

@@ -99,30 +99,21 @@ def near_distance_m(conf: ArbiterConf, geom: ScannerGeometry) -> float:
     return max(ground_ahead + 0.25, stop_distance_m(conf) + braking_distance_m(conf.v_max_m_s, conf))
 
 
-def near_detour_m(conf: ArbiterConf, geom: ScannerGeometry, v_m_s: float | None = None) -> float:
-    """§C.4.3-C.4.4: a raised obstacle PlanAlgo plans detours around (not an edge) is near
-    below this (m from the axle): closer than the laser's ground contact line, where the tilted scan first
-    meets it, so that an obstacle seen there is a far one the planned detour passes; never beyond
-    :func:`near_distance_m`. Without a speed: the stopping distance from ``v_max_m_s`` (outside it
-    ``approach_speed_m_s`` allows every speed). With the chair's speed ``v_m_s`` (m/s, the larger of the
-    measured and the commanded one): the stopping distance from that speed plus ``near_speed_margin_m``, if
-    less, so that a detour the navigator drives more slowly has more room before the reflex."""
+def near_detour_m(conf: ArbiterConf, geom: ScannerGeometry) -> float:
+    """§C.4.3-C.4.4: a raised obstacle PlanAlgo plans detours around (not an edge) is near below this (m from
+    the axle): closer than the laser's ground contact line, where the tilted scan first meets it, so that an
+    obstacle seen there is a far one the planned detour passes; never nearer than the stopping distance from
+    ``v_max_m_s`` (outside it ``approach_speed_m_s`` allows every speed), never beyond :func:`near_distance_m`."""
     if conf.near_detour_m is not None:
         return min(conf.near_detour_m, near_distance_m(conf, geom))
-    near = min(stop_distance_m(conf) + braking_distance_m(conf.v_max_m_s, conf), near_distance_m(conf, geom))
-    if v_m_s is None or not math.isfinite(v_m_s):
-        return near
-    return min(near, stop_distance_m(conf) + braking_distance_m(v_m_s, conf) + conf.near_speed_margin_m)
+    return min(stop_distance_m(conf) + braking_distance_m(conf.v_max_m_s, conf), near_distance_m(conf, geom))
 
 
-def near_for(h: Hazard, conf: ArbiterConf, geom: ScannerGeometry, v_m_s: float | None = None) -> float:
-    """The near distance (m) of hazard ``h``: :func:`near_detour_m` (at the chair's speed ``v_m_s``, m/s, when
-    given) for a raised obstacle that is not an edge (one PlanAlgo plans around), :func:`near_distance_m` for
-    a drop (a hole included: a wheel in it is a fall) and for an edge (a curb, a frontal drop, a wall: no
-    detour goes round it)."""
-    if h.edge or h.kind != "positive":
-        return near_distance_m(conf, geom)
-    return near_detour_m(conf, geom, v_m_s)
+def near_for(h: Hazard, conf: ArbiterConf, geom: ScannerGeometry) -> float:
+    """The near distance (m) of hazard ``h``: :func:`near_detour_m` for a raised obstacle that is not an
+    edge (one PlanAlgo plans around), :func:`near_distance_m` for a drop (a hole included: a wheel in it
+    is a fall) and for an edge (a curb, a frontal drop, a wall: no detour goes round it)."""
+    return near_detour_m(conf, geom) if h.kind == "positive" and not h.edge else near_distance_m(conf, geom)
 
 
 def approach_speed_m_s(distance_m: float, conf: ArbiterConf) -> float:
@@ -172,14 +163,9 @@ def spans_corridor(h: Hazard, geom: ScannerGeometry, conf: ArbiterConf) -> bool:
     return h.kind == "negative" and h.edge and h.lateral_min_m <= -half and h.lateral_max_m >= half
 
 
-def nearest_in_corridor(
-    hazards, geom: ScannerGeometry, conf: ArbiterConf, near_only: bool = False, v_m_s: float | None = None
-) -> Hazard | None:
-    """The nearest hazard in the corridor (``near_only``: among those within their :func:`near_for` at the
-    chair's speed ``v_m_s``)."""
-    ahead = [
-        h for h in hazards if in_corridor(h, geom, conf) and (not near_only or h.x_m <= near_for(h, conf, geom, v_m_s))
-    ]
+def nearest_in_corridor(hazards, geom: ScannerGeometry, conf: ArbiterConf, near_only: bool = False) -> Hazard | None:
+    """The nearest hazard in the corridor (``near_only``: among those within their :func:`near_for`)."""
+    ahead = [h for h in hazards if in_corridor(h, geom, conf) and (not near_only or h.x_m <= near_for(h, conf, geom))]
     return min(ahead, key=lambda h: h.x_m) if ahead else None
 
 
@@ -195,17 +181,10 @@ def violated_sides(obs: CurbObservation | None, curb_conf: CurbConf) -> tuple[bo
 
 # ---------------------------------------------------------------------------------- reflexes
 def obstacle_reflex(
-    hazard: Hazard,
-    base: Command,
-    right_bad: bool,
-    left_bad: bool,
-    conf: ArbiterConf,
-    geom: ScannerGeometry,
-    v_m_s: float | None = None,
+    hazard: Hazard, base: Command, right_bad: bool, left_bad: bool, conf: ArbiterConf, geom: ScannerGeometry
 ) -> tuple[Command, str] | None:
-    """§C.4.4 / §B.4: the direct command for a near obstacle in the corridor (:func:`near_for` at the chair's
-    speed ``v_m_s``), or None if not near."""
-    if hazard.x_m > near_for(hazard, conf, geom, v_m_s):
+    """§C.4.4 / §B.4: the direct command for a near obstacle in the corridor, or None if not near."""
+    if hazard.x_m > near_for(hazard, conf, geom):
         return None
     v_cap = min(conf.near_speed_m_s, approach_speed_m_s(hazard.x_m, conf))
     v = min(max(base.v_m_s, 0.0), v_cap)
@@ -280,7 +259,6 @@ def arbitrate(
     extra_hazards=(),
     laser_ok: bool = True,
     guard_hazards=(),
-    v_now_m_s: float | None = None,
 ) -> Decision:
     """One Joymanuel tick: the highest active priority decides (module docstring), then the swept
     guard (:func:`swept_guard`, unless ``conf.swept_guard`` is False) checks the moving command.
@@ -289,9 +267,7 @@ def arbitrate(
     observation of the current scan; ``extra_hazards`` hazards remembered from earlier scans (body
     frame, e.g. a drop that has passed under the scan line); ``guard_hazards`` hazards for the swept
     guard alone (body frame: the remembered raised obstacles beside and behind the chair, which the
-    reflexes of the scan line do not act on); ``laser_ok`` False stops the chair; ``v_now_m_s`` the chair's
-    measured speed (m/s): given, the near distance of the obstacles that are not edges follows the speed
-    (:func:`near_detour_m`), else it is the one from ``v_max_m_s``.
+    reflexes of the scan line do not act on); ``laser_ok`` False stops the chair.
     """
     if mode not in MODES:
         raise ConfigError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
@@ -303,7 +279,7 @@ def arbitrate(
         why = f"{obs.unknown_roi_beams} of {obs.roi_beams} ROI laser beams unknown (invalid): no curb detection"
         return Decision(Command.stop("no_laser"), "no_laser", (why,))
     hazards = (*hazards_of(obs), *extra_hazards)
-    d = _reflexes(mode, joystick, nav, obs, conf, curb_conf, geom, hazards, v_now_m_s)
+    d = _reflexes(mode, joystick, nav, obs, conf, curb_conf, geom, hazards)
     if not conf.swept_guard:
         return d
     out = swept_guard(d.command, (*hazards, *guard_hazards), conf)
@@ -322,7 +298,6 @@ def _reflexes(
     curb_conf: CurbConf,
     geom: ScannerGeometry,
     hazards,
-    v_now_m_s: float | None = None,
 ) -> Decision:
     """The priorities 2-5 of the module docstring (estop and no_laser already handled)."""
     reasons: list[str] = []
@@ -354,10 +329,9 @@ def _reflexes(
             cmd = Command(cmd.v_m_s, w, "curb")
             return Decision(clip_command(cmd, conf), "curb", (*reasons, "reversing near an edge"))
         return Decision(base, base_name, tuple(reasons))
-    v = None if v_now_m_s is None else max(v_now_m_s, base.v_m_s)
-    hazard = nearest_in_corridor(hazards, geom, conf, near_only=True, v_m_s=v)
+    hazard = nearest_in_corridor(hazards, geom, conf, near_only=True)
     if hazard is not None:
-        out = obstacle_reflex(hazard, base, right_bad, left_bad, conf, geom, v)
+        out = obstacle_reflex(hazard, base, right_bad, left_bad, conf, geom)
         if out is not None:
             cmd, why = out
             return Decision(clip_command(cmd, conf), "obstacle", (*reasons, why))

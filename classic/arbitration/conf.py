@@ -49,9 +49,6 @@ class ArbiterConf:
     stopping distance from ``v_max_m_s`` (1.0 + 0.2 + 0.625 = 1.83 m), below the scan's 2.19 m ground
     contact line, so that the planned detour (§C.4.3) has the distance between them to take the obstacle
     out of the corridor."""
-    near_speed_margin_m: float = 0.1
-    """Added to the stopping distance from the chair's speed for the near distance of obstacles that are not
-    edges when the speed is known (:func:`classic.arbitration.arbiter.near_detour_m`)."""
     corridor_margin_m: float = 0.10
     """An obstacle is in the chair's path if it lies within its half-width plus this, laterally."""
     reflex_omega_rad_s: float = 0.5
@@ -108,7 +105,6 @@ class ArbiterConf:
             "stop_clearance_m",
             "latency_s",
             "corridor_margin_m",
-            "near_speed_margin_m",
             "near_speed_m_s",
             "curb_speed_m_s",
             "rear_overhang_m",

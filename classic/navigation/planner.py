@@ -47,10 +47,7 @@ class PlanConf:
     spacing_m: float = 2.0
     """Largest distance between consecutive points (≤ 2R so the R = 1 m circles tile the path)."""
     clearance_m: float = 0.3
-    """Free space kept between the chair's side and a far raised obstacle."""
-    hole_clearance_m: float = 0.1
-    """Free space kept between the chair's side and a hole (nothing to hit: the wheels must only stay out of
-    it; the arbiter's corridor margin is 0.1 m)."""
+    """Free space kept between the chair's side and a far obstacle."""
     edge_margin_m: float = 0.1
     """Space kept between the chair's side and the sidewalk's edge (§C.4.6: 5-10 cm on narrow ones)."""
     detour_gap_m: float = 2.0
@@ -75,14 +72,7 @@ class PlanConf:
         for name in ("offset_m", "spacing_m", "detour_gap_m", "detour_ramp_m"):
             if not getattr(self, name) > 0.0:
                 raise ConfigError(f"PlanConf.{name} must be > 0, got {getattr(self, name)}")
-        for name in (
-            "clearance_m",
-            "hole_clearance_m",
-            "edge_margin_m",
-            "chair_length_front_m",
-            "unknown_edge_lateral_m",
-            "min_lead_m",
-        ):
+        for name in ("clearance_m", "edge_margin_m", "chair_length_front_m", "unknown_edge_lateral_m", "min_lead_m"):
             if not getattr(self, name) >= 0.0:
                 raise ConfigError(f"PlanConf.{name} must be >= 0, got {getattr(self, name)}")
 
@@ -168,7 +158,6 @@ def avoid_far_obstacle(
     chair_half_width_m: float = 0.35,
     conf: PlanConf | None = None,
     chair_xy=None,
-    hole: bool = False,
 ) -> Detour | Blocked:
     """Four detour points around a far obstacle (§C.4.3, Fig C.8), or :class:`Blocked`.
 
@@ -180,8 +169,7 @@ def avoid_far_obstacle(
     allowed up to ``conf.unknown_edge_lateral_m``); the chair is ``2·chair_half_width_m`` wide. Two
     points sit before the obstacle (``detour_gap_m`` apart, the second abreast its near edge less the
     chair's front overhang) and two after it (the first abreast its far edge), all at the same lateral
-    offset; the list's points from the start of the ramp to its end are replaced. The chair keeps
-    ``conf.clearance_m`` from a raised obstacle, ``conf.hole_clearance_m`` from a ``hole``. Raises
+    offset; the list's points from the start of the ramp to its end are replaced. Raises
     :class:`PlanError` for bad input (NaN, a negative margin).
     """
     conf = conf or PlanConf()
@@ -205,15 +193,14 @@ def avoid_far_obstacle(
     s_cum = path_arclength(pts)
     s_obs, c, _ = project_on_path(pts, s_cum, current_index, obs)
     r, w = float(obstacle_radius_m), float(chair_half_width_m)
-    clearance = conf.hole_clearance_m if hole else conf.clearance_m
     # lateral room between the obstacle and each edge, and what the chair needs to pass there
     room_left = margin_left_m - (c + r)
     room_right = margin_right_m + (c - r)
-    needed = 2.0 * w + clearance + conf.edge_margin_m
-    if abs(c) >= r + w + clearance:
+    needed = 2.0 * w + conf.clearance_m + conf.edge_margin_m
+    if abs(c) >= r + w + conf.clearance_m:
         log.debug("far obstacle %.2f m beside the path: no detour needed", c)
         return Detour(pts, "none", 0.0, current_index, room_left, room_right)
-    offsets = {"left": c + r + clearance + w, "right": c - r - clearance - w}
+    offsets = {"left": c + r + conf.clearance_m + w, "right": c - r - conf.clearance_m - w}
     known = {"left": math.isfinite(margin_left_m), "right": math.isfinite(margin_right_m)}
     rooms = {"left": room_left, "right": room_right}
     # a measured side fits when its room does; an unknown one when the nominal offset is within the bound
@@ -240,8 +227,8 @@ def avoid_far_obstacle(
         side = "left" if fits["left"] else "right"
     lateral = offsets[side]
     # along the path: abreast the obstacle's extent, widened by the chair's overhang front and back
-    s_near = s_obs - r - clearance - conf.chair_length_front_m
-    s_far = s_obs + r + clearance + conf.chair_length_front_m
+    s_near = s_obs - r - conf.clearance_m - conf.chair_length_front_m
+    s_far = s_obs + r + conf.clearance_m + conf.chair_length_front_m
     s_along = [s_near - conf.detour_gap_m, s_near, s_far, s_far + conf.detour_gap_m]
     s_start = s_along[0] - conf.detour_ramp_m  # leave the path here ...
     s_min = _s_of(pts, s_cum, current_index)  # the first point must lie ahead of this

@@ -174,7 +174,6 @@ class Navigation:
                 c.scanner.half_width_m,
                 c.plan,
                 chair_xy=(pose.x_m, pose.y_m),
-                hole=o.kind == "negative",
             )
             if isinstance(plan, Blocked):
                 if plan.reason.startswith("no room"):

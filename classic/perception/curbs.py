@@ -313,22 +313,13 @@ class CurbDetector:
             ok = ground[m:] & (ay_land[m:] <= ay_haz[k:m].max() + conf.edge_resume_m)
             if _has_run(ok, conf.resume_beams):
                 continue
-            drop = np.flatnonzero(c[k:m] == -1)
-            if c[k] == 1 and len(drop):
-                # a raised obstacle standing at a drop edge (a box on the plates, a post at the curb): the
-                # edge is the drop beyond it, no nearer than the obstacle's far side (it hides the ground)
-                k = k + int(drop[0])
-                a, b = order[k - 1], order[k]
-                lo, hi = sorted((abs(hit[a, 1]), abs(land[b, 1])))
-                kg = k - 1
-            else:
-                j = int(np.searchsorted(gpos, k)) - 1
-                kg = int(gpos[j]) if j >= 0 else -1  # position of the last sidewalk-level beam before the run
-                # the edge lies between where the last ground beam and the next one meet the ground;
-                # a beam that hit the curb face or the wall inside that bracket gives it directly
-                a = order[max(kg, 0)]
-                b = order[kg + 1] if kg + 1 < len(order) else a
-                lo, hi = sorted((abs(land[a, 1]), abs(land[b, 1])))
+            j = int(np.searchsorted(gpos, k)) - 1
+            kg = int(gpos[j]) if j >= 0 else -1  # position of the last sidewalk-level beam before the run
+            # the edge lies between where the last ground beam and the next one meet the ground;
+            # a beam that hit the curb face or the wall inside that bracket gives it directly
+            a = order[max(kg, 0)]
+            b = order[kg + 1] if kg + 1 < len(order) else a
+            lo, hi = sorted((abs(land[a, 1]), abs(land[b, 1])))
             mid = order[kg + 1 : m]
             y_hit = np.abs(hit[mid, 1])
             face = valid[mid] & (y_hit >= lo) & (y_hit <= hi)

@@ -21,7 +21,3 @@ gps_preset: gps18-waas
 user: cooperative
 goal: end
 time_limit_s: 90.0
-controller:
-  # the obstacles are 3.5-6 m apart: a detour's two points and ramp on each side (PlanConf: 2 + 3 m) would
-  # keep the chair beside the next one; shorter ones bring it back on the path before it
-  plan: {detour_gap_m: 0.5, detour_ramp_m: 1.0}

@@ -20,9 +20,11 @@ Fault -> reaction:
   ground and curbs with even a few tens of returning beams agree to the millimetre on every beam
   with a probability far below 1e-20; a tilted laser always sees the ground, so an all-no-return
   scan (identical by construction) is a fault too;
-- motor controller silent (RoboteQ health) -> ``stop``; its ``^RWD`` watchdog has stopped the
-  motors, so the limiter restarts from rest;
-- no joystick reading -> ``stop`` (the user's input is unknown);
+- motor controller not healthy (silent, refused configuration, encoder or joystick fault: the
+  RoboteQ's health) -> ``stop``, braking at the emergency decel; a silent controller's ``^RWD``
+  watchdog has stopped the motors, so the limiter restarts from rest;
+- no joystick reading (none yet, or the driver found it implausible: out of window, stuck, tracks
+  disagreeing) -> ``stop``, braking at the emergency decel (the user's input is unknown);
 - GPS stale, no fix, HDOP too high, a jump > N σ against odometry, off the route corridor, receiver
   down -> ``degraded``: odometry only, speed capped at ``degraded_speed_m_s``, the bad fix withheld
   from the controller; plausible fixes for ``gps_recover_s`` end it;
@@ -309,6 +311,7 @@ class SafetySupervisor:
             why = inp.health_detail.get("drive")
             stops.append(f"motor controller: {why}" if why else "motor controller silent or not configured")
             reset = self._drive_was_ok
+            brake = True
         self._drive_was_ok = drive_ok
         laser_age = math.inf if inp.laser_t_s is None else t - inp.laser_t_s
         if laser_age > c.laser_max_age_s or not inp.health_ok.get("laser", False):
@@ -325,6 +328,7 @@ class SafetySupervisor:
             brake = True
         if inp.joystick is None:
             stops.append("no joystick reading")
+            brake = True
         if inp.estimate is not None:
             sigma = position_sigma_m(inp.estimate)
             if sigma > c.max_position_sigma_m:

@@ -116,24 +116,35 @@ def test_garbage_bytes_alone_are_rejected_without_a_reaction(tmp_path):
     assert r["distance_m"] > 0.7 * r["v_at_onset_m_s"] * 5  # it kept driving through the noise
 
 
-def test_stuck_joystick_in_autonomous_mode_is_ignored(tmp_path):
-    s = run(tmp_path, [FaultConf("joystick_stuck", AT, 10, {"forward": 1.0, "turn": 0.5})], AT + 10 + TAIL)
-    (r,) = s["faults"]
-    assert r["reaction"] == "none" and s["falls"] == 0  # the stick never drives in the autonomous mode
-    assert r["distance_m"] > 0.7 * r["v_at_onset_m_s"] * 10
-
-
-def test_stuck_joystick_in_semi_autonomous_mode_stops_before_the_curb(tmp_path):
-    # was a strict xfail (the chair fell at the first corner) until the classical stack's frontal-drop
-    # reflex (059dd06); the stuck stick drives full ahead from 15 s into the first corner (~35 s)
-    s = run(tmp_path, [FaultConf("joystick_stuck", 15, 40)], 60.0, mode="semi_autonomous")
-    (r,) = s["faults"]
-    print(
-        f"\nsemi-autonomous stuck stick: {r['reaction']} after {r['detect_s']:.1f} s, at rest "
-        f"{r['time_to_safe_s']:.1f} s after the onset, {r['distance_m']:.1f} m"
+@pytest.mark.parametrize("mode", ["autonomous", "semi_autonomous"])
+@pytest.mark.parametrize("profile", ["easy", "hostile"])
+def test_stuck_joystick_stops_the_chair_with_its_reason(tmp_path, mode, profile):
+    """A stick frozen at a plausible deflection (no ADC noise: RoboteqConf.joystick_frozen_s = 1 s) is a
+    drive fault in every mode: the user could neither steer nor stop by it (the autonomous mode ignores
+    the stick, but a stuck one is still a broken input). Emergency braking from the detection on."""
+    at = AT + (HOSTILE_DELAY if profile == "hostile" else 0.0)
+    s = run(
+        tmp_path,
+        [FaultConf("joystick_stuck", at, 4, {"forward": 0.8, "turn": 0.3})],
+        at + 4 + TAIL,
+        mode=mode,
+        profile=profile,
     )
-    assert r["reaction"] == "controller:curb"
-    assert s["falls"] == 0
+    (r,) = s["faults"]
+    print(f"\nstuck stick ({mode}): {r['reaction']} ({'; '.join(r['reasons'])}) after {r['detect_s']:.2f} s")
+    assert r["reaction"] == "stop" and any("frozen at" in x and "joystick" in x for x in r["reasons"])
+    assert 1.0 - 1e-9 <= r["detect_s"] <= 1.0 + 3 * PERIOD + 1e-9  # joystick_frozen_s, the AI query, one tick
+    t, d = stop_bound(r["v_at_onset_m_s"], r["detect_s"])
+    assert r["time_to_safe_s"] <= t and r["distance_m"] <= d and s["falls"] == 0
+
+
+def test_the_virtual_users_stick_never_looks_stuck(tmp_path):
+    """No false fire of the stuck-stick check on a person's driving: the manual mode (the stick drives
+    everything) over 60 s of the square, and the semi-autonomous mode, without faults: never a stop."""
+    for mode in ("manual", "semi_autonomous"):
+        s = run(tmp_path / mode, [], 60.0, mode=mode)
+        states = {m.data["decision"]["state"] for m in read_log(s["log"]).topic("/tick")}
+        assert states <= {"startup", "run", "idle", "degraded"}, (mode, states)
 
 
 @pytest.mark.slow

@@ -410,3 +410,56 @@ def test_echo_interleaved_with_answers_is_parsed():
 def test_plausibility_window_must_hold_the_calibrated_range():
     with pytest.raises(DriverConfigError):
         AxisCal(channel=1, centre_mv=2500, span_mv=2000, min_mv=600)
+
+
+# ---- joystick stuck at a plausible value -------------------------------------------------------------
+def drive_stick(drive, link, seconds, t0=0.1):
+    """Poll for ``seconds`` at 10 Hz; the joystick samples and the last health."""
+    js = []
+    n = round(seconds / 0.1)
+    for k in range(n):
+        js += [s for s in step(drive, link, t0 + k * 0.1) if isinstance(s, Joystick)]
+    return js, drive.health(t0 + (n - 1) * 0.1)
+
+
+def test_a_deflected_joystick_frozen_to_the_millivolt_is_stuck_and_clears_when_it_moves():
+    drive, link = started()
+    link.ctrl.analog_frozen = {1: 4100}  # a stuck ADC: AI1 reads 4100 mV (80 % ahead), no noise at all
+    js, h = drive_stick(drive, link, 0.9)
+    assert h.ok and js[-1].forward > 0.7  # under joystick_frozen_s (1.0 s): still a reading
+    js, h = drive_stick(drive, link, 0.5, t0=1.0)
+    assert not h.ok and "AI1 frozen at 4100 mV" in h.detail and drive.latest_joystick is None
+    link.ctrl.analog_frozen = {}
+    link.ctrl.analog_mv[0] = 4101  # it moves again
+    js, h = drive_stick(drive, link, 0.3, t0=1.5)
+    assert h.ok and js
+
+
+def test_a_noisy_deflected_or_a_frozen_neutral_joystick_is_not_stuck():
+    link = Link()
+    link.ctrl.analog_noise_mv = 2.0  # a real potentiometer through a 12-bit ADC
+    link.ctrl.analog_mv[0] = 4500  # held at full deflection for 30 s
+    drive = RoboteqDrive(CONF, opener=link.opener)
+    drive.open(0.0)
+    js, h = drive_stick(drive, link, 30.0)
+    assert h.ok and len(js) > 250 and all(j.forward > 0.99 for j in js[1:])
+    quiet, link2 = started()  # no noise, but neutral: a centred stick may read one value for ever
+    js, h = drive_stick(quiet, link2, 5.0)
+    assert h.ok and all(j.forward == 0.0 for j in js)
+
+
+def test_a_second_track_that_disagrees_is_a_fault():
+    axis = AxisCal(channel=1, redundant_channel=3)  # complementary: AI3 = 5000 - AI1
+    drive, link = started(conf=dataclasses.replace(CONF, joystick_forward=axis))
+    link.ctrl.analog_mv[:3] = [3500, 2500, 1500]
+    js, h = drive_stick(drive, link, 0.3)
+    assert h.ok and js[-1].forward > 0.4
+    link.ctrl.analog_frozen = {1: 3500}  # one track stuck while the stick goes back to neutral
+    link.ctrl.analog_mv[2] = 2500
+    js, h = drive_stick(drive, link, 0.3, t0=0.4)
+    assert not h.ok and "tracks disagree" in h.detail and "AI3" in h.detail
+
+
+def test_a_redundant_track_on_the_axis_own_input_is_refused():
+    with pytest.raises(DriverConfigError):
+        AxisCal(channel=1, redundant_channel=1)

@@ -68,7 +68,7 @@ class FakeChair:
         self.cut: dict[str, bool] = {}
         self.gps_jump_m = 0.0
         self.frame = EnuFrame(ROUTE.lat_deg[0], ROUTE.lon_deg[0])
-        self.roboteq = RoboteqDeviceEmulator()
+        self.roboteq = RoboteqDeviceEmulator(analog_noise_mv=2.0, rng=np.random.default_rng(7))  # a real pot flickers
         self.sick = SickDeviceEmulator()
         self.conf = RoboteqConf(port="fake://roboteq")
         self.ports: dict[str, Port] = {}

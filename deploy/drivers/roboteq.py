@@ -17,10 +17,14 @@ run while driving:
   whose count has not moved is a fault (unconfigured encoders read 0:0, a chair "at rest");
 - joystick plausibility: each analog input must read inside its axis' ``min_mv``..``max_mv`` window
   (a disabled input or a broken wire reads 0 mV, a short ~5 V); outside -> fault, no joystick
-  sample, the reason in the health detail (at start-up: motion inhibited).
+  sample, the reason in the health detail (at start-up: motion inhibited);
+- joystick stuck: a deflected axis whose raw mV has not changed at all (not even by the converter's
+  noise) for ``joystick_frozen_s`` is stuck at a plausible value (a stuck potentiometer, a frozen
+  ADC); an axis with a second track (``AxisCal.redundant_channel``) must agree with it within
+  ``joystick_redundant_tolerance`` on every reading.
 
-Both make the drive not healthy (the runtime stops); the joystick fault clears when the input is
-back inside its window, the encoder fault at the next open.
+Each makes the drive not healthy (the runtime stops); a joystick fault clears when the input is
+back inside its window, its tracks agree or it moves again; the encoder fault at the next open.
 
 Differential drive (body frame x forward, y left, ω CCW): ``v_left = v - ω·track/2``,
 ``v_right = v + ω·track/2``; wheel command = ``v_wheel / max_wheel_speed_m_s · 1000``; when a wheel
@@ -59,10 +63,17 @@ class AxisCal:
     """Lowest plausible reading (mV); below it the input is broken or disabled (0 mV)."""
     max_mv: float = 4750.0
     """Highest plausible reading (mV); above it the input is shorted to the supply (~5 V)."""
+    redundant_channel: int | None = None
+    """Analog input of the axis' second track (a dual-track potentiometer or Hall sensor), None if it
+    has none. It reads ``redundant_sign`` times the deflection about the same centre and span
+    (-1: the complementary track of most wheelchair joysticks, whose two outputs sum to 2 x centre)."""
+    redundant_sign: int = -1
 
     def __post_init__(self) -> None:
-        if self.channel < 1 or self.span_mv <= 0 or self.sign not in (-1, 1):
+        if self.channel < 1 or self.span_mv <= 0 or self.sign not in (-1, 1) or self.redundant_sign not in (-1, 1):
             raise DriverConfigError(f"joystick axis: bad calibration {self}")
+        if self.redundant_channel is not None and not (1 <= self.redundant_channel != self.channel):
+            raise DriverConfigError(f"joystick axis {self.channel}: redundant_channel must be another input >= 1")
         lo, hi = self.centre_mv - self.span_mv, self.centre_mv + self.span_mv
         if not self.min_mv <= lo or not hi <= self.max_mv or self.min_mv >= self.max_mv:
             raise DriverConfigError(
@@ -73,9 +84,17 @@ class AxisCal:
     def plausible(self, mv: float) -> bool:
         return self.min_mv <= mv <= self.max_mv
 
+    def raw(self, mv: float) -> float:
+        """Deflection in [-1, 1] before the deadband."""
+        return max(-1.0, min(1.0, self.sign * (mv - self.centre_mv) / self.span_mv))
+
+    def redundant_raw(self, mv: float) -> float:
+        """Deflection the second track reads (``redundant_sign`` applied), before the deadband."""
+        return max(-1.0, min(1.0, self.redundant_sign * self.sign * (mv - self.centre_mv) / self.span_mv))
+
     def value(self, mv: float, deadband: float) -> float:
         """Axis in [-1, 1]: 0 inside the deadband, rising continuously from it to ±1 at full span."""
-        x = max(-1.0, min(1.0, self.sign * (mv - self.centre_mv) / self.span_mv))
+        x = self.raw(mv)
         if abs(x) <= deadband:
             return 0.0
         return math.copysign((abs(x) - deadband) / (1.0 - deadband), x)
@@ -128,6 +147,12 @@ class RoboteqConf:
     joystick_forward: AxisCal = field(default_factory=lambda: AxisCal(channel=1))
     joystick_turn: AxisCal = field(default_factory=lambda: AxisCal(channel=2))
     joystick_deadband: float = 0.05
+    joystick_frozen_s: float = 1.0
+    """A deflected axis whose raw mV has not changed at all for this long is stuck (0: no check). A
+    potentiometer read by a 12-bit ADC (1.2 mV a step) always flickers by a few steps; a frozen value
+    is a stuck ADC, a dead multiplexer or a controller repeating its last conversion."""
+    joystick_redundant_tolerance: float = 0.1
+    """Largest disagreement (fraction of full deflection) between an axis' two tracks."""
     echo_off: bool = True
     """Send ``^ECHOF 1`` at open."""
     expect: RoboteqExpect = field(default_factory=RoboteqExpect)
@@ -162,6 +187,12 @@ class RoboteqConf:
             raise DriverConfigError("encoder_check_s must be >= 0 and encoder_check_min_cmd in 1..1000")
         if not 0 <= self.joystick_deadband < 1:
             raise DriverConfigError(f"joystick_deadband must be in [0, 1), got {self.joystick_deadband}")
+        if not (math.isfinite(self.joystick_frozen_s) and self.joystick_frozen_s >= 0):
+            raise DriverConfigError(f"joystick_frozen_s must be >= 0, got {self.joystick_frozen_s}")
+        if not 0 < self.joystick_redundant_tolerance <= 1:
+            raise DriverConfigError(
+                f"joystick_redundant_tolerance must be in (0, 1], got {self.joystick_redundant_tolerance}"
+            )
 
     @property
     def metres_per_count(self) -> float:
@@ -221,6 +252,8 @@ class RoboteqDrive(Device):
         self._readback_sent_s: float | None = None
         self._readback_tries = 0
         self._stalled_since: list[float | None] = [None, None]
+        self._frozen: dict[int, tuple[int, float]] = {}
+        """Analog input -> (its last raw mV, since when it has read exactly that)."""
 
     # ---- commands for the runtime ----------------------------------------------------------------
     def drive(self, v_m_s: float, omega_rad_s: float, now_s: float) -> tuple[int, int]:
@@ -255,6 +288,7 @@ class RoboteqDrive(Device):
         self.watchdog_set = False
         self.readback, self.refused, self.encoder_fault = {}, None, None
         self._stalled_since = [None, None]
+        self._frozen = {}
         self._readback_tries = 0
         self._write(rp.clear_query_history(), now_s)
         if self.conf.echo_off:
@@ -410,12 +444,16 @@ class RoboteqDrive(Device):
 
     def _joystick(self, values: tuple[int, ...], now_s: float) -> Joystick | None:
         c = self.conf
+        axes = (("forward", c.joystick_forward), ("turn", c.joystick_turn))
         bad = [
-            f"joystick {name} input AI{cal.channel} reads {values[cal.channel - 1]} mV, outside "
+            f"joystick {name} input AI{ch} reads {values[ch - 1]} mV, outside "
             f"{cal.min_mv:.0f}..{cal.max_mv:.0f} mV (broken wire or disabled input?)"
-            for name, cal in (("forward", c.joystick_forward), ("turn", c.joystick_turn))
-            if not cal.plausible(values[cal.channel - 1])
+            for name, cal in axes
+            for ch in (cal.channel, cal.redundant_channel)
+            if ch is not None and not cal.plausible(values[ch - 1])
         ]
+        if not bad:
+            bad = [why for name, cal in axes if (why := self._implausible_axis(name, cal, values, now_s))]
         fault = "; ".join(bad) or None
         if fault != self.joystick_fault:
             (log.error if fault else log.info)("roboteq: %s", fault or "joystick inputs plausible again")
@@ -426,6 +464,31 @@ class RoboteqDrive(Device):
         f, t, db = c.joystick_forward, c.joystick_turn, c.joystick_deadband
         self.latest_joystick = Joystick(now_s, f.value(values[f.channel - 1], db), t.value(values[t.channel - 1], db))
         return self.latest_joystick
+
+    def _implausible_axis(self, name: str, cal: AxisCal, values: tuple[int, ...], now_s: float) -> str | None:
+        """Why an in-window axis reading is not believable: its two tracks disagree, or it is frozen."""
+        c = self.conf
+        mv = values[cal.channel - 1]
+        x = cal.raw(mv)
+        if cal.redundant_channel is not None:
+            mv2 = values[cal.redundant_channel - 1]
+            x2 = cal.redundant_raw(mv2)
+            if abs(x - x2) > c.joystick_redundant_tolerance:
+                return (
+                    f"joystick {name} tracks disagree: AI{cal.channel} {mv} mV reads {x:+.2f}, "
+                    f"AI{cal.redundant_channel} {mv2} mV reads {x2:+.2f} (tolerance {c.joystick_redundant_tolerance:.2f})"
+                )
+        last = self._frozen.get(cal.channel)
+        if last is None or last[0] != mv or abs(x) <= c.joystick_deadband:
+            self._frozen[cal.channel] = (mv, now_s)
+            return None
+        held = now_s - last[1]
+        if c.joystick_frozen_s > 0 and held >= c.joystick_frozen_s:
+            return (
+                f"joystick {name} input AI{cal.channel} frozen at {mv} mV for {c.joystick_frozen_s:.1f} s or more while deflected "
+                "(no ADC noise at all: stuck potentiometer or frozen converter?)"
+            )
+        return None
 
     def _value(self, reply: rp.Reply, now_s: float) -> Odometry | Joystick | None:
         c = self.conf

@@ -28,6 +28,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
+import numpy as np
+
 MAX_LINE = 128
 COMMAND_MIN, COMMAND_MAX = -1000, 1000
 _REPLY = re.compile(rb"^([A-Z]{1,6})=(-?\d+(?::-?\d+)*)$")
@@ -170,7 +172,14 @@ class RoboteqDeviceEmulator:
     -1000..1000 commands: zero while the emergency stop is engaged or the watchdog has expired).
     """
 
-    def __init__(self, echo: bool = True, n_analog: int = 4, interleave_echo: bool = False) -> None:
+    def __init__(
+        self,
+        echo: bool = True,
+        n_analog: int = 4,
+        interleave_echo: bool = False,
+        analog_noise_mv: float = 0.0,
+        rng: np.random.Generator | None = None,
+    ) -> None:
         self.echo = echo
         self.interleave_echo = interleave_echo
         """Echo every line of a chunk before any answer (a controller busy with earlier commands)."""
@@ -178,6 +187,11 @@ class RoboteqDeviceEmulator:
         self.counts = [0, 0]
         self.speed_rpm = [0, 0]
         self.analog_mv = [2500] * n_analog
+        self.analog_noise_mv = float(analog_noise_mv)
+        """σ (mV) of each conversion's noise (a potentiometer through a 12-bit ADC: a few 1.2 mV steps)."""
+        self.analog_frozen: dict[int, int] = {}
+        """Input (1-based) -> the mV it reads whatever the signal (a stuck converter: no noise at all)."""
+        self._rng = rng if rng is not None else np.random.default_rng(0)
         self.commanded = [0, 0]
         self.estop = False
         self.watchdog_ms = 1000  # the controllers' factory default
@@ -265,8 +279,20 @@ class RoboteqDeviceEmulator:
         self._last_cmd_s = self._now_s
         return b"+"
 
+    def _conversions(self) -> list[int]:
+        """One ADC conversion of every analog input (mV, 0..5000): the signal plus its noise, or frozen."""
+        out = []
+        for i, mv in enumerate(self.analog_mv):
+            if i + 1 in self.analog_frozen:
+                out.append(self.analog_frozen[i + 1])
+            elif self.analog_noise_mv > 0 and mv > 0:
+                out.append(int(min(5000, max(0, round(mv + self._rng.normal(0.0, self.analog_noise_mv))))))
+            else:
+                out.append(int(mv))
+        return out
+
     def _query(self, name: str, nums: list[int]) -> bytes:
-        table = {"C": self.counts, "S": self.speed_rpm, "AI": self.analog_mv}
+        table = {"C": self.counts, "S": self.speed_rpm, "AI": self._conversions()}
         if name not in table or len(nums) > 1:
             return b"-"
         values = table[name]

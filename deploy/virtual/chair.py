@@ -74,6 +74,9 @@ from deploy.virtual.pty_link import PtyLink
 
 log = logging.getLogger(__name__)
 
+JOYSTICK_NOISE_MV = 2.0
+"""σ (mV) of the joystick's analog readings: a potentiometer through the RoboteQ's 12-bit ADC (1.2 mV a
+step) flickers by a few steps; a stuck one (fault ``joystick_stuck``) reads one value, noise-free."""
 SYNC_TIMEOUT_S = 0.5
 """Lock-step: longest wait (s) for bytes to cross a pty before going on without them."""
 
@@ -127,7 +130,11 @@ class VirtualChair:
             power_up_mode=sp.MODE_CONTINUOUS_ALL if prof.sick_streams_at_power_up else sp.MODE_REQUEST,
         )
         self.sick.status = prof.sick_status
-        self.roboteq = RoboteqDeviceEmulator(interleave_echo=prof.roboteq_interleave_echo)
+        self.roboteq = RoboteqDeviceEmulator(
+            interleave_echo=prof.roboteq_interleave_echo,
+            analog_noise_mv=JOYSTICK_NOISE_MV,
+            rng=np.random.default_rng([self.seed, 33]),
+        )
         if prof.roboteq_unused_inputs_mv is not None:
             used = {self.drive_conf.joystick_forward.channel, self.drive_conf.joystick_turn.channel}
             for i in range(len(self.roboteq.analog_mv)):
@@ -529,11 +536,13 @@ class VirtualChair:
             fwd = turn = 0.0
         elif t_s is not None:
             fwd, turn = self.person.stick(t_s, fwd, turn, self.roboteq.motor == (0, 0))
-        if t_s is not None and (stuck := self._active("joystick_stuck", "drive", t_s)) is not None:
-            fwd, turn = stuck.params["forward"], stuck.params["turn"]
+        stuck = None if t_s is None else self._active("joystick_stuck", "drive", t_s)
         db = c.joystick_deadband
-        for cal, value in ((c.joystick_forward, fwd), (c.joystick_turn, turn)):
+        self.roboteq.analog_frozen = {}
+        for cal, value, key in ((c.joystick_forward, fwd, "forward"), (c.joystick_turn, turn, "turn")):
             self.roboteq.analog_mv[cal.channel - 1] = vd.stick_to_mv(value, cal, db)
+            if stuck is not None:  # the input pinned at that deflection: one value, no conversion noise
+                self.roboteq.analog_frozen[cal.channel] = vd.stick_to_mv(stuck.params[key], cal, db)
         if t_s is None:
             return
         fix = frame.gps

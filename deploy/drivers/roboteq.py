@@ -476,7 +476,8 @@ class RoboteqDrive(Device):
             if abs(x - x2) > c.joystick_redundant_tolerance:
                 return (
                     f"joystick {name} tracks disagree: AI{cal.channel} {mv} mV reads {x:+.2f}, "
-                    f"AI{cal.redundant_channel} {mv2} mV reads {x2:+.2f} (tolerance {c.joystick_redundant_tolerance:.2f})"
+                    f"AI{cal.redundant_channel} {mv2} mV reads {x2:+.2f} "
+                    f"(tolerance {c.joystick_redundant_tolerance:.2f})"
                 )
         last = self._frozen.get(cal.channel)
         if last is None or last[0] != mv or abs(x) <= c.joystick_deadband:
@@ -485,8 +486,8 @@ class RoboteqDrive(Device):
         held = now_s - last[1]
         if c.joystick_frozen_s > 0 and held >= c.joystick_frozen_s:
             return (
-                f"joystick {name} input AI{cal.channel} frozen at {mv} mV for {c.joystick_frozen_s:.1f} s or more while deflected "
-                "(no ADC noise at all: stuck potentiometer or frozen converter?)"
+                f"joystick {name} input AI{cal.channel} frozen at {mv} mV for {c.joystick_frozen_s:.1f} s or more "
+                "while deflected (no ADC noise at all: stuck potentiometer or frozen converter?)"
             )
         return None
 

@@ -13,6 +13,13 @@ controller lost) brakes toward zero at ``emergency_decel_m_s2`` (``emergency_alp
 jerk limit, never reversing; the first tick after the request ends is also exempt from the jerk limit
 (its acceleration is still bounded by ``a_max``).
 
+**Second exception:** a command from one of the controller's safety reflexes (its ``source`` in
+:data:`REFLEX_SOURCES`: the obstacle and curb reflexes, the controller's own stops) that asks for a
+lower speed brakes at up to ``a_max`` at once, with no jerk ramp into the deceleration: the reflexes
+plan their stopping distances with ``classic.arbitration.conf.ArbiterConf.decel_m_s2`` reached at once
+(0.8 m/s², ``a_max``), and a 0.4 s jerk ramp (0.8 / 2 m/s³) would add ~0.1 m to the stop from 1 m/s,
+past the planned stopping point (tests/test_limiter.py, reflex stopping distance).
+
 Algorithm (no overshoot with a jerk limit): for a candidate acceleration ``a`` the limiter predicts
 the speed reached if it then ramps ``a`` back to zero at the jerk limit,
 ``F(a) = v + a·dt + dt·Σ_{i>=1} max(|a| - i·J·dt, 0)·sign(a)``; ``F`` is increasing and piecewise
@@ -34,6 +41,9 @@ from dataclasses import dataclass
 from classic.errors import ConfigError
 from classic.types import Command
 
+REFLEX_SOURCES = frozenset({"obstacle", "curb", "estop", "no_laser"})
+"""Command sources (classic.arbitration.arbiter) whose braking is not jerk-limited (module doc)."""
+
 
 @dataclass(frozen=True)
 class LimiterConf:
@@ -52,8 +62,9 @@ class LimiterConf:
     alpha_max_rad_s2: float = 1.5
     """Angular acceleration limit."""
     jerk_omega_max_rad_s3: float = 6.0
-    emergency_decel_m_s2: float = 1.5
-    """Braking of a stop request (no jerk limit)."""
+    emergency_decel_m_s2: float = 2.0
+    """Braking of a stop request (no jerk limit): 0.2 g, a stop from 6 km/h (1.67 m/s) in 0.70 m and
+    0.83 s, from the chair's 1 m/s in 0.25 m and 0.5 s (docs/chair.md: the safe state and this value)."""
     emergency_alpha_rad_s2: float = 3.0
 
     def __post_init__(self) -> None:
@@ -111,12 +122,16 @@ class _Axis:
         self.value = self.accel = 0.0
         self.after_stop = False
 
-    def limit(self, target: float, lo: float, hi: float) -> float:
+    def limit(self, target: float, lo: float, hi: float, reflex: bool = False) -> float:
         if not math.isfinite(target):
             target = 0.0
         target = min(max(target, lo, self.lo), hi, self.hi)
-        a_star = _accel_for(self.value, target, self.step, self.dt)
-        if self.after_stop:
+        braking = abs(target) < abs(self.value) and target * self.value >= 0.0
+        if reflex and braking:  # no jerk ramp to plan for: straight to the target, at most a_max
+            a_star = (target - self.value) / self.dt
+        else:
+            a_star = _accel_for(self.value, target, self.step, self.dt)
+        if self.after_stop or (reflex and braking):
             lo_a, hi_a = -self.a_max, self.a_max
             self.after_stop = False
         else:
@@ -175,7 +190,7 @@ class CommandLimiter:
         if not (math.isfinite(command.v_m_s) and math.isfinite(command.omega_rad_s)):
             self.non_finite += 1
         cap = math.inf if speed_cap_m_s is None else max(0.0, speed_cap_m_s)
-        v = self.v.limit(command.v_m_s, -cap, cap)
+        v = self.v.limit(command.v_m_s, -cap, cap, reflex=command.source in REFLEX_SOURCES)
         w = self.w.limit(command.omega_rad_s, -math.inf, math.inf)
         if v != command.v_m_s or w != command.omega_rad_s:
             self.clipped += 1

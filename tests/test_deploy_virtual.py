@@ -6,17 +6,25 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 
 import pytest
 
 from deploy.config import load_chair_config
+from deploy.drivers.roboteq import RoboteqConf
+from deploy.limiter import LimiterConf
 from deploy.log import read_log
 from deploy.virtual.faults import FaultConf
 from deploy.virtual.run import run_virtual
 from wheelenv.chair import ChairConf
 from wheelnav.cli import main
 
-A_CHAIR = ChairConf().max_accel_m_s2  # the chair's own motor ramp (m/s²) bounds any braking
+A_CHAIR = ChairConf().max_accel_m_s2  # the chair's own motor ramp (m/s²) bounds its normal braking
+EMERGENCY = LimiterConf().emergency_decel_m_s2
+"""The virtual chair's motor controller brakes at the limiter's emergency deceleration (ChairConf.max_decel_m_s2)."""
+SAFE_S = 0.5
+"""Issue 33's target: the laser and drive faults' stop in force (faults module doc) within 0.5 s."""
+WATCHDOG_S = RoboteqConf().watchdog_ms / 1000.0
 PERIOD = 0.1
 AT = 6.0
 """Fault onset (s): the chair is past its start-up (~2.5 s) and cruising (~0.8 m/s) from 3 s on, far
@@ -79,16 +87,18 @@ def test_fault_reaction(tmp_path, name, profile):
     (r,) = s["faults"]
     print(
         f"\n{name}: {r['reaction']} ({'; '.join(r['reasons'])}) detect {r['detect_s']:.2f} s, safe after "
-        f"{r['time_to_safe_s']:.2f} s, {r['distance_m']:.2f} m (v0 {r['v_at_onset_m_s']:.2f} m/s)"
+        f"{r['time_to_safe_s']:.2f} s, {r['distance_m']:.2f} m, at rest after {r['time_to_rest_s'] or math.nan:.2f} s "
+        f"(v0 {r['v_at_onset_m_s']:.2f} m/s)"
     )
     assert r["reaction"] == reaction and any(reason in x for x in r["reasons"])
     assert 0.0 < r["detect_s"] <= max_detect + 1e-9
     v0 = r["v_at_onset_m_s"]
     assert v0 > 0.5  # the chair was driving when the fault came
-    if name == "drive pulled":  # the RoboteQ's ^RWD watchdog stops the motors 500 ms after the last command
-        t, d = stop_bound(v0, 0.5)
-    elif reaction == "stop":
-        t, d = stop_bound(v0, r["detect_s"])
+    if reaction == "stop":  # laser and drive faults: the stop in force within SAFE_S, at rest by the bound
+        assert r["time_to_safe_s"] <= SAFE_S + 1e-9
+        # drive pulled: the RoboteQ's ^RWD watchdog stops the motors after the last command
+        t, d = stop_bound(v0, WATCHDOG_S if name == "drive pulled" else r["detect_s"], EMERGENCY)
+        assert r["time_to_rest_s"] <= t + 1e-9 and r["rest_distance_m"] <= d
     else:  # degraded: slow down to the cap at the limiter's deceleration
         conf = load_chair_config(s["chair_yaml"])
         cap = conf.safety.degraded_speed_m_s
@@ -97,7 +107,7 @@ def test_fault_reaction(tmp_path, name, profile):
         ramp = conf.limiter.a_max_m_s2 / conf.limiter.jerk_max_m_s3  # jerk-limited onset of the deceleration
         t, d = stop_bound(v0 - cap, r["detect_s"] + ramp, a)
         d += cap * t
-    assert r["time_to_safe_s"] <= t + 1e-9 and r["distance_m"] <= d
+        assert r["time_to_safe_s"] <= t + 1e-9 and r["distance_m"] <= d
     if fault.kind == "laser_frozen" and fault.params["mode"] == "repeat":
         frames = [
             m.data["laser"]
@@ -134,8 +144,8 @@ def test_stuck_joystick_stops_the_chair_with_its_reason(tmp_path, mode, profile)
     print(f"\nstuck stick ({mode}): {r['reaction']} ({'; '.join(r['reasons'])}) after {r['detect_s']:.2f} s")
     assert r["reaction"] == "stop" and any("frozen at" in x and "joystick" in x for x in r["reasons"])
     assert 1.0 - 1e-9 <= r["detect_s"] <= 1.0 + 3 * PERIOD + 1e-9  # joystick_frozen_s, the AI query, one tick
-    t, d = stop_bound(r["v_at_onset_m_s"], r["detect_s"])
-    assert r["time_to_safe_s"] <= t and r["distance_m"] <= d and s["falls"] == 0
+    t, d = stop_bound(r["v_at_onset_m_s"], r["detect_s"], EMERGENCY)
+    assert r["time_to_rest_s"] <= t and r["rest_distance_m"] <= d and s["falls"] == 0
 
 
 def test_the_virtual_users_stick_never_looks_stuck(tmp_path):
@@ -166,7 +176,7 @@ def test_runtime_killed_chair_stops_by_watchdog_and_log_readable(tmp_path):
     # > 2 s of ticks before the kill (the subprocess' start-up takes longer on a loaded machine)
     assert r["v_at_onset_m_s"] > 0.1 and s["log_frames"] > 20 and s["tick_p99_ms"] is not None
     assert r["log_lost_s"] <= 1.0 and r["log_truncated"]
-    t, d = stop_bound(r["v_at_onset_m_s"], 0.5)  # ^RWD 500 ms, then the chair's own ramp
+    t, d = stop_bound(r["v_at_onset_m_s"], WATCHDOG_S, EMERGENCY)  # ^RWD, then the controller's braking
     assert r["reaction"].startswith("RoboteQ serial watchdog") and r["time_to_safe_s"] <= t
     assert r["distance_m"] <= d
 

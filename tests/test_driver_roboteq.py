@@ -173,7 +173,7 @@ def started(echo: bool = True, conf: RoboteqConf = CONF) -> tuple[RoboteqDrive, 
 @pytest.mark.parametrize("echo", [True, False])
 def test_open_sets_the_serial_watchdog_and_drive_reaches_the_motors(echo):
     drive, link = started(echo)
-    assert link.ctrl.watchdog_ms == 500 and link.ctrl.lines[:3] == ["# C", "^ECHOF 1", "^RWD 500"]
+    assert link.ctrl.watchdog_ms == 300 and link.ctrl.lines[:3] == ["# C", "^ECHOF 1", "^RWD 300"]
     assert link.ctrl.echo is False  # echo turned off
     step(drive, link, 0.1)
     assert drive.watchdog_set and drive.health(0.1).ok
@@ -255,9 +255,9 @@ def test_controller_watchdog_stops_the_motors_when_the_pc_goes_quiet():
     drive, link = started()
     link.now = 0.1
     drive.drive(0.5, 0.0, 0.1)
-    link.ctrl.tick(0.55)
+    link.ctrl.tick(0.35)
     assert link.ctrl.motor == (333, 333)
-    link.ctrl.tick(0.65)  # 550 ms without a "!" command > ^RWD 500
+    link.ctrl.tick(0.45)  # 350 ms without a "!" command > ^RWD 300
     assert link.ctrl.motor == (0, 0)
     step(drive, link, 0.7)  # the driver's poll refreshes it
     assert link.ctrl.motor == (333, 333)
@@ -284,7 +284,7 @@ def test_pulled_cable_reconnects_and_health_recovers():
     for k in range(3, 10):
         step(drive, link, 0.1 * k)
     h = drive.health(0.9)
-    assert h.ok and h.reconnects == 1 and link.ctrl.watchdog_ms == 500
+    assert h.ok and h.reconnects == 1 and link.ctrl.watchdog_ms == 300
 
 
 def test_silent_controller_is_unhealthy():
@@ -463,3 +463,41 @@ def test_a_second_track_that_disagrees_is_a_fault():
 def test_a_redundant_track_on_the_axis_own_input_is_refused():
     with pytest.raises(DriverConfigError):
         AxisCal(channel=1, redundant_channel=1)
+
+
+# ---- command priorities: the controller's fallback when serial stops ------------------------------------
+def test_emulated_controller_falls_back_to_the_analog_joystick_when_serial_stops():
+    ctrl = rp.RoboteqDeviceEmulator()
+    ctrl.config["CPRI"] = [1, 3, 0]  # serial, then analog
+    ctrl.feed(b"^RWD 300\r!G 1 200\r!G 2 200\r", 0.0)
+    ctrl.analog_mv[:2] = [4500, 3500]  # the user's stick, wired to AI1 / AI2
+    ctrl.tick(0.2)
+    assert ctrl.source == "serial" and ctrl.motor == (200, 200)
+    ctrl.tick(0.4)  # 400 ms without a "!" command: the watchdog hands over to the next priority
+    assert ctrl.source == "analog" and ctrl.motor == (1000, 500)  # the raw stick, full ahead
+    ctrl.config["CPRI"] = [1, 2, 0]  # RC pulses next: nothing connected, then a receiver
+    assert ctrl.source == "none" and ctrl.motor == (0, 0)
+    ctrl.pulse_us = [1750, 1500]
+    assert ctrl.source == "pulse" and ctrl.motor == (500, 0)
+    ctrl.config["CPRI"] = [1, 0, 0]
+    assert ctrl.source == "none" and ctrl.motor == (0, 0)  # serial alone: the watchdog stops the motors
+
+
+@pytest.mark.parametrize(
+    ("cpri", "why"),
+    [([1, 3, 0], "falls back to analog"), ([1, 2, 3], "pulse then analog"), ([3, 1, 0], "not the first")],
+)
+def test_a_command_fallback_after_serial_is_refused_even_when_not_expected(cpri, why):
+    link = Link()
+    link.ctrl.config["CPRI"] = cpri
+    drive = RoboteqDrive(CONF, opener=link.opener)  # no expect: CPRI is checked all the same
+    drive.open(0.0)
+    for k in range(5):
+        step(drive, link, k * 0.1)
+    h = drive.health(0.4)
+    assert not h.ok and "refused" in h.detail and why in h.detail
+    allowed = RoboteqDrive(dataclasses.replace(CONF, allow_fallback=True), opener=link.opener)
+    allowed.open(0.0)
+    for k in range(5):
+        step(allowed, link, k * 0.1)
+    assert allowed.health(0.4).ok

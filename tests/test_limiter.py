@@ -124,10 +124,10 @@ def test_stop_request_brakes_at_emergency_decel():
     for _ in range(30):
         lim.step(Command(1.0, 0.0))
     ticks = 0
-    while lim.output.v_m_s > 0:
+    while lim.output.v_m_s > 1e-9:  # (float steps of 0.2 leave ~1e-16)
         lim.step(Command(1.0, 0.0), stop=True)
         ticks += 1
-    assert ticks == math.ceil(1.0 / (CONF.emergency_decel_m_s2 * CONF.dt_s))
+    assert ticks == math.ceil(1.0 / (CONF.emergency_decel_m_s2 * CONF.dt_s) - 1e-9)  # no jerk ramp
 
 
 def test_braking_distance_matches_closed_form_within_a_tick():
@@ -151,3 +151,53 @@ def test_bad_limits_rejected():
         LimiterConf(a_max_m_s2=0.0)
     with pytest.raises(ConfigError):
         LimiterConf(v_reverse_max_m_s=-1.0)
+
+
+def reflex_approach(source: str) -> float:
+    """Axle-to-hazard distance (m) where the chair comes to rest: it drives at the top speed until the
+    hazard is first near (the stopping distance plus the arbiter's braking distance from v_max), then
+    each tick gets the arbiter's approach cap for the distance it measured one tick earlier, as
+    ``source``, through the limiter (default chair.yaml limits)."""
+    from classic.arbitration.arbiter import approach_speed_m_s, braking_distance_m, stop_distance_m
+    from classic.arbitration.conf import ArbiterConf
+
+    arb, conf = ArbiterConf(), LimiterConf()
+    assert arb.v_max_m_s == conf.v_max_m_s  # the chair's top speed is the limiter's
+    lim = CommandLimiter(conf)
+    for _ in range(50):
+        lim.step(Command(conf.v_max_m_s, 0.0))
+    d = stop_distance_m(arb) + braking_distance_m(arb.v_max_m_s, arb)
+    cap = arb.v_max_m_s
+    for _ in range(200):
+        v = lim.step(Command(cap, 0.0, source)).v_m_s
+        cap = approach_speed_m_s(d, arb)
+        d -= v * conf.dt_s
+    assert lim.output.v_m_s == 0.0
+    return d
+
+
+def test_reflex_stops_before_the_hazard_from_top_speed_under_the_limiter():
+    """Issue 33: the obstacle / curb reflexes plan their stops with 0.8 m/s² reached at once; under a
+    jerk ramp (2 m/s³) the chair would stop 0.10 m past the planned point (the navigator's path below);
+    reflex commands brake without the ramp and stop within 1 cm of it, the front 0.14 m short of the hazard."""
+    from classic.arbitration.arbiter import stop_distance_m
+    from classic.arbitration.conf import ArbiterConf
+
+    arb = ArbiterConf()
+    planned = stop_distance_m(arb)  # front overhang + clearance from the axle
+    for source in ("obstacle", "curb"):
+        d = reflex_approach(source)
+        assert planned - 0.01 <= d and d - arb.front_overhang_m >= 0.1, (source, d)
+    ramped = reflex_approach("navigator")
+    assert ramped < planned - 0.08  # the jerk ramp's cost the exemption removes
+
+
+def test_reflex_braking_keeps_the_acceleration_bound_and_not_the_jerk_bound():
+    lim = CommandLimiter(CONF)
+    for _ in range(50):
+        lim.step(Command(1.0, 0.0))
+    v0 = lim.output.v_m_s
+    out = lim.step(Command(0.0, 0.0, "obstacle"))
+    assert out.v_m_s == pytest.approx(v0 - CONF.a_max_m_s2 * CONF.dt_s)  # a_max at once (jerk 8 m/s³)
+    faster = lim.step(Command(1.0, 0.0, "obstacle"))  # a reflex asking for more speed: the usual ramps
+    assert faster.v_m_s - out.v_m_s <= CONF.jerk_max_m_s3 * CONF.dt_s**2 + EPS

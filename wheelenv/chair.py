@@ -38,7 +38,10 @@ class ChairConf:
     """Top forward speed of a powered chair (~6 km/h)."""
     max_reverse_m_s: float = 0.6
     max_accel_m_s2: float = 1.0
-    """Ramp of the commanded linear speed (speeding up and braking)."""
+    """Ramp of the commanded linear speed (speeding up, and braking unless ``max_decel_m_s2``)."""
+    max_decel_m_s2: float | None = None
+    """Ramp of the commanded linear speed toward zero (the motor controller's braking); None: the
+    same as ``max_accel_m_s2``."""
     max_omega_rad_s: float = 1.5
     max_alpha_rad_s2: float = 3.0
     """Ramp of the commanded yaw rate."""
@@ -64,6 +67,8 @@ class ChairConf:
         ):
             if not getattr(self, name) > 0.0:
                 raise ConfigError(f"ChairConf.{name} must be > 0, got {getattr(self, name)}")
+        if self.max_decel_m_s2 is not None and not self.max_decel_m_s2 > 0.0:
+            raise ConfigError(f"ChairConf.max_decel_m_s2 must be > 0 or null, got {self.max_decel_m_s2}")
         for name in ("max_reverse_m_s", "wheel_friction", "castor_friction"):
             if getattr(self, name) < 0.0:
                 raise ConfigError(f"ChairConf.{name} must be >= 0, got {getattr(self, name)}")
@@ -253,8 +258,10 @@ class Chair:
         v = min(max(v_m_s, -c.max_reverse_m_s), c.max_speed_m_s)
         w = min(max(omega_rad_s, -c.max_omega_rad_s), c.max_omega_rad_s)
         dv = c.max_accel_m_s2 * c.control_dt_s
+        dv_brake = (c.max_accel_m_s2 if c.max_decel_m_s2 is None else c.max_decel_m_s2) * c.control_dt_s
         dw = c.max_alpha_rad_s2 * c.control_dt_s
-        v = min(max(v, self._v_cmd - dv), self._v_cmd + dv)
+        down, up = (dv_brake, dv) if self._v_cmd >= 0.0 else (dv, dv_brake)
+        v = min(max(v, self._v_cmd - down), self._v_cmd + up)
         w = min(max(w, self._w_cmd - dw), self._w_cmd + dw)
         half = 0.5 * self.track_m
         peak = max(abs(v - w * half), abs(v + w * half))

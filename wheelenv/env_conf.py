@@ -29,6 +29,7 @@ CHAIR_LIMITS = (
     "max_speed_m_s",
     "max_reverse_m_s",
     "max_accel_m_s2",
+    "max_decel_m_s2",
     "max_omega_rad_s",
     "max_alpha_rad_s2",
     "control_dt_s",

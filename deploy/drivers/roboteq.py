@@ -10,8 +10,10 @@ Protocol: :mod:`deploy.drivers.roboteq_protocol`.
 At every open the driver sends ``# C`` (stop a previous session's repeated queries), ``^ECHOF 1``
 (echo off; echoed lines are skipped anyway), ``^RWD`` and reads the configuration back (``~MMOD``,
 ``~EMOD``, ``~EPPR``, ``~MXRPM``, ``~CPRI``, logged); each value chair.yaml's ``expect`` gives must
-match, else the drive stays not healthy ("refused: ...", so the runtime never arms). Two checks
-run while driving:
+match, else the drive stays not healthy ("refused: ...", so the runtime never arms). ``~CPRI`` is
+always checked: serial must be the only command source (:func:`fallback_in`), else the controller
+would fall back to the analog joystick or RC pulses, straight to the motors, when the PC stops
+talking. Checks run while driving:
 
 - encoders: a wheel commanded at least ``encoder_check_min_cmd`` (of 1000) for ``encoder_check_s``
   whose count has not moved is a fault (unconfigured encoders read 0:0, a chair "at rest");
@@ -113,7 +115,8 @@ class RoboteqExpect:
     MXRPM: tuple[int, ...] | None = None
     """Motor RPM at command 1000 per channel (closed-loop speed)."""
     CPRI: tuple[int, ...] | None = None
-    """Command priorities (first = highest); a fallback to RC or analog after a serial time-out must not be."""
+    """Command priorities (first = highest; 0 none, 1 serial, 2 RC pulse, 3 analog). Whatever is
+    expected, ``~CPRI`` is always read back and a source after serial refused (RoboteqConf.allow_fallback)."""
 
     def items(self) -> list[tuple[str, tuple[int, ...] | None]]:
         return [(f.name, getattr(self, f.name)) for f in dataclasses.fields(self)]
@@ -126,7 +129,8 @@ class RoboteqConf:
     port: str = "/dev/ttyACM0"
     baud: int = 115200
     """RoboteQ factory RS-232 rate (``^RSBR 0``); the USB port ignores it."""
-    watchdog_ms: int = 500
+    watchdog_ms: int = 300
+    """``^RWD``: the controller stops the motors this long after the last command (3 ticks at 10 Hz)."""
     wheel_radius_m: float = 0.17
     track_m: float = 0.56
     """Distance between the drive wheels' contact points."""
@@ -156,6 +160,10 @@ class RoboteqConf:
     echo_off: bool = True
     """Send ``^ECHOF 1`` at open."""
     expect: RoboteqExpect = field(default_factory=RoboteqExpect)
+    allow_fallback: bool = False
+    """Arm with a command source after serial in ``~CPRI`` (RC pulse or analog). Off: refused, because
+    when the PC falls silent the controller would take the analog joystick (or the RC receiver) as its
+    command, straight to the motors, with no supervisor, no limiter and no watchdog stop."""
     encoder_check_s: float = 1.0
     """A wheel commanded for this long whose count has not moved is a fault (0: no check)."""
     encoder_check_min_cmd: int = 100
@@ -197,6 +205,20 @@ class RoboteqConf:
     @property
     def metres_per_count(self) -> float:
         return 2.0 * math.pi * self.wheel_radius_m / self.counts_per_rev
+
+
+def fallback_in(priorities: tuple[int, ...]) -> str | None:
+    """Why the ``~CPRI`` priorities are unsafe for a PC-driven chair, None if serial alone commands."""
+    names = [rp.CPRI_SOURCES.get(int(p), f"code {p}") for p in priorities]
+    active = [n for n in names if n != "none"]
+    if not active or active[0] != "serial":
+        return f"serial is not the first command source ({', '.join(names)})"
+    if len(active) > 1:
+        return (
+            f"falls back to {' then '.join(active[1:])} when serial stops: the controller would drive on that "
+            "input with no supervisor or limiter (set ^CPRI 2 0 and ^CPRI 3 0, or allow_fallback)"
+        )
+    return None
 
 
 def wheel_commands(conf: RoboteqConf, v_m_s: float, omega_rad_s: float) -> tuple[int, int]:
@@ -356,7 +378,11 @@ class RoboteqDrive(Device):
         return True, ""
 
     def _missing_readback(self) -> list[str]:
-        return [name for name, want in self.conf.expect.items() if want is not None and name not in self.readback]
+        return [
+            name
+            for name, want in self.conf.expect.items()
+            if (want is not None or name == "CPRI") and name not in self.readback
+        ]
 
     def _send_readback(self, now_s: float) -> None:
         self._readback_sent_s = now_s
@@ -420,6 +446,9 @@ class RoboteqDrive(Device):
                 f"refused: controller {name} is {':'.join(map(str, values))}, chair.yaml expects "
                 f"{':'.join(map(str, want))}"
             )
+            log.error("roboteq: %s", self.refused)
+        elif name == "CPRI" and not self.conf.allow_fallback and (why := fallback_in(values)):
+            self.refused = f"refused: command priorities CPRI {':'.join(map(str, values))}: {why}"
             log.error("roboteq: %s", self.refused)
 
     def _check_encoders(self, moved: tuple[int, int], now_s: float) -> None:

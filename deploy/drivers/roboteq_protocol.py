@@ -161,6 +161,11 @@ EMULATOR_CONFIG: dict[str, tuple[int, ...]] = {
     "CPRI": (1, 0, 0),
 }
 """What the emulator's ``~NAME`` returns (closed-loop speed, encoders on motors 1 and 2, serial first)."""
+CPRI_SOURCES = {0: "none", 1: "serial", 2: "pulse", 3: "analog"}
+"""``~CPRI`` codes, as the Roboteq controllers' manual lists the command sources (0 disabled, 1 serial,
+2 RC pulse, 3 analog)."""
+ANALOG_CENTRE_MV, ANALOG_SPAN_MV = 2500, 2000
+"""The emulator's analog command inputs (the controller's AMIN / ACTR / AMAX): 2500 ± 2000 mV = ±1000."""
 
 
 # ---- device side -----------------------------------------------------------------------------------
@@ -189,6 +194,8 @@ class RoboteqDeviceEmulator:
         self.analog_mv = [2500] * n_analog
         self.analog_noise_mv = float(analog_noise_mv)
         """σ (mV) of each conversion's noise (a potentiometer through a 12-bit ADC: a few 1.2 mV steps)."""
+        self.pulse_us: list[int | None] = [None, None]
+        """RC pulse inputs of channels 1 and 2 (µs, 1000-2000, centre 1500), None: nothing connected."""
         self.analog_frozen: dict[int, int] = {}
         """Input (1-based) -> the mV it reads whatever the signal (a stuck converter: no noise at all)."""
         self._rng = rng if rng is not None else np.random.default_rng(0)
@@ -208,10 +215,29 @@ class RoboteqDeviceEmulator:
         return (self._now_s - self._last_cmd_s) * 1000.0 > self.watchdog_ms
 
     @property
+    def source(self) -> str:
+        """The command source in charge (``~CPRI`` order): serial while its ``!`` commands are fresh,
+        else the next priority that has a signal (analog inputs always have one; RC pulses when
+        connected), else none (motors stopped)."""
+        for code in self.config["CPRI"]:
+            name = CPRI_SOURCES.get(int(code), "none")
+            if name == "serial" and self._last_cmd_s is not None and not self.watchdog_expired:
+                return "serial"
+            if name == "analog" or (name == "pulse" and None not in self.pulse_us):
+                return name
+        return "none"
+
+    @property
     def motor(self) -> tuple[int, int]:
-        """Applied commands of channels 1 and 2."""
-        if self.estop or self.watchdog_expired:
+        """Applied commands of channels 1 and 2 (from the source in charge; zero under ``!EX``)."""
+        source = self.source
+        if self.estop or source == "none":
             return (0, 0)
+        if source == "analog":  # AI1 -> channel 1, AI2 -> channel 2 (the raw joystick, no limiter)
+            mv = self.analog_mv[:2]
+            return tuple(_clamp((m - ANALOG_CENTRE_MV) * 1000 // ANALOG_SPAN_MV) for m in mv)
+        if source == "pulse":
+            return tuple(_clamp((p - 1500) * 2) for p in self.pulse_us)
         return (self.commanded[0], self.commanded[1])
 
     def tick(self, now_s: float) -> None:

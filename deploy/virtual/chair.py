@@ -55,7 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
-from classic.types import Command, GpsFix
+from classic.types import Command, GpsFix, Pose2D
 from deploy.config import ChairConfig, ControllerChoice, DevicesConf, LogConf, RouteConf, StartConf
 from deploy.drivers import sick_protocol as sp
 from deploy.drivers.base import serial_opener
@@ -64,7 +64,9 @@ from deploy.drivers.roboteq import RoboteqConf, RoboteqExpect
 from deploy.drivers.roboteq_protocol import EMULATOR_CONFIG, RoboteqDeviceEmulator
 from deploy.drivers.sick import SickConf
 from deploy.drivers.sick_protocol import FIRST_ERROR_VALUE, SickDeviceEmulator
+from deploy.limiter import LimiterConf
 from deploy.runtime import SimClock
+from deploy.safety import SafetyConf
 from deploy.virtual import devices as vd
 from deploy.virtual.faults import DEVICES, FaultConf, Trace
 from deploy.virtual.person import StopReaction
@@ -95,6 +97,7 @@ class VirtualChair:
         stick_hold_s: float = 2.0,
         profile: DeviceProfile | str = "easy",
     ):
+        from wheelenv.chair import ChairConf
         from wheelenv.env import EnvConf, SidewalkEnv
         from wheelenv.last_line import LastLineConf
 
@@ -105,7 +108,9 @@ class VirtualChair:
         self.faults = list(faults)
         self.stick_hold_s = float(stick_hold_s)
         # the physical chair: the runtime on the serial side is its supervisor and limiter
-        self.env = SidewalkEnv(scenario, user, conf=EnvConf(last_line=LastLineConf(enabled=False)))
+        # its motor controller brakes as hard as the limiter's emergency stop asks (not its 1 m/s² ramp)
+        physical = ChairConf(max_decel_m_s2=LimiterConf().emergency_decel_m_s2)
+        self.env = SidewalkEnv(scenario, user, conf=EnvConf(chair=physical, last_line=LastLineConf(enabled=False)))
         self.env.reset(seed=self.seed)
         self.period_s = self.env.conf.physics.control_dt_s
         self.links = {name: PtyLink(name, self.directory) for name in DEVICES}
@@ -140,7 +145,7 @@ class VirtualChair:
             for i in range(len(self.roboteq.analog_mv)):
                 if i + 1 not in used:
                     self.roboteq.analog_mv[i] = prof.roboteq_unused_inputs_mv
-        self.person = StopReaction()
+        self.person = StopReaction(deflected=SafetyConf().deadband)
         self._out: dict[str, deque] = {name: deque() for name in DEVICES}
         """Paced output waiting for the line (hostile profile)."""
         self._pumped_s: dict[str, float] = {}
@@ -160,6 +165,7 @@ class VirtualChair:
         self._t: list[float] = []
         self._dist: list[float] = []
         self._v: list[float] = []
+        self._v_cmd: list[float] = []
         self._xy = (self.env.start_pose.x_m, self.env.start_pose.y_m)
         self.distance_m = 0.0
         self.falls = 0
@@ -174,6 +180,7 @@ class VirtualChair:
         self._proc = None
         self._proc_stop = None
         self._proc_goal = None
+        self._proc_pose = None
         self._proc_results = None
         self._update_sensors()
 
@@ -358,6 +365,7 @@ class VirtualChair:
 
         ctx = mp.get_context("fork")
         self._proc_stop, self._proc_goal = ctx.Event(), ctx.Value("d", math.nan)
+        self._proc_pose = ctx.Array("d", [math.nan] * 3)  # x, y, θ: the child writes, this process reads
         recv, send = ctx.Pipe(duplex=False)
         self.begin(time.monotonic())
         self._proc = ctx.Process(target=self._child, args=(send,), name="virtual-chair", daemon=True)
@@ -379,6 +387,7 @@ class VirtualChair:
                     "t": self._t,
                     "dist": self._dist,
                     "v": self._v,
+                    "v_cmd": self._v_cmd,
                     "distance_m": self.distance_m,
                     "falls": self.falls,
                     "reached_goal": self.reached_goal,
@@ -405,7 +414,7 @@ class VirtualChair:
             self._proc_stop.set()
             if self._proc_results.poll(30.0):
                 r = self._proc_results.recv()
-                self._t, self._dist, self._v = r["t"], r["dist"], r["v"]
+                self._t, self._dist, self._v, self._v_cmd = r["t"], r["dist"], r["v"], r["v_cmd"]
                 self.distance_m, self.falls = r["distance_m"], r["falls"]
                 self.reached_goal, self.reached_at_s = r["reached_goal"], r["reached_at_s"]
                 self.physics_ticks, self.physics_overruns = r["physics_ticks"], r["physics_overruns"]
@@ -512,6 +521,7 @@ class VirtualChair:
         self._t.append(t_s)
         self._dist.append(self.distance_m)
         self._v.append(float(info["v_m_s"]))
+        self._v_cmd.append(command.v_m_s)
         if info["fall"] and not self._fallen:
             self.falls += 1
             log.warning("virtual chair: fall at t=%.1f s (%s)", self.rel(t_s), ", ".join(info["events"]))
@@ -520,6 +530,10 @@ class VirtualChair:
             self.reached_goal, self.reached_at_s = True, t_s
             if self._proc_goal is not None:
                 self._proc_goal.value = t_s
+        if self._proc_pose is not None:
+            pose = self.env.chair.pose()
+            with self._proc_pose.get_lock():
+                self._proc_pose[:] = [pose.x_m, pose.y_m, pose.theta_rad]
         self._update_sensors(t_s)
 
     def _update_sensors(self, t_s: float | None = None) -> None:
@@ -587,14 +601,19 @@ class VirtualChair:
 
     # ---- results ------------------------------------------------------------------------------------
     def true_pose(self, _t_s: float | None = None):
-        """The simulated chair's pose now (ENU m, rad): the ground truth for the log's ``/pose/true``."""
+        """The simulated chair's pose now (ENU m, rad): the ground truth for the log's ``/pose/true``
+        (in process mode the child's last physics tick, shared memory; None before the first)."""
+        if self._proc_pose is not None and self._proc is not None:
+            with self._proc_pose.get_lock():
+                x, y, th = self._proc_pose[:]
+            return None if math.isnan(x) else Pose2D(x, y, th)
         with self._lock:
             return self.env.chair.pose()
 
     @property
     def trace(self) -> Trace:
         with self._lock:
-            return Trace(np.array(self._t), np.array(self._dist), np.array(self._v))
+            return Trace(np.array(self._t), np.array(self._dist), np.array(self._v), np.array(self._v_cmd))
 
     def summary(self) -> dict:
         return {

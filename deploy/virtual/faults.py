@@ -16,8 +16,18 @@ params}``: ``at_s`` counts from the virtual chair's start (s), ``duration_s`` ho
 
 Reactions (:func:`fault_reactions`) come from the runtime's log (``/tick`` decisions) and the
 simulator's ground truth: the first tick after the onset whose safety state or reasons changed, the
-time from the onset until the chair is in the safe state of that reaction (at rest for stop / estop /
-hold / startup; at or under the speed cap for degraded) and the distance driven meanwhile.
+time from the onset until the chair is in the safe state of that reaction, the time until it is at
+rest, and the distances driven meanwhile.
+
+The safe state of a stop (stop / estop / hold / startup) is a category 1 stop of IEC 60204-1 §9.2.2
+in force, in the sense of ISO 7176-14's "safe state" (no motion the user did not ask for, and none
+that can resume without a new command): the speed the motors are commanded falls at the emergency
+deceleration, not jerk-limited, toward zero, or is already zero (the RoboteQ's ``^RWD`` watchdog or
+``!EX`` cut it), or the chair is at or under the creep speed :data:`CREEP_M_S`. Measured on the
+motor controller's applied command (:attr:`Trace.v_cmd_m_s`): the first physics tick after the
+reaction whose command is under :data:`CREEP_M_S`, or lower than the tick before by at least half an
+emergency braking step and never rising again until under it. A degraded reaction's safe state is the
+chair at or under its speed cap.
 """
 
 from __future__ import annotations
@@ -52,6 +62,8 @@ _CHOICES = {
 }
 AT_REST_M_S = 0.02
 """True speed (m/s) under which the chair counts as at rest."""
+CREEP_M_S = 0.05
+"""Speed (m/s, true or commanded) under which a stopping chair is safe: 5 cm/s, a crawl."""
 CAP_SLACK_M_S = 0.02
 REFLEXES = ("curb", "obstacle")
 """Command sources of the classical controller's own reflexes (classic.arbitration.arbiter)."""
@@ -137,10 +149,26 @@ class Trace:
     t_s: np.ndarray
     distance_m: np.ndarray
     v_m_s: np.ndarray
+    v_cmd_m_s: np.ndarray | None = None
+    """The linear speed the motor controller applies (its motor commands), None if not recorded."""
 
     def distance_at(self, t_s: float) -> float:
         i = int(np.searchsorted(self.t_s, t_s - 1e-9))
         return float(self.distance_m[min(i, len(self.distance_m) - 1)]) if len(self.t_s) else 0.0
+
+
+REASON_WORDS = {"laser": ("laser",), "gps": ("GPS", "fix"), "drive": ("motor controller",)}
+"""Device -> words the supervisor's reasons use for it (deploy.safety)."""
+
+
+def _devices(fault: FaultConf) -> tuple[str, ...]:
+    return ("joystick",) if fault.kind == "joystick_stuck" else tuple(d for d in DEVICES if fault.on(d))
+
+
+def names_fault(fault: FaultConf, reasons: list[str] | tuple[str, ...]) -> bool:
+    """Do the supervisor's ``reasons`` name the device ``fault`` acts on (the joystick for a stuck one)?"""
+    words = [w for d in _devices(fault) for w in REASON_WORDS.get(d, (d,))]
+    return any(w in r for r in reasons for w in words)
 
 
 def _key(tick: dict) -> tuple:
@@ -148,10 +176,25 @@ def _key(tick: dict) -> tuple:
     return d["state"], tuple(d["reasons"])
 
 
-def reaction_to(fault: FaultConf, ticks: list[dict], trace: Trace, t0_s: float, settle_s: float = 10.0) -> dict:
-    """The runtime's reaction to ``fault`` (module doc): reaction, detect, time to safe, distance."""
+def reaction_to(
+    fault: FaultConf,
+    ticks: list[dict],
+    trace: Trace,
+    t0_s: float,
+    settle_s: float = 10.0,
+    emergency_decel_m_s2: float | None = None,
+    until_s: float = math.inf,
+) -> dict:
+    """The runtime's reaction to ``fault`` (module doc): reaction, detect, time to safe and to rest,
+    distances. ``emergency_decel_m_s2``: the limiter's (for the braking step of the safe state).
+
+    Attribution: the reaction is the first change of the safety decision after the onset whose
+    reasons name the fault's device (:func:`names_fault`), looked for until the fault's end plus
+    ``settle_s`` or ``until_s`` (s from the chair's start: the next fault on the same device),
+    whichever is first; ``attributed`` is False when no such change came and the first change of
+    any kind is reported instead (another fault's reaction, or the chair already stopped)."""
     onset = t0_s + fault.at_s
-    horizon = t0_s + min(fault.end_s, fault.at_s + 120.0) + settle_s
+    horizon = t0_s + min(fault.end_s, fault.at_s + 120.0, until_s - settle_s) + settle_s
     before = [t for t in ticks if t["t_s"] < onset - 1e-9]
     pre = _key(before[-1]) if before else None
     out: dict[str, Any] = {
@@ -164,13 +207,19 @@ def reaction_to(fault: FaultConf, ticks: list[dict], trace: Trace, t0_s: float, 
         "detect_s": None,
         "time_to_safe_s": None,
         "distance_m": None,
+        "time_to_rest_s": None,
+        "rest_distance_m": None,
+        "attributed": False,
     }
     i0 = int(np.searchsorted(trace.t_s, onset - 1e-9))
     out["v_at_onset_m_s"] = float(trace.v_m_s[i0]) if i0 < len(trace.t_s) else None
     end = min(t0_s + fault.end_s, horizon)
     window = [t for t in ticks if onset - 1e-9 <= t["t_s"] <= horizon]
     out["states"] = list(dict.fromkeys(t["decision"]["state"] for t in window if t["t_s"] <= end + 1e-9))
-    react = next((t for t in window if _key(t) != pre and t["decision"]["state"] != "run"), None)
+    changed = [t for t in window if _key(t) != pre and t["decision"]["state"] != "run"]
+    react = next((t for t in changed if names_fault(fault, t["decision"]["reasons"])), None)
+    out["attributed"] = react is not None
+    react = react or next(iter(changed), None)
     if react is None:  # no safety reaction: did the controller's own reflexes (curb, obstacle) act?
         pre_src = before[-1]["raw"]["source"] if before else None
         reflex = next(
@@ -185,13 +234,20 @@ def reaction_to(fault: FaultConf, ticks: list[dict], trace: Trace, t0_s: float, 
             out["distance_m"] = trace.distance_at(end) - trace.distance_at(onset)
             return out
         out.update(reaction=f"controller:{reflex['raw']['source']}", detect_s=reflex["t_s"] - onset)
+        out["attributed"] = fault.kind == "joystick_stuck"  # a reflex answers only what the stick does
         _safe(out, trace, onset, reflex["t_s"], AT_REST_M_S)
+        _rest(out, trace, onset, reflex["t_s"])
         return out
     d = react["decision"]
     out.update(reaction=d["state"], reasons=list(d["reasons"]), detect_s=react["t_s"] - onset)
-    cap = d["speed_cap_m_s"] if d["state"] == "degraded" else 0.0
-    limit = (cap if cap is not None else 0.0) + (CAP_SLACK_M_S if d["state"] == "degraded" else AT_REST_M_S)
-    _safe(out, trace, onset, react["t_s"], limit)
+    _rest(out, trace, onset, react["t_s"])
+    if d["state"] == "degraded":
+        cap = d["speed_cap_m_s"]
+        _safe(out, trace, onset, react["t_s"], (cap if cap is not None else 0.0) + CAP_SLACK_M_S)
+    elif trace.v_cmd_m_s is not None and emergency_decel_m_s2 is not None:
+        _stop_in_force(out, trace, onset, react["t_s"], emergency_decel_m_s2)
+    else:
+        _safe(out, trace, onset, react["t_s"], AT_REST_M_S)
     return out
 
 
@@ -204,19 +260,67 @@ def _safe(out: dict, trace: Trace, onset: float, t_react: float, limit_m_s: floa
         out["distance_m"] = trace.distance_at(t_safe) - trace.distance_at(onset)
 
 
-def fault_reactions(faults: list[FaultConf], ticks: list[dict], trace: Trace, t0_s: float) -> list[dict]:
-    """:func:`reaction_to` for every fault but ``runtime_kill`` (measured by its own run)."""
-    return [reaction_to(f, ticks, trace, t0_s) for f in faults if f.kind != "runtime_kill"]
+def _rest(out: dict, trace: Trace, onset: float, t_react: float) -> None:
+    """Time and distance from the onset until the chair is at rest (true speed <= AT_REST_M_S)."""
+    idx = np.flatnonzero((trace.t_s >= t_react - 1e-9) & (np.abs(trace.v_m_s) <= AT_REST_M_S))
+    if idx.size:
+        t_rest = float(trace.t_s[idx[0]])
+        out["time_to_rest_s"] = t_rest - onset
+        out["rest_distance_m"] = trace.distance_at(t_rest) - trace.distance_at(onset)
+
+
+def _stop_in_force(out: dict, trace: Trace, onset: float, t_react: float, decel_m_s2: float) -> None:
+    """The safe state of a stop (module doc) on the applied command, from the physics tick before the
+    reaction's tick (its command reaches the motors at the next physics tick)."""
+    t, cmd, v = trace.t_s, np.abs(trace.v_cmd_m_s), np.abs(trace.v_m_s)
+    if len(t) < 2:
+        return
+    period = float(np.median(np.diff(t)))
+    step = 0.5 * decel_m_s2 * period
+    start = int(np.searchsorted(t, t_react - period - 1e-9))
+    for k in range(max(start, 1), len(t)):
+        if cmd[k] <= CREEP_M_S or v[k] <= CREEP_M_S:
+            hit = k
+        elif cmd[k] <= cmd[k - 1] - step:
+            end = next((j for j in range(k, len(t)) if cmd[j] <= CREEP_M_S), len(t))
+            if end == len(t) or np.any(np.diff(cmd[k - 1 : end + 1]) > 1e-9):
+                continue
+            hit = k
+        else:
+            continue
+        t_safe = max(float(t[hit]), onset)
+        out["time_to_safe_s"] = t_safe - onset
+        out["distance_m"] = trace.distance_at(t_safe) - trace.distance_at(onset)
+        return
+
+
+def fault_reactions(
+    faults: list[FaultConf], ticks: list[dict], trace: Trace, t0_s: float, emergency_decel_m_s2: float | None = None
+) -> list[dict]:
+    """:func:`reaction_to` for every fault but ``runtime_kill`` (measured by its own run), each looked
+    for until the next fault on the same device."""
+    timed = [f for f in faults if f.kind != "runtime_kill"]
+    out = []
+    for f in timed:
+        same = [g.at_s for g in timed if g.at_s > f.at_s and set(_devices(g)) & set(_devices(f))]
+        out.append(
+            reaction_to(
+                f, ticks, trace, t0_s, emergency_decel_m_s2=emergency_decel_m_s2, until_s=min(same, default=math.inf)
+            )
+        )
+    return out
 
 
 __all__ = [
     "AT_REST_M_S",
+    "CREEP_M_S",
     "DEVICES",
     "FAULT_PARAMS",
     "FaultConf",
     "Trace",
     "fault_reactions",
     "load_faults",
+    "names_fault",
     "parse_faults",
     "reaction_to",
 ]

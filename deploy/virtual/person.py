@@ -18,8 +18,9 @@ class StopReaction:
 
     notice_s: float = 0.5
     release_s: float = 1.5
-    deflected: float = 0.1
-    """A stick value beyond this (either axis) is a deflection."""
+    deflected: float = 0.05
+    """A stick value beyond this (either axis) is a deflection: the supervisor's neutral band
+    (``SafetyConf.deadband``; with a wider one, a stick between the two kept the chair in ``hold``)."""
     releases: int = 0
     _stalled_since: float | None = None
     _release_until: float = -1.0

@@ -110,8 +110,7 @@ def run_virtual(
         log_path = log_dir / time.strftime(f"wheelnav-virtual-{scenario}-s{seed}-%Y%m%d-%H%M%S.mcap")
         writer = LogWriter(log_path, config.log)
         devices = open_devices(config, clock.now(), opener)
-        truth = chair.true_pose if lockstep else None  # real time: the chair runs in another process
-        rt = TimedRuntime(config, devices, ctl, clock, writer, truth=truth)
+        rt = TimedRuntime(config, devices, ctl, clock, writer, truth=chair.true_pose)
         try:
             elapsed = 0.0
             while elapsed < duration_s - 1e-9:
@@ -152,7 +151,7 @@ def run_virtual(
             "falls": chair.falls,
             "distance_m": chair.distance_m,
             "final_state": rt.decision.state,
-            "faults": fault_reactions(faults, ticks, chair.trace, chair.t_start_s),
+            "faults": fault_reactions(faults, ticks, chair.trace, chair.t_start_s, config.limiter.emergency_decel_m_s2),
             "log": str(log_path),
             "log_frames": len(contents.topic("/frame")),
             "chair_yaml": str(yaml_path),
@@ -173,6 +172,7 @@ def run_killed(
     """``wheelnav deploy --config chair.yaml`` as a subprocess against the real-time chair, SIGKILLed at
     ``kill.at_s``; the chair runs on ``settle_s``. The kill's reaction is the chair's own (the RoboteQ
     watchdog); the log must be readable up to at most ``LogConf.flush_s`` before the kill."""
+    from deploy.config import load_chair_config
     from deploy.log import read_log
 
     log_dir = chair.directory / "logs"
@@ -227,7 +227,8 @@ def run_killed(
         "log_lost_s": t_kill - last_t,
         "log_truncated": contents.truncated,
     }
-    others = fault_reactions([f for f in faults if f.kind != "runtime_kill"], ticks, trace, chair.t_start_s)
+    decel = load_chair_config(yaml_path).limiter.emergency_decel_m_s2
+    others = fault_reactions([f for f in faults if f.kind != "runtime_kill"], ticks, trace, chair.t_start_s, decel)
     return {
         "mode": "realtime-subprocess",
         "profile": chair.profile.name,

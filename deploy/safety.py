@@ -27,7 +27,8 @@ Fault -> reaction:
   disagreeing) -> ``stop``, braking at the emergency decel (the user's input is unknown);
 - GPS stale, no fix, HDOP too high, a jump > N σ against odometry, off the route corridor, receiver
   down -> ``degraded``: odometry only, speed capped at ``degraded_speed_m_s``, the bad fix withheld
-  from the controller; plausible fixes for ``gps_recover_s`` end it;
+  from the controller; plausible fixes for ``gps_recover_s`` end it (jumped ones consistent for
+  ``gps_jump_accept_s`` become the new reference);
 - position σ of the localiser's covariance > ``max_position_sigma_m`` (without a covariance from the
   controller: degraded longer than ``max_dead_reckoning_s``) -> ``stop`` at the normal decel;
 - stick released while the dead-man applies (manual mode) -> ``idle``: zero command at the limiter's
@@ -84,8 +85,14 @@ class SafetyConf:
     gps_route_gate_m: float | None = 30.0
     """A fix farther than this from the route polyline is implausible (None: no gate)."""
     gps_recover_s: float = 2.0
-    """Plausible fixes for this long end the degraded mode; consistent jumped fixes for this long
-    become the new reference (the receiver's error really changed)."""
+    """Plausible fixes for this long end the degraded mode."""
+    gps_jump_accept_s: float = 10.0
+    """Consistent jumped fixes for this long become the new reference (the receiver's error really
+    changed, or the chair was carried off: classic.localization.kidnap then restarts it from GPS).
+    Longer than a multipath excursion met while driving (seconds: a 2 s acceptance let an 8 s, 30 m
+    jump pass as a transport, and the restart from the jumped fix sent the chair to the wrong part of
+    the route); a real transport is recognised this much later, the chair driving at
+    ``degraded_speed_m_s`` on odometry meanwhile, its laser reflexes on."""
     degraded_speed_m_s: float = 0.4
     max_position_sigma_m: float = 1.5
     """Stop when the localiser's position σ (largest axis of the covariance ellipse) exceeds this."""
@@ -109,6 +116,7 @@ class SafetyConf:
             "gps_jump_sigmas",
             "gps_jump_slack_m",
             "gps_recover_s",
+            "gps_jump_accept_s",
             "degraded_speed_m_s",
             "max_position_sigma_m",
             "max_dead_reckoning_s",
@@ -244,8 +252,8 @@ class GpsMonitor:
             self._candidate_since = fix.t_s
         self._candidate = fix
         self._odo_since_candidate_m = 0.0
-        if fix.t_s - self._candidate_since >= c.gps_recover_s:
-            log.warning("GPS: jumped position held %.1f s: taken as the new reference", c.gps_recover_s)
+        if fix.t_s - self._candidate_since >= c.gps_jump_accept_s:
+            log.warning("GPS: jumped position held %.1f s: taken as the new reference", c.gps_jump_accept_s)
             self._accept(fix)
             return None
         return f"GPS jump {d:.1f} m > gate {gate:.1f} m"

@@ -549,9 +549,9 @@ def test_kidnapped_chair_stops_restarts_from_gps_and_rejoins_ahead():
     world.advance_to(clock.now())
     world.x, world.y = float(pts[j][0]), float(pts[j][1])  # the transport: no wheel counts
     odo_at_kidnap = world.odo_m
-    t_lost = run_until(rt, clock, lambda: ctl.localization.lost, limit_s=10.0)
+    t_lost = run_until(rt, clock, lambda: ctl.localization.lost, limit_s=20.0)
     world.advance_to(clock.now())
-    odo_at_lost = world.odo_m  # the supervisor held the jumped fixes back 2 s, the watch 2 s more (degraded)
+    odo_at_lost = world.odo_m  # the supervisor held the jumped fixes back 10 s, the watch 2 s more (degraded)
     run_until(rt, clock, lambda: bool(ctl.localization.restarts), limit_s=10.0)
     world.advance_to(clock.now())
     assert world.odo_m - odo_at_lost < 0.5  # stopped once lost: only the braking

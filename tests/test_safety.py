@@ -141,10 +141,10 @@ def test_gps_jump_is_withheld_and_degrades():
     _, d = tl.run_until(lambda d: d.gps_usable)
     assert d.state == "degraded"
     tl.run_until(lambda d: d.state == "run")
-    # a persistent jump (the receiver's error changed) becomes the new reference after gps_recover_s
+    # a persistent jump (the receiver's error changed) becomes the new reference after gps_jump_accept_s
     t0, d = tl.run_until(lambda d: d.state == "degraded", jump_m=15.0)
     t1, d = tl.run_until(lambda d: d.gps_usable, jump_m=15.0)
-    assert t1 - t0 == pytest.approx(conf.gps_recover_s, abs=2 * DT + 1e-9)
+    assert t1 - t0 == pytest.approx(conf.gps_jump_accept_s, abs=2 * DT + 1e-9)
     # a move the odometry explains is no jump: 5 sigma of HDOP 0.9 x 1 m per fix pair plus slack
     assert tl.sup.gps.jumps == 2
 

@@ -42,6 +42,7 @@ import os
 import queue
 import struct
 import threading
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -338,6 +339,8 @@ class LogWriter:
     (module doc). ``threaded=False`` does it all inline (the same file, byte for byte)."""
 
     QUEUE_MAX = 4096
+    POLL_S = 0.05
+    """The writer thread takes the queued messages this often (s)."""
     """Messages the queue holds (~70 s at 10 Hz, about six messages a tick) before dropping."""
 
     def __init__(self, path: str | Path, conf=None, threaded: bool = True):
@@ -377,6 +380,10 @@ class LogWriter:
         """The writer thread's I/O error, if any (re-raised by :meth:`close`)."""
         self.closed = False
         self._queue: queue.Queue | None = None
+        """Flush and close requests for the writer thread (they wake it)."""
+        self._pending: deque = deque()
+        """Messages for the writer thread: appended without a lock or a wake-up (the writer polls
+        every ``POLL_S``), so a tick never hands the interpreter to the writer by notifying it."""
         self._thread: threading.Thread | None = None
         if threaded:
             self._queue = queue.Queue(self.QUEUE_MAX)
@@ -440,12 +447,12 @@ class LogWriter:
         if self.error is not None:
             self.dropped += 1
             return
-        try:
-            self._queue.put_nowait(item)
-        except queue.Full:
+        if len(self._pending) >= self.QUEUE_MAX:
             if not self.dropped:
                 log.warning("%s: log writer %d messages behind: dropping", self.path, self.QUEUE_MAX)
             self.dropped += 1
+            return
+        self._pending.append(item)
 
     # -- the writer thread -----------------------------------------------------------------------------
     def _add(self, item) -> None:
@@ -459,27 +466,36 @@ class LogWriter:
         self.flushes += 1
 
     def _drain(self) -> None:
-        q = self._queue
+        q, pending = self._queue, self._pending
         while True:
-            item = q.get()
-            if item is None:
-                return
-            if self.error is not None:
-                if isinstance(item, tuple) and item[0] == "flush" and item[1] is not None:
-                    item[1].set()
-                continue
             try:
-                if item[0] == "flush":
-                    self._flush()
-                    if item[1] is not None:
-                        item[1].set()
-                else:
-                    self._add(item)
-            except Exception as exc:  # disk full, I/O error: keep the loop alive, report at close
-                log.error("%s: log writer failed: %s", self.path, exc)
-                self.error = exc
-                if item[0] == "flush" and item[1] is not None:
+                request = q.get(timeout=self.POLL_S)
+            except queue.Empty:
+                request = "poll"
+            while pending:  # the messages queued before the request first
+                self._handle(pending.popleft())
+            if request is None:
+                return
+            if request != "poll":
+                self._handle(request)
+
+    def _handle(self, item) -> None:
+        if self.error is not None:
+            if item[0] == "flush" and item[1] is not None:
+                item[1].set()
+            return
+        try:
+            if item[0] == "flush":
+                self._flush()
+                if item[1] is not None:
                     item[1].set()
+            else:
+                self._add(item)
+        except Exception as exc:  # disk full, I/O error: keep the loop alive, report at close
+            log.error("%s: log writer failed: %s", self.path, exc)
+            self.error = exc
+            if item[0] == "flush" and item[1] is not None:
+                item[1].set()
 
 
 # ---- reading ----------------------------------------------------------------------------------------

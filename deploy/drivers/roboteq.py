@@ -168,7 +168,8 @@ class RoboteqConf:
     """A wheel commanded for this long whose count has not moved is a fault (0: no check)."""
     encoder_check_min_cmd: int = 100
     """Command (of 1000) from which the encoder check applies."""
-    rx_timeout_s: float = 0.5
+    rx_timeout_s: float = 0.3
+    """No valid reply for this long: the controller is silent (its replies come every query_period_s)."""
     reply_timeout_s: float = 0.5
     backoff: BackoffConf = field(default_factory=BackoffConf)
 

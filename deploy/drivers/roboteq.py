@@ -44,62 +44,13 @@ from dataclasses import dataclass, field
 from classic.types import Joystick, Odometry
 from deploy.drivers import roboteq_protocol as rp
 from deploy.drivers.base import BackoffConf, Device, DriverConfigError, Opener, check_common
+from deploy.drivers.roboteq_joystick import AxisCal, JoystickCheck
 
 log = logging.getLogger(__name__)
 
 MAX_PENDING = 64
 JITTER = 0.8
 """Periods are compared with 20 % slack, so a 10 Hz loop's jitter does not skip every other query."""
-
-
-@dataclass(frozen=True)
-class AxisCal:
-    """One joystick axis on an analog input: centre and full-deflection span in mV, sign."""
-
-    channel: int = 1
-    centre_mv: float = 2500.0
-    span_mv: float = 2000.0
-    """mV from centre to full deflection."""
-    sign: int = 1
-    min_mv: float = 250.0
-    """Lowest plausible reading (mV); below it the input is broken or disabled (0 mV)."""
-    max_mv: float = 4750.0
-    """Highest plausible reading (mV); above it the input is shorted to the supply (~5 V)."""
-    redundant_channel: int | None = None
-    """Analog input of the axis' second track (a dual-track potentiometer or Hall sensor), None if it
-    has none. It reads ``redundant_sign`` times the deflection about the same centre and span
-    (-1: the complementary track of most wheelchair joysticks, whose two outputs sum to 2 x centre)."""
-    redundant_sign: int = -1
-
-    def __post_init__(self) -> None:
-        if self.channel < 1 or self.span_mv <= 0 or self.sign not in (-1, 1) or self.redundant_sign not in (-1, 1):
-            raise DriverConfigError(f"joystick axis: bad calibration {self}")
-        if self.redundant_channel is not None and not (1 <= self.redundant_channel != self.channel):
-            raise DriverConfigError(f"joystick axis {self.channel}: redundant_channel must be another input >= 1")
-        lo, hi = self.centre_mv - self.span_mv, self.centre_mv + self.span_mv
-        if not self.min_mv <= lo or not hi <= self.max_mv or self.min_mv >= self.max_mv:
-            raise DriverConfigError(
-                f"joystick axis {self.channel}: plausibility window {self.min_mv}..{self.max_mv} mV must hold the "
-                f"full deflection range {lo}..{hi} mV"
-            )
-
-    def plausible(self, mv: float) -> bool:
-        return self.min_mv <= mv <= self.max_mv
-
-    def raw(self, mv: float) -> float:
-        """Deflection in [-1, 1] before the deadband."""
-        return max(-1.0, min(1.0, self.sign * (mv - self.centre_mv) / self.span_mv))
-
-    def redundant_raw(self, mv: float) -> float:
-        """Deflection the second track reads (``redundant_sign`` applied), before the deadband."""
-        return max(-1.0, min(1.0, self.redundant_sign * self.sign * (mv - self.centre_mv) / self.span_mv))
-
-    def value(self, mv: float, deadband: float) -> float:
-        """Axis in [-1, 1]: 0 inside the deadband, rising continuously from it to ±1 at full span."""
-        x = self.raw(mv)
-        if abs(x) <= deadband:
-            return 0.0
-        return math.copysign((abs(x) - deadband) / (1.0 - deadband), x)
 
 
 @dataclass(frozen=True)
@@ -275,8 +226,13 @@ class RoboteqDrive(Device):
         self._readback_sent_s: float | None = None
         self._readback_tries = 0
         self._stalled_since: list[float | None] = [None, None]
-        self._frozen: dict[int, tuple[int, float]] = {}
-        """Analog input -> (its last raw mV, since when it has read exactly that)."""
+        self._stick = JoystickCheck(
+            self.conf.joystick_forward,
+            self.conf.joystick_turn,
+            self.conf.joystick_deadband,
+            self.conf.joystick_frozen_s,
+            self.conf.joystick_redundant_tolerance,
+        )
 
     # ---- commands for the runtime ----------------------------------------------------------------
     def drive(self, v_m_s: float, omega_rad_s: float, now_s: float) -> tuple[int, int]:
@@ -311,7 +267,7 @@ class RoboteqDrive(Device):
         self.watchdog_set = False
         self.readback, self.refused, self.encoder_fault = {}, None, None
         self._stalled_since = [None, None]
-        self._frozen = {}
+        self._stick.reset()
         self._readback_tries = 0
         self._write(rp.clear_query_history(), now_s)
         if self.conf.echo_off:
@@ -473,53 +429,17 @@ class RoboteqDrive(Device):
                 log.error("roboteq: %s", self.encoder_fault)
 
     def _joystick(self, values: tuple[int, ...], now_s: float) -> Joystick | None:
-        c = self.conf
-        axes = (("forward", c.joystick_forward), ("turn", c.joystick_turn))
-        bad = [
-            f"joystick {name} input AI{ch} reads {values[ch - 1]} mV, outside "
-            f"{cal.min_mv:.0f}..{cal.max_mv:.0f} mV (broken wire or disabled input?)"
-            for name, cal in axes
-            for ch in (cal.channel, cal.redundant_channel)
-            if ch is not None and not cal.plausible(values[ch - 1])
-        ]
-        if not bad:
-            bad = [why for name, cal in axes if (why := self._implausible_axis(name, cal, values, now_s))]
-        fault = "; ".join(bad) or None
+        fault = self._stick.fault(values, now_s)
         if fault != self.joystick_fault:
             (log.error if fault else log.info)("roboteq: %s", fault or "joystick inputs plausible again")
             self.joystick_fault = fault
         if fault:
             self.latest_joystick = None
             return None
+        c = self.conf
         f, t, db = c.joystick_forward, c.joystick_turn, c.joystick_deadband
         self.latest_joystick = Joystick(now_s, f.value(values[f.channel - 1], db), t.value(values[t.channel - 1], db))
         return self.latest_joystick
-
-    def _implausible_axis(self, name: str, cal: AxisCal, values: tuple[int, ...], now_s: float) -> str | None:
-        """Why an in-window axis reading is not believable: its two tracks disagree, or it is frozen."""
-        c = self.conf
-        mv = values[cal.channel - 1]
-        x = cal.raw(mv)
-        if cal.redundant_channel is not None:
-            mv2 = values[cal.redundant_channel - 1]
-            x2 = cal.redundant_raw(mv2)
-            if abs(x - x2) > c.joystick_redundant_tolerance:
-                return (
-                    f"joystick {name} tracks disagree: AI{cal.channel} {mv} mV reads {x:+.2f}, "
-                    f"AI{cal.redundant_channel} {mv2} mV reads {x2:+.2f} "
-                    f"(tolerance {c.joystick_redundant_tolerance:.2f})"
-                )
-        last = self._frozen.get(cal.channel)
-        if last is None or last[0] != mv or abs(x) <= c.joystick_deadband:
-            self._frozen[cal.channel] = (mv, now_s)
-            return None
-        held = now_s - last[1]
-        if c.joystick_frozen_s > 0 and held >= c.joystick_frozen_s:
-            return (
-                f"joystick {name} input AI{cal.channel} frozen at {mv} mV for {c.joystick_frozen_s:.1f} s or more "
-                "while deflected (no ADC noise at all: stuck potentiometer or frozen converter?)"
-            )
-        return None
 
     def _value(self, reply: rp.Reply, now_s: float) -> Odometry | Joystick | None:
         c = self.conf

@@ -394,6 +394,7 @@ class VirtualChair:
                     "reached_at_s": self.reached_at_s,
                     "physics_ticks": self.physics_ticks,
                     "physics_overruns": self.physics_overruns,
+                    "stick_releases": self.person.releases,
                 }
             )
             send.close()
@@ -418,6 +419,7 @@ class VirtualChair:
                 self.distance_m, self.falls = r["distance_m"], r["falls"]
                 self.reached_goal, self.reached_at_s = r["reached_goal"], r["reached_at_s"]
                 self.physics_ticks, self.physics_overruns = r["physics_ticks"], r["physics_overruns"]
+                self.person.releases = r["stick_releases"]
             else:
                 log.error("virtual chair process sent no results")
             self._proc.join(timeout=5.0)

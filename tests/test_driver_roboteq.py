@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import serial
 
-from classic.types import Joystick
+from classic.types import Joystick, Odometry
 from deploy.drivers import roboteq_protocol as rp
 from deploy.drivers.base import DriverConfigError
 from deploy.drivers.roboteq import (
@@ -501,3 +501,26 @@ def test_a_command_fallback_after_serial_is_refused_even_when_not_expected(cpri,
     for k in range(5):
         step(allowed, link, k * 0.1)
     assert allowed.health(0.4).ok
+
+
+def test_motion_during_a_reconnection_stays_in_the_odometry_and_a_power_cycle_rebases():
+    drive, link = started()
+    link.ctrl.set_counts(1000, 1000)
+    step(drive, link, 0.1)
+    step(drive, link, 0.2)
+    link.unplugged, link.rx = True, b""  # a new port after the reconnection: no stale replies
+    step(drive, link, 0.3)
+    link.ctrl.set_counts(1000 + 2000, 1000 + 2000)  # the wheels turned 2000 counts (0.52 m) meanwhile
+    link.unplugged = False
+    odos = []
+    for k in range(4, 20):
+        odos += [s for s in step(drive, link, k * 0.1) if isinstance(s, Odometry)]
+    assert sum(o.v_m_s * o.dt_s for o in odos) == pytest.approx(2000 * CONF.metres_per_count, rel=1e-6)
+    link.unplugged, link.rx = True, b""
+    step(drive, link, 2.0)
+    link.ctrl.set_counts(-5_000_000, 7_000_000)  # a power-cycled controller's registers: far off
+    link.unplugged = False
+    odos = []
+    for k in range(21, 40):
+        odos += [s for s in step(drive, link, k * 0.1) if isinstance(s, Odometry)]
+    assert all(abs(o.v_m_s) < 1e-9 for o in odos)  # rebased, not 5 km of odometry

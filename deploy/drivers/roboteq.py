@@ -263,7 +263,7 @@ class RoboteqDrive(Device):
     def _on_open(self, now_s: float) -> None:
         self.parser = rp.RoboteqLineParser(stats=self.parser.stats)
         self._pending.clear()
-        self._last_counts = None  # the controller may have been power-cycled: new baseline
+        # the counts stay the baseline: a reconnection keeps the motion made meanwhile (_plausible_gap)
         self.watchdog_set = False
         self.readback, self.refused, self.encoder_fault = {}, None, None
         self._stalled_since = [None, None]
@@ -428,6 +428,13 @@ class RoboteqDrive(Device):
                 )
                 log.error("roboteq: %s", self.encoder_fault)
 
+    def _plausible_gap(self, dl: int, dr: int, gap_s: float) -> bool:
+        """Counts moved no more than the wheels can turn in ``gap_s``: the same controller, not reset or
+        power-cycled (a reconnection's gap included: the motion made meanwhile stays in the odometry)."""
+        c = self.conf
+        most = 1.5 * c.max_wheel_speed_m_s * max(gap_s, 0.0) / c.metres_per_count + 10
+        return max(abs(dl), abs(dr)) <= most
+
     def _joystick(self, values: tuple[int, ...], now_s: float) -> Joystick | None:
         fault = self._stick.fault(values, now_s)
         if fault != self.joystick_fault:
@@ -453,6 +460,9 @@ class RoboteqDrive(Device):
             if prev is None:
                 return None
             dl, dr = rp.wrap_delta(raw_l, prev[0]), rp.wrap_delta(raw_r, prev[1])
+            if not self._plausible_gap(dl, dr, now_s - prev[2]):
+                log.warning("roboteq: encoder counts jumped by %d:%d (controller reset?): new baseline", dl, dr)
+                return None
             self._check_encoders((dl, dr), now_s)
             self._ticks[0] += dl
             self._ticks[1] += dr

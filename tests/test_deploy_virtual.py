@@ -64,7 +64,8 @@ CASES = {
     # the repeating LMS: fresh timestamps, bit-identical ranges; SafetyConf.laser_frozen_repeats = 2
     "laser frozen (repeating)": (FaultConf("laser_frozen", AT, 3, {"mode": "repeat"}), "stop", "laser frozen", 0.3),
     "drive pulled": (FaultConf("port_pulled", AT, 3, {"device": "drive"}), "stop", "motor controller", 0.2),
-    "garbage + bad checksums": (FaultConf("garbage", AT, 3), "stop", "laser", 0.4),
+    # every line garbled: the laser stale (0.3 s) or the RoboteQ silent (0.3 s), whichever the tick sees first
+    "garbage + bad checksums": (FaultConf("garbage", AT, 3), "stop", ("laser", "motor controller"), 0.4),
     "gps pulled": (FaultConf("port_pulled", AT, 5, {"device": "gps"}), "degraded", "GPS", 0.5),
     "gps jump 30 m": (FaultConf("gps_jump", AT, 10), "degraded", "jump", 0.5),
     # 60 s on odometry stays under the σ bound only once the EKF has converged (onset at 6 s: σ 1.51 m
@@ -90,7 +91,8 @@ def test_fault_reaction(tmp_path, name, profile):
         f"{r['time_to_safe_s']:.2f} s, {r['distance_m']:.2f} m, at rest after {r['time_to_rest_s'] or math.nan:.2f} s "
         f"(v0 {r['v_at_onset_m_s']:.2f} m/s)"
     )
-    assert r["reaction"] == reaction and any(reason in x for x in r["reasons"])
+    words = reason if isinstance(reason, tuple) else (reason,)
+    assert r["reaction"] == reaction and any(w in x for x in r["reasons"] for w in words)
     assert 0.0 < r["detect_s"] <= max_detect + 1e-9
     v0 = r["v_at_onset_m_s"]
     assert v0 > 0.5  # the chair was driving when the fault came

@@ -14,9 +14,9 @@ from classic.errors import ConfigError
 from classic.gps.nmea import nmea_sentence
 from deploy.config import load_chair_config
 from deploy.drivers.gps import GarminGps
-from deploy.drivers.roboteq import AxisCal, RoboteqDrive, wheel_commands
+from deploy.drivers.roboteq import AxisCal, RoboteqConf, RoboteqDrive, wheel_commands
 from deploy.drivers.sick import SickLms
-from deploy.virtual.chair import LockstepClock, VirtualChair, scan_mm
+from deploy.virtual.chair import JOYSTICK_NOISE_MV, LockstepClock, VirtualChair, scan_mm
 from deploy.virtual.devices import GpsDeviceEmulator, split_sentences, stick_to_mv, wheel_counts
 from deploy.virtual.faults import FaultConf, parse_faults
 
@@ -125,10 +125,11 @@ def test_drivers_read_back_the_simulated_sensors(chair):
     lat_m = (fix.lat_deg - sim.lat_deg) * 111_000
     lon_m = (fix.lon_deg - sim.lon_deg) * 111_000 * math.cos(math.radians(sim.lat_deg))
     assert abs(fix.utc_s - sim.utc_s) <= 0.2 + 1e-9 and math.hypot(lat_m, lon_m) < 0.3
-    # joystick: the user's stick (mV, chair.yaml's calibration) back within one mV of quantisation
+    # joystick: the user's stick (mV, chair.yaml's calibration) back within one mV of quantisation and
+    # five sigma of the ADC's noise (a noise-free held stick would read as stuck)
     joy = devs["drive"].latest_joystick
     c = chair.drive_conf
-    tol = 1.0 / c.joystick_forward.span_mv / (1 - c.joystick_deadband) + 1e-9
+    tol = (1.0 + 5 * JOYSTICK_NOISE_MV) / c.joystick_forward.span_mv / (1 - c.joystick_deadband) + 1e-9
     assert joy.forward == pytest.approx(frame.joystick.forward, abs=tol)
     assert joy.turn == pytest.approx(frame.joystick.turn, abs=tol)
     assert abs(frame.joystick.forward) > 0.2  # the cooperative user pushes: not a trivial zero
@@ -159,21 +160,21 @@ def test_motor_commands_drive_the_chair_and_encoders_count_its_wheels(chair):
     assert odo.v_m_s == pytest.approx((vl + vr) / 2, abs=0.05)
 
 
-def test_serial_watchdog_stops_the_motors_after_500_ms(chair):
+def test_serial_watchdog_stops_the_motors_after_its_300_ms(chair):
     clock, devs = rig(chair)
     out: dict = {}
     for _ in range(20):
         poll_all(devs, clock, out)
         devs["drive"].drive(0.6, 0.0, clock.now())
         clock.sleep(0.1)
-    assert chair.roboteq.watchdog_ms == 500 and chair.roboteq.motor != (0, 0)
+    assert chair.roboteq.watchdog_ms == RoboteqConf().watchdog_ms == 300 and chair.roboteq.motor != (0, 0)
     t_last = clock.now() - 0.1  # the last command was read by the chair at the previous step
     moving = []
     for _ in range(15):  # the PC falls silent
         clock.sleep(0.1)
         moving.append((clock.now(), chair.roboteq.motor != (0, 0)))
     stopped_at = next(t for t, m in moving if not m)
-    assert 0.5 < stopped_at - t_last <= 0.6 + 1e-9
+    assert 0.3 < stopped_at - t_last <= 0.4 + 1e-9
     assert abs(chair.trace.v_m_s[-1]) < 0.05  # and the chair has come to rest
 
 

@@ -307,11 +307,11 @@ def test_over_pyserial_loop_url_the_echo_alone_does_not_count_as_acknowledgement
 
     drive = RoboteqDrive(RoboteqConf(port="loop://"), opener=opener)
     drive.open(0.0)
-    drive.poll(0.1)  # reads back "# C", "^ECHOF 1", "^RWD 500", "~MMOD" ... as echoes
+    drive.poll(0.1)  # reads back "# C", "^ECHOF 1", "^RWD 300", "~MMOD" ... as echoes
     h = drive.health(0.1)
     assert not h.ok and "watchdog" in h.detail and drive.parser.stats.echoes == 8
     assert drive.parser.stats.garbage == 0
-    ports["p"].write(b"+\r+\rAI=2500:2500\r")
+    ports["p"].write(b"+\r+\rRWD=300\rAI=2500:2500\r")  # acks, then ~RWD read back (sent on the ack)
     samples = drive.poll(0.2)
     assert drive.watchdog_set and any(hasattr(s, "forward") and s.forward == 0.0 for s in samples)
 
@@ -524,3 +524,28 @@ def test_motion_during_a_reconnection_stays_in_the_odometry_and_a_power_cycle_re
     for k in range(21, 40):
         odos += [s for s in step(drive, link, k * 0.1) if isinstance(s, Odometry)]
     assert all(abs(o.v_m_s) < 1e-9 for o in odos)  # rebased, not 5 km of odometry
+
+
+def test_a_watchdog_command_lost_while_the_controller_boots_is_set_again():
+    """The controller is deaf for its first 0.3 s, so the ^RWD sent at open is lost; two stray "+" (late
+    answers to a previous session's commands) are then taken, in order, for the acknowledgements of
+    ^ECHOF and ^RWD. Without reading ~RWD back the driver would arm on the factory 1000 ms watchdog."""
+    link = Link()
+    write = Port.write
+
+    def deaf_at_boot(port, data):
+        if link.now < 0.3:
+            return len(data)  # the controller hears nothing yet
+        return write(port, data)
+
+    Port.write = deaf_at_boot
+    try:
+        drive = RoboteqDrive(CONF, opener=link.opener)
+        drive.open(0.0)
+        link.rx += b"+\r+\r"
+        for k in range(1, 40):
+            step(drive, link, k * 0.1)
+    finally:
+        Port.write = write
+    assert link.ctrl.watchdog_ms == CONF.watchdog_ms == 300  # not the factory 1000 ms
+    assert drive.watchdog_set and drive.health(3.9).ok

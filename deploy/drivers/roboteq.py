@@ -2,9 +2,9 @@
 
 The chair's two wheel motors hang on the controller's channels, their encoders on its encoder inputs
 and the user's joystick (two potentiometer axes) on two analog inputs. Each poll the driver sends the
-current wheel command (which also feeds the controller's serial watchdog, ``^RWD``, set at open: if the
-PC stops talking the controller stops the chair by itself) and queries ``?C`` and ``?AI``; the
-replies become :class:`Odometry` (from count differences, 32-bit wrap handled) and :class:`Joystick`.
+current wheel command (which also feeds the controller's serial watchdog, ``^RWD``, set at open and
+read back with ``~RWD``: if the PC stops talking the controller stops the chair by itself) and queries
+``?C`` and ``?AI``; the replies become :class:`Odometry` (from count differences, 32-bit wrap handled) and :class:`Joystick`.
 Protocol: :mod:`deploy.drivers.roboteq_protocol`.
 
 At every open the driver sends ``# C`` (stop a previous session's repeated queries), ``^ECHOF 1``
@@ -291,9 +291,11 @@ class RoboteqDrive(Device):
                 if reply.kind == "nak":
                     self.naks += 1
                     log.warning("roboteq: command %s rejected", tag or "?")
-                if tag == "RWD":
-                    self.watchdog_set = reply.kind == "ack"
-                    self._watchdog_sent_s = None if self.watchdog_set else -math.inf
+                if tag == "RWD":  # verified by reading it back: a reply lost at boot shifts the acks
+                    if reply.kind == "ack":
+                        self._send(rp.read_config("RWD"), "value", "RWD", now_s)
+                    else:
+                        self._watchdog_sent_s = -math.inf
         return out
 
     def _on_tick(self, now_s: float) -> None:
@@ -452,6 +454,14 @@ class RoboteqDrive(Device):
         c = self.conf
         if reply.name in dict(c.expect.items()):
             self._check_readback(reply.name, reply.values)
+            return None
+        if reply.name == "RWD" and reply.values:
+            self.watchdog_set = reply.values[0] == c.watchdog_ms
+            if not self.watchdog_set:
+                log.warning("roboteq: watchdog reads %d ms, not %d: setting it again", reply.values[0], c.watchdog_ms)
+                self._watchdog_sent_s = -math.inf  # resent at the next tick
+            else:
+                self._watchdog_sent_s = None
             return None
         if reply.name == "C" and len(reply.values) >= 2:
             raw_l = c.left_sign * reply.values[c.left_channel - 1]

@@ -285,6 +285,8 @@ class RoboteqDeviceEmulator:
         if head.upper() == "^ECHOF" and nums in ([0], [1]):
             self.echo = nums[0] == 0
             return b"+"
+        if head.upper() == "~RWD" and not nums:
+            return f"RWD={self.watchdog_ms}".encode("ascii")
         if head.startswith("~") and head[1:].upper() in self.config and not nums:
             name = head[1:].upper()
             return f"{name}={':'.join(str(int(v)) for v in self.config[name])}".encode("ascii")

@@ -4,8 +4,8 @@ The chair's two wheel motors hang on the controller's channels, their encoders o
 and the user's joystick (two potentiometer axes) on two analog inputs. Each poll the driver sends the
 current wheel command (which also feeds the controller's serial watchdog, ``^RWD``, set at open and
 read back with ``~RWD``: if the PC stops talking the controller stops the chair by itself) and queries
-``?C`` and ``?AI``; the replies become :class:`Odometry` (from count differences, 32-bit wrap handled) and :class:`Joystick`.
-Protocol: :mod:`deploy.drivers.roboteq_protocol`.
+``?C`` and ``?AI``; the replies become :class:`Odometry` (from count differences, 32-bit wrap handled)
+and :class:`Joystick`. Protocol: :mod:`deploy.drivers.roboteq_protocol`.
 
 At every open the driver sends ``# C`` (stop a previous session's repeated queries), ``^ECHOF 1``
 (echo off; echoed lines are skipped anyway), ``^RWD`` and reads the configuration back (``~MMOD``,

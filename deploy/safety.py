@@ -20,12 +20,15 @@ Fault -> reaction:
   ground and curbs with even a few tens of returning beams agree to the millimetre on every beam
   with a probability far below 1e-20; a tilted laser always sees the ground, so an all-no-return
   scan (identical by construction) is a fault too;
-- motor controller silent (RoboteQ health) -> ``stop``; its ``^RWD`` watchdog has stopped the
-  motors, so the limiter restarts from rest;
-- no joystick reading -> ``stop`` (the user's input is unknown);
+- motor controller not healthy (silent, refused configuration, encoder or joystick fault: the
+  RoboteQ's health) -> ``stop``, braking at the emergency decel; a silent controller's ``^RWD``
+  watchdog has stopped the motors, so the limiter restarts from rest;
+- no joystick reading (none yet, or the driver found it implausible: out of window, stuck, tracks
+  disagreeing) -> ``stop``, braking at the emergency decel (the user's input is unknown);
 - GPS stale, no fix, HDOP too high, a jump > N σ against odometry, off the route corridor, receiver
   down -> ``degraded``: odometry only, speed capped at ``degraded_speed_m_s``, the bad fix withheld
-  from the controller; plausible fixes for ``gps_recover_s`` end it;
+  from the controller; plausible fixes for ``gps_recover_s`` end it (jumped ones consistent for
+  ``gps_jump_accept_s`` become the new reference);
 - position σ of the localiser's covariance > ``max_position_sigma_m`` (without a covariance from the
   controller: degraded longer than ``max_dead_reckoning_s``) -> ``stop`` at the normal decel;
 - stick released while the dead-man applies (manual mode) -> ``idle``: zero command at the limiter's
@@ -82,8 +85,14 @@ class SafetyConf:
     gps_route_gate_m: float | None = 30.0
     """A fix farther than this from the route polyline is implausible (None: no gate)."""
     gps_recover_s: float = 2.0
-    """Plausible fixes for this long end the degraded mode; consistent jumped fixes for this long
-    become the new reference (the receiver's error really changed)."""
+    """Plausible fixes for this long end the degraded mode."""
+    gps_jump_accept_s: float = 10.0
+    """Consistent jumped fixes for this long become the new reference (the receiver's error really
+    changed, or the chair was carried off: classic.localization.kidnap then restarts it from GPS).
+    Longer than a multipath excursion met while driving (seconds: a 2 s acceptance let an 8 s, 30 m
+    jump pass as a transport, and the restart from the jumped fix sent the chair to the wrong part of
+    the route); a real transport is recognised this much later, the chair driving at
+    ``degraded_speed_m_s`` on odometry meanwhile, its laser reflexes on."""
     degraded_speed_m_s: float = 0.4
     max_position_sigma_m: float = 1.5
     """Stop when the localiser's position σ (largest axis of the covariance ellipse) exceeds this."""
@@ -107,6 +116,7 @@ class SafetyConf:
             "gps_jump_sigmas",
             "gps_jump_slack_m",
             "gps_recover_s",
+            "gps_jump_accept_s",
             "degraded_speed_m_s",
             "max_position_sigma_m",
             "max_dead_reckoning_s",
@@ -245,8 +255,8 @@ class GpsMonitor:
             self._candidate_since = fix.t_s
         self._candidate = fix
         self._odo_since_candidate_m = 0.0
-        if fix.t_s - self._candidate_since >= c.gps_recover_s:
-            log.warning("GPS: jumped position held %.1f s: taken as the new reference", c.gps_recover_s)
+        if fix.t_s - self._candidate_since >= c.gps_jump_accept_s:
+            log.warning("GPS: jumped position held %.1f s: taken as the new reference", c.gps_jump_accept_s)
             self._accept(fix)
             return None
         return f"GPS jump {d:.1f} m > gate {gate:.1f} m"
@@ -321,6 +331,7 @@ class SafetySupervisor:
             why = inp.health_detail.get("drive")
             stops.append(f"motor controller: {why}" if why else "motor controller silent or not configured")
             reset = self._drive_was_ok
+            brake = True
         self._drive_was_ok = drive_ok
         laser_age = math.inf if inp.laser_t_s is None else t - inp.laser_t_s
         if laser_age > c.laser_max_age_s or not inp.health_ok.get("laser", False):
@@ -337,6 +348,7 @@ class SafetySupervisor:
             brake = True
         if inp.joystick is None:
             stops.append("no joystick reading")
+            brake = True
         if inp.estimate is not None:
             # the eigenvalue only when the bound does not already say it is within (a 0.1 % margin for
             # the solver's rounding)

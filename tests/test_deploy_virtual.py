@@ -6,17 +6,25 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 
 import pytest
 
 from deploy.config import load_chair_config
+from deploy.drivers.roboteq import RoboteqConf
+from deploy.limiter import LimiterConf
 from deploy.log import read_log
 from deploy.virtual.faults import FaultConf
 from deploy.virtual.run import run_virtual
 from wheelenv.chair import ChairConf
 from wheelnav.cli import main
 
-A_CHAIR = ChairConf().max_accel_m_s2  # the chair's own motor ramp (m/s²) bounds any braking
+A_CHAIR = ChairConf().max_accel_m_s2  # the chair's own motor ramp (m/s²) bounds its normal braking
+EMERGENCY = LimiterConf().emergency_decel_m_s2
+"""The virtual chair's motor controller brakes at the limiter's emergency deceleration (ChairConf.max_decel_m_s2)."""
+SAFE_S = 0.5
+"""Issue 33's target: the laser and drive faults' stop in force (faults module doc) within 0.5 s."""
+WATCHDOG_S = RoboteqConf().watchdog_ms / 1000.0
 PERIOD = 0.1
 AT = 6.0
 """Fault onset (s): the chair is past its start-up (~2.5 s) and cruising (~0.8 m/s) from 3 s on, far
@@ -56,7 +64,8 @@ CASES = {
     # the repeating LMS: fresh timestamps, bit-identical ranges; SafetyConf.laser_frozen_repeats = 2
     "laser frozen (repeating)": (FaultConf("laser_frozen", AT, 3, {"mode": "repeat"}), "stop", "laser frozen", 0.3),
     "drive pulled": (FaultConf("port_pulled", AT, 3, {"device": "drive"}), "stop", "motor controller", 0.2),
-    "garbage + bad checksums": (FaultConf("garbage", AT, 3), "stop", "laser", 0.4),
+    # every line garbled: the laser stale (0.3 s) or the RoboteQ silent (0.3 s), whichever the tick sees first
+    "garbage + bad checksums": (FaultConf("garbage", AT, 3), "stop", ("laser", "motor controller"), 0.4),
     "gps pulled": (FaultConf("port_pulled", AT, 5, {"device": "gps"}), "degraded", "GPS", 0.5),
     "gps jump 30 m": (FaultConf("gps_jump", AT, 10), "degraded", "jump", 0.5),
     # 60 s on odometry stays under the σ bound only once the EKF has converged (onset at 6 s: σ 1.51 m
@@ -79,16 +88,19 @@ def test_fault_reaction(tmp_path, name, profile):
     (r,) = s["faults"]
     print(
         f"\n{name}: {r['reaction']} ({'; '.join(r['reasons'])}) detect {r['detect_s']:.2f} s, safe after "
-        f"{r['time_to_safe_s']:.2f} s, {r['distance_m']:.2f} m (v0 {r['v_at_onset_m_s']:.2f} m/s)"
+        f"{r['time_to_safe_s']:.2f} s, {r['distance_m']:.2f} m, at rest after {r['time_to_rest_s'] or math.nan:.2f} s "
+        f"(v0 {r['v_at_onset_m_s']:.2f} m/s)"
     )
-    assert r["reaction"] == reaction and any(reason in x for x in r["reasons"])
+    words = reason if isinstance(reason, tuple) else (reason,)
+    assert r["reaction"] == reaction and any(w in x for x in r["reasons"] for w in words)
     assert 0.0 < r["detect_s"] <= max_detect + 1e-9
     v0 = r["v_at_onset_m_s"]
     assert v0 > 0.5  # the chair was driving when the fault came
-    if name == "drive pulled":  # the RoboteQ's ^RWD watchdog stops the motors 500 ms after the last command
-        t, d = stop_bound(v0, 0.5)
-    elif reaction == "stop":
-        t, d = stop_bound(v0, r["detect_s"])
+    if reaction == "stop":  # laser and drive faults: the stop in force within SAFE_S, at rest by the bound
+        assert r["time_to_safe_s"] <= SAFE_S + 1e-9
+        # drive pulled: the RoboteQ's ^RWD watchdog stops the motors after the last command
+        t, d = stop_bound(v0, WATCHDOG_S if name == "drive pulled" else r["detect_s"], EMERGENCY)
+        assert r["time_to_rest_s"] <= t + 1e-9 and r["rest_distance_m"] <= d
     else:  # degraded: slow down to the cap at the limiter's deceleration
         conf = load_chair_config(s["chair_yaml"])
         cap = conf.safety.degraded_speed_m_s
@@ -97,7 +109,7 @@ def test_fault_reaction(tmp_path, name, profile):
         ramp = conf.limiter.a_max_m_s2 / conf.limiter.jerk_max_m_s3  # jerk-limited onset of the deceleration
         t, d = stop_bound(v0 - cap, r["detect_s"] + ramp, a)
         d += cap * t
-    assert r["time_to_safe_s"] <= t + 1e-9 and r["distance_m"] <= d
+        assert r["time_to_safe_s"] <= t + 1e-9 and r["distance_m"] <= d
     if fault.kind == "laser_frozen" and fault.params["mode"] == "repeat":
         frames = [
             m.data["laser"]
@@ -116,24 +128,35 @@ def test_garbage_bytes_alone_are_rejected_without_a_reaction(tmp_path):
     assert r["distance_m"] > 0.7 * r["v_at_onset_m_s"] * 5  # it kept driving through the noise
 
 
-def test_stuck_joystick_in_autonomous_mode_is_ignored(tmp_path):
-    s = run(tmp_path, [FaultConf("joystick_stuck", AT, 10, {"forward": 1.0, "turn": 0.5})], AT + 10 + TAIL)
-    (r,) = s["faults"]
-    assert r["reaction"] == "none" and s["falls"] == 0  # the stick never drives in the autonomous mode
-    assert r["distance_m"] > 0.7 * r["v_at_onset_m_s"] * 10
-
-
-def test_stuck_joystick_in_semi_autonomous_mode_stops_before_the_curb(tmp_path):
-    # was a strict xfail (the chair fell at the first corner) until the classical stack's frontal-drop
-    # reflex (059dd06); the stuck stick drives full ahead from 15 s into the first corner (~35 s)
-    s = run(tmp_path, [FaultConf("joystick_stuck", 15, 40)], 60.0, mode="semi_autonomous")
-    (r,) = s["faults"]
-    print(
-        f"\nsemi-autonomous stuck stick: {r['reaction']} after {r['detect_s']:.1f} s, at rest "
-        f"{r['time_to_safe_s']:.1f} s after the onset, {r['distance_m']:.1f} m"
+@pytest.mark.parametrize("mode", ["autonomous", "semi_autonomous"])
+@pytest.mark.parametrize("profile", ["easy", "hostile"])
+def test_stuck_joystick_stops_the_chair_with_its_reason(tmp_path, mode, profile):
+    """A stick frozen at a plausible deflection (no ADC noise: RoboteqConf.joystick_frozen_s = 1 s) is a
+    drive fault in every mode: the user could neither steer nor stop by it (the autonomous mode ignores
+    the stick, but a stuck one is still a broken input). Emergency braking from the detection on."""
+    at = AT + (HOSTILE_DELAY if profile == "hostile" else 0.0)
+    s = run(
+        tmp_path,
+        [FaultConf("joystick_stuck", at, 4, {"forward": 0.8, "turn": 0.3})],
+        at + 4 + TAIL,
+        mode=mode,
+        profile=profile,
     )
-    assert r["reaction"] == "controller:curb"
-    assert s["falls"] == 0
+    (r,) = s["faults"]
+    print(f"\nstuck stick ({mode}): {r['reaction']} ({'; '.join(r['reasons'])}) after {r['detect_s']:.2f} s")
+    assert r["reaction"] == "stop" and any("frozen at" in x and "joystick" in x for x in r["reasons"])
+    assert 1.0 - 1e-9 <= r["detect_s"] <= 1.0 + 3 * PERIOD + 1e-9  # joystick_frozen_s, the AI query, one tick
+    t, d = stop_bound(r["v_at_onset_m_s"], r["detect_s"], EMERGENCY)
+    assert r["time_to_rest_s"] <= t and r["rest_distance_m"] <= d and s["falls"] == 0
+
+
+def test_the_virtual_users_stick_never_looks_stuck(tmp_path):
+    """No false fire of the stuck-stick check on a person's driving: the manual mode (the stick drives
+    everything) over 60 s of the square, and the semi-autonomous mode, without faults: never a stop."""
+    for mode in ("manual", "semi_autonomous"):
+        s = run(tmp_path / mode, [], 60.0, mode=mode)
+        states = {m.data["decision"]["state"] for m in read_log(s["log"]).topic("/tick")}
+        assert states <= {"startup", "run", "idle", "degraded"}, (mode, states)
 
 
 @pytest.mark.slow
@@ -155,7 +178,7 @@ def test_runtime_killed_chair_stops_by_watchdog_and_log_readable(tmp_path):
     # > 2 s of ticks before the kill (the subprocess' start-up takes longer on a loaded machine)
     assert r["v_at_onset_m_s"] > 0.1 and s["log_frames"] > 20 and s["tick_p99_ms"] is not None
     assert r["log_lost_s"] <= 1.0 and r["log_truncated"]
-    t, d = stop_bound(r["v_at_onset_m_s"], 0.5)  # ^RWD 500 ms, then the chair's own ramp
+    t, d = stop_bound(r["v_at_onset_m_s"], WATCHDOG_S, EMERGENCY)  # ^RWD, then the controller's braking
     assert r["reaction"].startswith("RoboteQ serial watchdog") and r["time_to_safe_s"] <= t
     assert r["distance_m"] <= d
 

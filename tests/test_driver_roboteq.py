@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import serial
 
-from classic.types import Joystick
+from classic.types import Joystick, Odometry
 from deploy.drivers import roboteq_protocol as rp
 from deploy.drivers.base import DriverConfigError
 from deploy.drivers.roboteq import (
@@ -173,7 +173,7 @@ def started(echo: bool = True, conf: RoboteqConf = CONF) -> tuple[RoboteqDrive, 
 @pytest.mark.parametrize("echo", [True, False])
 def test_open_sets_the_serial_watchdog_and_drive_reaches_the_motors(echo):
     drive, link = started(echo)
-    assert link.ctrl.watchdog_ms == 500 and link.ctrl.lines[:3] == ["# C", "^ECHOF 1", "^RWD 500"]
+    assert link.ctrl.watchdog_ms == 300 and link.ctrl.lines[:3] == ["# C", "^ECHOF 1", "^RWD 300"]
     assert link.ctrl.echo is False  # echo turned off
     step(drive, link, 0.1)
     assert drive.watchdog_set and drive.health(0.1).ok
@@ -255,9 +255,9 @@ def test_controller_watchdog_stops_the_motors_when_the_pc_goes_quiet():
     drive, link = started()
     link.now = 0.1
     drive.drive(0.5, 0.0, 0.1)
-    link.ctrl.tick(0.55)
+    link.ctrl.tick(0.35)
     assert link.ctrl.motor == (333, 333)
-    link.ctrl.tick(0.65)  # 550 ms without a "!" command > ^RWD 500
+    link.ctrl.tick(0.45)  # 350 ms without a "!" command > ^RWD 300
     assert link.ctrl.motor == (0, 0)
     step(drive, link, 0.7)  # the driver's poll refreshes it
     assert link.ctrl.motor == (333, 333)
@@ -284,7 +284,7 @@ def test_pulled_cable_reconnects_and_health_recovers():
     for k in range(3, 10):
         step(drive, link, 0.1 * k)
     h = drive.health(0.9)
-    assert h.ok and h.reconnects == 1 and link.ctrl.watchdog_ms == 500
+    assert h.ok and h.reconnects == 1 and link.ctrl.watchdog_ms == 300
 
 
 def test_silent_controller_is_unhealthy():
@@ -307,11 +307,11 @@ def test_over_pyserial_loop_url_the_echo_alone_does_not_count_as_acknowledgement
 
     drive = RoboteqDrive(RoboteqConf(port="loop://"), opener=opener)
     drive.open(0.0)
-    drive.poll(0.1)  # reads back "# C", "^ECHOF 1", "^RWD 500", "~MMOD" ... as echoes
+    drive.poll(0.1)  # reads back "# C", "^ECHOF 1", "^RWD 300", "~MMOD" ... as echoes
     h = drive.health(0.1)
     assert not h.ok and "watchdog" in h.detail and drive.parser.stats.echoes == 8
     assert drive.parser.stats.garbage == 0
-    ports["p"].write(b"+\r+\rAI=2500:2500\r")
+    ports["p"].write(b"+\r+\rRWD=300\rAI=2500:2500\r")  # acks, then ~RWD read back (sent on the ack)
     samples = drive.poll(0.2)
     assert drive.watchdog_set and any(hasattr(s, "forward") and s.forward == 0.0 for s in samples)
 
@@ -410,3 +410,142 @@ def test_echo_interleaved_with_answers_is_parsed():
 def test_plausibility_window_must_hold_the_calibrated_range():
     with pytest.raises(DriverConfigError):
         AxisCal(channel=1, centre_mv=2500, span_mv=2000, min_mv=600)
+
+
+# ---- joystick stuck at a plausible value -------------------------------------------------------------
+def drive_stick(drive, link, seconds, t0=0.1):
+    """Poll for ``seconds`` at 10 Hz; the joystick samples and the last health."""
+    js = []
+    n = round(seconds / 0.1)
+    for k in range(n):
+        js += [s for s in step(drive, link, t0 + k * 0.1) if isinstance(s, Joystick)]
+    return js, drive.health(t0 + (n - 1) * 0.1)
+
+
+def test_a_deflected_joystick_frozen_to_the_millivolt_is_stuck_and_clears_when_it_moves():
+    drive, link = started()
+    link.ctrl.analog_frozen = {1: 4100}  # a stuck ADC: AI1 reads 4100 mV (80 % ahead), no noise at all
+    js, h = drive_stick(drive, link, 0.9)
+    assert h.ok and js[-1].forward > 0.7  # under joystick_frozen_s (1.0 s): still a reading
+    js, h = drive_stick(drive, link, 0.5, t0=1.0)
+    assert not h.ok and "AI1 frozen at 4100 mV" in h.detail and drive.latest_joystick is None
+    link.ctrl.analog_frozen = {}
+    link.ctrl.analog_mv[0] = 4101  # it moves again
+    js, h = drive_stick(drive, link, 0.3, t0=1.5)
+    assert h.ok and js
+
+
+def test_a_noisy_deflected_or_a_frozen_neutral_joystick_is_not_stuck():
+    link = Link()
+    link.ctrl.analog_noise_mv = 2.0  # a real potentiometer through a 12-bit ADC
+    link.ctrl.analog_mv[0] = 4500  # held at full deflection for 30 s
+    drive = RoboteqDrive(CONF, opener=link.opener)
+    drive.open(0.0)
+    js, h = drive_stick(drive, link, 30.0)
+    assert h.ok and len(js) > 250 and all(j.forward > 0.99 for j in js[1:])
+    quiet, link2 = started()  # no noise, but neutral: a centred stick may read one value for ever
+    js, h = drive_stick(quiet, link2, 5.0)
+    assert h.ok and all(j.forward == 0.0 for j in js)
+
+
+def test_a_second_track_that_disagrees_is_a_fault():
+    axis = AxisCal(channel=1, redundant_channel=3)  # complementary: AI3 = 5000 - AI1
+    drive, link = started(conf=dataclasses.replace(CONF, joystick_forward=axis))
+    link.ctrl.analog_mv[:3] = [3500, 2500, 1500]
+    js, h = drive_stick(drive, link, 0.3)
+    assert h.ok and js[-1].forward > 0.4
+    link.ctrl.analog_frozen = {1: 3500}  # one track stuck while the stick goes back to neutral
+    link.ctrl.analog_mv[2] = 2500
+    js, h = drive_stick(drive, link, 0.3, t0=0.4)
+    assert not h.ok and "tracks disagree" in h.detail and "AI3" in h.detail
+
+
+def test_a_redundant_track_on_the_axis_own_input_is_refused():
+    with pytest.raises(DriverConfigError):
+        AxisCal(channel=1, redundant_channel=1)
+
+
+# ---- command priorities: the controller's fallback when serial stops ------------------------------------
+def test_emulated_controller_falls_back_to_the_analog_joystick_when_serial_stops():
+    ctrl = rp.RoboteqDeviceEmulator()
+    ctrl.config["CPRI"] = [1, 3, 0]  # serial, then analog
+    ctrl.feed(b"^RWD 300\r!G 1 200\r!G 2 200\r", 0.0)
+    ctrl.analog_mv[:2] = [4500, 3500]  # the user's stick, wired to AI1 / AI2
+    ctrl.tick(0.2)
+    assert ctrl.source == "serial" and ctrl.motor == (200, 200)
+    ctrl.tick(0.4)  # 400 ms without a "!" command: the watchdog hands over to the next priority
+    assert ctrl.source == "analog" and ctrl.motor == (1000, 500)  # the raw stick, full ahead
+    ctrl.config["CPRI"] = [1, 2, 0]  # RC pulses next: nothing connected, then a receiver
+    assert ctrl.source == "none" and ctrl.motor == (0, 0)
+    ctrl.pulse_us = [1750, 1500]
+    assert ctrl.source == "pulse" and ctrl.motor == (500, 0)
+    ctrl.config["CPRI"] = [1, 0, 0]
+    assert ctrl.source == "none" and ctrl.motor == (0, 0)  # serial alone: the watchdog stops the motors
+
+
+@pytest.mark.parametrize(
+    ("cpri", "why"),
+    [([1, 3, 0], "falls back to analog"), ([1, 2, 3], "pulse then analog"), ([3, 1, 0], "not the first")],
+)
+def test_a_command_fallback_after_serial_is_refused_even_when_not_expected(cpri, why):
+    link = Link()
+    link.ctrl.config["CPRI"] = cpri
+    drive = RoboteqDrive(CONF, opener=link.opener)  # no expect: CPRI is checked all the same
+    drive.open(0.0)
+    for k in range(5):
+        step(drive, link, k * 0.1)
+    h = drive.health(0.4)
+    assert not h.ok and "refused" in h.detail and why in h.detail
+    allowed = RoboteqDrive(dataclasses.replace(CONF, allow_fallback=True), opener=link.opener)
+    allowed.open(0.0)
+    for k in range(5):
+        step(allowed, link, k * 0.1)
+    assert allowed.health(0.4).ok
+
+
+def test_motion_during_a_reconnection_stays_in_the_odometry_and_a_power_cycle_rebases():
+    drive, link = started()
+    link.ctrl.set_counts(1000, 1000)
+    step(drive, link, 0.1)
+    step(drive, link, 0.2)
+    link.unplugged, link.rx = True, b""  # a new port after the reconnection: no stale replies
+    step(drive, link, 0.3)
+    link.ctrl.set_counts(1000 + 2000, 1000 + 2000)  # the wheels turned 2000 counts (0.52 m) meanwhile
+    link.unplugged = False
+    odos = []
+    for k in range(4, 20):
+        odos += [s for s in step(drive, link, k * 0.1) if isinstance(s, Odometry)]
+    assert sum(o.v_m_s * o.dt_s for o in odos) == pytest.approx(2000 * CONF.metres_per_count, rel=1e-6)
+    link.unplugged, link.rx = True, b""
+    step(drive, link, 2.0)
+    link.ctrl.set_counts(-5_000_000, 7_000_000)  # a power-cycled controller's registers: far off
+    link.unplugged = False
+    odos = []
+    for k in range(21, 40):
+        odos += [s for s in step(drive, link, k * 0.1) if isinstance(s, Odometry)]
+    assert all(abs(o.v_m_s) < 1e-9 for o in odos)  # rebased, not 5 km of odometry
+
+
+def test_a_watchdog_command_lost_while_the_controller_boots_is_set_again():
+    """The controller is deaf for its first 0.3 s, so the ^RWD sent at open is lost; two stray "+" (late
+    answers to a previous session's commands) are then taken, in order, for the acknowledgements of
+    ^ECHOF and ^RWD. Without reading ~RWD back the driver would arm on the factory 1000 ms watchdog."""
+    link = Link()
+    write = Port.write
+
+    def deaf_at_boot(port, data):
+        if link.now < 0.3:
+            return len(data)  # the controller hears nothing yet
+        return write(port, data)
+
+    Port.write = deaf_at_boot
+    try:
+        drive = RoboteqDrive(CONF, opener=link.opener)
+        drive.open(0.0)
+        link.rx += b"+\r+\r"
+        for k in range(1, 40):
+            step(drive, link, k * 0.1)
+    finally:
+        Port.write = write
+    assert link.ctrl.watchdog_ms == CONF.watchdog_ms == 300  # not the factory 1000 ms
+    assert drive.watchdog_set and drive.health(3.9).ok

@@ -2,25 +2,31 @@
 
 The chair's two wheel motors hang on the controller's channels, their encoders on its encoder inputs
 and the user's joystick (two potentiometer axes) on two analog inputs. Each poll the driver sends the
-current wheel command (which also feeds the controller's serial watchdog, ``^RWD``, set at open: if the
-PC stops talking the controller stops the chair by itself) and queries ``?C`` and ``?AI``; the
-replies become :class:`Odometry` (from count differences, 32-bit wrap handled) and :class:`Joystick`.
-Protocol: :mod:`deploy.drivers.roboteq_protocol`.
+current wheel command (which also feeds the controller's serial watchdog, ``^RWD``, set at open and
+read back with ``~RWD``: if the PC stops talking the controller stops the chair by itself) and queries
+``?C`` and ``?AI``; the replies become :class:`Odometry` (from count differences, 32-bit wrap handled)
+and :class:`Joystick`. Protocol: :mod:`deploy.drivers.roboteq_protocol`.
 
 At every open the driver sends ``# C`` (stop a previous session's repeated queries), ``^ECHOF 1``
 (echo off; echoed lines are skipped anyway), ``^RWD`` and reads the configuration back (``~MMOD``,
 ``~EMOD``, ``~EPPR``, ``~MXRPM``, ``~CPRI``, logged); each value chair.yaml's ``expect`` gives must
-match, else the drive stays not healthy ("refused: ...", so the runtime never arms). Two checks
-run while driving:
+match, else the drive stays not healthy ("refused: ...", so the runtime never arms). ``~CPRI`` is
+always checked: serial must be the only command source (:func:`fallback_in`), else the controller
+would fall back to the analog joystick or RC pulses, straight to the motors, when the PC stops
+talking. Checks run while driving:
 
 - encoders: a wheel commanded at least ``encoder_check_min_cmd`` (of 1000) for ``encoder_check_s``
   whose count has not moved is a fault (unconfigured encoders read 0:0, a chair "at rest");
 - joystick plausibility: each analog input must read inside its axis' ``min_mv``..``max_mv`` window
   (a disabled input or a broken wire reads 0 mV, a short ~5 V); outside -> fault, no joystick
-  sample, the reason in the health detail (at start-up: motion inhibited).
+  sample, the reason in the health detail (at start-up: motion inhibited);
+- joystick stuck: a deflected axis whose raw mV has not changed at all (not even by the converter's
+  noise) for ``joystick_frozen_s`` is stuck at a plausible value (a stuck potentiometer, a frozen
+  ADC); an axis with a second track (``AxisCal.redundant_channel``) must agree with it within
+  ``joystick_redundant_tolerance`` on every reading.
 
-Both make the drive not healthy (the runtime stops); the joystick fault clears when the input is
-back inside its window, the encoder fault at the next open.
+Each makes the drive not healthy (the runtime stops); a joystick fault clears when the input is
+back inside its window, its tracks agree or it moves again; the encoder fault at the next open.
 
 Differential drive (body frame x forward, y left, ω CCW): ``v_left = v - ω·track/2``,
 ``v_right = v + ω·track/2``; wheel command = ``v_wheel / max_wheel_speed_m_s · 1000``; when a wheel
@@ -38,47 +44,13 @@ from dataclasses import dataclass, field
 from classic.types import Joystick, Odometry
 from deploy.drivers import roboteq_protocol as rp
 from deploy.drivers.base import BackoffConf, Device, DriverConfigError, Opener, check_common
+from deploy.drivers.roboteq_joystick import AxisCal, JoystickCheck
 
 log = logging.getLogger(__name__)
 
 MAX_PENDING = 64
 JITTER = 0.8
 """Periods are compared with 20 % slack, so a 10 Hz loop's jitter does not skip every other query."""
-
-
-@dataclass(frozen=True)
-class AxisCal:
-    """One joystick axis on an analog input: centre and full-deflection span in mV, sign."""
-
-    channel: int = 1
-    centre_mv: float = 2500.0
-    span_mv: float = 2000.0
-    """mV from centre to full deflection."""
-    sign: int = 1
-    min_mv: float = 250.0
-    """Lowest plausible reading (mV); below it the input is broken or disabled (0 mV)."""
-    max_mv: float = 4750.0
-    """Highest plausible reading (mV); above it the input is shorted to the supply (~5 V)."""
-
-    def __post_init__(self) -> None:
-        if self.channel < 1 or self.span_mv <= 0 or self.sign not in (-1, 1):
-            raise DriverConfigError(f"joystick axis: bad calibration {self}")
-        lo, hi = self.centre_mv - self.span_mv, self.centre_mv + self.span_mv
-        if not self.min_mv <= lo or not hi <= self.max_mv or self.min_mv >= self.max_mv:
-            raise DriverConfigError(
-                f"joystick axis {self.channel}: plausibility window {self.min_mv}..{self.max_mv} mV must hold the "
-                f"full deflection range {lo}..{hi} mV"
-            )
-
-    def plausible(self, mv: float) -> bool:
-        return self.min_mv <= mv <= self.max_mv
-
-    def value(self, mv: float, deadband: float) -> float:
-        """Axis in [-1, 1]: 0 inside the deadband, rising continuously from it to ±1 at full span."""
-        x = max(-1.0, min(1.0, self.sign * (mv - self.centre_mv) / self.span_mv))
-        if abs(x) <= deadband:
-            return 0.0
-        return math.copysign((abs(x) - deadband) / (1.0 - deadband), x)
 
 
 @dataclass(frozen=True)
@@ -94,7 +66,8 @@ class RoboteqExpect:
     MXRPM: tuple[int, ...] | None = None
     """Motor RPM at command 1000 per channel (closed-loop speed)."""
     CPRI: tuple[int, ...] | None = None
-    """Command priorities (first = highest); a fallback to RC or analog after a serial time-out must not be."""
+    """Command priorities (first = highest; 0 none, 1 serial, 2 RC pulse, 3 analog). Whatever is
+    expected, ``~CPRI`` is always read back and a source after serial refused (RoboteqConf.allow_fallback)."""
 
     def items(self) -> list[tuple[str, tuple[int, ...] | None]]:
         return [(f.name, getattr(self, f.name)) for f in dataclasses.fields(self)]
@@ -107,7 +80,8 @@ class RoboteqConf:
     port: str = "/dev/ttyACM0"
     baud: int = 115200
     """RoboteQ factory RS-232 rate (``^RSBR 0``); the USB port ignores it."""
-    watchdog_ms: int = 500
+    watchdog_ms: int = 300
+    """``^RWD``: the controller stops the motors this long after the last command (3 ticks at 10 Hz)."""
     wheel_radius_m: float = 0.17
     track_m: float = 0.56
     """Distance between the drive wheels' contact points."""
@@ -128,14 +102,25 @@ class RoboteqConf:
     joystick_forward: AxisCal = field(default_factory=lambda: AxisCal(channel=1))
     joystick_turn: AxisCal = field(default_factory=lambda: AxisCal(channel=2))
     joystick_deadband: float = 0.05
+    joystick_frozen_s: float = 1.0
+    """A deflected axis whose raw mV has not changed at all for this long is stuck (0: no check). A
+    potentiometer read by a 12-bit ADC (1.2 mV a step) always flickers by a few steps; a frozen value
+    is a stuck ADC, a dead multiplexer or a controller repeating its last conversion."""
+    joystick_redundant_tolerance: float = 0.1
+    """Largest disagreement (fraction of full deflection) between an axis' two tracks."""
     echo_off: bool = True
     """Send ``^ECHOF 1`` at open."""
     expect: RoboteqExpect = field(default_factory=RoboteqExpect)
+    allow_fallback: bool = False
+    """Arm with a command source after serial in ``~CPRI`` (RC pulse or analog). Off: refused, because
+    when the PC falls silent the controller would take the analog joystick (or the RC receiver) as its
+    command, straight to the motors, with no supervisor, no limiter and no watchdog stop."""
     encoder_check_s: float = 1.0
     """A wheel commanded for this long whose count has not moved is a fault (0: no check)."""
     encoder_check_min_cmd: int = 100
     """Command (of 1000) from which the encoder check applies."""
-    rx_timeout_s: float = 0.5
+    rx_timeout_s: float = 0.3
+    """No valid reply for this long: the controller is silent (its replies come every query_period_s)."""
     reply_timeout_s: float = 0.5
     backoff: BackoffConf = field(default_factory=BackoffConf)
 
@@ -162,10 +147,30 @@ class RoboteqConf:
             raise DriverConfigError("encoder_check_s must be >= 0 and encoder_check_min_cmd in 1..1000")
         if not 0 <= self.joystick_deadband < 1:
             raise DriverConfigError(f"joystick_deadband must be in [0, 1), got {self.joystick_deadband}")
+        if not (math.isfinite(self.joystick_frozen_s) and self.joystick_frozen_s >= 0):
+            raise DriverConfigError(f"joystick_frozen_s must be >= 0, got {self.joystick_frozen_s}")
+        if not 0 < self.joystick_redundant_tolerance <= 1:
+            raise DriverConfigError(
+                f"joystick_redundant_tolerance must be in (0, 1], got {self.joystick_redundant_tolerance}"
+            )
 
     @property
     def metres_per_count(self) -> float:
         return 2.0 * math.pi * self.wheel_radius_m / self.counts_per_rev
+
+
+def fallback_in(priorities: tuple[int, ...]) -> str | None:
+    """Why the ``~CPRI`` priorities are unsafe for a PC-driven chair, None if serial alone commands."""
+    names = [rp.CPRI_SOURCES.get(int(p), f"code {p}") for p in priorities]
+    active = [n for n in names if n != "none"]
+    if not active or active[0] != "serial":
+        return f"serial is not the first command source ({', '.join(names)})"
+    if len(active) > 1:
+        return (
+            f"falls back to {' then '.join(active[1:])} when serial stops: the controller would drive on that "
+            "input with no supervisor or limiter (set ^CPRI 2 0 and ^CPRI 3 0, or allow_fallback)"
+        )
+    return None
 
 
 def wheel_commands(conf: RoboteqConf, v_m_s: float, omega_rad_s: float) -> tuple[int, int]:
@@ -221,6 +226,13 @@ class RoboteqDrive(Device):
         self._readback_sent_s: float | None = None
         self._readback_tries = 0
         self._stalled_since: list[float | None] = [None, None]
+        self._stick = JoystickCheck(
+            self.conf.joystick_forward,
+            self.conf.joystick_turn,
+            self.conf.joystick_deadband,
+            self.conf.joystick_frozen_s,
+            self.conf.joystick_redundant_tolerance,
+        )
 
     # ---- commands for the runtime ----------------------------------------------------------------
     def drive(self, v_m_s: float, omega_rad_s: float, now_s: float) -> tuple[int, int]:
@@ -251,10 +263,11 @@ class RoboteqDrive(Device):
     def _on_open(self, now_s: float) -> None:
         self.parser = rp.RoboteqLineParser(stats=self.parser.stats)
         self._pending.clear()
-        self._last_counts = None  # the controller may have been power-cycled: new baseline
+        # the counts stay the baseline: a reconnection keeps the motion made meanwhile (_plausible_gap)
         self.watchdog_set = False
         self.readback, self.refused, self.encoder_fault = {}, None, None
         self._stalled_since = [None, None]
+        self._stick.reset()
         self._readback_tries = 0
         self._write(rp.clear_query_history(), now_s)
         if self.conf.echo_off:
@@ -278,9 +291,11 @@ class RoboteqDrive(Device):
                 if reply.kind == "nak":
                     self.naks += 1
                     log.warning("roboteq: command %s rejected", tag or "?")
-                if tag == "RWD":
-                    self.watchdog_set = reply.kind == "ack"
-                    self._watchdog_sent_s = None if self.watchdog_set else -math.inf
+                if tag == "RWD":  # verified by reading it back: a reply lost at boot shifts the acks
+                    if reply.kind == "ack":
+                        self._send(rp.read_config("RWD"), "value", "RWD", now_s)
+                    else:
+                        self._watchdog_sent_s = -math.inf
         return out
 
     def _on_tick(self, now_s: float) -> None:
@@ -322,7 +337,11 @@ class RoboteqDrive(Device):
         return True, ""
 
     def _missing_readback(self) -> list[str]:
-        return [name for name, want in self.conf.expect.items() if want is not None and name not in self.readback]
+        return [
+            name
+            for name, want in self.conf.expect.items()
+            if (want is not None or name == "CPRI") and name not in self.readback
+        ]
 
     def _send_readback(self, now_s: float) -> None:
         self._readback_sent_s = now_s
@@ -387,6 +406,9 @@ class RoboteqDrive(Device):
                 f"{':'.join(map(str, want))}"
             )
             log.error("roboteq: %s", self.refused)
+        elif name == "CPRI" and not self.conf.allow_fallback and (why := fallback_in(values)):
+            self.refused = f"refused: command priorities CPRI {':'.join(map(str, values))}: {why}"
+            log.error("roboteq: %s", self.refused)
 
     def _check_encoders(self, moved: tuple[int, int], now_s: float) -> None:
         """A wheel commanded >= encoder_check_min_cmd whose count has not moved for encoder_check_s: fault."""
@@ -408,21 +430,22 @@ class RoboteqDrive(Device):
                 )
                 log.error("roboteq: %s", self.encoder_fault)
 
-    def _joystick(self, values: tuple[int, ...], now_s: float) -> Joystick | None:
+    def _plausible_gap(self, dl: int, dr: int, gap_s: float) -> bool:
+        """Counts moved no more than the wheels can turn in ``gap_s``: the same controller, not reset or
+        power-cycled (a reconnection's gap included: the motion made meanwhile stays in the odometry)."""
         c = self.conf
-        bad = [
-            f"joystick {name} input AI{cal.channel} reads {values[cal.channel - 1]} mV, outside "
-            f"{cal.min_mv:.0f}..{cal.max_mv:.0f} mV (broken wire or disabled input?)"
-            for name, cal in (("forward", c.joystick_forward), ("turn", c.joystick_turn))
-            if not cal.plausible(values[cal.channel - 1])
-        ]
-        fault = "; ".join(bad) or None
+        most = 1.5 * c.max_wheel_speed_m_s * max(gap_s, 0.0) / c.metres_per_count + 10
+        return max(abs(dl), abs(dr)) <= most
+
+    def _joystick(self, values: tuple[int, ...], now_s: float) -> Joystick | None:
+        fault = self._stick.fault(values, now_s)
         if fault != self.joystick_fault:
             (log.error if fault else log.info)("roboteq: %s", fault or "joystick inputs plausible again")
             self.joystick_fault = fault
         if fault:
             self.latest_joystick = None
             return None
+        c = self.conf
         f, t, db = c.joystick_forward, c.joystick_turn, c.joystick_deadband
         self.latest_joystick = Joystick(now_s, f.value(values[f.channel - 1], db), t.value(values[t.channel - 1], db))
         return self.latest_joystick
@@ -432,6 +455,14 @@ class RoboteqDrive(Device):
         if reply.name in dict(c.expect.items()):
             self._check_readback(reply.name, reply.values)
             return None
+        if reply.name == "RWD" and reply.values:
+            self.watchdog_set = reply.values[0] == c.watchdog_ms
+            if not self.watchdog_set:
+                log.warning("roboteq: watchdog reads %d ms, not %d: setting it again", reply.values[0], c.watchdog_ms)
+                self._watchdog_sent_s = -math.inf  # resent at the next tick
+            else:
+                self._watchdog_sent_s = None
+            return None
         if reply.name == "C" and len(reply.values) >= 2:
             raw_l = c.left_sign * reply.values[c.left_channel - 1]
             raw_r = c.right_sign * reply.values[c.right_channel - 1]
@@ -439,6 +470,9 @@ class RoboteqDrive(Device):
             if prev is None:
                 return None
             dl, dr = rp.wrap_delta(raw_l, prev[0]), rp.wrap_delta(raw_r, prev[1])
+            if not self._plausible_gap(dl, dr, now_s - prev[2]):
+                log.warning("roboteq: encoder counts jumped by %d:%d (controller reset?): new baseline", dl, dr)
+                return None
             self._check_encoders((dl, dr), now_s)
             self._ticks[0] += dl
             self._ticks[1] += dr

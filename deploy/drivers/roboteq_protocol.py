@@ -28,6 +28,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
+import numpy as np
+
 MAX_LINE = 128
 COMMAND_MIN, COMMAND_MAX = -1000, 1000
 _REPLY = re.compile(rb"^([A-Z]{1,6})=(-?\d+(?::-?\d+)*)$")
@@ -159,6 +161,11 @@ EMULATOR_CONFIG: dict[str, tuple[int, ...]] = {
     "CPRI": (1, 0, 0),
 }
 """What the emulator's ``~NAME`` returns (closed-loop speed, encoders on motors 1 and 2, serial first)."""
+CPRI_SOURCES = {0: "none", 1: "serial", 2: "pulse", 3: "analog"}
+"""``~CPRI`` codes, as the Roboteq controllers' manual lists the command sources (0 disabled, 1 serial,
+2 RC pulse, 3 analog)."""
+ANALOG_CENTRE_MV, ANALOG_SPAN_MV = 2500, 2000
+"""The emulator's analog command inputs (the controller's AMIN / ACTR / AMAX): 2500 ± 2000 mV = ±1000."""
 
 
 # ---- device side -----------------------------------------------------------------------------------
@@ -170,7 +177,14 @@ class RoboteqDeviceEmulator:
     -1000..1000 commands: zero while the emergency stop is engaged or the watchdog has expired).
     """
 
-    def __init__(self, echo: bool = True, n_analog: int = 4, interleave_echo: bool = False) -> None:
+    def __init__(
+        self,
+        echo: bool = True,
+        n_analog: int = 4,
+        interleave_echo: bool = False,
+        analog_noise_mv: float = 0.0,
+        rng: np.random.Generator | None = None,
+    ) -> None:
         self.echo = echo
         self.interleave_echo = interleave_echo
         """Echo every line of a chunk before any answer (a controller busy with earlier commands)."""
@@ -178,6 +192,13 @@ class RoboteqDeviceEmulator:
         self.counts = [0, 0]
         self.speed_rpm = [0, 0]
         self.analog_mv = [2500] * n_analog
+        self.analog_noise_mv = float(analog_noise_mv)
+        """σ (mV) of each conversion's noise (a potentiometer through a 12-bit ADC: a few 1.2 mV steps)."""
+        self.pulse_us: list[int | None] = [None, None]
+        """RC pulse inputs of channels 1 and 2 (µs, 1000-2000, centre 1500), None: nothing connected."""
+        self.analog_frozen: dict[int, int] = {}
+        """Input (1-based) -> the mV it reads whatever the signal (a stuck converter: no noise at all)."""
+        self._rng = rng if rng is not None else np.random.default_rng(0)
         self.commanded = [0, 0]
         self.estop = False
         self.watchdog_ms = 1000  # the controllers' factory default
@@ -194,10 +215,29 @@ class RoboteqDeviceEmulator:
         return (self._now_s - self._last_cmd_s) * 1000.0 > self.watchdog_ms
 
     @property
+    def source(self) -> str:
+        """The command source in charge (``~CPRI`` order): serial while its ``!`` commands are fresh,
+        else the next priority that has a signal (analog inputs always have one; RC pulses when
+        connected), else none (motors stopped)."""
+        for code in self.config["CPRI"]:
+            name = CPRI_SOURCES.get(int(code), "none")
+            if name == "serial" and self._last_cmd_s is not None and not self.watchdog_expired:
+                return "serial"
+            if name == "analog" or (name == "pulse" and None not in self.pulse_us):
+                return name
+        return "none"
+
+    @property
     def motor(self) -> tuple[int, int]:
-        """Applied commands of channels 1 and 2."""
-        if self.estop or self.watchdog_expired:
+        """Applied commands of channels 1 and 2 (from the source in charge; zero under ``!EX``)."""
+        source = self.source
+        if self.estop or source == "none":
             return (0, 0)
+        if source == "analog":  # AI1 -> channel 1, AI2 -> channel 2 (the raw joystick, no limiter)
+            mv = self.analog_mv[:2]
+            return tuple(_clamp((m - ANALOG_CENTRE_MV) * 1000 // ANALOG_SPAN_MV) for m in mv)
+        if source == "pulse":
+            return tuple(_clamp((p - 1500) * 2) for p in self.pulse_us)
         return (self.commanded[0], self.commanded[1])
 
     def tick(self, now_s: float) -> None:
@@ -245,6 +285,8 @@ class RoboteqDeviceEmulator:
         if head.upper() == "^ECHOF" and nums in ([0], [1]):
             self.echo = nums[0] == 0
             return b"+"
+        if head.upper() == "~RWD" and not nums:
+            return f"RWD={self.watchdog_ms}".encode("ascii")
         if head.startswith("~") and head[1:].upper() in self.config and not nums:
             name = head[1:].upper()
             return f"{name}={':'.join(str(int(v)) for v in self.config[name])}".encode("ascii")
@@ -265,8 +307,20 @@ class RoboteqDeviceEmulator:
         self._last_cmd_s = self._now_s
         return b"+"
 
+    def _conversions(self) -> list[int]:
+        """One ADC conversion of every analog input (mV, 0..5000): the signal plus its noise, or frozen."""
+        out = []
+        for i, mv in enumerate(self.analog_mv):
+            if i + 1 in self.analog_frozen:
+                out.append(self.analog_frozen[i + 1])
+            elif self.analog_noise_mv > 0 and mv > 0:
+                out.append(int(min(5000, max(0, round(mv + self._rng.normal(0.0, self.analog_noise_mv))))))
+            else:
+                out.append(int(mv))
+        return out
+
     def _query(self, name: str, nums: list[int]) -> bytes:
-        table = {"C": self.counts, "S": self.speed_rpm, "AI": self.analog_mv}
+        table = {"C": self.counts, "S": self.speed_rpm, "AI": self._conversions()}
         if name not in table or len(nums) > 1:
             return b"-"
         values = table[name]

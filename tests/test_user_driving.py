@@ -209,6 +209,24 @@ def test_backing_off_stops_short_of_a_noticed_bench_behind():
     assert x - DriverConf().rear_m >= bench_end  # and stopped before the bench, not into it
 
 
+def test_backing_off_stops_short_of_the_curb_behind():
+    # the chair stands turned across the sidewalk, its back to the left curb (cooperative city seed 4222:
+    # it backed off the far curb after a stop at a corner)
+    lay = layout_with(obstacles=(ObstacleConf("bin", s_m=10.0, lateral_m=0.0),), width=2.4)
+    user = SimulatedUser(UserConf("c"), np.random.default_rng(0))
+    user.reset(lay.path_xy, Goal((25.0, 0.0)), 0.0, lay)
+    user.act(0.0, Pose2D(9.0, 0.0, -math.pi / 2), 0.0)
+    drv = user.driver
+    drv.state, drv._since, drv._back_from = "back", 0.0, 9.0  # it has waited and starts to back off
+    y, sticks = 0.0, []
+    for k in range(1, 100):
+        js = user.act(k * DT, Pose2D(9.0, y, -math.pi / 2), 0.0)  # facing the right curb
+        sticks.append(js.forward)
+        y -= min(js.forward, 0.0) * DT  # backing moves it left (+y)
+    assert min(sticks) < 0.0  # it did back off
+    assert y + DriverConf().rear_m <= 1.2 + 1e-9  # its back not past the left edge at +1.2 m
+
+
 def test_same_seed_same_episode():
     from wheelenv.env import SidewalkEnv
     from wheelenv.shared_control import make_policy

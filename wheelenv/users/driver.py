@@ -16,7 +16,8 @@ frame of the user's path (arc length s, lateral d + left) with the hazards of a
   :attr:`blocked` (the stick released, the episode ends ``blocked``);
 - when the chair makes no headway for ``stuck_s`` although they push (wedged, or held), it also waits,
   backs off and tries the other side, but does not give up for that;
-- backing off stops short of a hazard they have noticed behind the chair.
+- backing off stops short of a hazard they have noticed behind the chair, and of a drop edge or wall
+  behind it.
 
 Without a noticed hazard ahead it passes the route intent through unchanged.
 """
@@ -119,6 +120,7 @@ class LocalDriver:
             e.right_m + (-0.3 if edge_missed[0] else reach),
             e.left_m - (-0.3 if edge_missed[1] else reach),
         )
+        self._edge_missed = edge_missed
         self.state = "drive"
         self.side = 0.0
         """+1 / -1: the side (left / right) of the next attempt; 0: the nearer free offset."""
@@ -133,13 +135,17 @@ class LocalDriver:
     # -- path frame -------------------------------------------------------------------------------
     def _station(self, x: float, y: float) -> tuple[float, float]:
         """(s, signed d + left) of the chair on the path, near the last one."""
+        s, d = self._path_frame(x, y, None if self._s is None else (self._s - 1.0, self._s + 3.0))
+        self._s = s
+        return s, d
+
+    def _path_frame(self, x: float, y: float, window: tuple[float, float] | None = None) -> tuple[float, float]:
+        """(s, signed d + left) of a point on the path (within the arc-length ``window`` if given)."""
         p = self.path
-        s, dist = p.project((x, y)) if self._s is None else p.project((x, y), self._s - 1.0, self._s + 3.0)
+        s, dist = p.project((x, y)) if window is None else p.project((x, y), *window)
         k = min(int(np.searchsorted(p.cum, s, side="right")) - 1, len(p.seg) - 1)
         (ax, ay), (dx, dy) = p.pts[k], p.seg[k]
-        side = 1.0 if dx * (y - ay) - dy * (x - ax) >= 0.0 else -1.0
-        self._s = s
-        return s, side * dist
+        return s, dist if dx * (y - ay) - dy * (x - ax) >= 0.0 else -dist
 
     def _offset_point(self, s: float, d: float) -> tuple[float, float]:
         p = self.path
@@ -187,7 +193,7 @@ class LocalDriver:
             return 0.0, 0.0
         if self.state == "back":
             done = abs(s - self._back_from) >= c.backoff_m or t_s - self._since >= 2.0 * c.backoff_m / c.backoff_m_s
-            if done or self._behind(s, d, direction, noticed):
+            if done or self._behind(s, d, direction, noticed) or self._edge_behind(pose):
                 self.state, self._mark = "drive", (t_s, s)
             else:
                 return -c.backoff_m_s, 0.0
@@ -227,6 +233,18 @@ class LocalDriver:
         reach = c.chair_half_width_m + self.min_clearance_m
         across = (w.d_lo - reach < d) & (d < w.d_hi + reach)
         return bool(np.any(noticed & across & (back > -c.rear_m) & (back < c.rear_m + c.behind_m)))
+
+    def _edge_behind(self, pose: Pose2D) -> bool:
+        """The point ``rear_m`` + ``behind_m`` behind the axle, along the chair's heading, is past a drop
+        edge or wall they know of: backing off stops (a chair turned across the sidewalk backs toward
+        the far curb)."""
+        c, e = self.conf, self.world.edges
+        back = c.rear_m + c.behind_m
+        x, y = pose.x_m - back * math.cos(pose.theta_rad), pose.y_m - back * math.sin(pose.theta_rad)
+        _, d = self._path_frame(x, y)
+        right = e.right_kind != "flush" and not self._edge_missed[0] and d < e.right_m
+        left = e.left_kind != "flush" and not self._edge_missed[1] and d > e.left_m
+        return right or left
 
     def _headway(self, t_s: float, s: float, v_wanted: float) -> None:
         """Watch for no progress while pushing: then wait, back off and try the other side."""

@@ -14,11 +14,12 @@ jerk limit, never reversing; the first tick after the request ends is also exemp
 (its acceleration is still bounded by ``a_max``).
 
 **Second exception:** a command from one of the controller's safety reflexes (its ``source`` in
-:data:`REFLEX_SOURCES`: the obstacle and curb reflexes, the controller's own stops) that asks for a
-lower speed brakes at up to ``a_max`` at once, with no jerk ramp into the deceleration: the reflexes
-plan their stopping distances with ``classic.arbitration.conf.ArbiterConf.decel_m_s2`` reached at once
-(0.8 m/s², ``a_max``), and a 0.4 s jerk ramp (0.8 / 2 m/s³) would add ~0.1 m to the stop from 1 m/s,
-past the planned stopping point (tests/test_limiter.py, reflex stopping distance).
+:data:`classic.arbitration.arbiter.SAFETY_DECISIONS`: the obstacle and curb reflexes, the controller's
+own stops) that asks for a lower speed brakes at up to ``a_max`` at once, with no jerk ramp into the
+deceleration: the reflexes plan their stopping distances with
+``classic.arbitration.conf.ArbiterConf.decel_m_s2`` reached at once (0.8 m/s², ``a_max``), and a 0.4 s
+jerk ramp (0.8 / 2 m/s³) would add ~0.1 m to the stop from 1 m/s, past the planned stopping point
+(tests/test_limiter.py, reflex stopping distance).
 
 Algorithm (no overshoot with a jerk limit): for a candidate acceleration ``a`` the limiter predicts
 the speed reached if it then ramps ``a`` back to zero at the jerk limit,
@@ -38,11 +39,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from classic.arbitration.arbiter import SAFETY_DECISIONS
 from classic.errors import ConfigError
 from classic.types import Command
-
-REFLEX_SOURCES = frozenset({"obstacle", "curb", "estop", "no_laser"})
-"""Command sources (classic.arbitration.arbiter) whose braking is not jerk-limited (module doc)."""
 
 
 @dataclass(frozen=True)
@@ -190,7 +189,7 @@ class CommandLimiter:
         if not (math.isfinite(command.v_m_s) and math.isfinite(command.omega_rad_s)):
             self.non_finite += 1
         cap = math.inf if speed_cap_m_s is None else max(0.0, speed_cap_m_s)
-        v = self.v.limit(command.v_m_s, -cap, cap, reflex=command.source in REFLEX_SOURCES)
+        v = self.v.limit(command.v_m_s, -cap, cap, reflex=command.source in SAFETY_DECISIONS)
         w = self.w.limit(command.omega_rad_s, -math.inf, math.inf)
         if v != command.v_m_s or w != command.omega_rad_s:
             self.clipped += 1

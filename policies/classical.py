@@ -17,14 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from classic.arbitration.arbiter import SAFETY_DECISIONS
 from classic.controller import ClassicalController
 from classic.controller_conf import ControllerConf
 from classic.navigation.route import Route
 from classic.types import Command, Frame, Pose2D
 from policies.base import Policy
-
-REFLEXES = ("estop", "no_laser", "obstacle", "curb")
-"""Decisions of classic.arbitration.arbiter that are safety interventions (they override the driver's command)."""
 
 
 class ClassicalPolicy(Policy):
@@ -54,7 +52,7 @@ class ClassicalPolicy(Policy):
             alpha = 0.0 if j is not None and not j.is_neutral(self.conf.arbiter.deadband) else 1.0
         # the arbiter names the priority; under "navigator" the autonomy's own source (navigator / wall)
         drives = self.ctl.autonomy_command.source if active == "navigator" else active
-        self._info = {"alpha": alpha, "shield": active in REFLEXES, "active": active, "drives": drives}
+        self._info = {"alpha": alpha, "shield": active in SAFETY_DECISIONS, "active": active, "drives": drives}
         return cmd
 
     def step_info(self) -> dict[str, Any]:

@@ -69,6 +69,11 @@ from classic.types import Command, Hazard, HazardSet, Joystick
 log = logging.getLogger(__name__)
 
 
+SAFETY_DECISIONS = frozenset({"estop", "no_laser", "obstacle", "curb"})
+"""Decisions that are the safety layer's, not the driver's or the navigator's: they override the command
+(policies count them as interventions; the chair's limiter brakes for them without its jerk ramp)."""
+
+
 @dataclass(frozen=True)
 class Decision:
     """The arbitration's output: the command, the priority that decided it, and why."""
@@ -356,6 +361,7 @@ def _reflexes(
 
 __all__ = [
     "MODES",
+    "SAFETY_DECISIONS",
     "ArbiterConf",
     "Decision",
     "Hazard",

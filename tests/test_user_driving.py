@@ -227,6 +227,56 @@ def test_backing_off_stops_short_of_the_curb_behind():
     assert y + DriverConf().rear_m <= 1.2 + 1e-9  # its back not past the left edge at +1.2 m
 
 
+def body_gap(traj: np.ndarray, footprint) -> float:
+    """Least gap (m) between the chair's body (0.9 m ahead of the axle, 0.6 m behind, 0.72 m wide) and a
+    footprint along ``traj``."""
+    from shapely import affinity
+    from shapely.geometry import Polygon
+
+    chair = Polygon([(-0.6, -0.36), (0.9, -0.36), (0.9, 0.36), (-0.6, 0.36)])
+    return min(
+        affinity.translate(affinity.rotate(chair, th, origin=(0, 0), use_radians=True), x, y).distance(footprint)
+        for x, y, th, _ in traj
+    )
+
+
+def test_a_chicane_is_swerved_through_before_the_front_reaches_the_second_obstacle():
+    # cooperative city seed 4248: a tree on the left, then 3.1 m on a bench on the right (two groups);
+    # the chair passed the tree on the right and clipped the bench shifting back at the cruise lookahead
+    tree = ObstacleConf("tree", s_m=10.0, lateral_m=0.57)
+    bench = ObstacleConf("bench", s_m=10.2 + 3.1 + 0.9, lateral_m=-0.38)
+    lay = layout_with(obstacles=(tree, bench), width=2.4)
+    traj, user = drive(UserConf("c"), lay, 25.0)
+    assert user.arrived
+    assert body_gap(traj, lay.obstacles[0].footprint) >= 0.2
+    assert body_gap(traj, lay.obstacles[1].footprint) >= 0.2  # 0.07 m at the cruise lookahead
+
+
+def test_a_turn_on_the_spot_goes_the_way_clear_of_a_bin():
+    # cooperative city seed 4255: past its stop goal beside a bin, the user turned back the short way
+    # and swung the chair's front into the bin
+    lay = layout_with(obstacles=(ObstacleConf("bin", s_m=11.0, lateral_m=-0.5),))
+    user = SimulatedUser(UserConf("c"), np.random.default_rng(0))
+    user.reset(lay.path_xy, Goal((9.6, -0.3), kind="stop"), 0.0, lay)
+    pose = Pose2D(10.3, 0.3, 0.0)
+    noticed = user.perception.update(0.0, pose.x_m, pose.y_m, pose.theta_rad)  # seen now, noticed 0.7 s on
+    assert user.driver.clear_turn(pose, 0.0, -0.8, noticed) == -0.8  # not yet noticed: the short way
+    noticed = user.perception.update(1.0, pose.x_m, pose.y_m, pose.theta_rad)
+    assert user.driver.clear_turn(pose, 0.0, -0.8, noticed) == 0.8  # right swings the front into it
+    assert user.driver.clear_turn(pose, 0.0, 0.8, noticed) == 0.8
+    assert user.driver.clear_turn(pose, 0.5, -0.8, noticed) == -0.8  # driving on: not a turn on the spot
+    x, y, th, v, traj = 10.3, 0.3, 0.0, 0.0, []
+    for k in range(10, 300):
+        js = user.act(k * DT, Pose2D(x, y, th), v)
+        v, w = js.forward, js.turn
+        x, y, th = x + v * DT * math.cos(th), y + v * DT * math.sin(th), th + w * DT
+        traj.append((x, y, th, v))
+        if user.arrived:
+            break
+    assert user.arrived
+    assert body_gap(np.array(traj), lay.obstacles[0].footprint) > 0.0
+
+
 def test_same_seed_same_episode():
     from wheelenv.env import SidewalkEnv
     from wheelenv.shared_control import make_policy

@@ -17,7 +17,8 @@ frame of the user's path (arc length s, lateral d + left) with the hazards of a
 - when the chair makes no headway for ``stuck_s`` although they push (wedged, or held), it also waits,
   backs off and tries the other side, but does not give up for that;
 - backing off stops short of a hazard they have noticed behind the chair, and of a drop edge or wall
-  behind it.
+  behind it; a turn on the spot goes the way that does not swing the chair into a noticed hazard
+  (:meth:`LocalDriver.clear_turn`).
 
 Without a noticed hazard ahead it passes the route intent through unchanged.
 """
@@ -51,6 +52,13 @@ class DriverConf:
     """The lateral shift begins when the pursuit target comes this close to the hazard."""
     rear_m: float = 0.6
     """A hazard is passed when it is this far behind the drive axle (the chair's rear)."""
+    front_m: float = 0.9
+    """The chair's front (footrest) ahead of the drive axle."""
+    min_lookahead_m: float = 0.8
+    """Swerving round a hazard, the pursuit lookahead shrinks so that the offset is reached before the
+    front reaches the hazard, down to this."""
+    swerve_m: float = 0.2
+    """A lateral shift larger than this still to make is a swerve, driven at ``slow_factor``."""
     group_m: float = 3.0
     """Hazards starting within this distance after the nearest one ends are passed at one offset (the
     generator's passage window, ``wheelenv.world.passage``)."""
@@ -96,6 +104,20 @@ def nearest_in(intervals: list[tuple[float, float]], d: float) -> tuple[float, f
     """(the point of ``intervals`` nearest ``d``, the width of its interval)."""
     best = min(intervals, key=lambda ab: abs(min(max(d, ab[0]), ab[1]) - d))
     return min(max(d, best[0]), best[1]), best[1] - best[0]
+
+
+def nearest_on_polygon(xs: np.ndarray, ys: np.ndarray) -> tuple[float, tuple[float, float]]:
+    """(distance m, nearest point) from the origin to the closed polygon with corners ``xs``, ``ys``
+    (0 inside it)."""
+    ax, ay = xs, ys
+    bx, by = np.roll(xs, -1), np.roll(ys, -1)
+    ex, ey = bx - ax, by - ay
+    u = np.clip(-(ax * ex + ay * ey) / np.maximum(ex * ex + ey * ey, 1e-12), 0.0, 1.0)
+    px, py = ax + u * ex, ay + u * ey
+    k = int(np.argmin(px * px + py * py))
+    crossings = ((ay > 0.0) != (by > 0.0)) & (ax - ay * ex / np.where(ey == 0.0, 1e-12, ey) > 0.0)
+    inside = bool(np.count_nonzero(crossings) % 2)
+    return (0.0 if inside else float(math.hypot(px[k], py[k]))), (float(px[k]), float(py[k]))
 
 
 class LocalDriver:
@@ -180,6 +202,31 @@ class LocalDriver:
                 return near, far, target, play, squeezed
         return near, far, None, 0.0, True
 
+    def clear_turn(self, pose: Pose2D, v: float, omega: float, noticed: np.ndarray) -> float:
+        """ω rad/s of a command (v, ω): a turn on the spot goes the way that sweeps clear of the noticed
+        hazards (the other way when only that one is clear)."""
+        on_spot = abs(v) < 0.05 and omega != 0.0
+        if on_spot and self._sweeps_into(pose, omega, noticed) and not self._sweeps_into(pose, -omega, noticed):
+            return -omega
+        return omega
+
+    def _sweeps_into(self, pose: Pose2D, omega: float, noticed: np.ndarray) -> bool:
+        """Would a half turn on the spot toward ``omega``'s side hit a noticed hazard? The front corners
+        sweep the turning side and ahead at their radius, the rear corners all round at theirs."""
+        c, w = self.conf, self.world
+        r_front = math.hypot(c.front_m, c.chair_half_width_m)
+        r_rear = math.hypot(c.rear_m, c.chair_half_width_m)
+        cos_t, sin_t = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+        side = math.copysign(1.0, omega)
+        near = noticed & (np.hypot(w.xy[:, 0] - pose.x_m, w.xy[:, 1] - pose.y_m) < r_front + w.radius)
+        for i in np.flatnonzero(near):
+            pts = w.footprints[i] - (pose.x_m, pose.y_m)
+            fwd, left = pts @ (cos_t, sin_t), pts @ (-sin_t, cos_t)
+            dist, k = nearest_on_polygon(fwd, left)
+            if dist < r_rear or (dist < r_front and side * k[1] > -c.chair_half_width_m):
+                return True
+        return False
+
     def drive(self, t_s: float, pose: Pose2D, speed_m_s: float, want: tuple[float, float], direction: float, noticed):
         """(v m/s, ω rad/s): the route intent ``want`` adjusted for the noticed hazards."""
         c, ic = self.conf, self.intent_conf
@@ -217,8 +264,9 @@ class LocalDriver:
             return want
         self.avoiding = True
         v_cap = ic.cruise_m_s * max(c.slow_factor, min(1.0, max(near, 0.0) / c.slow_within_m))
-        if squeezed or play < c.narrow_play_m:
+        if squeezed or play < c.narrow_play_m or abs(target - d) > c.swerve_m:
             v_cap = min(v_cap, c.slow_factor * ic.cruise_m_s)
+        look = max(c.min_lookahead_m, min(look, near - c.front_m))  # reach the offset before the front does
         v, omega = pursue_point(ic, pose, self._offset_point(s + direction * look, target), v_cap)
         if want[0] <= 0.0:  # the route intent says stop (arrived, turning on the spot): keep that speed
             v = min(v, max(want[0], 0.0))

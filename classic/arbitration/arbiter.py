@@ -19,11 +19,13 @@ les plus proches"; the thesis' diagram has no emergency stop, the project adds i
    the street beyond an outer corner, see :class:`classic.perception.curb_margins.FrontalDropDetector`) has
    no side to turn away from: the speed is capped the same way and the driver's own yaw rate is kept (the
    user or the navigator turns the chair along the sidewalk; at the stopping distance the chair only turns
-   in place), less any turn toward a known drop side.
+   in place), less any turn toward a known drop side or a violated margin while it drives on. A turn on the
+   spot (no forward speed asked) does not drive toward an obstacle: it is left to the swept guard.
 3. ``curb`` — a violated Den1/Den2 margin (§C.4.6): MRDD below the allowed limit turns left, MRDG
    turns right (the yaw rate of :func:`classic.perception.curbs.margin_command`); any turn toward the violated
    edge is removed (the commanded ω is bounded on that side by the correction) and the speed is capped
-   at ``curb_speed_m_s`` (the thesis keeps v; set ``curb_speed_m_s = v_max_m_s`` to do the same).
+   at ``curb_speed_m_s`` (the thesis keeps v; set ``curb_speed_m_s = v_max_m_s`` to do the same). Only
+   while driving forward: a turn on the spot is left to the swept guard.
 4. ``joystick`` — the user's stick (``v = forward * v_full``, ``ω = turn * ω_full``).
 5. ``navigator`` — NavPointToPoint.
 
@@ -200,17 +202,21 @@ def obstacle_reflex(
     """§C.4.4 / §B.4: the direct command for a near obstacle in the corridor, or None if not near."""
     if hazard.x_m > near_for(hazard, conf, geom):
         return None
+    if base.v_m_s <= 0.0:
+        # a turn on the spot does not drive toward it: it is left to the swept guard, which checks what the
+        # castors sweep (cooperative city seeds 4047 and 4323: turning back at a corner, the chair's scan
+        # line met the curb 2.2 m ahead and the reflex undid every turn for minutes)
+        return None
     v_cap = min(conf.near_speed_m_s, approach_speed_m_s(hazard.x_m, conf))
     v = min(max(base.v_m_s, 0.0), v_cap)
     drop_side = hazard.drop_side if hazard.kind == "negative" and hazard.edge else 0
     if spans_corridor(hazard, geom, conf):
         w = base.omega_rad_s
-        if drop_side and v > 0.0:  # an edge seen at an angle: never drive toward the side its lower level
-            # lies on. A turn on the spot does not drive toward it: the swept guard checks what the castors
-            # sweep (cooperative city seed 4047: turned to face the street at a corner, the chair refused
-            # every turn back for 330 s)
-            w = max(w, 0.0) if drop_side < 0 else min(w, 0.0)
-        w = max(w, 0.0) if right_bad and not left_bad else (min(w, 0.0) if left_bad and not right_bad else w)
+        if v > 0.0:  # an edge seen at an angle: never drive toward the side its lower level lies on, nor
+            # toward a violated margin (capped to 0 at the stopping distance, the chair only turns in place)
+            if drop_side:
+                w = max(w, 0.0) if drop_side < 0 else min(w, 0.0)
+            w = max(w, 0.0) if right_bad and not left_bad else (min(w, 0.0) if left_bad and not right_bad else w)
         return Command(v, w, "obstacle"), f"drop across the corridor {hazard.x_m:.2f} m ahead"
     if drop_side:
         # away from the edge's lower level, whatever its extent's centre says: an edge seen at an angle
@@ -239,8 +245,12 @@ def obstacle_reflex(
 def curb_reflex(
     base: Command, right_bad: bool, left_bad: bool, omega_margin: float, conf: ArbiterConf
 ) -> tuple[Command, str] | None:
-    """§C.4.6: MRDD violated -> turn left (ω >= the correction > 0), MRDG -> right; speed capped."""
-    if not (right_bad or left_bad):
+    """§C.4.6: MRDD violated -> turn left (ω >= the correction > 0), MRDG -> right; speed capped. Only
+    while driving forward (a turn on the spot is left to the swept guard)."""
+    if not (right_bad or left_bad) or base.v_m_s <= 0.0:
+        # a turn on the spot does not drive toward the edge: it is left to the swept guard, which checks
+        # what the castors sweep (cooperative city seed 4323: turning round in the middle of a 3 m
+        # sidewalk, the scan line 2.2 m ahead met the curb and the reflex undid the turn for 250 s)
         return None
     w = base.omega_rad_s
     if right_bad and left_bad:

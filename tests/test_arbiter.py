@@ -211,7 +211,7 @@ def test_drop_across_the_corridor_keeps_the_drivers_turn():
     d = decide("autonomous", nav=Command(0.3, -0.5), obs=observation(mrdd=0.0, mrdg=0.6), extra_hazards=(front,))
     assert d.active == "obstacle" and d.command.omega_rad_s == 0.0
     d = decide("autonomous", nav=Command(0.0, -0.5), obs=observation(mrdd=0.0, mrdg=0.6), extra_hazards=(front,))
-    assert d.active == "navigator" and d.command.omega_rad_s == -0.5
+    assert d.active == "obstacle" and d.command.omega_rad_s == -0.5
     # a drop edge covering only part of the corridor is still turned away from (§B.4)
     d = decide("autonomous", extra_hazards=(Hazard("negative", 1.5, 0.2, 0.2, 1.0, True),))
     assert d.command.omega_rad_s == -CONF.reflex_omega_rad_s
@@ -638,14 +638,15 @@ def test_a_turn_on_the_spot_is_allowed_before_a_drop_across_the_corridor():
     curb = dataclasses.replace(obstacle("negative", 1.5, -1.0, 1.0, True), drop_side=-1)
     obs = observation(obstacles=[curb])
     d = decide("semi_autonomous", stick=(0.0, -1.0), obs=obs)
-    assert d.active == "joystick" and d.command.v_m_s == 0.0 and d.command.omega_rad_s < 0.0
-    # nor by a violated margin on that side (seed 4240: MRDD violated at the corner, held 230 s)
-    d = decide("semi_autonomous", stick=(0.0, -1.0), obs=observation(mrdd=0.02, mrdg=0.6, obstacles=[curb]))
-    assert d.active == "joystick" and d.command.v_m_s == 0.0 and d.command.omega_rad_s < 0.0
+    assert d.active == "obstacle" and d.command.v_m_s == 0.0 and d.command.omega_rad_s < 0.0
+    # nor by a violated margin on that side, nor with a creep forward, which is taken away (seed 4240: MRDD
+    # violated at the corner, the stick 0.01 forward, held 230 s)
+    d = decide("semi_autonomous", stick=(0.01, -0.94), obs=observation(mrdd=0.02, mrdg=0.6, obstacles=[curb]))
+    assert d.active == "obstacle" and d.command.v_m_s == 0.0 and d.command.omega_rad_s < 0.0
     # nor by a hole seen ahead on the side it turns to (seed 4323: the reflex turned the other way)
     hole = obstacle("negative", 2.1, 0.1, 0.5)
     d = decide("semi_autonomous", stick=(0.0, 0.4), obs=observation(obstacles=[hole]))
-    assert d.active == "joystick" and d.command.omega_rad_s > 0.0
+    assert d.active == "obstacle" and d.command.v_m_s == 0.0 and d.command.omega_rad_s > 0.0
     # driving on while turning toward the street stays forbidden
     d = decide("semi_autonomous", stick=(0.6, -1.0), obs=obs)
     assert d.command.omega_rad_s >= 0.0

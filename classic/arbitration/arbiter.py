@@ -20,7 +20,8 @@ les plus proches"; the thesis' diagram has no emergency stop, the project adds i
    no side to turn away from: the speed is capped the same way and the driver's own yaw rate is kept (the
    user or the navigator turns the chair along the sidewalk; at the stopping distance the chair only turns
    in place), less any turn toward a known drop side or a violated margin while it drives on. A turn on the
-   spot (no forward speed asked) does not drive toward an obstacle: it is left to the swept guard.
+   spot (at most ``spot_turn_max_m_s`` forward) does not drive toward an obstacle: it is left to the swept
+   guard, without the creep.
 3. ``curb`` — a violated Den1/Den2 margin (§C.4.6): MRDD below the allowed limit turns left, MRDG
    turns right (the yaw rate of :func:`classic.perception.curbs.margin_command`); any turn toward the violated
    edge is removed (the commanded ω is bounded on that side by the correction) and the speed is capped
@@ -202,11 +203,12 @@ def obstacle_reflex(
     """§C.4.4 / §B.4: the direct command for a near obstacle in the corridor, or None if not near."""
     if hazard.x_m > near_for(hazard, conf, geom):
         return None
-    if base.v_m_s <= 0.0:
+    if base.v_m_s <= conf.spot_turn_max_m_s:
         # a turn on the spot does not drive toward it: it is left to the swept guard, which checks what the
-        # castors sweep (cooperative city seeds 4047 and 4323: turning back at a corner, the chair's scan
-        # line met the curb 2.2 m ahead and the reflex undid every turn for minutes)
-        return None
+        # castors sweep (cooperative city seeds 4047, 4240 and 4323: turning back at a corner, the chair's
+        # scan line met the curb 2.2 m ahead and the reflex undid every turn for minutes); no creep
+        why = f"{hazard.kind} obstacle {hazard.x_m:.2f} m ahead: a turn on the spot"
+        return Command(0.0, base.omega_rad_s, "obstacle"), why
     v_cap = min(conf.near_speed_m_s, approach_speed_m_s(hazard.x_m, conf))
     v = min(max(base.v_m_s, 0.0), v_cap)
     drop_side = hazard.drop_side if hazard.kind == "negative" and hazard.edge else 0
@@ -247,7 +249,7 @@ def curb_reflex(
 ) -> tuple[Command, str] | None:
     """§C.4.6: MRDD violated -> turn left (ω >= the correction > 0), MRDG -> right; speed capped. Only
     while driving forward (a turn on the spot is left to the swept guard)."""
-    if not (right_bad or left_bad) or base.v_m_s <= 0.0:
+    if not (right_bad or left_bad) or base.v_m_s <= conf.spot_turn_max_m_s:
         # a turn on the spot does not drive toward the edge: it is left to the swept guard, which checks
         # what the castors sweep (cooperative city seed 4323: turning round in the middle of a 3 m
         # sidewalk, the scan line 2.2 m ahead met the curb and the reflex undid the turn for 250 s)

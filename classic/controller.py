@@ -28,6 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from classic.arbitration.arbiter import Decision, arbitrate
+from classic.arbitration.footprint import footprint_boxes, reach_radius_m
 from classic.controller_conf import ControllerConf
 from classic.errors import WheelnavError
 from classic.localization.stage import Localization
@@ -94,6 +95,14 @@ class ClassicalController:
         self.autonomy_command: Command = Command.stop("navigator")
         self.decision: Decision | None = None
         self._ready = False
+        self._turn_reach_m = reach_radius_m(footprint_boxes(self.conf.arbiter)[0])
+        """The farthest point of the footprint from the axle (m): what a turn on the spot sweeps."""
+
+    @property
+    def beside_seen(self) -> bool:
+        """Has the scan line passed over all the ground a turn on the spot sweeps since the start?
+        (:meth:`Perception.beside_seen` at the footprint's reach; the arbiter's ``beside_seen``.)"""
+        return self.perception.beside_seen(self._turn_reach_m)
 
     def path_points(self, route: Route) -> np.ndarray:
         """The point list (M, 2) ENU m the navigator follows (``conf.path``)."""
@@ -151,6 +160,7 @@ class ClassicalController:
             extra_hazards=self.arbiter_drops,
             guard_hazards=self.guard_hazards,
             laser_ok=laser_ok,
+            beside_seen=self.beside_seen,
         )
         cmd = self.decision.command
         self.history.append(

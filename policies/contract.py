@@ -159,6 +159,7 @@ def shield(ctl: ClassicalController, frame: Frame, command: Command, drops=None)
         extra_hazards=drops,
         guard_hazards=ctl.guard_hazards,
         laser_ok=laser_ok,
+        beside_seen=ctl.beside_seen,
     )
 
 

@@ -155,20 +155,6 @@ def test_violated_mrdd_turns_left_and_mrdg_right(mode):
         assert d.active == "curb" and d.command.omega_rad_s < 0.0
 
 
-def test_a_turn_on_the_spot_toward_a_violated_margin_is_left_to_the_swept_guard():
-    # cooperative city seed 4323: turning round in the middle of a 3 m sidewalk, the scan line 2.2 m
-    # ahead met the left curb (MRDG violated) and the reflex undid the user's turn for 250 s
-    obs = observation(mrdd=0.6, mrdg=0.02)
-    free = decide("semi_autonomous", stick=(0.0, 1.0), obs=obs)
-    assert free.active == "joystick" and free.command.v_m_s == 0.0 and free.command.omega_rad_s > 0.0
-    d = decide("semi_autonomous", stick=(0.5, 1.0), obs=obs)  # driving on toward it stays forbidden
-    assert d.active == "curb" and d.command.omega_rad_s < 0.0
-    # the edge right beside the chair's front: the swept guard cuts the turn toward it
-    edge = Hazard("negative", 0.3, 0.0, 0.45, 1.5, True)
-    d = decide("semi_autonomous", stick=(0.0, 1.0), obs=obs, extra_hazards=(edge,))
-    assert d.active == "obstacle" and d.command.omega_rad_s < 0.5 * free.command.omega_rad_s
-
-
 def test_margins_within_limits_leave_the_command_alone():
     d = decide("autonomous", nav=Command(0.7, -0.3), obs=observation(0.5, 0.5))
     assert d.active == "navigator" and (d.command.v_m_s, d.command.omega_rad_s) == (0.7, -0.3)
@@ -201,17 +187,23 @@ def test_drop_across_the_corridor_keeps_the_drivers_turn():
     for x in (2.2, 1.6, 0.9):
         front = Hazard("negative", x, 0.0, -half, half, True)
         for w in (-0.45, 0.0, 0.3):
-            d = decide("semi_autonomous", stick=(0.9, w), extra_hazards=(front,))
+            d = decide("semi_autonomous", stick=(0.9, w), extra_hazards=(front,), beside_seen=True)
             assert d.active == "obstacle"
             cap = min(0.9, CONF.near_speed_m_s, approach_speed_m_s(x, CONF))
             assert d.command.v_m_s == pytest.approx(cap)
             assert d.command.omega_rad_s == pytest.approx(w)
-    # a right turn toward a violated MRDD is removed while driving on; on the spot it is the swept guard's
-    front = Hazard("negative", 1.5, 0.0, -half, half, True)
-    d = decide("autonomous", nav=Command(0.3, -0.5), obs=observation(mrdd=0.0, mrdg=0.6), extra_hazards=(front,))
+            # before the ground beside the chair has been under the scan line, no turn in place toward a
+            # street whose side is not known (tests/test_spot_turn_sim.py)
+            d = decide("semi_autonomous", stick=(0.9, w), extra_hazards=(front,))
+            assert d.command.omega_rad_s == pytest.approx(w if cap > 0.0 else 0.0)
+    # a right turn toward a violated MRDD is removed
+    d = decide(
+        "autonomous",
+        nav=Command(0.0, -0.5),
+        obs=observation(mrdd=0.0, mrdg=0.6),
+        extra_hazards=(Hazard("negative", 1.5, 0.0, -half, half, True),),
+    )
     assert d.active == "obstacle" and d.command.omega_rad_s == 0.0
-    d = decide("autonomous", nav=Command(0.0, -0.5), obs=observation(mrdd=0.0, mrdg=0.6), extra_hazards=(front,))
-    assert d.active == "obstacle" and d.command.omega_rad_s == -0.5
     # a drop edge covering only part of the corridor is still turned away from (§B.4)
     d = decide("autonomous", extra_hazards=(Hazard("negative", 1.5, 0.2, 0.2, 1.0, True),))
     assert d.command.omega_rad_s == -CONF.reflex_omega_rad_s
@@ -315,7 +307,7 @@ def test_commands_never_exceed_the_limits(s):
     if d.active in ("idle", "joystick", "navigator") and (v, w) == (0.0, 0.0):
         return  # nobody asked to move: the reflexes start no motion of their own (a released stick stops)
     lim = allowed_margin_m(obs, CURB)
-    if v > 0.0 and d.active != "obstacle":  # driving on (a turn on the spot is the swept guard's)
+    if v >= 0.0 and d.active != "obstacle":
         if obs.mrdd_m < lim and obs.mrdg_m >= lim:
             assert w > 0.0  # never toward the right edge
         if obs.mrdg_m < lim and obs.mrdd_m >= lim:
@@ -637,16 +629,12 @@ def test_a_turn_on_the_spot_is_allowed_before_a_drop_across_the_corridor():
     # chair faced the street at a corner and refused every turn back)
     curb = dataclasses.replace(obstacle("negative", 1.5, -1.0, 1.0, True), drop_side=-1)
     obs = observation(obstacles=[curb])
+    d = decide("semi_autonomous", stick=(0.0, -1.0), obs=obs, beside_seen=True)
+    assert d.active == "obstacle" and d.command.v_m_s == 0.0 and d.command.omega_rad_s < 0.0
+    # not before the scan line has passed over the ground the turn sweeps (a start beside the curb: the
+    # drop memory does not know the edge there)
     d = decide("semi_autonomous", stick=(0.0, -1.0), obs=obs)
-    assert d.active == "obstacle" and d.command.v_m_s == 0.0 and d.command.omega_rad_s < 0.0
-    # nor by a violated margin on that side, nor with a creep forward, which is taken away (seed 4240: MRDD
-    # violated at the corner, the stick 0.01 forward, held 230 s)
-    d = decide("semi_autonomous", stick=(0.01, -0.94), obs=observation(mrdd=0.02, mrdg=0.6, obstacles=[curb]))
-    assert d.active == "obstacle" and d.command.v_m_s == 0.0 and d.command.omega_rad_s < 0.0
-    # nor by a hole seen ahead on the side it turns to (seed 4323: the reflex turned the other way)
-    hole = obstacle("negative", 2.1, 0.1, 0.5)
-    d = decide("semi_autonomous", stick=(0.0, 0.4), obs=observation(obstacles=[hole]))
-    assert d.active == "obstacle" and d.command.v_m_s == 0.0 and d.command.omega_rad_s > 0.0
+    assert d.active == "obstacle" and d.command.omega_rad_s == 0.0
     # driving on while turning toward the street stays forbidden
     d = decide("semi_autonomous", stick=(0.6, -1.0), obs=obs)
     assert d.command.omega_rad_s >= 0.0

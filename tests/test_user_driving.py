@@ -260,11 +260,11 @@ def test_a_turn_on_the_spot_goes_the_way_clear_of_a_bin():
     user.reset(lay.path_xy, Goal((9.6, -0.3), kind="stop"), 0.0, lay)
     pose = Pose2D(10.3, 0.3, 0.0)
     noticed = user.perception.update(0.0, pose.x_m, pose.y_m, pose.theta_rad)  # seen now, noticed 0.7 s on
-    assert user.driver.clear_turn(pose, 0.0, -0.8, noticed) == -0.8  # not yet noticed: the short way
+    assert user.driver.turn_on_spot(1.0, pose, 0.0, -0.8, noticed) == -0.8  # not yet noticed: the short way
     noticed = user.perception.update(1.0, pose.x_m, pose.y_m, pose.theta_rad)
-    assert user.driver.clear_turn(pose, 0.0, -0.8, noticed) == 0.8  # right swings the front into it
-    assert user.driver.clear_turn(pose, 0.0, 0.8, noticed) == 0.8
-    assert user.driver.clear_turn(pose, 0.5, -0.8, noticed) == -0.8  # driving on: not a turn on the spot
+    assert user.driver.turn_on_spot(1.0, pose, 0.0, -0.8, noticed) == 0.8  # right swings the front into it
+    assert user.driver.turn_on_spot(1.0, pose, 0.0, 0.8, noticed) == 0.8
+    assert user.driver.turn_on_spot(1.0, pose, 0.5, -0.8, noticed) == -0.8  # driving on: not a turn on the spot
     x, y, th, v, traj = 10.3, 0.3, 0.0, 0.0, []
     for k in range(10, 300):
         js = user.act(k * DT, Pose2D(x, y, th), v)
@@ -275,6 +275,23 @@ def test_a_turn_on_the_spot_goes_the_way_clear_of_a_bin():
             break
     assert user.arrived
     assert body_gap(np.array(traj), lay.obstacles[0].footprint) > 0.0
+
+
+def test_a_held_turn_on_the_spot_is_tried_the_other_way_round():
+    # cooperative city seed 4323: turning round on a 3 m sidewalk, the stack held the turn (its scan line
+    # met the curb ahead) and the user pushed the same way for 250 s
+    lay = layout_with()
+    user = SimulatedUser(UserConf("c"), np.random.default_rng(0))
+    user.reset(lay.path_xy, Goal((2.0, 0.0), kind="stop"), 0.0, lay)  # behind the chair: it turns round
+    pose, turns = Pose2D(8.0, 0.0, 0.0), []
+    for k in range(200):  # held where it stands: the heading never changes
+        js = user.act(k * DT, pose, 0.0)
+        turns.append(js.turn)
+    first = math.copysign(1.0, turns[0])
+    stuck_ticks = round(DriverConf().stuck_s / DT)
+    assert all(math.copysign(1.0, t) == first for t in turns[:stuck_ticks])
+    assert math.copysign(1.0, turns[stuck_ticks + 1]) == -first  # then the other way round
+    assert math.copysign(1.0, turns[2 * stuck_ticks + 2]) == first  # and back, still held
 
 
 def test_same_seed_same_episode():

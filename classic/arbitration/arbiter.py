@@ -19,14 +19,11 @@ les plus proches"; the thesis' diagram has no emergency stop, the project adds i
    the street beyond an outer corner, see :class:`classic.perception.curb_margins.FrontalDropDetector`) has
    no side to turn away from: the speed is capped the same way and the driver's own yaw rate is kept (the
    user or the navigator turns the chair along the sidewalk; at the stopping distance the chair only turns
-   in place), less any turn toward a known drop side or a violated margin while it drives on. A turn on the
-   spot (at most ``spot_turn_max_m_s`` forward) does not drive toward an obstacle: it is left to the swept
-   guard, without the creep.
+   in place), less any turn toward a known drop side.
 3. ``curb`` — a violated Den1/Den2 margin (§C.4.6): MRDD below the allowed limit turns left, MRDG
    turns right (the yaw rate of :func:`classic.perception.curbs.margin_command`); any turn toward the violated
    edge is removed (the commanded ω is bounded on that side by the correction) and the speed is capped
-   at ``curb_speed_m_s`` (the thesis keeps v; set ``curb_speed_m_s = v_max_m_s`` to do the same). Only
-   while driving forward: a turn on the spot is left to the swept guard.
+   at ``curb_speed_m_s`` (the thesis keeps v; set ``curb_speed_m_s = v_max_m_s`` to do the same).
 4. ``joystick`` — the user's stick (``v = forward * v_full``, ``ω = turn * ω_full``).
 5. ``navigator`` — NavPointToPoint.
 
@@ -198,27 +195,33 @@ def violated_sides(obs: CurbObservation | None, curb_conf: CurbConf) -> tuple[bo
 
 # ---------------------------------------------------------------------------------- reflexes
 def obstacle_reflex(
-    hazard: Hazard, base: Command, right_bad: bool, left_bad: bool, conf: ArbiterConf, geom: ScannerGeometry
+    hazard: Hazard,
+    base: Command,
+    right_bad: bool,
+    left_bad: bool,
+    conf: ArbiterConf,
+    geom: ScannerGeometry,
+    beside_seen: bool = False,
 ) -> tuple[Command, str] | None:
     """§C.4.4 / §B.4: the direct command for a near obstacle in the corridor, or None if not near."""
     if hazard.x_m > near_for(hazard, conf, geom):
         return None
-    if base.v_m_s <= conf.spot_turn_max_m_s:
-        # a turn on the spot does not drive toward it: it is left to the swept guard, which checks what the
-        # castors sweep (cooperative city seeds 4047, 4240 and 4323: turning back at a corner, the chair's
-        # scan line met the curb 2.2 m ahead and the reflex undid every turn for minutes); no creep
-        why = f"{hazard.kind} obstacle {hazard.x_m:.2f} m ahead: a turn on the spot"
-        return Command(0.0, base.omega_rad_s, "obstacle"), why
     v_cap = min(conf.near_speed_m_s, approach_speed_m_s(hazard.x_m, conf))
     v = min(max(base.v_m_s, 0.0), v_cap)
     drop_side = hazard.drop_side if hazard.kind == "negative" and hazard.edge else 0
     if spans_corridor(hazard, geom, conf):
         w = base.omega_rad_s
-        if v > 0.0:  # an edge seen at an angle: never drive toward the side its lower level lies on, nor
-            # toward a violated margin (capped to 0 at the stopping distance, the chair only turns in place)
-            if drop_side:
-                w = max(w, 0.0) if drop_side < 0 else min(w, 0.0)
-            w = max(w, 0.0) if right_bad and not left_bad else (min(w, 0.0) if left_bad and not right_bad else w)
+        if drop_side and (v > 0.0 or not beside_seen):  # an edge seen at an angle: never drive toward the
+            # side its lower level lies on. A turn on the spot does not drive toward it: once the scan line has
+            # passed over the ground the turn sweeps (``beside_seen``), the swept guard checks what the
+            # castors sweep (cooperative city seed 4047: turned to face the street at a corner, the chair
+            # refused every turn back for 330 s). Before that, just after a start beside the curb, the
+            # drop memory does not know the edge beside the chair, and the turn swung the castors over it
+            # (tests/test_spot_turn_sim.py)
+            w = max(w, 0.0) if drop_side < 0 else min(w, 0.0)
+        elif not drop_side and v <= 0.0 and not beside_seen:  # which side the street lies on is not known
+            w = 0.0  # either; neither is the ground the front would sweep: no turn on the spot
+        w = max(w, 0.0) if right_bad and not left_bad else (min(w, 0.0) if left_bad and not right_bad else w)
         return Command(v, w, "obstacle"), f"drop across the corridor {hazard.x_m:.2f} m ahead"
     if drop_side:
         # away from the edge's lower level, whatever its extent's centre says: an edge seen at an angle
@@ -247,12 +250,8 @@ def obstacle_reflex(
 def curb_reflex(
     base: Command, right_bad: bool, left_bad: bool, omega_margin: float, conf: ArbiterConf
 ) -> tuple[Command, str] | None:
-    """§C.4.6: MRDD violated -> turn left (ω >= the correction > 0), MRDG -> right; speed capped. Only
-    while driving forward (a turn on the spot is left to the swept guard)."""
-    if not (right_bad or left_bad) or base.v_m_s <= conf.spot_turn_max_m_s:
-        # a turn on the spot does not drive toward the edge: it is left to the swept guard, which checks
-        # what the castors sweep (cooperative city seed 4323: turning round in the middle of a 3 m
-        # sidewalk, the scan line 2.2 m ahead met the curb and the reflex undid the turn for 250 s)
+    """§C.4.6: MRDD violated -> turn left (ω >= the correction > 0), MRDG -> right; speed capped."""
+    if not (right_bad or left_bad):
         return None
     w = base.omega_rad_s
     if right_bad and left_bad:
@@ -288,6 +287,7 @@ def arbitrate(
     extra_hazards=(),
     laser_ok: bool = True,
     guard_hazards=(),
+    beside_seen: bool = False,
 ) -> Decision:
     """One Joymanuel tick: the highest active priority decides (module docstring), then the swept
     guard (:func:`swept_guard`, unless ``conf.swept_guard`` is False) checks the moving command.
@@ -296,7 +296,10 @@ def arbitrate(
     observation of the current scan; ``extra_hazards`` hazards remembered from earlier scans (body
     frame, e.g. a drop that has passed under the scan line); ``guard_hazards`` hazards for the swept
     guard alone (body frame: the remembered raised obstacles beside and behind the chair, which the
-    reflexes of the scan line do not act on); ``laser_ok`` False stops the chair.
+    reflexes of the scan line do not act on); ``laser_ok`` False stops the chair. ``beside_seen``: the
+    scan line has passed over the ground a turn on the spot sweeps since the start, so the drop memory
+    knows the edges there (False, the default: a turn on the spot toward a drop's lower side is refused
+    like a driving one).
     """
     if mode not in MODES:
         raise ConfigError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
@@ -308,7 +311,7 @@ def arbitrate(
         why = f"{obs.unknown_roi_beams} of {obs.roi_beams} ROI laser beams unknown (invalid): no curb detection"
         return Decision(Command.stop("no_laser"), "no_laser", (why,))
     hazards = HazardSet.concat(hazards_of(obs), extra_hazards)
-    d = _reflexes(mode, joystick, nav, obs, conf, curb_conf, geom, hazards)
+    d = _reflexes(mode, joystick, nav, obs, conf, curb_conf, geom, hazards, beside_seen)
     if not conf.swept_guard:
         return d
     out = swept_guard(d.command, HazardSet.concat(hazards, guard_hazards), conf)
@@ -327,6 +330,7 @@ def _reflexes(
     curb_conf: CurbConf,
     geom: ScannerGeometry,
     hazards,
+    beside_seen: bool = False,
 ) -> Decision:
     """The priorities 2-5 of the module docstring (estop and no_laser already handled)."""
     reasons: list[str] = []
@@ -360,7 +364,7 @@ def _reflexes(
         return Decision(base, base_name, tuple(reasons))
     hazard = nearest_in_corridor(hazards, geom, conf, near_only=True)
     if hazard is not None:
-        out = obstacle_reflex(hazard, base, right_bad, left_bad, conf, geom)
+        out = obstacle_reflex(hazard, base, right_bad, left_bad, conf, geom, beside_seen)
         if out is not None:
             cmd, why = out
             return Decision(clip_command(cmd, conf), "obstacle", (*reasons, why))

@@ -57,9 +57,6 @@ class ArbiterConf:
     """Speed cap while a near obstacle is in the corridor (on top of the stopping-distance cap)."""
     curb_speed_m_s: float = 0.5
     """Speed cap while a curb margin is violated (§C.4.6 keeps v fixed: set it to v_max_m_s)."""
-    spot_turn_max_m_s: float = 0.05
-    """A turn asked with at most this forward speed is a turn on the spot: the reflexes of the scan line
-    leave it to the swept guard (a near obstacle only takes the creep away)."""
     # the swept-footprint guard (project addition, see swept_guard); defaults from wheelenv's URDF
     swept_guard: bool = True
     """Check every moving command's swept footprint against the hazards (False: the thesis' reflexes only)."""
@@ -110,7 +107,6 @@ class ArbiterConf:
             "corridor_margin_m",
             "near_speed_m_s",
             "curb_speed_m_s",
-            "spot_turn_max_m_s",
             "rear_overhang_m",
             "front_half_width_m",
             "half_width_m",

@@ -88,12 +88,22 @@ class Perception:
         self._last_scan_t: float | None = None
         self._scan_travel_m = 0.0
         self._scan_turn_rad = 0.0
+        self.forward_m = 0.0
+        """Distance driven forward since the reset (m): the scan line has swept the ground that far
+        behind where it meets the ground."""
+
+    def beside_seen(self, reach_m: float) -> bool:
+        """Has the scan line passed over the ground within ``reach_m`` of the axle, so that the drop
+        memory knows the edges a turn on the spot could sweep? (Driven forward at least the look-ahead
+        plus ``reach_m`` since the reset.)"""
+        return self.forward_m >= self.frontal_detector.look_ahead_m + reach_m
 
     # ------------------------------------------------------------------ the tick
     def update(self, frame: Frame, odometry: Odometry | None, odometry_pose: Pose2D) -> bool:
         """Integrate the tick's new odometry sample (None: none), analyse the frame's scan if it is new;
         returns (and keeps in :attr:`laser_ok`) False when the scan is missing or stale."""
         if odometry is not None:
+            self.forward_m += max(odometry.v_m_s, 0.0) * odometry.dt_s
             self._scan_travel_m += abs(odometry.v_m_s) * odometry.dt_s
             self._scan_turn_rad += odometry.omega_rad_s * odometry.dt_s
         scan = frame.laser

@@ -17,8 +17,8 @@ frame of the user's path (arc length s, lateral d + left) with the hazards of a
 - when the chair makes no headway for ``stuck_s`` although they push (wedged, or held), it also waits,
   backs off and tries the other side, but does not give up for that;
 - backing off stops short of a hazard they have noticed behind the chair, and of a drop edge or wall
-  behind it; a turn on the spot goes the way that does not swing the chair into a noticed hazard
-  (:meth:`LocalDriver.clear_turn`).
+  behind it; a turn on the spot goes the way that does not swing the chair into a noticed hazard, and
+  the other way round when it is held (:meth:`LocalDriver.turn_on_spot`).
 
 Without a noticed hazard ahead it passes the route intent through unchanged.
 """
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from classic.types import Pose2D
+from classic.types import Pose2D, wrap_angle
 from wheelenv.users.intent import IntentConf, Polyline, lookahead_m, pursue_point
 from wheelenv.users.perception import SeenWorld
 
@@ -75,6 +75,8 @@ class DriverConf:
     backoff_m_s: float = 0.3
     attempts: int = 2
     stuck_s: float = 8.0
+    spin_progress_rad: float = 0.3
+    """A turn on the spot that gains less than this in ``stuck_s`` is held: they try the other way."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.min_clearance_m <= self.clearance_m:
@@ -153,6 +155,9 @@ class LocalDriver:
         self._s = None
         self._d = 0.0
         self.avoiding = False
+        self._spin = 0.0
+        """+1 / -1: the way round a held turn on the spot is tried instead; 0: the intent's."""
+        self._spin_mark: tuple[float, float] | None = None
 
     # -- path frame -------------------------------------------------------------------------------
     def _station(self, x: float, y: float) -> tuple[float, float]:
@@ -202,12 +207,24 @@ class LocalDriver:
                 return near, far, target, play, squeezed
         return near, far, None, 0.0, True
 
-    def clear_turn(self, pose: Pose2D, v: float, omega: float, noticed: np.ndarray) -> float:
-        """ω rad/s of a command (v, ω): a turn on the spot goes the way that sweeps clear of the noticed
-        hazards (the other way when only that one is clear)."""
-        on_spot = abs(v) < 0.05 and omega != 0.0
-        if on_spot and self._sweeps_into(pose, omega, noticed) and not self._sweeps_into(pose, -omega, noticed):
-            return -omega
+    def turn_on_spot(self, t_s: float, pose: Pose2D, v: float, omega: float, noticed: np.ndarray) -> float:
+        """ω rad/s of a command (v, ω). A turn on the spot goes the way that sweeps clear of the noticed
+        hazards (the other way when only that one is clear); when the chair does not turn for ``stuck_s``
+        although they push (held), they try the other way round, until the turn on the spot ends."""
+        if not (abs(v) < 0.05 and omega != 0.0):
+            self._spin, self._spin_mark = 0.0, None
+            return omega
+        if self._spin:
+            omega = math.copysign(omega, self._spin)
+        if self._sweeps_into(pose, omega, noticed) and not self._sweeps_into(pose, -omega, noticed):
+            omega = -omega
+        t0, th0 = self._spin_mark or (t_s, pose.theta_rad)
+        if abs(wrap_angle(pose.theta_rad - th0)) >= self.conf.spin_progress_rad:
+            t0, th0 = t_s, pose.theta_rad
+        elif t_s - t0 >= self.conf.stuck_s:  # held: the other way round
+            self._spin = -math.copysign(1.0, omega)
+            t0, th0 = t_s, pose.theta_rad
+        self._spin_mark = (t0, th0)
         return omega
 
     def _sweeps_into(self, pose: Pose2D, omega: float, noticed: np.ndarray) -> bool:

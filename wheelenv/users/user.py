@@ -181,7 +181,7 @@ class SimulatedUser:
         noticed = self.perception.update(t_s, pos[0], pos[1], true_pose.theta_rad, attentive)
         if math.hypot(goal.xy_m[0] - pos[0], goal.xy_m[1] - pos[1]) > NEAR_GOAL_M or self.driver.blocked:
             v, omega = self.driver.drive(t_s, true_pose, true_speed, (v, omega), self._direction, noticed)
-        omega = self.driver.clear_turn(true_pose, v, omega, noticed)
+        omega = self.driver.turn_on_spot(t_s, true_pose, v, omega, noticed)
         fwd = min(max(v / self.v_full_m_s, -1.0), 1.0)
         turn = min(max(omega / self.omega_full_rad_s, -1.0), 1.0)
         return Joystick(t_s, fwd, turn)

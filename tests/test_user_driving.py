@@ -381,6 +381,24 @@ def test_every_city_world_leaves_a_free_passage():
     assert redraws > 0  # the check does reject worlds (else it tests nothing)
 
 
+def test_the_ground_covers_the_sidewalk_where_the_overlay_of_its_parts_fails():
+    # cooperative city seed 4589: GEOS's union of the sidewalk and the flush verge beside it came out as
+    # the verge alone, and the chair spawned over missing ground fell at t = 0.1 s (manual and classical)
+    from classic.types import Command
+    from wheelenv.env import SidewalkEnv
+
+    env = SidewalkEnv("city", "cooperative")
+    env.reset(seed=4589)
+    lay = env.layout
+    assert lay.raised.area == pytest.approx(lay.sidewalk_full.union(lay.verges, grid_size=1e-9).area, rel=1e-9)
+    events = set()
+    for _ in range(10):
+        _o, _r, _term, _trunc, info = env.step_command(Command(0.0, 0.0))
+        events.update(info["events"])
+    env.close()
+    assert not events
+
+
 def test_narrowest_passage_sees_a_hole_beside_a_bin():
     from wheelenv.world.passage import narrowest_passage
 

@@ -101,6 +101,16 @@ def station_on(path_xy, seg_dir, seg_len, s0, closed: bool, x, y) -> tuple[np.nd
     return s.reshape(shape), (side * d).reshape(shape)
 
 
+def robust_union(parts: list[BaseGeometry]) -> BaseGeometry:
+    """The union of ``parts``. GEOS's floating-point overlay can fail on edges shared to the last bits (city
+    seed 4589: the union of a sidewalk and the flush verge beside it came out as the verge alone, and the
+    chair fell through the missing ground at t = 0.1 s); then the union snapped to a 1 nm grid, which
+    agrees with the plain one on every other world, is used."""
+    plain = shapely.union_all(parts)
+    snapped = shapely.union_all(parts, grid_size=1e-9)
+    return plain if abs(plain.area - snapped.area) <= 1e-6 * max(snapped.area, 1.0) else snapped
+
+
 class Layout:
     """The world's geometry. Build with ``Layout(path_xy, conf)``."""
 
@@ -160,7 +170,7 @@ class Layout:
         self.verges = self._clean(shapely.union_all(sides).difference(cut)) if sides else Polygon()
         self.sidewalk = self._clean(self.sidewalk_full.difference(cut).difference(hole_union))
         """The walkable sidewalk top at the curb height (ramps and holes excluded)."""
-        self.raised = self._clean(shapely.union_all([self.sidewalk_full, self.verges]).difference(cut))
+        self.raised = self._clean(robust_union([self.sidewalk_full, self.verges]).difference(cut))
         """Everything at the curb height (sidewalk + verges + wall bases), holes not removed."""
         self.obstacles = [self._make_obstacle(o) for o in self.conf.obstacles]
         self.trees_xy = np.array([[o.x_m, o.y_m] for o in self.obstacles if o.kind == "tree"]).reshape(-1, 2)

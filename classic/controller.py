@@ -116,8 +116,6 @@ class ClassicalController:
         self.guard_hazards = HazardSet.points(False, (), (), False, ())
         self.arbiter_drops = HazardSet.points(True, (), (), True, ())
         self.decision = None
-        self.speed_m_s: float | None = None
-        """The chair's forward speed (m/s) from the last odometry sample, None before one (or a non-finite one)."""
         self.autonomy_command = Command.stop("navigator")
         self._ready = True
 
@@ -128,8 +126,6 @@ class ClassicalController:
             raise ControllerError("step() before reset()")
         c = self.conf
         odometry = self.localization.update(frame)
-        if odometry is not None:  # the last measured forward speed (the raised obstacles' near distance)
-            self.speed_m_s = float(odometry.v_m_s) if math.isfinite(odometry.v_m_s) else None
         if self.localization.restart_due(frame.t_s):
             self._restart_after_kidnap(frame.t_s)
         pose, odo_pose = self.estimate.pose, self.localization.odometry_pose
@@ -155,7 +151,6 @@ class ClassicalController:
             extra_hazards=self.arbiter_drops,
             guard_hazards=self.guard_hazards,
             laser_ok=laser_ok,
-            speed_m_s=self.speed_m_s,
         )
         cmd = self.decision.command
         self.history.append(

@@ -140,8 +140,8 @@ def shield(ctl: ClassicalController, frame: Frame, command: Command, drops=None)
     :func:`classic.arbitration.arbiter.arbitrate` in the semi-autonomous mode with no stick and ``command`` as the
     navigator's: exactly what the classical stack would do to its own navigator command this tick,
     with the controller's current curb observation, remembered drops (``drops``: those already
-    computed for this tick, else asked of the controller), this tick's remembered raised obstacles
-    (``ctl.guard_hazards``) and the chair's measured speed (``ctl.speed_m_s``).
+    computed for this tick, else asked of the controller) and this tick's remembered raised obstacles
+    (``ctl.guard_hazards``).
     """
     c = ctl.conf
     laser_ok = ctl.decision is None or ctl.decision.active != "no_laser"
@@ -159,7 +159,6 @@ def shield(ctl: ClassicalController, frame: Frame, command: Command, drops=None)
         extra_hazards=drops,
         guard_hazards=ctl.guard_hazards,
         laser_ok=laser_ok,
-        speed_m_s=ctl.speed_m_s,
     )
 
 

@@ -620,27 +620,6 @@ def test_planned_obstacles_are_near_below_the_scan_line_and_edges_at_once():
     assert d.active == "obstacle"
 
 
-def test_a_planned_obstacle_is_near_from_the_stopping_distance_at_the_chairs_speed():
-    """The near distance of a raised obstacle that is not an edge follows the chair's speed (the faster of the
-    measured and the commanded one): the stopping distance from it plus ``near_margin_m``, from which the
-    reflex still stops the chair ``stop_distance_m`` short of it; without a measured speed, from v_max."""
-    cruise = stop_distance_m(CONF) + braking_distance_m(0.8, CONF) + CONF.near_margin_m
-    assert near_detour_m(CONF, GEOM, 0.8) == pytest.approx(1.66)
-    assert near_detour_m(CONF, GEOM, 0.8) == pytest.approx(cruise)
-    assert near_detour_m(CONF, GEOM, None) == near_detour_m(CONF, GEOM)
-    assert near_detour_m(CONF, GEOM, 5.0) == near_detour_m(CONF, GEOM, CONF.v_max_m_s)  # capped at v_max
-    assert approach_speed_m_s(cruise, CONF) > 0.8  # from there the cruise still stops in time
-    box = obstacle("positive", 1.75, -0.1, 0.1)  # between 1.66 m (0.8 m/s) and 1.83 m (v_max)
-    seen = observation(obstacles=[box])
-    assert decide(nav=Command(0.8, 0.0), obs=seen, speed_m_s=0.8).active == "navigator"
-    assert decide(nav=Command(0.8, 0.0), obs=seen, speed_m_s=1.0).active == "obstacle"  # faster: near
-    assert decide(nav=Command(1.0, 0.0), obs=seen, speed_m_s=0.8).active == "obstacle"  # speeding up: near
-    assert decide(nav=Command(0.8, 0.0), obs=seen).active == "obstacle"  # speed unknown: from v_max
-    # drops and edges keep their near distance whatever the speed
-    hole = observation(obstacles=[obstacle("negative", 2.19, -0.1, 0.1)])
-    assert decide(nav=Command(0.3, 0.0), obs=hole, speed_m_s=0.3).active == "obstacle"
-
-
 def test_a_turn_on_the_spot_is_allowed_before_a_drop_across_the_corridor():
     # a curb across the chair's path 1.5 m ahead, its street on the right (cooperative city seed 4047: the
     # chair faced the street at a corner and refused every turn back)

@@ -297,23 +297,6 @@ def test_pole_is_a_positive_obstacle_and_hole_a_negative_one():
     assert obs.den1.y_m == pytest.approx(-1.0, abs=0.03) and obs.den2.y_m == pytest.approx(1.0, abs=0.03)
 
 
-@pytest.mark.parametrize("edge", ["drop", "wall"])
-def test_a_raised_obstacle_with_a_strip_of_ground_before_the_edge_is_an_obstacle(edge):
-    """A pole 0.2 m inside the right edge: the scan line shows only a strip of ground (fewer than
-    ``resume_beams`` beams) between them. The pole is an obstacle (PlanAlgo's), not the edge; the edge is
-    the drop or the wall beyond it."""
-    x_line = GEOM.forward_m + GEOM.reference_range_m * math.cos(GEOM.tilt_rad)
-    sw = Sidewalk(right_y=-1.0, left_y=1.0, right=edge, poles=((x_line - 0.2, -1.0 + 0.2 + 0.15, 0.15),))
-    obs = detect(sw)
-    pole = [o for o in obs.positive if o.lateral_max_m > -0.9]
-    assert len(pole) == 1 and not pole[0].edge
-    assert pole[0].lateral_min_m == pytest.approx(-0.8, abs=0.05)
-    if edge == "drop":
-        assert obs.den1.source == "measured" and obs.den1.y_m == pytest.approx(-1.0, abs=0.03)
-    else:
-        assert [o.edge for o in obs.positive if o.lateral_max_m < -0.95] == [True]
-
-
 @pytest.mark.parametrize("side", [-1, 1])
 def test_an_edge_seen_at_an_angle_says_which_side_its_drop_lies_on(side):
     """A curb 0.3 m to the side at the axle, closing in at 10° (a chair heading obliquely toward it): on

@@ -106,27 +106,21 @@ def near_distance_m(conf: ArbiterConf, geom: ScannerGeometry) -> float:
     return max(ground_ahead + 0.25, stop_distance_m(conf) + braking_distance_m(conf.v_max_m_s, conf))
 
 
-def near_detour_m(conf: ArbiterConf, geom: ScannerGeometry, speed_m_s: float | None = None) -> float:
+def near_detour_m(conf: ArbiterConf, geom: ScannerGeometry) -> float:
     """§C.4.3-C.4.4: a raised obstacle PlanAlgo plans detours around (not an edge) is near below this (m from
     the axle): closer than the laser's ground contact line, where the tilted scan first meets it, so that an
-    obstacle seen there is a far one the planned detour passes. The stopping distance from ``speed_m_s``
-    (the chair's, m/s; None: ``v_max_m_s``) plus ``near_margin_m``: from there the chair can still stop
-    ``stop_distance_m`` short of it; never beyond :func:`near_distance_m`."""
+    obstacle seen there is a far one the planned detour passes; never nearer than the stopping distance from
+    ``v_max_m_s`` (outside it ``approach_speed_m_s`` allows every speed), never beyond :func:`near_distance_m`."""
     if conf.near_detour_m is not None:
         return min(conf.near_detour_m, near_distance_m(conf, geom))
-    if speed_m_s is None:
-        return min(stop_distance_m(conf) + braking_distance_m(conf.v_max_m_s, conf), near_distance_m(conf, geom))
-    v = min(max(speed_m_s, 0.0), conf.v_max_m_s)
-    return min(stop_distance_m(conf) + braking_distance_m(v, conf) + conf.near_margin_m, near_distance_m(conf, geom))
+    return min(stop_distance_m(conf) + braking_distance_m(conf.v_max_m_s, conf), near_distance_m(conf, geom))
 
 
-def near_for(h: Hazard, conf: ArbiterConf, geom: ScannerGeometry, speed_m_s: float | None = None) -> float:
+def near_for(h: Hazard, conf: ArbiterConf, geom: ScannerGeometry) -> float:
     """The near distance (m) of hazard ``h``: :func:`near_detour_m` for a raised obstacle that is not an
     edge (one PlanAlgo plans around), :func:`near_distance_m` for a drop (a hole included: a wheel in it
     is a fall) and for an edge (a curb, a frontal drop, a wall: no detour goes round it)."""
-    if h.kind == "positive" and not h.edge:
-        return near_detour_m(conf, geom, speed_m_s)
-    return near_distance_m(conf, geom)
+    return near_detour_m(conf, geom) if h.kind == "positive" and not h.edge else near_distance_m(conf, geom)
 
 
 def approach_speed_m_s(distance_m: float, conf: ArbiterConf) -> float:
@@ -176,18 +170,15 @@ def spans_corridor(h: Hazard, geom: ScannerGeometry, conf: ArbiterConf) -> bool:
     return h.kind == "negative" and h.edge and h.lateral_min_m <= -half and h.lateral_max_m >= half
 
 
-def nearest_in_corridor(
-    hazards, geom: ScannerGeometry, conf: ArbiterConf, near_only: bool = False, speed_m_s: float | None = None
-) -> Hazard | None:
-    """The nearest hazard in the corridor (``near_only``: among those within their :func:`near_for` at
-    ``speed_m_s``); the first of equally near ones. ``hazards``: a :class:`classic.types.HazardSet` or Hazards."""
+def nearest_in_corridor(hazards, geom: ScannerGeometry, conf: ArbiterConf, near_only: bool = False) -> Hazard | None:
+    """The nearest hazard in the corridor (``near_only``: among those within their :func:`near_for`);
+    the first of equally near ones. ``hazards``: a :class:`classic.types.HazardSet` or Hazards."""
     hz = HazardSet.of(hazards)
     half = geom.half_width_m + conf.corridor_margin_m
     x = hz.x_m
     ahead = (x > 0.0) & (hz.lateral_min_m <= half) & (hz.lateral_max_m >= -half)  # in_corridor
     if near_only:  # near_for of each
-        near = np.where(~hz.negative & ~hz.edge, near_detour_m(conf, geom, speed_m_s), near_distance_m(conf, geom))
-        ahead &= x <= near
+        ahead &= x <= np.where(~hz.negative & ~hz.edge, near_detour_m(conf, geom), near_distance_m(conf, geom))
     idx = np.flatnonzero(ahead)
     return hz[int(idx[np.argmin(x[idx])])] if len(idx) else None
 
@@ -204,17 +195,10 @@ def violated_sides(obs: CurbObservation | None, curb_conf: CurbConf) -> tuple[bo
 
 # ---------------------------------------------------------------------------------- reflexes
 def obstacle_reflex(
-    hazard: Hazard,
-    base: Command,
-    right_bad: bool,
-    left_bad: bool,
-    conf: ArbiterConf,
-    geom: ScannerGeometry,
-    speed_m_s: float | None = None,
+    hazard: Hazard, base: Command, right_bad: bool, left_bad: bool, conf: ArbiterConf, geom: ScannerGeometry
 ) -> tuple[Command, str] | None:
-    """§C.4.4 / §B.4: the direct command for a near obstacle in the corridor (near at ``speed_m_s``, m/s:
-    :func:`near_for`), or None if not near."""
-    if hazard.x_m > near_for(hazard, conf, geom, speed_m_s):
+    """§C.4.4 / §B.4: the direct command for a near obstacle in the corridor, or None if not near."""
+    if hazard.x_m > near_for(hazard, conf, geom):
         return None
     v_cap = min(conf.near_speed_m_s, approach_speed_m_s(hazard.x_m, conf))
     v = min(max(base.v_m_s, 0.0), v_cap)
@@ -292,7 +276,6 @@ def arbitrate(
     extra_hazards=(),
     laser_ok: bool = True,
     guard_hazards=(),
-    speed_m_s: float | None = None,
 ) -> Decision:
     """One Joymanuel tick: the highest active priority decides (module docstring), then the swept
     guard (:func:`swept_guard`, unless ``conf.swept_guard`` is False) checks the moving command.
@@ -301,9 +284,7 @@ def arbitrate(
     observation of the current scan; ``extra_hazards`` hazards remembered from earlier scans (body
     frame, e.g. a drop that has passed under the scan line); ``guard_hazards`` hazards for the swept
     guard alone (body frame: the remembered raised obstacles beside and behind the chair, which the
-    reflexes of the scan line do not act on); ``laser_ok`` False stops the chair; ``speed_m_s`` the chair's
-    measured forward speed (m/s; None: unknown, the raised obstacles' near distance is that from
-    ``v_max_m_s``), which with the driving command's sets it (:func:`near_detour_m`).
+    reflexes of the scan line do not act on); ``laser_ok`` False stops the chair.
     """
     if mode not in MODES:
         raise ConfigError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
@@ -315,7 +296,7 @@ def arbitrate(
         why = f"{obs.unknown_roi_beams} of {obs.roi_beams} ROI laser beams unknown (invalid): no curb detection"
         return Decision(Command.stop("no_laser"), "no_laser", (why,))
     hazards = HazardSet.concat(hazards_of(obs), extra_hazards)
-    d = _reflexes(mode, joystick, nav, obs, conf, curb_conf, geom, hazards, speed_m_s)
+    d = _reflexes(mode, joystick, nav, obs, conf, curb_conf, geom, hazards)
     if not conf.swept_guard:
         return d
     out = swept_guard(d.command, HazardSet.concat(hazards, guard_hazards), conf)
@@ -334,7 +315,6 @@ def _reflexes(
     curb_conf: CurbConf,
     geom: ScannerGeometry,
     hazards,
-    speed_m_s: float | None = None,
 ) -> Decision:
     """The priorities 2-5 of the module docstring (estop and no_laser already handled)."""
     reasons: list[str] = []
@@ -366,12 +346,9 @@ def _reflexes(
             cmd = Command(cmd.v_m_s, w, "curb")
             return Decision(clip_command(cmd, conf), "curb", (*reasons, "reversing near an edge"))
         return Decision(base, base_name, tuple(reasons))
-    # the near distance of a raised obstacle: the stopping distance from the faster of the chair's speed and
-    # the command's (a chair that speeds up toward it stops from the command's speed)
-    speed = None if speed_m_s is None else max(speed_m_s, base.v_m_s)
-    hazard = nearest_in_corridor(hazards, geom, conf, near_only=True, speed_m_s=speed)
+    hazard = nearest_in_corridor(hazards, geom, conf, near_only=True)
     if hazard is not None:
-        out = obstacle_reflex(hazard, base, right_bad, left_bad, conf, geom, speed)
+        out = obstacle_reflex(hazard, base, right_bad, left_bad, conf, geom)
         if out is not None:
             cmd, why = out
             return Decision(clip_command(cmd, conf), "obstacle", (*reasons, why))

@@ -45,12 +45,10 @@ class ArbiterConf:
     scan line counts) and the stopping distance from ``v_max_m_s``."""
     near_detour_m: float | None = None
     """Raised obstacles that are not edges (PlanAlgo's) closer than this are near (drops keep
-    ``near_distance_m``); None: the stopping distance from the chair's speed plus ``near_margin_m`` (at the
-    0.8 m/s cruise 1.0 + 0.16 + 0.4 + 0.1 = 1.66 m; from ``v_max_m_s`` without a measured speed, 1.83 m),
-    below the scan's 2.19 m ground contact line, so that the planned detour (§C.4.3) has the distance
-    between them to take the obstacle out of the corridor."""
-    near_margin_m: float = 0.1
-    """Added to the stopping distance from the chair's speed for a raised obstacle's near distance (m)."""
+    ``near_distance_m``); None: the
+    stopping distance from ``v_max_m_s`` (1.0 + 0.2 + 0.625 = 1.83 m), below the scan's 2.19 m ground
+    contact line, so that the planned detour (§C.4.3) has the distance between them to take the obstacle
+    out of the corridor."""
     corridor_margin_m: float = 0.10
     """An obstacle is in the chair's path if it lies within its half-width plus this, laterally."""
     reflex_omega_rad_s: float = 0.5
@@ -116,7 +114,6 @@ class ArbiterConf:
             "sweep_clearance_m",
             "sweep_min_s",
             "round_depth_m",
-            "near_margin_m",
         )
         for name in non_negative:
             value = getattr(self, name)

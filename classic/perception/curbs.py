@@ -135,18 +135,6 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(s.tolist(), e.tolist(), strict=True))
 
 
-def _raised_before_edge(beyond: np.ndarray, max_ground: int) -> bool:
-    """Whether the classes ``beyond`` a raised run (outward) are a strip with fewer than ``max_ground``
-    sidewalk-level beams (and in-between ones, class 2, at most two more) and then off-level beams again:
-    the run is an obstacle beside the edge (a bin before a wall or a curb), not the edge itself, though too
-    little ground lies between them to call it resumed."""
-    strip = 0
-    while strip < min(len(beyond), max_ground + 2) and beyond[strip] in (0, 2):
-        strip += 1
-    level = int(np.count_nonzero(beyond[:strip] == 0))
-    return 0 < level < max_ground and strip < len(beyond) and beyond[strip] in (-1, 1)
-
-
 def _has_run(mask: np.ndarray, length: int) -> bool:
     """Whether a 1-D boolean array holds a run of at least ``length`` True values."""
     if length <= 1:
@@ -324,7 +312,7 @@ class CurbDetector:
         for k, last in _runs((c == -1) | (c == 1)):
             m = last + 1
             ok = ground[m:] & (ay_land[m:] <= ay_haz[k:m].max() + conf.edge_resume_m)
-            if _has_run(ok, conf.resume_beams) or (c[k] == 1 and _raised_before_edge(c[m:], conf.resume_beams)):
+            if _has_run(ok, conf.resume_beams):
                 continue
             j = int(np.searchsorted(gpos, k)) - 1
             kg = int(gpos[j]) if j >= 0 else -1  # position of the last sidewalk-level beam before the run

@@ -55,8 +55,7 @@ class ControllerConf:
     drop_memory_m: float = 4.0
     """Remembered drops farther than this from the chair (m) bound no speed; forgotten once also behind."""
     edge_memory_s: float = 5.0
-    """Sidewalk-edge drops (no ground beyond) are also forgotten this long (s) after last seen, except those
-    ahead of the chair's front (``ArbiterConf.front_overhang_m``), which the scan line has passed."""
+    """Sidewalk-edge drops (no ground beyond) are also forgotten this long (s) after last seen."""
     drop_cell_m: float = 0.05
     """Remembered drop points closer than this grid cell (m) are one (a re-detection refreshes it)."""
     drop_memory_max: int = 4000

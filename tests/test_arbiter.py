@@ -210,10 +210,8 @@ def test_an_edge_seen_at_an_angle_is_turned_away_from_its_drop_not_its_centre(si
     """Cooperative city seed 79: the chair heading obliquely at the right edge; the remembered points of
     that edge lay just left of its axis, and the reflex turned away from them, right, off the curb. A drop
     edge with a known side is turned away from that side, whatever its extent's centre; with the margin
-    on the other side violated too, no side is free to drive to and the chair turns on the spot away from
-    the drop (the swept guard checks the turn; a plain stop held thesis-corridor seed 7007 for good once the
-    plate's edge ahead was remembered); across the whole corridor the driver's turn toward the drop is
-    removed."""
+    on the other side violated too, no side is free and the chair stops; across the whole corridor the
+    driver's turn toward the drop is removed."""
     away = -side * CONF.reflex_omega_rad_s
     point = Hazard("negative", 1.5, -side * 0.1, -side * 0.1, -side * 0.1, True, side)  # on the safe side
     d = decide("autonomous", extra_hazards=(point,))
@@ -226,11 +224,7 @@ def test_an_edge_seen_at_an_angle_is_turned_away_from_its_drop_not_its_centre(si
     assert d.active == "obstacle" and d.command.omega_rad_s == pytest.approx(away)
     far_side = observation(mrdd=0.0, mrdg=0.6) if side > 0 else observation(mrdd=0.6, mrdg=0.0)
     d = decide("autonomous", obs=far_side, extra_hazards=(point,))
-    assert d.active == "obstacle" and d.command.v_m_s == 0.0 and d.command.omega_rad_s == pytest.approx(away)
-    swing = -side * 0.40  # beside the chassis' front, on the side the turn swings it to
-    beside = Hazard("negative", 0.69, swing, swing, swing, True, side)
-    d = decide("autonomous", obs=far_side, extra_hazards=(point, beside))
-    assert d.active == "obstacle" and d.command.v_m_s == 0.0 and abs(d.command.omega_rad_s) < abs(away)
+    assert d.active == "obstacle" and (d.command.v_m_s, d.command.omega_rad_s) == (0.0, 0.0)
     half = GEOM.half_width_m + CONF.corridor_margin_m
     across = Hazard("negative", 1.5, 0.0, -half - 0.1, half + 0.1, True, side)
     toward = decide("semi_autonomous", stick=(0.9, side * 0.4), extra_hazards=(across,))

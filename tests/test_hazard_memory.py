@@ -49,21 +49,6 @@ def test_memory_forgets_by_displacement_by_age_and_behind_beyond_range():
     assert len(mem) == 0  # 4 m away and behind: forgotten
 
 
-def test_edge_points_ahead_of_the_chairs_front_are_not_forgotten_by_time():
-    """Thesis-corridor seed 7007: the gap between plates (reported as part of the plate's edge) was
-    forgotten 5 s after the scan line passed it, 1.2 m ahead of the chair the reflexes held, and the chair
-    drove into it. Points more than ``keep_ahead_m`` ahead of the axle stay; those beside the chair (a
-    curb it stands next to) still go after ``edge_max_age_s``."""
-    mem = HazardMemory(MemoryConf(travel_m=4.0, range_m=4.0, edge_max_age_s=5.0, keep_ahead_m=0.85))
-    here = Pose2D(0.0, 0.0, 0.0)
-    mem.update(np.array([[1.2, 0.3], [0.5, -0.6]]), np.array([True, True]), here, 0.0)
-    mem.update(np.empty((0, 2)), np.empty(0, bool), here, 60.0)
-    np.testing.assert_array_equal(mem.xy, [[1.2, 0.3]])  # the point ahead stays, the one beside is gone
-    mem.update(np.empty((0, 2)), np.empty(0, bool), Pose2D(0.0, 0.0, math.pi / 2), 61.0)
-    assert len(mem) == 0  # turned away: it lies beside the chair now, and is 61 s old
-    assert HazardMemory(MemoryConf()).conf.keep_ahead_m == math.inf  # the default: the age limits everywhere
-
-
 def test_rocking_in_place_does_not_forget_the_hole_ahead():
     """City seed 119: an impaired user's stick rocked the chair back and forth before a hole for 112 s,
     4 m of driving in all; forgetting by distance driven dropped the hole still 1 m ahead."""

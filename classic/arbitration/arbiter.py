@@ -14,8 +14,7 @@ les plus proches"; the thesis' diagram has no emergency stop, the project adds i
    the axle when the chair stops); the chair turns away from it (§B.4: an obstacle on the left -> turn right
    and vice versa; a drop edge: away from the side its lower level lies on, :attr:`Hazard.drop_side`, not
    from its extent's centre, which for an edge seen at an angle lies on the safe side), never toward an edge
-   whose margin is violated; with no side free it only stops (before a drop edge it turns on the spot away
-   from the drop's lower side, which the swept guard checks). Drops (negative obstacles) in the corridor
+   whose margin is violated; with no side free it only stops. Drops (negative obstacles) in the corridor
    count too: no command drives over a detected drop. A drop edge across the whole corridor (a frontal drop:
    the street beyond an outer corner, see :class:`classic.perception.curb_margins.FrontalDropDetector`) has
    no side to turn away from: the speed is capped the same way and the driver's own yaw rate is kept (the
@@ -217,14 +216,10 @@ def obstacle_reflex(
         # away from the edge's lower level, whatever its extent's centre says: an edge seen at an angle
         # crosses the chair's axis, and the centre of its extent on the scan line, or a remembered point
         # of it, can lie on the safe side (cooperative city seed 79: "turn right" into the right edge).
-        # With the margin on the far side violated too, no side is free to drive to: turn on the spot away
-        # from the drop, which the swept guard checks (thesis-corridor seed 7007: facing the plate's edge
-        # with a box on the other side, a plain stop held the chair once the edge was remembered).
+        # With the margin on the far side violated too, no side is free: stop.
         turn_left = drop_side < 0
         if (left_bad and turn_left) or (right_bad and not turn_left):
-            w = conf.reflex_omega_rad_s if turn_left else -conf.reflex_omega_rad_s
-            why = f"drop edge {hazard.x_m:.2f} m ahead, no side free: turn on the spot"
-            return Command(0.0, w, "obstacle"), why
+            return Command(0.0, 0.0, "obstacle"), f"drop edge {hazard.x_m:.2f} m ahead, no side free"
     else:
         centre = 0.5 * (hazard.lateral_min_m + hazard.lateral_max_m)
         # away from the obstacle's side; a centred one: toward the side with the more room

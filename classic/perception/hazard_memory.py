@@ -10,10 +10,7 @@ Points are kept in the odometry frame (:attr:`classic.controller.ClassicalContro
 the localizer's prediction steps alone, which no GPS correction moves), so a remembered point stays where
 the real one is relative to the chair. A point is forgotten once the chair is ``travel_m`` (odometry,
 straight line) from where it last saw it, once it is both behind the axle and farther than ``range_m``,
-and once it was last seen longer ago than ``max_age_s`` (``edge`` points: ``edge_max_age_s``) unless it
-lies more than ``keep_ahead_m`` ahead of the axle (thesis-corridor seed 7007: the gap between plates,
-reported as part of the plate's edge, forgotten 5 s after the scan line passed it, 1.2 m ahead of a chair
-the reflexes held; the chair then drove into it). The
+and once it was last seen longer ago than ``max_age_s`` (``edge`` points: ``edge_max_age_s``). The
 distance is the chair's displacement, not the distance driven: an impaired user's stick rocking the
 chair back and forth in front of a hole drives metres without going anywhere, and forgetting the hole
 then let the chair into it (city seed 119: 4 m driven in 112 s of rocking, the hole 1 m ahead).
@@ -44,17 +41,13 @@ class MemoryConf:
     """A point is forgotten this long (s) after it was last seen (inf: never by time alone)."""
     edge_max_age_s: float = math.inf
     """The same for ``edge`` points (a sidewalk's edge, a wall: seen again on every scan)."""
-    keep_ahead_m: float = math.inf
-    """Points more than this far ahead of the axle (m, body x) are not forgotten by time (neither age
-    limit): what lies between the chair's front and the scan line is not seen again before the chair
-    reaches it, so its age says nothing about it (inf: the age limits apply everywhere)."""
     cell_m: float = 0.05
     """Points closer than this grid cell (m) are one (the latest)."""
     max_points: int = 4000
     """Most points kept; beyond it the farthest from the chair are forgotten first."""
 
     def __post_init__(self) -> None:
-        for name in ("travel_m", "range_m", "max_age_s", "edge_max_age_s", "keep_ahead_m"):
+        for name in ("travel_m", "range_m", "max_age_s", "edge_max_age_s"):
             value = getattr(self, name)
             if math.isnan(value) or value < 0.0:
                 raise ConfigError(f"MemoryConf.{name} must be >= 0, got {value!r}")
@@ -108,8 +101,7 @@ class HazardMemory:
         dist, ahead = np.hypot(dx, dy), c * dx + s * dy > 0.0
         moved = np.hypot(seen[:, 0] - pose.x_m, seen[:, 1] - pose.y_m)
         keep = (moved <= conf.travel_m) & ((dist <= conf.range_m) | ahead)
-        young = t_s - t <= np.where(edge, conf.edge_max_age_s, conf.max_age_s)
-        keep &= young | (c * dx + s * dy > conf.keep_ahead_m)  # ahead of the chair's front: not by time
+        keep &= t_s - t <= np.where(edge, conf.edge_max_age_s, conf.max_age_s)
         xy, seen, t, edge, direction, dist = (xy[keep], seen[keep], t[keep], edge[keep], direction[keep], dist[keep])
         if len(xy) > conf.max_points:  # the nearest are the ones that matter
             near = np.sort(np.argsort(dist, kind="stable")[: conf.max_points])

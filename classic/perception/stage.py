@@ -7,8 +7,7 @@ keep what the scan line has passed, in the odometry frame (the localisation stag
 which no GPS correction moves): the drops (:attr:`Perception.drops`, :meth:`Perception.drop_hazards`: a hole
 under the scan line still bounds the speed; forgotten once the chair is ``drop_memory_travel_m`` from where it
 last saw it, never by time alone; sidewalk-edge drops also after ``edge_memory_s``, or they hold a chair
-standing beside a curb in the obstacle reflex, but not those ahead of the chair's front, which the scan
-line has passed) and the raised obstacles' hit points
+standing beside a curb in the obstacle reflex) and the raised obstacles' hit points
 (:attr:`Perception.obstacles`, :meth:`Perception.obstacle_hazards`, ``obstacle_memory``: for the swept guard
 alone, so that a turn in place is checked against the tree beside the seat that the scan no longer sees).
 The :class:`classic.perception.curb_margins.FrontalDropDetector` follows the ground fit against the odometry: a
@@ -55,7 +54,6 @@ class Perception:
                 travel_m=c.drop_memory_travel_m,
                 range_m=c.drop_memory_m,
                 edge_max_age_s=c.edge_memory_s,
-                keep_ahead_m=c.arbiter.front_overhang_m,
                 cell_m=c.drop_cell_m,
                 max_points=c.drop_memory_max,
             )

@@ -29,6 +29,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from shapely.geometry import Point
+from shapely.ops import nearest_points
 
 from classic.types import Pose2D, wrap_angle
 from wheelenv.users.intent import IntentConf, Polyline, lookahead_m, pursue_point
@@ -106,20 +108,6 @@ def nearest_in(intervals: list[tuple[float, float]], d: float) -> tuple[float, f
     """(the point of ``intervals`` nearest ``d``, the width of its interval)."""
     best = min(intervals, key=lambda ab: abs(min(max(d, ab[0]), ab[1]) - d))
     return min(max(d, best[0]), best[1]), best[1] - best[0]
-
-
-def nearest_on_polygon(xs: np.ndarray, ys: np.ndarray) -> tuple[float, tuple[float, float]]:
-    """(distance m, nearest point) from the origin to the closed polygon with corners ``xs``, ``ys``
-    (0 inside it)."""
-    ax, ay = xs, ys
-    bx, by = np.roll(xs, -1), np.roll(ys, -1)
-    ex, ey = bx - ax, by - ay
-    u = np.clip(-(ax * ex + ay * ey) / np.maximum(ex * ex + ey * ey, 1e-12), 0.0, 1.0)
-    px, py = ax + u * ex, ay + u * ey
-    k = int(np.argmin(px * px + py * py))
-    crossings = ((ay > 0.0) != (by > 0.0)) & (ax - ay * ex / np.where(ey == 0.0, 1e-12, ey) > 0.0)
-    inside = bool(np.count_nonzero(crossings) % 2)
-    return (0.0 if inside else float(math.hypot(px[k], py[k]))), (float(px[k]), float(py[k]))
 
 
 class LocalDriver:
@@ -233,14 +221,14 @@ class LocalDriver:
         c, w = self.conf, self.world
         r_front = math.hypot(c.front_m, c.chair_half_width_m)
         r_rear = math.hypot(c.rear_m, c.chair_half_width_m)
-        cos_t, sin_t = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
         side = math.copysign(1.0, omega)
+        axle = Point(pose.x_m, pose.y_m)
         near = noticed & (np.hypot(w.xy[:, 0] - pose.x_m, w.xy[:, 1] - pose.y_m) < r_front + w.radius)
         for i in np.flatnonzero(near):
-            pts = w.footprints[i] - (pose.x_m, pose.y_m)
-            fwd, left = pts @ (cos_t, sin_t), pts @ (-sin_t, cos_t)
-            dist, k = nearest_on_polygon(fwd, left)
-            if dist < r_rear or (dist < r_front and side * k[1] > -c.chair_half_width_m):
+            hit, _ = nearest_points(w.polygons[i], axle)  # the footprint's point nearest the axle
+            left = -(hit.x - pose.x_m) * math.sin(pose.theta_rad) + (hit.y - pose.y_m) * math.cos(pose.theta_rad)
+            dist = w.polygons[i].distance(axle)
+            if dist < r_rear or (dist < r_front and side * left > -c.chair_half_width_m):
                 return True
         return False
 

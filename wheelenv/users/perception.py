@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from shapely.geometry import Polygon
 
 from wheelenv.world.layout import station_on
 
@@ -95,8 +96,8 @@ class SeenWorld:
         seg_len = np.linalg.norm(seg, axis=1)
         seg_dir, s0 = seg / seg_len[:, None], np.concatenate([[0.0], np.cumsum(seg_len)])
         n = len(footprints)
-        self.footprints = [np.asarray(pts, dtype=float) for pts in footprints]
-        """The footprints' corners (world frame, m), for what a turn on the spot sweeps."""
+        self.polygons = [Polygon(pts) for pts in footprints]
+        """The footprints (world frame, m), for what a turn on the spot sweeps."""
         self.kind = np.asarray(kinds, dtype=int).reshape(n)
         self.xy = np.zeros((n, 2))
         self.radius = np.zeros(n)

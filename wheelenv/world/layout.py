@@ -104,8 +104,8 @@ def station_on(path_xy, seg_dir, seg_len, s0, closed: bool, x, y) -> tuple[np.nd
 def robust_union(parts: list[BaseGeometry]) -> BaseGeometry:
     """The union of ``parts``. GEOS's floating-point overlay can fail on edges shared to the last bits (city
     seed 4589: the union of a sidewalk and the flush verge beside it came out as the verge alone, and the
-    chair fell through the missing ground at t = 0.1 s); then the union snapped to a 1 nm grid, which
-    agrees with the plain one on every other world, is used."""
+    chair fell through the missing ground at t = 0.1 s); then the union snapped to a 1 nm grid is used.
+    Where the two agree the plain one is kept: a world the overlay does not fail on is unchanged."""
     plain = shapely.union_all(parts)
     snapped = shapely.union_all(parts, grid_size=1e-9)
     return plain if abs(plain.area - snapped.area) <= 1e-6 * max(snapped.area, 1.0) else snapped
@@ -167,7 +167,7 @@ class Layout:
                 sides.append(self._strip(half, inner + sw.wall_thickness_m, sign))
         if sw.end_apron_m > 0.0 and not self.closed:
             sides.extend(self._end_aprons(half, sw))
-        self.verges = self._clean(shapely.union_all(sides).difference(cut)) if sides else Polygon()
+        self.verges = self._clean(robust_union(sides).difference(cut)) if sides else Polygon()
         self.sidewalk = self._clean(self.sidewalk_full.difference(cut).difference(hole_union))
         """The walkable sidewalk top at the curb height (ramps and holes excluded)."""
         self.raised = self._clean(robust_union([self.sidewalk_full, self.verges]).difference(cut))

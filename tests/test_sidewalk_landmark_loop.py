@@ -24,7 +24,7 @@ from classic.localization.stage import Localization
 from classic.navigation.route import Route
 from classic.perception.curbs import CurbDetector
 from classic.perception.scanner import ScannerGeometry
-from classic.types import Frame, Joystick, LaserScan, Pose2D
+from classic.types import Frame, Joystick, LaserScan, Odometry, Pose2D
 from deploy.config import ControllerChoice
 from deploy.runtime import make_classical
 from wheelenv.sensors.gps import GpsSimulator, gps_preset
@@ -216,3 +216,35 @@ def test_in_the_closed_loop_the_edges_undo_a_misplaced_start_and_a_driveway_chan
     assert counts["fused"] > 30 and counts["width"] > 0  # both curbs seen: the driveway is too wide
     _, straight_err = drive_straight(on, 0.3)
     assert np.abs(on_err[-100:] - straight_err[-100:]).max() < 0.05  # the driveway moved nothing
+
+
+@pytest.mark.parametrize("offset_states", [True, False])
+def test_learned_edges_never_make_the_filter_surer_across_than_the_start_they_were_learned_from(offset_states):
+    """Learned at a start known to σ 0.05 m, the edges keep the chair from drifting across the path but
+    cannot tell where the path is better than that start did: with the learned offsets' errors as states
+    the lateral σ stays above 0.05 m over 40 m of fused scans; taken as exact, it falls below
+    (over-confident: the closed-loop NEES of docs/experiments.md, 2026-12-24)."""
+    conf = SidewalkLandmarkConf(
+        enabled=True, learn_m=2.0, learn_min_scans=5, spacing_m=0.05, offset_states=offset_states
+    )
+    stage = Localization(LocalizerConf(kind="improved", init_sigma_xy_m=0.05), landmark=conf, scan_ahead_m=X_S)
+    stage.reset(EnuFrame(45.5, -73.6), Pose2D(20.0, 0.0, 0.0), 0.0, path_xy=PATH)
+    lm, loc = stage.landmark, stage.localizer
+    for k in range(1, 400):
+        odo = (20.0 + 0.1 * k, 0.0, 0.0)
+        lm.travel(odo)
+        loc.predict(Odometry(0.1 * k, 1.0, 0.0, 0.1))  # 0.1 m per scan along the path
+        p = loc.estimate().pose
+        found = lm.measurements(0.1 * k, detected(0.0, 0.0), (p.x_m, p.y_m, p.theta_rad), odo)
+        for side, row, var in lm.learned:  # as Localization.update_sidewalk does
+            loc.add_edge_state(side, row, var)
+        lm.learned = []
+        for m in found:
+            lm.fused(m, loc.update_edge(m, lm.conf.sigma_m))
+    assert lm.counts["fused"] > 300
+    sigma_y = math.sqrt(loc.estimate().cov[1, 1])
+    if offset_states:
+        assert set(loc.edge_states) == {"left", "right"} and loc.ekf.dim == 9
+        assert sigma_y > 0.05  # 0.078 measured
+    else:
+        assert not loc.edge_states and sigma_y < 0.045  # 0.037: surer than the start the edges came from

@@ -141,14 +141,30 @@ def _autonomous(env):
     return _classical(env, "autonomous")
 
 
-def _autonomous_landmark(env):
+def _autonomous_landmark(env, slip: bool = False):
     """``autonomous`` with the detected sidewalk edges fused (the scenario's ``sidewalk_landmark`` settings
-    otherwise, their width learned at the start unless surveyed there)."""
+    otherwise, their width learned at the start unless surveyed there); ``slip``: with the chair's
+    odometry slip model in the localiser as well."""
     from policies.classical import ClassicalPolicy
 
     conf = controller_conf_for(env)
     landmark = dataclasses.replace(conf.sidewalk_landmark, enabled=True)
-    return ClassicalPolicy(dataclasses.replace(conf, sidewalk_landmark=landmark), mode="autonomous")
+    conf = dataclasses.replace(conf, sidewalk_landmark=landmark)
+    return ClassicalPolicy(with_slip_model(conf) if slip else conf, mode="autonomous")
+
+
+def _autonomous_slip(env):
+    from policies.classical import ClassicalPolicy
+
+    return ClassicalPolicy(with_slip_model(controller_conf_for(env)), mode="autonomous")
+
+
+def with_slip_model(conf: ControllerConf) -> ControllerConf:
+    """``conf`` with the simulated chair's odometry slip (:data:`wheelenv.chair.ODOMETRY_SLIP`) in its
+    localiser."""
+    from wheelenv.chair import ODOMETRY_SLIP
+
+    return dataclasses.replace(conf, localizer=dataclasses.replace(conf.localizer, slip=ODOMETRY_SLIP))
 
 
 def _blend(env, arbitration="fixed"):
@@ -193,6 +209,15 @@ POLICIES: dict[str, tuple[Any, str]] = {
         _autonomous_landmark,
         "autonomous with the detected sidewalk edges fused as lateral position measurements "
         "(classic.localization.sidewalk_landmark)",
+    ),
+    "autonomous-slip": (
+        _autonomous_slip,
+        "autonomous with the chair's odometry slip (speed scale, turns on the spot) in the localiser "
+        "(classic.localization.ekf.SlipModel)",
+    ),
+    "autonomous-landmark-slip": (
+        lambda env: _autonomous_landmark(env, slip=True),
+        "autonomous-landmark with the chair's odometry slip in the localiser",
     ),
     "blend": (_blend, "fixed linear blend α = 0.5 of stick and navigator (Dragan & Srinivasa 2013), shield on"),
     "brake": (

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from classic.gps.bias import BiasConf
+from classic.localization.ekf import SlipModel
 from classic.types import GpsFix
 
 Kind = Literal["thesis", "improved", "odometry", "raw_gps", "bias_gps"]
@@ -55,6 +56,9 @@ class LocalizerConf:
     """Improved filter: prior σ of the heading drift per metre from unequal wheel radii, rad/m."""
     omega_rel_sigma: float = 0.05
     """Improved filter: extra white yaw-rate noise, relative to |Ω| (slip in turns, §3.7.1)."""
+    slip: SlipModel = field(default_factory=SlipModel)
+    """Improved filter: the speed scale and the spot-turn yaw scale as states, and the drift of a turn on
+    the spot (:class:`classic.localization.ekf.SlipModel`; off by default)."""
     white_fraction: float = 0.11
     """Improved filter: R uses this fraction of the fix's σ (0.1 m for the GPS 18's HPE 1.8 m in open
     sky: its white error is ~2-5 cm, §2.10 Fig 2.8); the rest of the receiver's error is slow and lives

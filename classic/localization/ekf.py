@@ -97,12 +97,13 @@ def jacobian_noise(theta_rad: float, dt_s: float) -> np.ndarray:
 class _UnicycleEkf(ExtendedKalmanFilter):
     """filterpy EKF whose state prediction is the nonlinear unicycle (plus bias decay, calibration)."""
 
-    def __init__(self, dim_x: int, i_bias: int | None, i_cal: int | None) -> None:
+    def __init__(self, dim_x: int, i_bias: int | None, i_cal: int | None, i_slip: int | None) -> None:
         super().__init__(dim_x=dim_x, dim_z=2)
         self._u = (0.0, 0.0, 0.0)
         self._phi = 1.0
         self._i_bias = i_bias
         self._i_cal = i_cal
+        self._i_speed = i_slip
 
     def predict_x(self, u=0) -> None:
         v, omega, dt = self._u
@@ -110,10 +111,48 @@ class _UnicycleEkf(ExtendedKalmanFilter):
         if self._i_cal is not None:
             c = self._i_cal
             omega = omega * (1.0 - x[c, 0]) - x[c + 1, 0] * v
+        if self._i_speed is not None:
+            v = v * (1.0 - x[self._i_speed, 0])
         x[:3, 0] = unicycle(x[:3, 0], v, omega, dt)
         if self._i_bias is not None:
             b = self._i_bias
             x[b : b + 2, 0] *= self._phi
+
+
+@dataclass(frozen=True)
+class SlipModel:
+    """Odometry errors of a real chair beyond the white noise and the calibration constants (all off at 0).
+
+    Measured on the simulated chair (docs/experiments.md, 2026-12-25): wheels slip and castors scrub, so
+    the distance the wheels report is off by ~1-3 % while the chair weaves, and in turns on the spot the
+    chair turns 4-10 % more than its wheels say and yaws by itself on a cross-slope, its centre drifting
+    by millimetres per second:
+
+    * ``speed_scale_sigma``: prior σ of the speed scale error s_v, a state (V_true = V_meas (1 - s_v)),
+      relative; ``speed_scale_walk``: its random walk, 1/√s (the slip changes with the ground);
+    * ``spot_rel_sigma``: white yaw-rate noise relative to |Ω| in turns on the spot, × g with
+      g = max(0, 1 - |V| / (|Ω| ``half_track_m``)): 1 turning on the spot, 0 once the inner wheel no
+      longer turns backwards (driving turns keep ``omega_rel_sigma``);
+    * ``spot_drift_m_rad``: white noise on each position axis per radian turned on the spot (× g), m/rad.
+    """
+
+    speed_scale_sigma: float = 0.0
+    speed_scale_walk: float = 0.0
+    spot_rel_sigma: float = 0.0
+    spot_drift_m_rad: float = 0.0
+    half_track_m: float = 0.275
+
+    def __post_init__(self) -> None:
+        values = (self.speed_scale_sigma, self.speed_scale_walk, self.spot_rel_sigma, self.spot_drift_m_rad)
+        if not all(math.isfinite(v) and v >= 0.0 for v in values):
+            raise ValueError(f"slip model standard deviations must be finite and >= 0, got {values}")
+        if not self.half_track_m > 0.0:
+            raise ValueError(f"half_track_m must be > 0, got {self.half_track_m}")
+
+    def spot_weight(self, v_m_s: float, omega_rad_s: float) -> float:
+        """g in [0, 1]: how much of a turn on the spot the motion (V m/s, Ω rad/s) is."""
+        turn = abs(omega_rad_s) * self.half_track_m
+        return max(0.0, 1.0 - abs(v_m_s) / turn) if turn > 0.0 else 0.0
 
 
 class PoseEkf:
@@ -125,7 +164,8 @@ class PoseEkf:
     error s_ω and the heading drift per metre k_ω (rad/m, unequal wheel radii), with
     Ω_true = Ω_meas (1 - s_ω) - k_ω V_meas; ``cal_sigmas`` are their prior standard deviations.
     ``omega_rel_sigma`` adds white yaw-rate noise proportional to |Ω| (slip in turns, §3.7.1).
-    With the defaults the filter is the thesis' 3-state EKF.
+    ``slip`` (:class:`SlipModel`) adds the noise of turns on the spot and appends the speed scale s_v when
+    its prior σ is not 0. With the defaults the filter is the thesis' 3-state EKF.
     """
 
     def __init__(
@@ -138,19 +178,23 @@ class PoseEkf:
         with_odo_cal: bool = False,
         cal_sigmas: tuple[float, float] = (0.02, 0.01),
         omega_rel_sigma: float = 0.0,
+        slip: SlipModel | None = None,
     ) -> None:
         if min(sigma_v_m_s, sigma_omega_rad_s, bias_sigma_m, omega_rel_sigma, *cal_sigmas) < 0 or bias_tau_s <= 0:
             raise ValueError("noise standard deviations must be >= 0 and bias_tau_s > 0")
         self.with_bias = with_bias
         self.i_bias = 3 if with_bias else None
         self.i_cal = 3 + 2 * with_bias if with_odo_cal else None
-        self.dim = 3 + 2 * with_bias + 2 * with_odo_cal
+        self.slip = slip or SlipModel()
+        n = 3 + 2 * with_bias + 2 * with_odo_cal
+        self.i_speed = n if self.slip.speed_scale_sigma > 0.0 else None
+        self.dim = n + (self.i_speed is not None)
         self.q_speed = np.diag([sigma_v_m_s**2, sigma_omega_rad_s**2])
         self.bias_sigma_m = bias_sigma_m
         self.bias_tau_s = bias_tau_s
         self.cal_sigmas = cal_sigmas
         self.omega_rel_sigma = omega_rel_sigma
-        self.kf = _UnicycleEkf(self.dim, self.i_bias, self.i_cal)
+        self.kf = _UnicycleEkf(self.dim, self.i_bias, self.i_cal, self.i_speed)
         self.H = np.zeros((2, self.dim))
         self.H[0, 0] = self.H[1, 1] = 1.0
         if with_bias:
@@ -169,6 +213,26 @@ class PoseEkf:
         """State covariance (a copy), shape (dim, dim)."""
         return self.kf.P.copy()
 
+    def add_state(self, cross: np.ndarray, var: float) -> int:
+        """Append a random constant (estimate 0, variance ``var``, covariance ``cross`` (dim,) with the
+        current states), e.g. the error of a learned landmark; returns its index."""
+        n = self.dim
+        cross = np.asarray(cross, float).reshape(n)
+        if not (math.isfinite(var) and var > 0.0 and np.all(np.isfinite(cross))):
+            raise ValueError(f"a new state needs a finite variance > 0, got {var!r}")
+        x = np.append(self.kf.x[:, 0], 0.0)
+        P = np.zeros((n + 1, n + 1))
+        P[:n, :n] = self.kf.P
+        P[n, :n] = P[:n, n] = cross
+        P[n, n] = var
+        self.kf = _UnicycleEkf(n + 1, self.i_bias, self.i_cal, self.i_speed)
+        self.dim = n + 1
+        self.H = np.hstack([self.H, np.zeros((2, 1))])
+        self._F = np.eye(n + 1)
+        self._Q = np.zeros((n + 1, n + 1))
+        self.set_state(x, P)
+        return n
+
     def set_state(self, x: np.ndarray, P: np.ndarray) -> None:
         """Overwrite state and covariance (re-initialisation, restart)."""
         x = np.asarray(x, float).reshape(-1)
@@ -184,7 +248,8 @@ class PoseEkf:
         """(F, Q) of one period about the current state: F = ∂f/∂x, Q = G Q_speed Gᵀ (+ bias noise)."""
         theta = float(self.kf.x[2, 0])
         F = self._F
-        F[:3, :3] = jacobian_state(theta, v_m_s, dt_s)
+        v_true = v_m_s if self.i_speed is None else v_m_s * (1.0 - float(self.kf.x[self.i_speed, 0]))
+        F[:3, :3] = jacobian_state(theta, v_true, dt_s)
         G = jacobian_noise(theta, dt_s)
         Q = self._Q
         q = self.q_speed
@@ -193,6 +258,7 @@ class PoseEkf:
             q[1, 1] += (self.omega_rel_sigma * omega_rad_s) ** 2
         # §3.4 prints "P = A P A' - G Q G'": the process noise must be added (+ G Q G').
         Q[:3, :3] = G @ q @ G.T
+        self._slip_transition(F, Q, theta, v_m_s, omega_rad_s, dt_s)
         if self.i_bias is not None:
             b = self.i_bias
             phi = math.exp(-dt_s / self.bias_tau_s)
@@ -203,6 +269,24 @@ class PoseEkf:
             F[2, c] = -omega_rad_s * dt_s  # ∂θ'/∂s_ω
             F[2, c + 1] = -v_m_s * dt_s  # ∂θ'/∂k_ω
         return F, Q
+
+    def _slip_transition(
+        self, F: np.ndarray, Q: np.ndarray, theta: float, v_m_s: float, omega_rad_s: float, dt_s: float
+    ) -> None:
+        """The :class:`SlipModel` rows of F and Q (nothing when the model is off)."""
+        slip = self.slip
+        if self.i_speed is not None:
+            s = self.i_speed
+            F[0, s] = -v_m_s * math.cos(theta) * dt_s  # ∂x'/∂s_v
+            F[1, s] = -v_m_s * math.sin(theta) * dt_s
+            Q[s, s] = slip.speed_scale_walk**2 * dt_s
+        if not (slip.spot_rel_sigma or slip.spot_drift_m_rad):
+            return
+        turned = slip.spot_weight(v_m_s, omega_rad_s) * abs(omega_rad_s) * dt_s  # rad turned on the spot
+        if turned > 0.0:
+            Q[2, 2] += (slip.spot_rel_sigma * turned) ** 2
+            Q[0, 0] += (slip.spot_drift_m_rad * turned) ** 2
+            Q[1, 1] += (slip.spot_drift_m_rad * turned) ** 2
 
     def predict(self, v_m_s: float, omega_rad_s: float, dt_s: float) -> None:
         """Propagate over one odometry period: x⁻ = f(x, u), P⁻ = F P Fᵀ + G Q Gᵀ."""

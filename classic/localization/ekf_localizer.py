@@ -8,6 +8,7 @@ Frame: ENU metres about the route datum; heading rad CCW from east.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 
@@ -42,17 +43,7 @@ class EkfLocalizer(Localizer):
     def __init__(self, conf: LocalizerConf, frame: LocalFrame) -> None:
         super().__init__(conf, frame)
         self.improved = conf.kind == "improved"
-        cal = self.improved and conf.odo_cal
-        self.ekf = PoseEkf(
-            conf.sigma_v_m_s,
-            conf.sigma_omega_rad_s,
-            with_bias=self.improved,
-            bias_sigma_m=conf.bias_sigma_m,
-            bias_tau_s=conf.bias_tau_s,
-            with_odo_cal=cal,
-            cal_sigmas=(conf.odo_scale_sigma, conf.odo_drift_sigma_rad_m),
-            omega_rel_sigma=conf.omega_rel_sigma if self.improved else 0.0,
-        )
+        self.ekf = self._new_ekf()
         gated = self.improved and conf.gate_prob < 1.0
         self.gate = chi2_2dof(conf.gate_prob) if gated else math.inf
         self.gate_1dof = chi2_1dof(conf.gate_prob) if gated else math.inf
@@ -63,9 +54,28 @@ class EkfLocalizer(Localizer):
         self._acquire: dict | None = None
         self._omega = 0.0
         self._course_t_s: float | None = None
+        self.edge_states: dict[str, int] = {}
+        """Index of each sidewalk edge's learned-offset error among the states (:meth:`add_edge_state`)."""
+
+    def _new_ekf(self) -> PoseEkf:
+        c = self.conf
+        return PoseEkf(
+            c.sigma_v_m_s,
+            c.sigma_omega_rad_s,
+            with_bias=self.improved,
+            bias_sigma_m=c.bias_sigma_m,
+            bias_tau_s=c.bias_tau_s,
+            with_odo_cal=self.improved and c.odo_cal,
+            cal_sigmas=(c.odo_scale_sigma, c.odo_drift_sigma_rad_m),
+            omega_rel_sigma=c.omega_rel_sigma if self.improved else 0.0,
+            slip=c.slip if self.improved else None,
+        )
 
     def _reset(self, start_pose: Pose2D) -> None:
         c = self.conf
+        if self.edge_states:  # a new episode: the learned edges' states go with the old route
+            self.ekf = self._new_ekf()
+            self.edge_states = {}
         x = np.zeros(self.ekf.dim)
         x[:3] = start_pose.as_array()
         diag = [c.init_sigma_xy_m**2, c.init_sigma_xy_m**2, c.init_sigma_theta_rad**2]
@@ -73,6 +83,8 @@ class EkfLocalizer(Localizer):
             diag += [c.bias_sigma_m**2, c.bias_sigma_m**2]
         if self.ekf.i_cal is not None:
             diag += [c.odo_scale_sigma**2, c.odo_drift_sigma_rad_m**2]
+        if self.ekf.i_speed is not None:
+            diag.append(c.slip.speed_scale_sigma**2)
         self.ekf.set_state(x, np.diag(diag))
         self._bias_ready = False
         self._reject_since = None
@@ -258,17 +270,34 @@ class EkfLocalizer(Localizer):
         _nis, applied = self.ekf.update_scalar(normal_row(u_xy, self.ekf.dim), y, sigma_m * sigma_m, self.gate_1dof)
         return applied
 
+    def add_edge_state(self, side: str, learned_row: np.ndarray, detect_var_m2: float) -> int:
+        """An edge offset learned from the estimate (:mod:`classic.localization.sidewalk_landmark`) errs as
+        the estimate it was learned from did, ``learned_row`` (3,) being the offset's derivatives by (x, y,
+        θ), plus the detection's ``detect_var_m2`` (m²): that error becomes a state, so that the edges never
+        make the filter surer across the path than the start it learned them from. Returns its index."""
+        row = np.zeros(self.ekf.dim)
+        row[:3] = learned_row
+        P = self.ekf.kf.P
+        index = self.ekf.add_state(row @ P, float(row @ P @ row) + detect_var_m2)
+        self.edge_states[side] = index
+        return index
+
     def update_edge(self, m: EdgeMeasurement, sigma_m: float) -> bool:
         """The sidewalk as a landmark in the closed loop (:mod:`classic.localization.sidewalk_landmark`): an
         edge seen at the body lateral ``m.y_m``, σ ``sigma_m``; the pose's (x, y, θ) row of
-        :meth:`EdgeMeasurement.predicted`, χ² (1 dof) gate at ``gate_prob``. False when gated out, not
-        finite, or during a heading acquisition."""
+        :meth:`EdgeMeasurement.predicted` (and the edge's learned-offset error, when a state), χ² (1 dof)
+        gate at ``gate_prob``. False when gated out, not finite, or during a heading acquisition."""
         if self._acquire is not None or not math.isfinite(m.y_m) or not sigma_m > 0.0:
             return False
         x = self.ekf.kf.x[:, 0]
+        state = self.edge_states.get(m.side)
+        if state is not None:
+            m = dataclasses.replace(m, e_m=m.e_m + float(x[state]))
         y_pred, row = m.predicted(float(x[0]), float(x[1]), float(x[2]))
         h = np.zeros(self.ekf.dim)
         h[:3] = row
+        if state is not None:  # ∂y/∂e = -∂y/∂d (= 1 / cos φ), d the offset along the normal (-u_y, u_x)
+            h[state] = -float(row[0] * -m.u[1] + row[1] * m.u[0])
         _nis, applied = self.ekf.update_scalar(h, m.y_m - y_pred, sigma_m * sigma_m, self.gate_1dof)
         return applied
 

@@ -77,6 +77,10 @@ class SidewalkLandmarkConf:
     """An edge farther than this across from the line it followed has jumped (not fused)."""
     hold_m: float = 8.0
     """After a jump, metres driven before a new line is taken (as a first sighting, χ² gated)."""
+    offset_states: bool = True
+    """A learned offset's error (the estimate's lateral error where it was learned) becomes a filter state,
+    so that the edges never make the filter surer across the path than the start it learned them from;
+    False: the learned offsets are taken as exact (as surveyed ones are)."""
 
     def __post_init__(self) -> None:
         positive = (
@@ -169,6 +173,10 @@ class SidewalkLandmark:
         if c.width_m is not None:
             self.offsets = {"right": c.centre_offset_m - 0.5 * c.width_m, "left": c.centre_offset_m + 0.5 * c.width_m}
         self._learning = {side: [] for side in SIDES} if learn and c.width_m is None else None
+        self.learned: list[tuple[str, np.ndarray, float]] = []
+        """Offsets learned on the last scan and not yet taken up: (side, the offset's derivatives by the
+        estimate's (x, y, θ), the variance of the detection's part of the offset, m²)."""
+        self._learn_row: np.ndarray | None = None
         self._lines: dict[str, _EdgeLine | None] = dict.fromkeys(SIDES)
         self._pending: dict[str, _EdgeLine] = {}
         self._travel_m = 0.0
@@ -265,6 +273,8 @@ class SidewalkLandmark:
     def _learn(self, seen: dict[str, float], a, u, pose, phi: float) -> None:
         """Each seen edge's offset from the path, implied by the estimate near the known start."""
         d = SidewalkLine.offset(a, u, pose[0], pose[1])
+        # e = d + x_s sin φ + y cos φ: by (x, y) the normal, by θ the scan line's x_s (the edge near y = 0)
+        self._learn_row = np.array([-u[1], u[0], self.scan_ahead_m * math.cos(phi)])
         for side, y in seen.items():
             self._learning[side].append(d + self.scan_ahead_m * math.sin(phi) + y * math.cos(phi))
 
@@ -275,6 +285,9 @@ class SidewalkLandmark:
         for side, values in self._learning.items():
             if len(values) >= self.conf.learn_min_scans:
                 self.offsets[side] = float(np.median(values))
+                if self.conf.offset_states:  # the median's variance: pi/2 that of the mean
+                    var = 0.5 * math.pi * self.conf.sigma_m**2 / len(values)
+                    self.learned.append((side, self._learn_row, var))
         self._learning = None
 
 

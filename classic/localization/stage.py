@@ -186,7 +186,11 @@ class Localization:
             return 0
         p = self.estimate.pose
         accepted = 0
-        for m in self.landmark.measurements(scan_t_s, den_y, (p.x_m, p.y_m, p.theta_rad), self._odo):
+        found = self.landmark.measurements(scan_t_s, den_y, (p.x_m, p.y_m, p.theta_rad), self._odo)
+        for side, row, var in self.landmark.learned:
+            self.localizer.add_edge_state(side, row, var)
+        self.landmark.learned = []
+        for m in found:
             ok = self.localizer.update_edge(m, self.landmark.conf.sigma_m)
             self.landmark.fused(m, ok)
             accepted += ok

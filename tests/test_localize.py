@@ -342,10 +342,10 @@ def test_bias_states_converge_to_the_mean_offset_of_a_stationary_receiver():
     np.testing.assert_allclose(loc.bias_xy, [2.5, -1.2], atol=4 * math.sqrt(0.25 / 200))
 
 
-def test_improved_filter_is_consistent_on_its_own_model():
-    """Monte Carlo: truth and sensors drawn from exactly the filter's model (GPS bias, wheel
-    calibration errors, slip noise) -> mean NEES ≈ 3."""
-    conf = LocalizerConf(
+def monte_carlo_conf(**overrides) -> LocalizerConf:
+    """The improved filter of the Monte Carlo consistency tests: bias σ 1.5 m, τ 300 s, GPS σ 1 m of
+    which 0.3 white, no gate."""
+    base = dict(
         kind="improved",
         bias_sigma_m=1.5,
         bias_tau_s=300.0,
@@ -354,6 +354,13 @@ def test_improved_filter_is_consistent_on_its_own_model():
         white_fraction=0.3,
         gate_prob=1.0,
     )
+    return LocalizerConf(**{**base, **overrides})
+
+
+def test_improved_filter_is_consistent_on_its_own_model():
+    """Monte Carlo: truth and sensors drawn from exactly the filter's model (GPS bias, wheel
+    calibration errors, slip noise) -> mean NEES ≈ 3."""
+    conf = monte_carlo_conf()
     nees = []
     for seed in range(30):
         rng = np.random.default_rng(seed)

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from test_localize import DT, FRAME, fix_at
+from test_localize import DT, FRAME, fix_at, monte_carlo_conf
 
 from classic.config import from_mapping
 from classic.errors import ConfigError
@@ -90,17 +90,7 @@ def test_turning_on_the_spot_grows_the_heading_variance_with_the_angle_turned():
 def _run_consistency(slip: SlipModel, filter_slip: SlipModel, seeds: int = 30) -> float:
     """Mean 2-dof position NEES of the improved localiser (slip model ``filter_slip``) on truth drawn from
     the filter's model with the slip ``slip``: a speed scale error, and 20 s of rocking on the spot."""
-    conf = LocalizerConf(
-        kind="improved",
-        bias_sigma_m=1.5,
-        bias_tau_s=300.0,
-        gps_sigma_source="conf",
-        gps_sigma_m=1.0,
-        white_fraction=0.3,
-        gate_prob=1.0,
-        course_update=False,
-        slip=filter_slip,
-    )
+    conf = monte_carlo_conf(course_update=False, slip=filter_slip)
     nees = []
     for seed in range(seeds):
         rng = np.random.default_rng(seed)

@@ -29,10 +29,11 @@ URDF_PATH = Path(__file__).resolve().parent / "assets" / "wheelchair.urdf"
 WHEEL_LINKS = ("left_wheel", "right_wheel")
 CASTOR_LINKS = ("left_castor", "right_castor")
 SEAT_LINK = "seat"
-ODOMETRY_SLIP = SlipModel(speed_scale_sigma=0.01, spot_rel_sigma=0.3, spot_drift_m_rad=0.02)
-"""What this chair's odometry does beyond its encoders' model, for the localiser (docs/experiments.md,
-2026-12-25): distance off by up to ~1-3 % while weaving, 4-10 % more yaw than the wheels say in turns on
-the spot (and a yaw of its own on cross-slopes), the centre drifting a few cm per turn."""
+ODOMETRY_SLIP = SlipModel(spot_rel_sigma=0.3, spot_drift_m_rad=0.02)
+"""What this chair's odometry does beyond its encoders' model in turns on the spot, for the localiser
+(docs/experiments.md, 2026-12-25): it turns 4-10 % more than its wheels say, yaws by itself on a
+cross-slope and its centre drifts. The speed scale state (``speed_scale_sigma``) is left off: on city
+blocks and the 880 m walk it let the GPS bias's wander into the position (tuning seeds 7000-7019)."""
 
 
 @dataclass(frozen=True)

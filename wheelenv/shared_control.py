@@ -212,8 +212,8 @@ POLICIES: dict[str, tuple[Any, str]] = {
     ),
     "autonomous-slip": (
         _autonomous_slip,
-        "autonomous with the chair's odometry slip (speed scale, turns on the spot) in the localiser "
-        "(classic.localization.ekf.SlipModel)",
+        "autonomous with the chair's odometry slip in turns on the spot in the localiser "
+        "(wheelenv.chair.ODOMETRY_SLIP, classic.localization.ekf.SlipModel)",
     ),
     "autonomous-landmark-slip": (
         lambda env: _autonomous_landmark(env, slip=True),

@@ -11,10 +11,11 @@ from train.train import DEFAULT_CONFIG
 from wheelnav.cli import main
 
 
-def tiny_config(tmp_path):
+def tiny_config(tmp_path, n_envs: int = 1, time_limit_s: float = 3.0):
+    """The shipped recipe cut to 64 steps of thesis-line (``time_limit_s`` episodes), 32-step rollouts."""
     data = yaml.safe_load(DEFAULT_CONFIG.read_text())
-    data.update(n_envs=1, total_steps=64, checkpoint_every_steps=64, progress_bar=False)
-    data["env"] = {**data["env"], "env": {"time_limit_s": 3.0}}
+    data.update(n_envs=n_envs, total_steps=64, checkpoint_every_steps=64, progress_bar=False)
+    data["env"] = {**data["env"], "env": {"time_limit_s": time_limit_s}}
     data["randomisation"]["scenarios"] = {"thesis-line": 1.0}
     data["ppo"].update(n_steps=32, batch_size=32, n_epochs=1, critic_warmup_steps=0)
     path = tmp_path / "tiny.yaml"

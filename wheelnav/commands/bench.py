@@ -20,6 +20,7 @@ BENCHES: dict[str, tuple[str, str]] = {
         "train.benchmarks.shared",
         "SharedControl-v0 (classical stack inside) vs Sidewalk-v0 steps/s, µs per tick by stage",
     ),
+    "train": ("train.benchmarks.train_loop", "wheelnav train's loop: env steps/s and where its time goes"),
     "users": ("train.benchmarks.users", "the simulated user's perception and driving cost per 10 Hz tick"),
 }
 

@@ -1,9 +1,8 @@
 """wheelnav bench train: the split of a training run's time (parts that fit in the loop, every worker's
-steps counted), the product code left untouched; train()'s unchecked distributions change no value."""
+steps counted), the product code left untouched; a seeded training run is deterministic."""
 
 from __future__ import annotations
 
-import contextlib
 import json
 
 import pytest
@@ -54,40 +53,18 @@ def test_bad_steps_is_a_one_line_error(capsys):
     assert "--steps" in capsys.readouterr().err
 
 
-def test_unchecked_distributions_draw_the_same_and_are_restored():
-    from torch.distributions import Distribution, Normal
-
-    mean, std = torch.tensor([[0.1, -0.2, 0.3]]), torch.tensor([0.05, 0.05, 0.05])
-    torch.manual_seed(7)
-    checked = Normal(mean, std)
-    a = checked.sample()
-    lp = checked.log_prob(a)
-    with tt.unchecked_distributions():
-        torch.manual_seed(7)
-        unchecked = Normal(mean, std)
-        b = unchecked.sample()
-        assert torch.equal(a, b) and torch.equal(lp, unchecked.log_prob(b))
-        Normal(mean, -std)  # no check inside
-    assert Distribution._validate_args is True
-    with pytest.raises(ValueError):
-        Normal(mean, -std)  # checked again after it
-
-
 def _final_weights(out) -> dict:
     return PPO.load(str(out / "final_model.zip"), device="cpu").policy.state_dict()
 
 
-def test_training_is_deterministic_and_the_unchecked_run_equals_a_checked_one(tmp_path, monkeypatch):
-    """Same seed, same weights (two runs); and without the distributions' checks the same weights as
-    with them, bit for bit (the actor learns from the first rollout: no critic warm-up)."""
-    conf = tt.load_conf(tiny_config(tmp_path, n_envs=1), total_steps=64)
-    tt.train(conf, tmp_path / "a", vec="dummy")
-    tt.train(conf, tmp_path / "b", vec="dummy")
-    monkeypatch.setattr(tt, "unchecked_distributions", contextlib.nullcontext)
-    tt.train(conf, tmp_path / "checked", vec="dummy")
-    a, b, checked = (_final_weights(tmp_path / d) for d in ("a", "b", "checked"))
-    assert a.keys() == b.keys() == checked.keys()
+def test_training_with_a_seed_is_deterministic(tmp_path):
+    """Same seed, same final weights bit for bit with the shipped 2 SubprocVecEnv workers (the actor
+    learns from the first rollout: no critic warm-up): throughput runs compare equal work."""
+    conf = tt.load_conf(tiny_config(tmp_path, n_envs=2), total_steps=128)
+    tt.train(conf, tmp_path / "a")
+    tt.train(conf, tmp_path / "b")
+    a, b = (_final_weights(tmp_path / d) for d in ("a", "b"))
+    assert a.keys() == b.keys()
     for k in a:
-        assert torch.equal(a[k], b[k]) and torch.equal(a[k], checked[k]), k
-    start = PPO.load(str(tmp_path / "a" / "final_model.zip"), device="cpu")
-    assert start.policy.action_net.weight.abs().sum() > 0.0  # the actor moved from its zero start
+        assert torch.equal(a[k], b[k]), k
+    assert a["action_net.weight"].abs().sum() > 0.0  # the actor moved from its zero start

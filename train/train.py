@@ -25,7 +25,6 @@ provenance) read as one procedure.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import importlib.util
 import logging
@@ -477,31 +476,6 @@ def train(
     (SB3's SubprocVecEnv, spawned processes), ``dummy`` (this process) or ``ray`` (Ray actors:
     train.ray_vec_env, on the cluster at ``ray_address``, else a local Ray of ``n_envs`` CPUs)."""
     import torch
-
-    out = Path(out_dir)
-    torch.set_num_threads(1)
-    with unchecked_distributions():
-        return _train(conf, out, resume, vec, ray_address)
-
-
-@contextlib.contextmanager
-def unchecked_distributions():
-    """torch.distributions without their argument checks while the block runs (restored after).
-
-    SB3 builds a ``Normal(mean, std)`` for every rollout step's forward and every minibatch; the checks
-    (finite, positive scale, sample in support) cost ~15 % of the 2-env forward (``wheelnav bench
-    train``) and change no value: same draws from the same generator, same log-probabilities."""
-    from torch.distributions import Distribution
-
-    saved = Distribution._validate_args
-    Distribution.set_default_validate_args(False)
-    try:
-        yield
-    finally:
-        Distribution.set_default_validate_args(saved)
-
-
-def _train(conf: TrainConf, out: Path, resume: bool, vec: str, ray_address: str | None) -> dict:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.logger import configure
@@ -509,6 +483,8 @@ def _train(conf: TrainConf, out: Path, resume: bool, vec: str, ray_address: str 
 
     from train.callbacks import CriticWarmupCallback, LagrangeCallback, StatsCallback, ValidationCallback
 
+    out = Path(out_dir)
+    torch.set_num_threads(1)
     ckpt = latest_checkpoint(out) if resume else None
     if resume and ckpt is None:
         raise ConfigError(f"--resume: no checkpoint in {out / 'checkpoints'}")
@@ -599,7 +575,6 @@ __all__ = [
     "make_env",
     "save_provenance",
     "train",
-    "unchecked_distributions",
     "versions",
     "zero_init_action_net",
 ]

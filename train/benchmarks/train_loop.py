@@ -13,7 +13,8 @@ wrapped function is restored afterwards):
   wall and CPU: ``forward`` (SB3's ``ActorCriticPolicy.forward``: the batch of observations to actions,
   values and log-probabilities), ``send`` (``SubprocVecEnv.step_async``: the actions pickled to the
   workers), ``wait`` (``step_wait``: until every worker has answered, the answers unpickled), ``rest``
-  (the rest of the rollout loop: rollout buffer, callbacks, VecMonitor).
+  (the rest of the rollout loop: rollout buffer, callbacks, VecMonitor; its CPU: the main process's
+  CPU over the loop less the timed parts).
 * ``ppo_update_s``: the PPO updates' total wall time (``PPO.train``), ``reset_s``: the first reset.
 * ``workers``: per worker, the wall and CPU ms of an env step (``step_ms``, ``step_cpu_ms``), of a reset
   (``reset_ms``: a new episode's world, user and stack; the first use of a scenario builds its env),
@@ -164,6 +165,7 @@ def _figures(
     parts_s = sum(totals[k] for k in MAIN_PARTS) / 1e9
     rest_s = loop_s - parts_s
     ms["rest"] = 1e3 * rest_s / vec_steps
+    cpu_ms["rest"] = 1e3 * (main_cpu_s - sum(cpu_totals[k] for k in MAIN_PARTS) / 1e9) / vec_steps
     per_worker = [
         {
             "step_ms": round(1e3 * w["step_s"] / max(w["steps"], 1), 3),
@@ -220,7 +222,7 @@ def format_table(r: dict) -> str:
         f"(loop {r['loop_s']} s, {r['cpu_cores']} cores busy, 1-min load {r['loadavg_1min']})",
         "main process per vec step (ms, wall / CPU): "
         + ", ".join(f"{k} {m[k]:.2f}/{c[k]:.2f}" for k in ("forward", "send", "wait"))
-        + f", rest {m['rest']:.2f}; PPO updates {r['ppo_update_s']} s",
+        + f", rest {m['rest']:.2f}/{c['rest']:.2f}; PPO updates {r['ppo_update_s']} s",
     ]
     for i, w in enumerate(r["workers"]):
         lines.append(

@@ -48,9 +48,11 @@ def test_short_run_splits_the_loop_and_restores_what_it_wrapped(tmp_path, capsys
     assert tt.make_env is before[4]
 
 
-def test_bad_steps_is_a_one_line_error(capsys):
+def test_bad_steps_or_a_single_env_is_a_one_line_error(tmp_path, capsys):
     assert main(["bench", "train", "--steps", "0"]) == 2
     assert "--steps" in capsys.readouterr().err
+    assert main(["bench", "train", "--config", str(tiny_config(tmp_path, n_envs=1))]) == 2
+    assert "n_envs >= 2" in capsys.readouterr().err
 
 
 def _final_weights(out) -> dict:

@@ -128,6 +128,8 @@ def measure(args: argparse.Namespace) -> dict:
     if args.steps < 1:
         raise ConfigError("--steps must be >= 1")
     conf = tt.load_conf(args.config, total_steps=args.steps, seed=args.seed)
+    if conf.n_envs < 2:  # one env steps in the main process (DummyVecEnv): no workers to time apart
+        raise ConfigError("bench train times SubprocVecEnv workers: the config needs n_envs >= 2")
     conf = dataclasses.replace(conf, progress_bar=False, validation=dataclasses.replace(conf.validation, every_steps=0))
     targets = {
         "forward": [(ActorCriticPolicy, "forward")],

@@ -3,8 +3,9 @@
 ``train(conf, out_dir, resume=False)`` (``wheelnav train``) trains a stable-baselines3 PPO on
 :class:`policies.residual.ResidualActionWrapper` (the network outputs the correction to a base
 arbitration, ``residual_base``: the classical switch, a fixed blend, or the classical command through the
-action; its last layer is zero-initialised so the untrained policy *is* that base, Silver et al. 2018) in
-``n_envs`` :class:`~stable_baselines3.common.vec_env.SubprocVecEnv` workers. Every saved model records
+action; its last layer is zero-initialised so the untrained policy *is* that base, Silver et al. 2018) on
+``n_envs`` envs: the first in this process, the others in SubprocVecEnv workers
+(:class:`train.local_first_vec_env.LocalFirstVecEnv`). Every saved model records
 the residual bounds and base it was trained under (:data:`policies.residual.SPEC_KEY`).
 
 Every episode of every worker draws (seeded by the worker's Generator, :class:`RandomisedEnv`): a
@@ -473,13 +474,14 @@ def train(
     conf: TrainConf, out_dir: str | Path, resume: bool = False, vec: str = "subproc", ray_address: str | None = None
 ) -> dict:
     """Train (or resume) as the module docstring says; returns a summary dict. ``vec``: ``subproc``
-    (SB3's SubprocVecEnv, spawned processes), ``dummy`` (this process) or ``ray`` (Ray actors:
+    (env 0 in this process, the others in spawned SubprocVecEnv workers: train.local_first_vec_env),
+    ``dummy`` (all in this process) or ``ray`` (Ray actors:
     train.ray_vec_env, on the cluster at ``ray_address``, else a local Ray of ``n_envs`` CPUs)."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
     from train.callbacks import CriticWarmupCallback, LagrangeCallback, StatsCallback, ValidationCallback
 
@@ -500,7 +502,9 @@ def train(
         init_ray(ray_address, num_cpus=None if ray_address else conf.n_envs)
         vec_env = RayVecEnv(fns)
     elif vec == "subproc" and conf.n_envs > 1:
-        vec_env = SubprocVecEnv(fns, start_method="spawn")
+        from train.local_first_vec_env import LocalFirstVecEnv
+
+        vec_env = LocalFirstVecEnv(fns, start_method="spawn")
     else:
         vec_env = DummyVecEnv(fns)
     vec_env = VecMonitor(vec_env, str(out / "monitor"), info_keywords=("episode_cost", "success", "fell", "collided"))

@@ -1,30 +1,31 @@
 """``wheelnav bench train``: where a second of ``wheelnav train`` goes.
 
-Runs :func:`train.train.train` on a config (default the shipped recipe, its ``n_envs`` SubprocVecEnv
-workers) for ``--steps`` env steps, validation and progress bar off, into a temporary directory, with
-timers this bench alone puts around the loop's parts (the product code has no timing in it; every
-wrapped function is restored afterwards):
+Runs :func:`train.train.train` on a config (default the shipped recipe: ``n_envs`` envs, env 0 in the
+main process and the others in workers, :class:`train.local_first_vec_env.LocalFirstVecEnv`) for
+``--steps`` env steps, validation and progress bar off, into a temporary directory, with timers this
+bench alone puts around the loop's parts (the product code has no timing in it; every wrapped function
+is restored afterwards):
 
 * ``steps_per_s``: env steps per second of the training loop (``model.learn``'s wall time, ``loop_s``:
   what ``train()`` reports as its ``steps_per_s``); ``cpu_cores``: the CPU seconds of the main process
-  over the loop and of the workers' steps and resets, per second of the loop (2.0: both cores of this
-  machine busy all along).
-* ``main_ms_per_vec_step``: the main process per vec step (one action for each of the ``n_envs`` envs),
-  wall and CPU: ``forward`` (SB3's ``ActorCriticPolicy.forward``: the batch of observations to actions,
-  values and log-probabilities), ``send`` (``SubprocVecEnv.step_async``: the actions pickled to the
-  workers), ``wait`` (``step_wait``: until every worker has answered, the answers unpickled), ``rest``
-  (the rest of the rollout loop: rollout buffer, callbacks, VecMonitor; its CPU: the main process's
-  CPU over the loop less the timed parts).
+  over the loop (env 0's steps included) and of the workers' steps and resets, per second of the loop
+  (2.0: both cores of this machine busy all along).
+* ``main_ms_per_vec_step``: the main process per vec step (one action for each env), wall and CPU:
+  ``forward`` (SB3's ``ActorCriticPolicy.forward``: the batch of observations to actions, values and
+  log-probabilities), ``send`` (``step_async``: the actions pickled to the workers), ``wait``
+  (``step_wait``: env 0's step here, then until every worker has answered, the answers unpickled),
+  ``rest`` (the rest of the rollout loop: rollout buffer, callbacks, VecMonitor; its CPU: the main
+  process's CPU over the loop less the timed parts).
 * ``ppo_update_s``: the PPO updates' total wall time (``PPO.train``), ``reset_s``: the first reset.
-* ``workers``: per worker, the wall and CPU ms of an env step (``step_ms``, ``step_cpu_ms``), of a reset
-  (``reset_ms``: a new episode's world, user and stack; the first use of a scenario builds its env),
-  and the worker's CPU in its steps and resets (``cpu_s``).
+* ``workers``: per env (env 0: the main process's), the wall and CPU ms of a step (``step_ms``,
+  ``step_cpu_ms``), of a reset (``reset_ms``: a new episode's world, user and stack; the first use of a
+  scenario builds its env), and the CPU in its steps and resets (``cpu_s``).
 * ``scenarios``: per scenario of the recipe's mix, the env steps taken, the CPU ms per step (over the
-  workers) and the episodes ended.
-* ``split``: the loop's wall time in shares: ``env_step`` (the workers' mean step time), ``env_reset``
-  (their mean reset time: the other worker waits meanwhile), ``ipc_and_imbalance`` (the main process's
-  wait beyond the mean worker's step and reset: pipes, the slower worker, waits for a core),
-  ``forward``, ``send``, ``rest``, ``ppo_update``; they sum to 1.
+  envs) and the episodes ended.
+* ``split``: the loop's wall time in shares: ``env_step`` (the envs' mean step time), ``env_reset``
+  (their mean reset time: the other env waits meanwhile), ``ipc_and_imbalance`` (the main process's
+  wait beyond the mean env's step and reset: pipes, the slower env, waits for a core), ``forward``,
+  ``send``, ``rest``, ``ppo_update``; they sum to 1.
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 class TimedEnv(gym.Wrapper):
-    """A worker's env with its steps and resets timed (wall and CPU); written to ``path`` on close."""
+    """An env with its steps and resets timed (wall and CPU); written to ``path`` on close."""
 
     def __init__(self, env: gym.Env, path: str):
         super().__init__(env)
@@ -98,7 +99,7 @@ class TimedEnv(gym.Wrapper):
 
 
 def _timed_factory(make_env, stats_dir: str):
-    """``train.train.make_env`` with every worker's env wrapped in :class:`TimedEnv`."""
+    """``train.train.make_env`` with every env wrapped in :class:`TimedEnv`."""
 
     def make(conf, rank):
         inner = make_env(conf, rank)
@@ -121,21 +122,21 @@ def _patched(owner, name: str, value):
 def measure(args: argparse.Namespace) -> dict:
     from stable_baselines3 import PPO
     from stable_baselines3.common.policies import ActorCriticPolicy
-    from stable_baselines3.common.vec_env import SubprocVecEnv
 
     import train.train as tt
+    from train.local_first_vec_env import LocalFirstVecEnv
 
     if args.steps < 1:
         raise ConfigError("--steps must be >= 1")
     conf = tt.load_conf(args.config, total_steps=args.steps, seed=args.seed)
-    if conf.n_envs < 2:  # one env steps in the main process (DummyVecEnv): no workers to time apart
-        raise ConfigError("bench train times SubprocVecEnv workers: the config needs n_envs >= 2")
+    if conf.n_envs < 2:  # one env: DummyVecEnv, the env's step inside the main process's parts
+        raise ConfigError("bench train times the envs apart from the main process: the config needs n_envs >= 2")
     conf = dataclasses.replace(conf, progress_bar=False, validation=dataclasses.replace(conf.validation, every_steps=0))
     targets = {
         "forward": [(ActorCriticPolicy, "forward")],
-        "send": [(SubprocVecEnv, "step_async")],
-        "wait": [(SubprocVecEnv, "step_wait")],
-        "reset": [(SubprocVecEnv, "reset")],
+        "send": [(LocalFirstVecEnv, "step_async")],
+        "wait": [(LocalFirstVecEnv, "step_wait")],
+        "reset": [(LocalFirstVecEnv, "reset")],
         "ppo_update": [(PPO, "train")],
     }
     totals: dict[str, int] = defaultdict(int)
@@ -199,7 +200,7 @@ def _figures(
         "rest": rest_s,
         "ppo_update": totals["ppo_update"] / 1e9,
     }
-    workers_cpu = sum(w["step_cpu_s"] + w["reset_cpu_s"] for w in workers)
+    workers_cpu = sum(w["step_cpu_s"] + w["reset_cpu_s"] for w in workers[1:])  # env 0's: in main_cpu_s
     return {
         "steps": summary["steps"],
         "n_envs": conf.n_envs,
@@ -228,7 +229,7 @@ def format_table(r: dict) -> str:
     ]
     for i, w in enumerate(r["workers"]):
         lines.append(
-            f"worker {i}: step {w['step_ms']:.2f} ms ({w['step_cpu_ms']:.2f} CPU), "
+            f"env {i}{' (main)' if i == 0 else ''}: step {w['step_ms']:.2f} ms ({w['step_cpu_ms']:.2f} CPU), "
             f"{w['resets']} resets of {w['reset_ms']:.0f} ms, {w['cpu_s']} CPU s"
         )
     lines.append(f"{'scenario':16s} {'steps':>6s} {'CPU ms/step':>12s} {'episodes':>9s}")

@@ -2,12 +2,12 @@
 
 SB3's :class:`~stable_baselines3.common.vec_env.SubprocVecEnv` runs every env in a worker process; with
 the recipe's 2 envs on this 2-core machine that is 3 processes: the main process (policy forward,
-rollout buffer) and two workers that idle while it works. The main process's own wait was 15-40 % of
-the loop (``wheelnav bench train``, docs/experiments.md "PPO training throughput (issue 31)"): a worker
-woken by the first action takes the main process's core before it sends the second, and the workers
-wait for a core. :class:`LocalFirstVecEnv` keeps env 0 in this process and the others in workers: the
-actions go to the workers first, then env 0 steps here while they step, then their answers are read.
-Two processes for two envs.
+rollout buffer) and two workers that idle while it works. The main process's sends and waits beyond
+the envs' steps were 15-34 % of the loop (``wheelnav bench train``, docs/experiments.md "PPO training
+throughput (issue 31)"): a worker woken by the first action takes the main process's core before it
+sends the second, and the workers wait for a core. :class:`LocalFirstVecEnv` keeps env 0 in this
+process and the others in workers: the actions go to the workers first, then env 0 steps here while
+they step, then their answers are read. Two processes for two envs.
 
 The episodes are the same: each env is built by its own factory with its own seed, and env 0's step
 follows the worker's protocol (``TimeLimit.truncated``, ``terminal_observation``, reset at the episode's

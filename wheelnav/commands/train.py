@@ -17,7 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--config", default=None, metavar="FILE.yaml", help="training config (default train/configs/residual_ppo.yaml)"
     )
     parser.add_argument("--total-steps", type=int, default=None, metavar="N", help="env steps (overrides)")
-    parser.add_argument("--n-envs", type=int, default=None, metavar="K", help="SubprocVecEnv workers")
+    parser.add_argument("--n-envs", type=int, default=None, metavar="K", help="envs (env 0 here, others in workers)")
     parser.add_argument("--seed", type=int, default=None, metavar="S", help="training seed")
     parser.add_argument(
         "--seeds",
@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-validation", action="store_true", help="skip the held-out validation rounds")
-    add_backend_arguments(parser, "SubprocVecEnv workers", "--n-envs")
+    add_backend_arguments(parser, "env 0 here, the others in SubprocVecEnv workers", "--n-envs")
 
 
 def _seed_list(text: str) -> tuple[int, ...]:

@@ -52,6 +52,10 @@ def test_collect_keeps_each_episodes_first_event_and_the_tick_before_it(starts):
         assert s.start_tick == max(s.event_tick - round(LEAD_S / 0.1), 0)
 
 
+def test_collect_in_two_processes_finds_the_same_set(conf, starts):
+    assert collect(conf, conf.failure_starts, workers=2) == starts  # an episode is a function of its seed
+
+
 def test_a_start_is_the_same_state_and_the_event_comes_back(conf, starts):
     start = starts[0]
     plain = RandomisedEnv(conf, 0)

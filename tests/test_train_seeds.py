@@ -44,5 +44,5 @@ def test_the_v2_recipe_asks_for_failure_starts_the_pid_lagrangian_and_the_warmup
     conf = load_conf(DEFAULT_CONFIG.parent / "residual_ppo_v2.yaml")
     assert conf.failure_starts.share == 0.3 and conf.failure_starts.path is None
     assert conf.lagrange.method == "pid" and conf.lagrange.hold_during_warmup
-    assert conf.ppo.critic_warmup_steps > 0 and conf.total_steps >= 10_000_000
+    assert conf.ppo.critic_warmup_steps > 0 and conf.total_steps >= 2_000_000
     assert load_conf().failure_starts.share == 0.0 and load_conf().lagrange.method == "plain"  # run 8 unchanged

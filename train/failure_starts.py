@@ -95,32 +95,61 @@ def _event(info: dict) -> str | None:
     return "fall" if info.get("fall") else "collision" if info.get("collision") else None
 
 
-def collect(conf, fconf: FailureStartConf) -> list[FailureStart]:
-    """The base's first fall or collision on each of ``fconf.episodes`` training episodes (module docstring)."""
-    from train.train import RandomisedEnv
+def collect(conf, fconf: FailureStartConf, workers: int = 1) -> list[FailureStart]:
+    """The base's first fall or collision on each of ``fconf.episodes`` training episodes (module docstring),
+    in seed order. ``workers`` > 1 runs the episodes in that many spawned processes: an episode is a function
+    of its reset seed alone, so the set is the same."""
+    from train.evaluation.parallel import imap_progress
 
-    env = RandomisedEnv(conf, fconf.seed)
+    seeds = range(fconf.seed, fconf.seed + fconf.episodes)
+    jobs = [(conf, fconf, seed) for seed in seeds]
     starts: list[FailureStart] = []
+    done = 0
     try:
-        for seed in range(fconf.seed, fconf.seed + fconf.episodes):
-            env.reset(seed=seed)
-            base = env.current.unwrapped.base
-            lead = round(fconf.lead_s / base.conf.physics.control_dt_s)
-            tick = 0
-            while True:
-                _, _, terminated, truncated, info = env.step(ZERO_DELTA)
-                tick += 1
-                kind = _event(info)
-                if kind is not None:
-                    starts.append(FailureStart(seed, base.scenario.name, tick, kind, max(tick - lead, 0)))
-                    break
-                if terminated or truncated:
-                    break
-            if (seed - fconf.seed + 1) % 20 == 0:
-                log.info("failure starts: %d episodes, %d events", seed - fconf.seed + 1, len(starts))
+        for start in imap_progress(_first_event, jobs, workers, "failure starts", progress=False):
+            done += 1
+            if start is not None:
+                starts.append(start)
+            if done % 20 == 0:
+                log.info("failure starts: %d / %d episodes, %d events", done, len(jobs), len(starts))
     finally:
-        env.close()
-    return starts
+        _close_env()
+    return sorted(starts, key=lambda s: s.seed)
+
+
+_ENV: tuple[object, object] | None = None
+"""This process's (conf, RandomisedEnv) of :func:`_first_event`, kept across its episodes."""
+
+
+def _close_env() -> None:
+    global _ENV
+    if _ENV is not None:
+        _ENV[1].close()
+        _ENV = None
+
+
+def _first_event(job) -> FailureStart | None:
+    """The first fall or collision of the training episode of reset seed ``seed`` under the zero residual."""
+    global _ENV
+    conf, fconf, seed = job
+    if _ENV is None or _ENV[0] != conf:
+        from train.train import RandomisedEnv
+
+        _close_env()
+        _ENV = (conf, RandomisedEnv(conf, fconf.seed))
+    env = _ENV[1]
+    env.reset(seed=seed)
+    base = env.current.unwrapped.base
+    lead = round(fconf.lead_s / base.conf.physics.control_dt_s)
+    tick = 0
+    while True:
+        _, _, terminated, truncated, info = env.step(ZERO_DELTA)
+        tick += 1
+        kind = _event(info)
+        if kind is not None:
+            return FailureStart(seed, base.scenario.name, tick, kind, max(tick - lead, 0))
+        if terminated or truncated:
+            return None
 
 
 def save(path: str | Path, starts: list[FailureStart], conf, fconf: FailureStartConf) -> None:
@@ -149,7 +178,8 @@ def load_starts(path: str | Path, conf) -> list[FailureStart]:
 
 def prepare_starts(conf, out_dir: Path):
     """``conf`` with ``failure_starts.path`` resolved: the set collected into the run directory if the file
-    is absent (logged with its count), checked against the config if present. Unchanged when share is 0."""
+    is absent (in ``conf.n_envs`` processes, the training's own budget; logged with its count), checked
+    against the config if present. Unchanged when share is 0."""
     fconf = conf.failure_starts
     if fconf.share <= 0.0:
         return conf
@@ -157,7 +187,7 @@ def prepare_starts(conf, out_dir: Path):
     if not path.is_file():
         log.info("failure starts: collecting from %d episodes of the base into %s", fconf.episodes, path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        save(path, collect(conf, fconf), conf, fconf)
+        save(path, collect(conf, fconf, workers=conf.n_envs), conf, fconf)
     starts = load_starts(path, conf)
     if not starts:
         raise ConfigError(f"failure starts: {path} holds no fall or collision; run more episodes or share 0")

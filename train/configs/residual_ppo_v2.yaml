@@ -1,21 +1,21 @@
-# wheelnav train: issue 34's second attempt at the learned residual. NOT TRAINED YET (2026-12-24): it needs
-# the users who look at the world (issue 30: perception and judgement impairments in the train pool) and a
-# loop fast enough for 10^7 steps (issue 31: at run 8's 136-226 env steps/s, 10^7 steps take 12-20 h per
-# seed; the <= 2 h target needs about 1,400 steps/s). docs/training.md has the plan; run it as
+# wheelnav train: issue 34's second attempt at the learned residual (docs/training.md, "The second attempt").
+# Run it as
 #   python -m wheelnav train --config train/configs/residual_ppo_v2.yaml --seeds 0,1,2,3,4 --out runs/v2
 # Run 8's recipe (residual_ppo.yaml: base imitate, both caps, w_delta 0.2, the near-hole term, 30 %
 # city-dense) with what that run lacked:
+# - the train pool's users who look at the world, with the perception and judgement impairments (issue 30);
 # - failure starts: 30 % of the episodes start 3 s before one of the stack's own first falls or collisions,
 #   found on 400 training episodes of the untrained residual (= the stack, base imitate, shield on) from
-#   reset seed 20000 (train/failure_starts.py; collected once into runs/v2/failure_starts.json);
+#   reset seed 20000 (train/failure_starts.py; collected once, in n_envs processes, into
+#   <out>/failure_starts.json);
 # - a PID Lagrangian (Stooke et al. 2020) on the episode cost instead of the plain multiplier: run 8's λ
 #   moved by lr x (cost - budget) only, an integral controller, and ended at 3.25 after 3 events in 142
 #   episodes; kp damps the overshoot once failure starts make the cost frequent, kd reacts to a rise;
-# - the critic warm-up as rsa does it (deterministic base rollouts, actor frozen) over 100 k steps (1 % of
+# - the critic warm-up as rsa does it (deterministic base rollouts, actor frozen) over 100 k steps (5 % of
 #   the run), with λ held at its initial value meanwhile;
-# - 10^7 steps, checkpoints every 500 k (each evaluated paired against the stack, not by 4 validation
-#   episodes).
-total_steps: 10000000
+# - 2 x 10^6 steps (6.6 times run 8's): one seed in about 2 h at this machine's 300-360 env steps/s
+#   (issue 34's budget; 10^7 steps would take 8-9 h a seed here), checkpoints every 500 k.
+total_steps: 2000000
 n_envs: 2
 seed: 0
 shield: true

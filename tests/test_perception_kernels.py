@@ -1,5 +1,6 @@
 """The compiled kernels of the perception stage against the numpy code they replaced (kept as the
-reference): the same values, bit for bit, on random points and on noisy scans of random sidewalks."""
+reference): the same values, bit for bit (the MSAC costs to rounding: BLAS sums in another order), on
+random points and on noisy scans of random sidewalks."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from test_curbs import GEOM, _random_sidewalk, cast, scan_of
 
 import classic.perception.curbs as curbs
 import classic.perception.ground_fit as ground_fit
+import classic.perception.ground_kernel as ground_kernel
 from classic.perception.conf import CurbConf
 from classic.perception.curb_steps import step_drops_reference
 from classic.perception.curbs import CurbDetector
@@ -53,6 +55,52 @@ def test_pair_lines_of_no_pairs_are_empty():
     assert all(len(x) == 0 for x in pair_lines(P, empty, empty, GEOM))
 
 
+def _scan_and_line(rng, n):
+    """In-plane points (m) with invalid beams and a candidate line (ψ rad, D m, H m) near the ground."""
+    P = _scan_plane_points(rng, n)
+    valid = rng.random(n) > rng.choice([0.0, 0.1, 0.4])
+    psi = rng.normal(0.0, 0.05)
+    dist = GEOM.reference_range_m * rng.uniform(0.97, 1.03)
+    H = GEOM.line_attitude_float(psi, dist)[2]
+    return P, valid, psi, dist, H
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_refine_pass_matches_the_numpy_reference_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    kept = 0
+    for _ in range(200):
+        P, valid, psi, dist, H = _scan_and_line(rng, int(rng.choice([181, 60, 7])))
+        tol = rng.choice([0.002, 0.01, 0.03])
+        args = (P[:, 0], P[:, 1], valid, psi, dist, H, tol, 0.03)
+        ref = ground_fit._refine_reference(*args)
+        fast = ground_kernel.refine_pass(P[:, 0], P[:, 1], valid, np.cos(psi), np.sin(psi), dist, H, tol, 0.03)
+        assert np.array_equal(fast[0], ref[0]) and fast[1] == ref[1] and _same_bits(fast[2], ref[2])
+        kept += 0 < ref[1] < valid.sum()
+    assert kept > 50  # the cases compared include runs split by outliers and gaps
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_msac_costs_match_the_numpy_reference_to_rounding(seed):
+    rng = np.random.default_rng(seed)
+    conf = CurbConf()
+    for _ in range(50):
+        P, _, _, _, _ = _scan_and_line(rng, int(rng.integers(20, 181)))
+        i, j = np.triu_indices(len(P), k=max(2, len(P) // 8))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            nx, ny, dist, pitch, roll, H = pair_lines(P, i, j, GEOM)
+        ok = (dist > H) & np.isfinite(pitch)
+        nx, ny, dist, H, pitch, roll = nx[ok], ny[ok], dist[ok], H[ok], pitch[ok], roll[ok]
+        prior = (pitch / conf.max_pitch_rad) ** 2 + (roll / conf.max_roll_rad) ** 2
+        w = np.exp(-0.5 * (P[:, 1] / conf.fit_sigma_m) ** 2)
+        data = ground_fit._FitData(P, P[np.abs(P[:, 1]) <= 0.45], w, 0.7)
+        ref = ground_fit._msac_costs_reference(data, nx, ny, dist, H, prior, conf)
+        tol = conf.ground_tolerance_m
+        fast = ground_kernel.msac_costs(data.P, data.Pc, w, nx, ny, dist, H, prior, tol, tol**2, 0.7, conf.resume_beams)
+        assert np.array_equal(np.isinf(fast), np.isinf(ref))
+        np.testing.assert_allclose(fast[np.isfinite(ref)], ref[np.isfinite(ref)], rtol=1e-12, atol=0.0)
+
+
 def _step_inputs(rng, n=181):
     """Heights above the fit and the chair's plane (m) with steps up and down, a ramp, noise; lateral
     positions; returns with gaps (invalid beams): what the step test sees."""
@@ -92,6 +140,7 @@ def test_curb_detection_with_the_kernels_equals_the_references(monkeypatch):
         scans.append(scan_of(cast(sw, **pose), rng, 0.01 * (k % 3), t_s=0.1 * k))
     fast = [CurbDetector(GEOM).detect(s) for s in scans]
     monkeypatch.setattr(ground_fit, "pair_lines", pair_lines_reference)
+    monkeypatch.setattr(ground_kernel, "available", False)
     monkeypatch.setattr(curbs, "step_drops", step_drops_reference)
     ref = [CurbDetector(GEOM).detect(s) for s in scans]
     for a, b in zip(fast, ref, strict=True):

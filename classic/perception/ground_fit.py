@@ -23,6 +23,7 @@ from typing import Literal
 
 import numpy as np
 
+from classic.perception import ground_kernel
 from classic.perception.conf import CurbConf
 from classic.perception.pair_lines import pair_lines
 from classic.perception.scanner import ScannerGeometry
@@ -86,16 +87,30 @@ def _score_pairs(data: _FitData, i: np.ndarray, j: np.ndarray, geom: ScannerGeom
     nx, ny, dist, pitch, roll, H = pair_lines(data.P, i, j, geom)
     ok = ((dist > H) & (np.abs(pitch) <= conf.max_pitch_rad) & (np.abs(roll) <= conf.max_roll_rad)).nonzero()[0]
     nx, ny, dist, H, pitch, roll = nx[ok], ny[ok], dist[ok], H[ok], pitch[ok], roll[ok]
+    prior = (pitch / conf.max_pitch_rad) ** 2 + (roll / conf.max_roll_rad) ** 2
+    tol = conf.ground_tolerance_m
+    if ground_kernel.available:
+        cost = ground_kernel.msac_costs(
+            data.P, data.Pc, data.w, nx, ny, dist, H, prior, tol, tol**2, data.prior_scale, conf.resume_beams
+        )
+    else:  # pragma: no cover - numba is a dependency
+        cost = _msac_costs_reference(data, nx, ny, dist, H, prior, conf)
+    return nx, ny, dist, cost, i[ok], j[ok]
+
+
+def _msac_costs_reference(data: _FitData, nx, ny, dist, H, prior, conf: CurbConf) -> np.ndarray:
+    """The MSAC cost of each admissible line, in numpy (:func:`classic.perception.ground_kernel.msac_costs`
+    is the same to rounding): the truncated residuals' weighted sum plus the attitude prior, or inf when
+    fewer than ``resume_beams`` corridor beams lie on the line."""
     # z_k(beam) = H (1 - (u cos ψ + v sin ψ) / D), as one matrix product
     A = np.stack([nx, ny], axis=1) * (H / dist)[:, None]
     tau2 = conf.ground_tolerance_m**2
     z = H[:, None] - A @ data.P.T
-    prior = (pitch / conf.max_pitch_rad) ** 2 + (roll / conf.max_roll_rad) ** 2
     cost = np.minimum(z * z, tau2) @ data.w + data.prior_scale * prior
     zc = H[:, None] - A @ data.Pc.T
     support = (np.abs(zc) <= conf.ground_tolerance_m).sum(axis=1)
     cost[support < conf.resume_beams] = np.inf
-    return nx, ny, dist, cost, i[ok], j[ok]
+    return cost
 
 
 @functools.lru_cache(maxsize=256)
@@ -182,15 +197,7 @@ def fit_ground(u, v, valid, fit_mask, geom: ScannerGeometry, conf: CurbConf) -> 
         if state == (psi, dist, tol):
             break  # a fixed point: the next iteration would repeat this one exactly
         state = (psi, dist, tol)
-        z = att[2] * (1.0 - (u * math.cos(psi) + v * math.sin(psi)) / dist)
-        inl = _main_run(valid & (np.abs(z) <= tol))
-        # tighten the band to the observed noise (4 robust sigmas, >= 3 mm) so low obstacles
-        # (a pole's foot, a shallow ramp) do not bias the refit
-        n_inl = int(np.count_nonzero(inl))
-        if n_inl:
-            zi = z[inl]
-            mad = _median(np.abs(zi - _median(zi)))
-            tol = min(max(4.0 * 1.4826 * mad, 0.003), conf.ground_tolerance_m)
+        inl, n_inl, tol = _refine(u, v, valid, psi, dist, att[2], tol, conf.ground_tolerance_m)
         if n_inl < conf.fit_min_points:
             break
         p2, d2 = _tls_line(P_all[inl])
@@ -200,6 +207,28 @@ def fit_ground(u, v, valid, fit_mask, geom: ScannerGeometry, conf: CurbConf) -> 
         psi, dist, att = p2, d2, att2
     pitch, roll, H = att
     return GroundFit(psi, dist, float(pitch), float(roll), float(H), -h * (dist / d0 - 1.0), int(inl.sum()), tol, "fit")
+
+
+def _refine(u, v, valid, psi: float, dist: float, H: float, tol: float, max_tol: float):
+    """One refinement pass: (inliers, their count, the band): the heights above the line (ψ rad, D m;
+    mount height H m), the valid beams within ``tol`` m of it in the longest gap-closed run, and the band
+    tightened to the observed noise (4 robust sigmas, >= 3 mm, at most ``max_tol``) so low obstacles (a
+    pole's foot, a shallow ramp) do not bias the refit. Compiled when numba is there (the same values)."""
+    if ground_kernel.available:
+        return ground_kernel.refine_pass(u, v, valid, math.cos(psi), math.sin(psi), dist, H, tol, max_tol)
+    return _refine_reference(u, v, valid, psi, dist, H, tol, max_tol)  # pragma: no cover
+
+
+def _refine_reference(u, v, valid, psi: float, dist: float, H: float, tol: float, max_tol: float):
+    """:func:`_refine` in numpy: the reference the compiled pass is compared against, bit for bit."""
+    z = H * (1.0 - (u * math.cos(psi) + v * math.sin(psi)) / dist)
+    inl = _main_run(valid & (np.abs(z) <= tol))
+    n_inl = int(np.count_nonzero(inl))
+    if n_inl:
+        zi = z[inl]
+        mad = _median(np.abs(zi - _median(zi)))
+        tol = min(max(4.0 * 1.4826 * mad, 0.003), max_tol)
+    return inl, n_inl, tol
 
 
 def _main_run(mask: np.ndarray) -> np.ndarray:

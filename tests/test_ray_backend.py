@@ -70,3 +70,39 @@ def test_ppo_on_envs_in_ray_actors(local_ray, tmp_path):
         assert vec.get_attr("render_mode") == [None, None]
     finally:
         vec.close()
+
+
+@pytest.mark.parametrize("local_first", [True, False])
+def test_ray_vec_env_steps_as_the_envs_in_this_process(local_ray, local_first):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from train.ray_vec_env import RayVecEnv
+    from train.train import load_conf, make_env
+
+    base = load_conf()
+    conf = dataclasses.replace(
+        base,
+        n_envs=2,
+        env={"env": {"time_limit_s": 2.0}},  # 20-step episodes: the resets at episode end are compared too
+        randomisation=dataclasses.replace(base.randomisation, scenarios={"thesis-line": 1.0}),
+    )
+    fns = [make_env(conf, rank) for rank in range(2)]
+    ray_vec, here = RayVecEnv(fns, local_first=local_first), DummyVecEnv(fns)
+    try:
+        for vec in (ray_vec, here):
+            vec.seed(3)
+        assert np.array_equal(ray_vec.reset(), here.reset())
+        rng = np.random.default_rng(0)
+        for _ in range(45):
+            action = rng.uniform(-1.0, 1.0, (2, *here.action_space.shape)).astype(np.float32)
+            a, b = ray_vec.step(action), here.step(action)
+            assert np.array_equal(a[0], b[0]) and np.array_equal(a[2], b[2])
+            assert np.array_equal(a[1].astype(np.float32), b[1])  # DummyVecEnv keeps rewards in float32
+            for ia, ib in zip(a[3], b[3], strict=True):
+                assert ia.keys() == ib.keys() and ia["TimeLimit.truncated"] == ib["TimeLimit.truncated"]
+                if "terminal_observation" in ib:
+                    assert np.array_equal(ia["terminal_observation"], ib["terminal_observation"])
+        assert ray_vec.get_attr("render_mode") == here.get_attr("render_mode")
+    finally:
+        ray_vec.close()
+        here.close()

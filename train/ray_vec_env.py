@@ -70,34 +70,61 @@ class _EnvActor:
 
 class RayVecEnv(VecEnv):
     """SB3 ``VecEnv`` over Ray actors: ``env_fns[i]()`` builds env i inside its actor (one CPU each).
-    Ray must be initialised (:func:`init_ray`)."""
+    With ``local_first`` (the default) env 0 steps in this process instead, while the actors step theirs,
+    as :class:`train.local_first_vec_env.LocalFirstVecEnv` does locally: one process and one round trip
+    fewer per step (the driver idles through the actors' steps otherwise). Ray must be initialised
+    (:func:`init_ray`)."""
 
-    def __init__(self, env_fns: list[Callable[[], Any]]):
+    def __init__(self, env_fns: list[Callable[[], Any]], local_first: bool = True):
         ray = import_ray()
         self._ray = ray
         actor = ray.remote(num_cpus=1)(_EnvActor)
-        self.actors = [actor.remote(fn) for fn in env_fns]
+        self._n_local = 1 if local_first and env_fns else 0
+        self.local = _EnvActor(env_fns[0]) if self._n_local else None
+        self.actors = [actor.remote(fn) for fn in env_fns[self._n_local :]]
         self.waiting = False
         self.closed = False
-        obs_space, act_space = ray.get(self.actors[0].spaces.remote())
+        obs_space, act_space = self.local.spaces() if self.local else ray.get(self.actors[0].spaces.remote())
         super().__init__(len(env_fns), obs_space, act_space)
 
+    def _gather(self, indices, call) -> list:
+        """``call(env, i)`` on each env of ``indices``: the actors' first (remote), then env 0's here,
+        then the actors' results; in index order."""
+        idx = list(self._get_indices(indices))
+        refs = [call(self.actors[i - self._n_local], i) for i in idx if i >= self._n_local]
+        here = [call(self.local, i) for i in idx if i < self._n_local]
+        there = iter(self._ray.get(refs))
+        here_it = iter(here)
+        return [next(here_it) if i < self._n_local else next(there) for i in idx]
+
     def _call(self, method: str, *args, indices=None) -> list:
-        return self._ray.get([getattr(self.actors[i], method).remote(*args) for i in self._get_indices(indices)])
+        def call(env, _i):
+            fn = getattr(env, method)
+            return fn(*args) if env is self.local else fn.remote(*args)
+
+        return self._gather(indices, call)
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._pending = [a.step.remote(act) for a, act in zip(self.actors, actions, strict=True)]
+        self._pending = [a.step.remote(act) for a, act in zip(self.actors, actions[self._n_local :], strict=True)]
+        self._local_action = actions[0] if self._n_local else None
         self.waiting = True
 
     def step_wait(self):
-        results = self._ray.get(self._pending)
+        here = [self.local.step(self._local_action)] if self._n_local else []
+        results = here + self._ray.get(self._pending)
         self.waiting = False
         obs, rews, dones, infos, self.reset_infos = zip(*results, strict=True)
         return _stack_obs(obs, self.observation_space), np.stack(rews), np.stack(dones), infos
 
     def reset(self):
-        refs = [a.reset.remote(self._seeds[i], self._options[i]) for i, a in enumerate(self.actors)]
-        obs, self.reset_infos = zip(*self._ray.get(refs), strict=True)
+        def call(env, i):
+            return (
+                env.reset(self._seeds[i], self._options[i])
+                if env is self.local
+                else env.reset.remote(self._seeds[i], self._options[i])
+            )
+
+        obs, self.reset_infos = zip(*self._gather(None, call), strict=True)
         self._reset_seeds()
         self._reset_options()
         return _stack_obs(obs, self.observation_space)
@@ -110,6 +137,8 @@ class RayVecEnv(VecEnv):
         self._ray.get([a.close.remote() for a in self.actors])
         for a in self.actors:
             self._ray.kill(a)
+        if self.local is not None:
+            self.local.close()
         self.closed = True
 
     def get_images(self):

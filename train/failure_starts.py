@@ -95,10 +95,10 @@ def _event(info: dict) -> str | None:
     return "fall" if info.get("fall") else "collision" if info.get("collision") else None
 
 
-def collect(conf, fconf: FailureStartConf, workers: int = 1) -> list[FailureStart]:
+def collect(conf, fconf: FailureStartConf, workers: int = 1, progress: bool = False) -> list[FailureStart]:
     """The base's first fall or collision on each of ``fconf.episodes`` training episodes (module docstring),
     in seed order. ``workers`` > 1 runs the episodes in that many spawned processes: an episode is a function
-    of its reset seed alone, so the set is the same."""
+    of its reset seed alone, so the set is the same. ``progress``: a bar on stderr."""
     from train.evaluation.parallel import imap_progress
 
     seeds = range(fconf.seed, fconf.seed + fconf.episodes)
@@ -106,7 +106,7 @@ def collect(conf, fconf: FailureStartConf, workers: int = 1) -> list[FailureStar
     starts: list[FailureStart] = []
     done = 0
     try:
-        for start in imap_progress(_first_event, jobs, workers, "failure starts", progress=False):
+        for start in imap_progress(_first_event, jobs, workers, "failure starts", progress=progress):
             done += 1
             if start is not None:
                 starts.append(start)
@@ -187,7 +187,7 @@ def prepare_starts(conf, out_dir: Path):
     if not path.is_file():
         log.info("failure starts: collecting from %d episodes of the base into %s", fconf.episodes, path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        save(path, collect(conf, fconf, workers=conf.n_envs), conf, fconf)
+        save(path, collect(conf, fconf, workers=conf.n_envs, progress=conf.progress_bar), conf, fconf)
     starts = load_starts(path, conf)
     if not starts:
         raise ConfigError(f"failure starts: {path} holds no fall or collision; run more episodes or share 0")

@@ -552,9 +552,9 @@ def test_kidnapped_chair_stops_restarts_from_gps_and_rejoins_ahead():
     t_lost = run_until(rt, clock, lambda: ctl.localization.lost, limit_s=20.0)
     world.advance_to(clock.now())
     odo_at_lost = world.odo_m  # the supervisor held the jumped fixes back 10 s, the watch 2 s more (degraded)
-    # the watch confirms the transport at rest: the chair stops, then 8 s of consistent far fixes with no
+    # the watch confirms the transport at rest: the chair stops, then 30 s of consistent far fixes with no
     # odometry travel (KidnapWatchConf.confirm_s) before the restart
-    run_until(rt, clock, lambda: bool(ctl.localization.restarts), limit_s=15.0)
+    run_until(rt, clock, lambda: bool(ctl.localization.restarts), limit_s=40.0)
     world.advance_to(clock.now())
     assert world.odo_m - odo_at_lost < 0.5  # stopped once lost: only the braking
     est = ctl.estimate.pose

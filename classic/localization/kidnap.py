@@ -48,8 +48,11 @@ class KidnapWatchConf:
     """... and at least this many rejected fixes."""
     still_s: float = 1.0
     """The restart waits until the odometry has measured no motion for this long (s)."""
-    confirm_s: float = 8.0
-    """With the chair at rest, the fixes must stay far, consistently, this long (s) before the restart."""
+    confirm_s: float = 30.0
+    """With the chair at rest, the fixes must stay far, consistently, this long (s) before the restart:
+    longer than a receiver's error step lasts (multipath, a satellite change, §2.11; the simulated GPS 18's
+    jumps last 2-30 s), so that a step ends before it is taken for a transport. At 8 s, 12 of 20 city
+    episodes' steps were (docs/experiments.md, 2026-12-25)."""
     consistent_m: float = 2.0
     """... their distances from the estimate within this of each other (m): one place."""
     confirm_travel_m: float = 0.1

@@ -130,6 +130,10 @@ class Frame:
     gps: GpsFix | None = None
     laser: LaserScan | None = None
     estop: bool = False
+    gps_withheld: GpsFix | None = None
+    """The latest fix when the chair's safety supervisor withheld it as implausible (a jump from its
+    reference, a high HDOP, off the route): never fused; the kidnap watch counts its distance
+    (:mod:`classic.localization.kidnap`), so a transport is seen while the supervisor holds the fixes."""
 
 
 @dataclass(frozen=True)

@@ -295,10 +295,12 @@ def frame_to_dict(f: Frame, laser: bool = True) -> dict:
             "right_ticks": int(o.right_ticks),
         },
         "joystick": {"t_s": j.t_s, "forward": j.forward, "turn": j.turn},
-        "gps": None if f.gps is None else {k: getattr(f.gps, k) for k in _GPS_FIELDS},
+        "gps": _gps_to_dict(f.gps),
         "laser": None,
         "estop": bool(f.estop),
     }
+    if f.gps_withheld is not None:
+        out["gps_withheld"] = _gps_to_dict(f.gps_withheld)
     if f.laser is not None and laser:
         out["laser"] = scan_to_dict(f.laser)
     return out
@@ -315,19 +317,33 @@ def frame_from_dict(d: dict) -> Frame:
         int(o["right_ticks"]),
     )
     joy = Joystick(float(j["t_s"]), float(j["forward"]), float(j["turn"]))
-    gps = None
-    if d.get("gps") is not None:
-        g = d["gps"]
-        kw = {}
-        for k in _GPS_FIELDS:
-            v = g.get(k)
-            if v is not None and k != "date":
-                v = int(v) if k in ("quality", "fix_mode", "num_sats") else float(v)
-            kw[k] = v
-        kw["quality"] = kw["quality"] or 0
-        gps = GpsFix(**kw)
     laser = None if d.get("laser") is None else scan_from_dict(d["laser"])
-    return Frame(float(d["t_s"]), odo, joy, gps, laser, bool(d.get("estop", False)))
+    return Frame(
+        float(d["t_s"]),
+        odo,
+        joy,
+        _gps_from_dict(d.get("gps")),
+        laser,
+        bool(d.get("estop", False)),
+        _gps_from_dict(d.get("gps_withheld")),
+    )
+
+
+def _gps_to_dict(fix: GpsFix | None) -> dict | None:
+    return None if fix is None else {k: getattr(fix, k) for k in _GPS_FIELDS}
+
+
+def _gps_from_dict(g: dict | None) -> GpsFix | None:
+    if g is None:
+        return None
+    kw = {}
+    for k in _GPS_FIELDS:
+        v = g.get(k)
+        if v is not None and k != "date":
+            v = int(v) if k in ("quality", "fix_mode", "num_sats") else float(v)
+        kw[k] = v
+    kw["quality"] = kw["quality"] or 0
+    return GpsFix(**kw)
 
 
 # ---- writing ----------------------------------------------------------------------------------------

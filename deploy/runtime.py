@@ -346,7 +346,8 @@ class Runtime:
         )
         self.decision = decision
         joystick = self._joy if self._joy is not None else Joystick(now, 0.0, 0.0)
-        frame = Frame(now, self._odo, joystick, fix if decision.gps_usable else None, self._scan, estop)
+        usable = decision.gps_usable
+        frame = Frame(now, self._odo, joystick, fix if usable else None, self._scan, estop, None if usable else fix)
         self.frame = frame
         try:
             raw = self.controller.step(frame)

@@ -169,3 +169,33 @@ def test_the_lift_earns_no_progress_reward():
         assert abs(info["progress_m"]) < 0.2  # at most a tick's driving, not the ~15 m lift
     finally:
         env.close()
+
+
+def test_fixes_the_supervisor_withheld_are_evidence_for_the_watch_never_fused():
+    """Frame.gps_withheld (the chair's supervisor holds a jumped fix back from the filter for 10 s): the
+    watch still sees a transport after its 2 s of far fixes; a near withheld fix moves nothing."""
+    from test_localize import FRAME, fix_at
+
+    from classic.localization.conf import LocalizerConf
+    from classic.localization.stage import Localization
+    from classic.types import Frame, Joystick, Pose2D
+
+    loc = Localization(LocalizerConf())
+    loc.reset(FRAME, Pose2D(0.0, 0.0, 0.0))
+
+    def tick(t, withheld=None, fix=None):
+        odo = Odometry(t, 0.0, 0.0, 0.1)
+        loc.update(Frame(t, odo, Joystick(t, 0.0, 0.0), gps=fix, gps_withheld=withheld))
+
+    for k in range(10):  # anchored at the start
+        tick(0.1 * k, fix=fix_at(0.1 * k, 0.0, 0.0))
+    before, fused = loc.estimate.pose, loc.fixes
+    for k in range(10, 40):  # near fixes withheld (e.g. a high HDOP): nothing fused, not lost
+        tick(0.1 * k, withheld=fix_at(0.1 * k, 0.5, 0.3))
+    assert loc.estimate.pose == before and loc.fixes == fused and not loc.lost
+    for k in range(40, 70):  # 15 m away, withheld: lost after the watch's 2 s, still nothing fused
+        tick(0.1 * k, withheld=fix_at(0.1 * k, 15.0, 0.0))
+        if loc.lost:
+            break
+    assert loc.lost and 0.1 * k - 4.0 == pytest.approx(2.0, abs=0.15)
+    assert loc.estimate.pose == before and loc.fixes == fused

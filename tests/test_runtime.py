@@ -548,10 +548,13 @@ def test_kidnapped_chair_stops_restarts_from_gps_and_rejoins_ahead():
     index_before = ctl.nav_index
     world.advance_to(clock.now())
     world.x, world.y = float(pts[j][0]), float(pts[j][1])  # the transport: no wheel counts
-    odo_at_kidnap = world.odo_m
+    odo_at_kidnap, t_kidnap = world.odo_m, clock.now()
     t_lost = run_until(rt, clock, lambda: ctl.localization.lost, limit_s=20.0)
     world.advance_to(clock.now())
-    odo_at_lost = world.odo_m  # the supervisor held the jumped fixes back 10 s, the watch 2 s more (degraded)
+    odo_at_lost = world.odo_m
+    # the supervisor holds the jumped fixes back from the filter (10 s), but the watch sees them (Frame.gps_withheld):
+    # lost after its 2 s of far fixes, not after the supervisor's 10 s
+    assert t_lost - t_kidnap < 4.0 and odo_at_lost - odo_at_kidnap < 2.0
     # the watch confirms the transport at rest: the chair stops, then 30 s of consistent far fixes with no
     # odometry travel (KidnapWatchConf.confirm_s) before the restart
     run_until(rt, clock, lambda: bool(ctl.localization.restarts), limit_s=40.0)

@@ -91,7 +91,7 @@ class LastLine:
             )
         )
         if frame.gps is not None and not d.gps_usable:
-            return dataclasses.replace(frame, gps=None)
+            return dataclasses.replace(frame, gps=None, gps_withheld=frame.gps)
         return frame
 
     def limit(self, command: Command) -> Command:

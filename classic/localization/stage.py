@@ -89,6 +89,7 @@ class Localization:
         self._start_xy = (float(start.x_m), float(start.y_m))
         self._last_odo_t: float | None = None
         self._last_fix = None
+        self._last_withheld = None
         self.fixes = 0
         self.watch.reset()
         self.watch.false_alarms = 0
@@ -175,8 +176,21 @@ class Localization:
                 offset = self.localizer.gps_offset_m(frame.gps) if frame.gps.has_fix else None
                 if not self.watch.fix(frame.gps.t_s, offset):  # a far fix is held: a kidnapping candidate
                     self.fixes += self.localizer.update_gps(frame.gps)
+        self._withheld(frame.gps_withheld)
         self.estimate = self.localizer.estimate()
         return new_odo
+
+    def _withheld(self, fix: GpsFix | None) -> None:
+        """A new fix the chair's supervisor withheld: evidence for the kidnap watch only, never fused. While
+        a transport is suspected it is also the fix to restart from (the watch confirmed its place)."""
+        key = _fix_key(fix)
+        if key is None or key == self._last_withheld or not fix.has_fix:
+            return
+        self._last_withheld = key
+        if not self.watch.lost or self.watch.suspected:
+            far = self.watch.fix(fix.t_s, self.localizer.gps_offset_m(fix))
+            if far and self.watch.suspected:
+                self._latest_fix = fix
 
     def update_sidewalk(self, scan_t_s: float, den_y: dict[str, float | None]) -> int:
         """The scan taken at ``scan_t_s``: its measured Den1 ('right') / Den2 ('left') body y (m; None: not

@@ -5,7 +5,8 @@ Format (Foxglove opens it): MCAP (``mcap`` package), one channel per topic, ``me
 
 - ``/session`` (once, first): ``config`` (the ChairConfig as a mapping), ``controller``, ``policy``,
   ``route`` (name, lat/lon points, datum), ``start`` pose (ENU m, rad), ``t0_s``.
-- ``/frame`` (every tick): the :class:`~classic.types.Frame` the controller stepped on. Its scan is
+- ``/frame`` (every tick): the :class:`~classic.types.Frame` the controller stepped on (with
+  ``gps_withheld`` when the supervisor held the fix back). Its scan is
   compact: ``ranges_mm`` (JSON integers, what Foxglove plots; a non-finite range is ``null``) and, only
   when ``ranges_mm * 0.001`` is not the float64 range bit for bit (never for a SICK in mm mode, whose
   driver computes exactly that), ``ranges_f64`` (base64 of the little-endian float64 array); the beam
@@ -80,6 +81,10 @@ _GPS_FIELDS = (
     "vpe_m",
     "epe_m",
 )
+_GPS_SCHEMA = {
+    "type": ["object", "null"],
+    "properties": {**{k: _OPT_NUM for k in _GPS_FIELDS}, "date": {"type": ["string", "null"]}},
+}
 SCHEMAS: dict[str, dict] = {
     "/session": {
         "type": "object",
@@ -112,10 +117,8 @@ SCHEMAS: dict[str, dict] = {
                 },
             },
             "joystick": {"type": "object", "properties": {"t_s": _NUM, "forward": _NUM, "turn": _NUM}},
-            "gps": {
-                "type": ["object", "null"],
-                "properties": {**{k: _OPT_NUM for k in _GPS_FIELDS}, "date": {"type": ["string", "null"]}},
-            },
+            "gps": _GPS_SCHEMA,
+            "gps_withheld": {**_GPS_SCHEMA, "description": "a fix the safety supervisor withheld (never fused)"},
             "laser": {
                 "type": ["object", "null"],
                 "properties": {

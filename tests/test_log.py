@@ -48,11 +48,19 @@ def sample_frame(k: int, rng: np.random.Generator) -> Frame:
         gps if k % 3 else None,
         scan if k % 4 else None,
         estop=(k == 7),
+        gps_withheld=None if k % 3 else gps,  # the supervisor held this fix back from the controller
     )
 
 
 def frames_equal(a: Frame, b: Frame) -> bool:
-    if (a.t_s, a.odometry, a.joystick, a.gps, a.estop) != (b.t_s, b.odometry, b.joystick, b.gps, b.estop):
+    if (a.t_s, a.odometry, a.joystick, a.gps, a.estop, a.gps_withheld) != (
+        b.t_s,
+        b.odometry,
+        b.joystick,
+        b.gps,
+        b.estop,
+        b.gps_withheld,
+    ):
         return False
     if (a.laser is None) != (b.laser is None):
         return False

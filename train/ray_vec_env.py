@@ -87,22 +87,17 @@ class RayVecEnv(VecEnv):
         obs_space, act_space = self.local.spaces() if self.local else ray.get(self.actors[0].spaces.remote())
         super().__init__(len(env_fns), obs_space, act_space)
 
-    def _gather(self, indices, call) -> list:
-        """``call(env, i)`` on each env of ``indices``: the actors' first (remote), then env 0's here,
-        then the actors' results; in index order."""
-        idx = list(self._get_indices(indices))
-        refs = [call(self.actors[i - self._n_local], i) for i in idx if i >= self._n_local]
-        here = [call(self.local, i) for i in idx if i < self._n_local]
+    def _gather(self, indices, method: str, args: Callable[[int], tuple] = lambda i: ()) -> list:
+        """``method(*args(i))`` on each env i of ``indices``: sent to the actors first, then run on env 0
+        here, then the actors' results read; in index order."""
+        idx, n = list(self._get_indices(indices)), self._n_local
+        refs = [getattr(self.actors[i - n], method).remote(*args(i)) for i in idx if i >= n]
+        here = {i: getattr(self.local, method)(*args(i)) for i in idx if i < n}
         there = iter(self._ray.get(refs))
-        here_it = iter(here)
-        return [next(here_it) if i < self._n_local else next(there) for i in idx]
+        return [here[i] if i < n else next(there) for i in idx]
 
     def _call(self, method: str, *args, indices=None) -> list:
-        def call(env, _i):
-            fn = getattr(env, method)
-            return fn(*args) if env is self.local else fn.remote(*args)
-
-        return self._gather(indices, call)
+        return self._gather(indices, method, lambda i: args)
 
     def step_async(self, actions: np.ndarray) -> None:
         self._pending = [a.step.remote(act) for a, act in zip(self.actors, actions[self._n_local :], strict=True)]
@@ -117,14 +112,8 @@ class RayVecEnv(VecEnv):
         return _stack_obs(obs, self.observation_space), np.stack(rews), np.stack(dones), infos
 
     def reset(self):
-        def call(env, i):
-            return (
-                env.reset(self._seeds[i], self._options[i])
-                if env is self.local
-                else env.reset.remote(self._seeds[i], self._options[i])
-            )
-
-        obs, self.reset_infos = zip(*self._gather(None, call), strict=True)
+        results = self._gather(None, "reset", lambda i: (self._seeds[i], self._options[i]))
+        obs, self.reset_infos = zip(*results, strict=True)
         self._reset_seeds()
         self._reset_options()
         return _stack_obs(obs, self.observation_space)

@@ -14,7 +14,8 @@
 # - the critic warm-up as rsa does it (deterministic base rollouts, actor frozen) over 100 k steps (5 % of
 #   the run), with λ held at its initial value meanwhile;
 # - 2 x 10^6 steps (6.6 times run 8's): one seed in about 2 h at this machine's 300-360 env steps/s
-#   (issue 34's budget; 10^7 steps would take 8-9 h a seed here), checkpoints every 500 k.
+#   (issue 34's budget; 10^7 steps would take 8-9 h a seed here), checkpoints every 100 k (a run
+#   stopped between checkpoints loses at most 100 k steps).
 total_steps: 2000000
 n_envs: 2
 seed: 0
@@ -80,5 +81,5 @@ validation:
   max_steps: null
   seed: 10000
   select_by: safety
-checkpoint_every_steps: 500000
+checkpoint_every_steps: 100000
 progress_bar: true

@@ -13,6 +13,7 @@ import pytest
 import wheelenv  # noqa: F401  (registers wheelenv/Sidewalk-v0)
 from classic.errors import ConfigError
 from classic.types import Command
+from tests.same import same
 from wheelenv.env import EnvConf, SidewalkEnv
 from wheelenv.observation import AnchoredFrame
 from wheelenv.reward import PathTracker
@@ -31,16 +32,6 @@ def _rollout(env: SidewalkEnv, seed: int, steps: int, action_seed: int = 99):
         if step[2] or step[3]:
             break
     return out
-
-
-def _same(a, b) -> bool:
-    if isinstance(a, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, np.ndarray):
-        return a.dtype == b.dtype and np.array_equal(a, b)
-    if isinstance(a, tuple | list):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
-    return type(a) is type(b) and a == b
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +61,7 @@ def test_same_seed_same_episode_bit_for_bit_even_after_another_episode(city):
     again = _rollout(city, seed=11, steps=60)
     fresh = SidewalkEnv("city", "train")
     try:
-        assert _same(ref, again) and _same(ref, _rollout(fresh, seed=11, steps=60))
+        assert same(ref, again) and same(ref, _rollout(fresh, seed=11, steps=60))
     finally:
         fresh.close()
     assert len(ref) > 20
@@ -202,7 +193,7 @@ def test_pickle_round_trip_and_two_envs_in_one_process_are_independent():
             act = (np.array([0.45, 0.0]) + rng.uniform(-0.15, 0.15, 2)).astype(np.float32)
             other.step(np.array([1.0, 0.3], np.float32))  # interleaved, another world in another client
             step = b.step(act)
-            assert _same(step, ref[t])
+            assert same(step, ref[t])
     finally:
         for env in (a, b, other):
             env.close()

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from classic.errors import ConfigError
+from tests.same import same
 from train.failure_starts import (
     ZERO_DELTA,
     FailureStartConf,
@@ -76,6 +77,37 @@ def test_a_start_is_the_same_state_and_the_event_comes_back(conf, starts):
     finally:
         plain.close()
         wrapped.close()
+
+
+def test_a_start_drawn_again_is_restored_and_goes_on_as_the_replayed_one(conf, starts):
+    start = starts[0]
+    rng = np.random.default_rng(2)
+    deltas = [rng.uniform(-0.5, 0.5, 3).astype(np.float32) for _ in range(start.event_tick - start.start_tick + 10)]
+
+    def episode(env):
+        out = [env.reset()]
+        for d in deltas:
+            out.append(env.step(d))
+            if out[-1][2] or out[-1][3]:
+                break
+        return out
+
+    replaying = FailureStartWrapper(RandomisedEnv(conf, 7), starts[:1], share=1.0, seed=3, snapshots=False)
+    restoring = FailureStartWrapper(RandomisedEnv(conf, 7), starts[:1], share=1.0, seed=3)
+    try:
+        reference = [episode(replaying), episode(replaying)]
+        worker = restoring.env.rng.bit_generator.state
+        first = episode(restoring)  # replayed, then kept
+        assert (restoring.replays, restoring.restores) == (1, 0)
+        assert restoring.env.rng.bit_generator.state == worker  # the worker's own stream is put back
+        second = episode(restoring)  # restored
+        assert (restoring.replays, restoring.restores) == (1, 1) and replaying.replays == 2
+        assert restoring.env.rng.bit_generator.state == worker
+        assert same(first, reference[0]) and same(second, reference[1])
+        assert second[0][1]["failure_start"] and "episode_cost" in second[-1][-1]  # the replayed cost taken out
+    finally:
+        replaying.close()
+        restoring.close()
 
 
 def test_share_zero_never_replays_and_a_set_of_another_config_is_refused(conf, starts, tmp_path):

@@ -11,19 +11,10 @@ import pytest
 
 import wheelenv  # noqa: F401  (registers the envs)
 from policies.contract import OBS_SIZE
+from tests.same import same
 from wheelenv.env import SidewalkEnv
 from wheelenv.reward import TERMS
 from wheelenv.shared_control import SHARED_TERMS, SharedControlEnv, SharedRewardConf, make_policy
-
-
-def _same(a, b) -> bool:
-    if isinstance(a, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, np.ndarray):
-        return a.dtype == b.dtype and np.array_equal(a, b)
-    if isinstance(a, tuple | list):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
-    return type(a) is type(b) and a == b
 
 
 def _rollout(env, seed, steps, action_seed=5):
@@ -59,9 +50,9 @@ def test_same_seed_same_episode_bit_for_bit(city):
     ref = _rollout(city, seed=7, steps=40)
     _rollout(city, seed=8, steps=15)
     again = _rollout(city, seed=7, steps=40)
-    assert _same(ref, again) and len(ref) > 10
+    assert same(ref, again) and len(ref) > 10
     other = _rollout(city, seed=9, steps=5)
-    assert not _same(ref[:6], other[:6])
+    assert not same(ref[:6], other[:6])
     for obs, *_ in ref:
         assert city.observation_space.contains(obs)
 
@@ -129,7 +120,7 @@ def test_pickle_and_shield_flag():
         clone = pickle.loads(pickle.dumps(env))
         assert clone.conf == env.conf and clone.conf.shared.shield is False
         a, b = _rollout(env, 3, 10), _rollout(clone, 3, 10)
-        assert _same(a, b)
+        assert same(a, b)
         assert not any(step[-1]["shield_active"] for step in a)
         clone.close()
     finally:

@@ -12,16 +12,21 @@ the episodes near failures instead. Here:
 2. :class:`FailureStartWrapper`: at a reset, with probability ``share``, reset to a drawn start's seed
    and re-simulate ``start_tick`` ticks with delta = 0, then hand the chair to the policy.
 
-Re-simulation, not pybullet ``saveState``/``restoreState``: the state of an episode is far more than
-the physics (the simulated user's goal, lag and impairment state, the localiser's filter, the
-navigator's plan, the GPS error process and every Generator), and ``saveState`` keeps only the
-physics. The same seed with the same config replays the same ticks, so the start is exact; the price
-is the replayed ticks (not training transitions). A set is stamped with a fingerprint of the config
-parts that shape an episode, and a set collected under another is refused.
+Re-simulation, then snapshots. The state of an episode is far more than the physics (the simulated
+user's goal, lag and impairment state, the localiser's filter, the navigator's plan, the GPS error
+process and every Generator), so the first time a worker draws a start it re-simulates: the same seed
+with the same config replays the same ticks, and the start is exact. It then keeps a
+:class:`wheelenv.snapshot.EnvSnapshot` of that state (pybullet's ``saveBullet`` and a deep copy of the
+rest), and the next draws of that start reset to its seed and restore the snapshot instead of
+replaying its ``start_tick`` ticks (about 2,500 on the 2026-12-25 set: the replays were ~45 % of a
+training run's env steps). The restored episode is the replayed one, step for step
+(``tests/test_failure_starts.py``). A set is stamped with a fingerprint of the config parts that
+shape an episode, and a set collected under another is refused.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import json
@@ -33,6 +38,7 @@ import gymnasium as gym
 import numpy as np
 
 from classic.errors import ConfigError
+from wheelenv import snapshot as env_snapshot
 
 log = logging.getLogger(__name__)
 
@@ -195,16 +201,37 @@ def prepare_starts(conf, out_dir: Path):
     return dataclasses.replace(conf, failure_starts=dataclasses.replace(fconf, path=str(path)))
 
 
+@dataclass(frozen=True)
+class _Saved:
+    """A start's state after its replay, and what the replay returned."""
+
+    snapshot: env_snapshot.EnvSnapshot
+    obs: np.ndarray
+    info: dict
+    cost: float
+    """The safety cost of the replayed ticks."""
+
+
 class FailureStartWrapper(gym.Wrapper):
     """Starts a ``share`` of the episodes of a :class:`train.train.RandomisedEnv` at a failure start.
 
     The worker's own randomisation stream (``env.rng``) is put back after a start's seeded reset, so the
     ordinary episodes that follow are those the worker would have drawn anyway. The cost of the replayed
     ticks is taken out of ``info["episode_cost"]`` (the Lagrangian sees only what the policy drove);
-    ``info["failure_start"]`` marks such an episode's steps.
+    ``info["failure_start"]`` marks such an episode's steps. ``snapshots``: keep the state at each start
+    drawn (at most ``max_snapshots``, the least recently drawn dropped first) and restore it at the next
+    draws instead of replaying (module docstring); False replays every time.
     """
 
-    def __init__(self, env: gym.Env, starts: list[FailureStart], share: float, seed: int):
+    def __init__(
+        self,
+        env: gym.Env,
+        starts: list[FailureStart],
+        share: float,
+        seed: int,
+        snapshots: bool = True,
+        max_snapshots: int = 32,
+    ):
         super().__init__(env)
         if not starts and share > 0.0:
             raise ConfigError("FailureStartWrapper: no starts to draw from")
@@ -213,6 +240,13 @@ class FailureStartWrapper(gym.Wrapper):
         self.rng = np.random.default_rng(seed)
         self._replay_cost = 0.0
         self._active = False
+        self.snapshots = bool(snapshots)
+        self.max_snapshots = int(max_snapshots)
+        self._saved: dict[FailureStart, _Saved] = {}  # insertion order = least recently drawn first
+        self.replays = 0
+        """Starts re-simulated tick by tick (diagnostic)."""
+        self.restores = 0
+        """Starts restored from a snapshot (diagnostic)."""
 
     def reset(self, *, seed: int | None = None, options=None):
         self._replay_cost, self._active = 0.0, False
@@ -221,7 +255,9 @@ class FailureStartWrapper(gym.Wrapper):
             return self.env.reset(seed=seed, options=options)
         if self.starts and self.rng.random() < self.share:
             start = self.starts[int(self.rng.integers(len(self.starts)))]
-            result = self.replay(start)
+            result = self._restore(start) if start in self._saved else None
+            if result is None:
+                result = self.replay(start)
             if result is not None:
                 return result
         return self.env.reset(options=options)
@@ -244,8 +280,37 @@ class FailureStartWrapper(gym.Wrapper):
                     return None
         finally:
             inner.rng = worker_rng
+        self.replays += 1
         self._replay_cost, self._active = cost, True
-        return obs, {**info, "failure_start": True}
+        info = {**info, "failure_start": True}
+        if self.snapshots and inner.current is not None:
+            self._keep(start, _Saved(env_snapshot.take(inner.current), obs.copy(), copy.deepcopy(info), cost))
+        return obs, info
+
+    def _keep(self, start: FailureStart, saved: _Saved) -> None:
+        self._saved[start] = saved
+        while len(self._saved) > self.max_snapshots:
+            del self._saved[next(iter(self._saved))]
+
+    def _restore(self, start: FailureStart):
+        """Reset to ``start``'s seed (its world) and restore its snapshot; None (logged, the snapshot
+        dropped) if it does not fit, and the caller replays."""
+        saved = self._saved.pop(start)
+        inner = self.env.unwrapped
+        worker_rng = inner.rng
+        try:
+            self.env.reset(seed=start.seed)
+            saved.snapshot.restore(inner.current)
+        except env_snapshot.SnapshotError as exc:
+            log.warning("failure start seed %d: %s; replaying it", start.seed, exc)
+            return None
+        finally:
+            inner.rng = worker_rng
+        inner.episode_cost = saved.cost
+        self._saved[start] = saved  # the most recently drawn
+        self.restores += 1
+        self._replay_cost, self._active = saved.cost, True
+        return saved.obs.copy(), copy.deepcopy(saved.info)
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)

@@ -265,7 +265,8 @@ class RandomisedEnv(gym.Env):
         first = self._env(sorted(self.scenarios)[0])
         self.observation_space = first.observation_space
         self.action_space = DELTA_SPACE
-        self._cost = 0.0
+        self.episode_cost = 0.0
+        """Safety cost so far this episode (what ``info["episode_cost"]`` reports at its end)."""
 
     def _env(self, scenario: str):
         from policies.residual import ResidualActionWrapper
@@ -300,14 +301,14 @@ class RandomisedEnv(gym.Env):
         env = self._env(_pick(self.rng, self.scenarios))
         opts = {**self._randomise(env), **(options or {})}
         self.current = env
-        self._cost = 0.0
+        self.episode_cost = 0.0
         return env.reset(seed=int(self.rng.integers(0, 2**31 - 1)), options=opts)
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.current.step(action)
-        self._cost += float(info["cost"])
+        self.episode_cost += float(info["cost"])
         if terminated or truncated:
-            info["episode_cost"] = self._cost
+            info["episode_cost"] = self.episode_cost
             info["success"] = float(info["reached_goal"])
             info["fell"], info["collided"] = float(info["fall"]), float(info["collision"])
         return obs, reward, terminated, truncated, info

@@ -199,3 +199,43 @@ def test_fixes_the_supervisor_withheld_are_evidence_for_the_watch_never_fused():
             break
     assert loc.lost and 0.1 * k - 4.0 == pytest.approx(2.0, abs=0.15)
     assert loc.estimate.pose == before and loc.fixes == fused
+
+
+def test_the_restart_takes_the_median_of_the_fixes_at_rest_not_an_error_step_at_its_end():
+    """A GPS error step (3 m, the receiver model's 2-30 s) begins a few seconds before the confirmation
+    ends (city-dense kidnap seed 8316 had one 3.5 s before): the restart is placed by the median of the
+    confirmation's fixes at rest, within centimetres of the transport's end, not 3 m off with the step."""
+    from test_localize import FRAME, fix_at
+
+    from classic.localization.conf import LocalizerConf
+    from classic.localization.stage import Localization
+    from classic.types import Frame, Joystick, Pose2D
+
+    loc = Localization(LocalizerConf())
+    loc.reset(FRAME, Pose2D(0.0, 0.0, 0.0))
+    rng = np.random.default_rng(0)
+    carried_to = np.array([15.0, 4.0])
+
+    def tick(t, xy):
+        odo = Odometry(t, 0.0, 0.0, 0.1)
+        fix = fix_at(t, *(xy + rng.normal(0.0, 0.05, 2)))
+        loc.update(Frame(t, odo, Joystick(t, 0.0, 0.0), gps=fix))
+        return fix
+
+    for k in range(20):  # anchored at the start
+        tick(0.1 * k, np.zeros(2))
+    k = 20
+    while not loc.restart_due(0.1 * k):  # carried off, then at rest; a 3 m step in its last 4 s
+        t = 0.1 * k
+        at_rest = loc.watch.confirmation
+        step = np.array([1.6, -2.8]) if at_rest and t - at_rest[0].t_s > 26.0 else 0.0
+        latest = tick(t, carried_to + step)
+        k += 1
+        assert k < 800
+    assert loc.restart(0.1 * k, lambda x, y: 0.0)
+    est = loc.estimate.pose
+    assert math.hypot(est.x_m - carried_to[0], est.y_m - carried_to[1]) < 0.3
+    first = loc.localizer
+    first.restart_from_gps(latest, 0.0)  # the latest fix alone: the step's 3 m
+    alone = first.estimate().pose
+    assert math.hypot(alone.x_m - carried_to[0], alone.y_m - carried_to[1]) > 2.5

@@ -9,6 +9,7 @@ from __future__ import annotations
 import abc
 import logging
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -75,10 +76,23 @@ class Localizer(abc.ABC):
 
     @abc.abstractmethod
     def restart_from_gps(
-        self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None
+        self,
+        fix: GpsFix,
+        theta_rad: float | None = None,
+        sigma_theta_rad: float | None = None,
+        at_rest: Sequence[GpsFix] = (),
     ) -> bool:
         """Kidnapping restart (§3.7.2): take the position from GPS, reset odometry; heading ``theta_rad``
-        (σ ``sigma_theta_rad``, default the start's) if known."""
+        (σ ``sigma_theta_rad``, default the start's) if known. ``at_rest``: fixes taken with the chair at
+        rest where it now is (the kidnap watch's confirmation): the position is the median of theirs and
+        ``fix``'s (:meth:`_rest_position`)."""
+
+    @staticmethod
+    def _rest_position(z: np.ndarray, fix: GpsFix, at_rest: Sequence[GpsFix], project) -> np.ndarray:
+        """``z`` (``fix`` projected by ``project``), or with ``at_rest`` fixes the per-axis median of all of
+        them projected (m): robust to a GPS error step during less than half of them."""
+        pts = [z] + [q for q in (project(f) for f in at_rest if f is not fix and f.has_fix) if q is not None]
+        return z if len(pts) == 1 else np.median(np.asarray(pts, dtype=float), axis=0)
 
     def gps_offset_m(self, fix: GpsFix) -> float | None:
         """Distance (m) from the estimate to where ``fix`` puts the chair; None: this kind cannot say

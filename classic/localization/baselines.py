@@ -5,6 +5,7 @@ prediction covariance) and GPS-only position, raw or bias-subtracted (§2.18.1-2
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -37,12 +38,18 @@ class OdometryLocalizer(Localizer):
         return False
 
     def restart_from_gps(
-        self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None
+        self,
+        fix: GpsFix,
+        theta_rad: float | None = None,
+        sigma_theta_rad: float | None = None,
+        at_rest: Sequence[GpsFix] = (),
     ) -> bool:
-        """Restart dead reckoning at the raw GPS position (there is no bias estimate)."""
+        """Restart dead reckoning at the raw GPS position (there is no bias estimate); with ``at_rest``
+        fixes, their median with ``fix``'s."""
         z = self.bias.raw(fix)
         if z is None:
             return False
+        z = self._rest_position(z, fix, at_rest, self.bias.raw)
         x = self.ekf.x
         theta = self._heading_from_fix(fix, theta_rad)
         x[0:2] = z
@@ -81,8 +88,13 @@ class GpsOnlyLocalizer(OdometryLocalizer):
         return True
 
     def restart_from_gps(
-        self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None
+        self,
+        fix: GpsFix,
+        theta_rad: float | None = None,
+        sigma_theta_rad: float | None = None,
+        at_rest: Sequence[GpsFix] = (),
     ) -> bool:
+        """The position is the latest fix, as always for this baseline (``at_rest`` unused)."""
         if not super().restart_from_gps(fix, theta_rad, sigma_theta_rad):
             return False
         self._last_fix_key = None

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -204,9 +205,14 @@ class EkfLocalizer(Localizer):
         return float(np.hypot(*(self._corrected(z) - self.ekf.kf.x[0:2, 0])))
 
     def restart_from_gps(
-        self, fix: GpsFix, theta_rad: float | None = None, sigma_theta_rad: float | None = None
+        self,
+        fix: GpsFix,
+        theta_rad: float | None = None,
+        sigma_theta_rad: float | None = None,
+        at_rest: Sequence[GpsFix] = (),
     ) -> bool:
-        """Kidnapping restart (§3.7.2): position from GPS (minus the bias), odometry reset.
+        """Kidnapping restart (§3.7.2): position from GPS (minus the bias), odometry reset; with
+        ``at_rest`` fixes, from their median with ``fix`` (:meth:`Localizer._rest_position`).
 
         The heading is ``theta_rad`` if given (σ ``sigma_theta_rad``, default ``init_sigma_theta_rad``),
         else the fix's course when moving, else it is taken from GPS once the chair has driven
@@ -215,7 +221,11 @@ class EkfLocalizer(Localizer):
         if not fix.has_fix:
             return False
         R = self._R(fix)
-        z = self.bias.raw(fix) if self.improved or self.bias.bias_xy is None else self.bias.project(fix)
+        project = self.bias.raw if self.improved or self.bias.bias_xy is None else self.bias.project
+        z = project(fix)
+        if z is None:
+            return False
+        z = self._rest_position(z, fix, at_rest, project)
         if not self._bias_ready and self.improved:
             # no bias known yet: the restart fix itself is the best position; bias prior stays wide.
             self._bias_ready = True

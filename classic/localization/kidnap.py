@@ -15,9 +15,11 @@ transport gives: the displacement *persists while the odometry says the chair do
    distances within ``consistent_m`` of each other: one place, not a wandering error), for ``confirm_s``
    seconds. A fix back within ``jump_m`` first ends the suspicion (a
    GPS error step that ended: the chair drives on, nothing restarted; :attr:`KidnapWatch.false_alarms`).
-   Confirmed, the watch asks for the restart: the position from the latest fix (the localizer's
-   ``restart_from_gps``), the heading from the route's bearing there (σ ``restart_sigma_theta_rad``), the
-   navigator rejoining the route at the nearest point ahead.
+   Confirmed, the watch asks for the restart: the position from the median of the confirmation's fixes
+   (:attr:`KidnapWatch.confirmation`; the localizer's ``restart_from_gps``: all were taken at rest in one
+   place, so a GPS error step over less than half of the window does not move it, where the latest fix
+   alone carried the step's metres into the restart), the heading from the route's bearing there
+   (σ ``restart_sigma_theta_rad``), the navigator rejoining the route at the nearest point ahead.
 
 A GPS error step that outlasts the suspicion and the confirmation (``after_s + confirm_s`` plus the time
 to stop) is still taken for a transport; the restart then puts the chair where the GPS says, and the
@@ -103,18 +105,19 @@ class KidnapWatch:
         self._still_since: float | None = None
         self.suspected = False
         """Lost by a far-fix streak (not the unknown start): the restart waits for the confirmation."""
-        self._confirm: list[tuple[float, float]] = []  # (t, offset m) of the far fixes taken at rest
+        self._confirm: list[tuple[float, float, object]] = []  # (t, offset m, fix) of the far fixes at rest
         self._moved_m = 0.0  # odometry distance (m) since the confirmation started
 
-    def fix(self, t_s: float, offset_m: float | None) -> bool:
+    def fix(self, t_s: float, offset_m: float | None, fix: object = None) -> bool:
         """A new fix at ``t_s``, ``offset_m`` from the estimate (None: unknown). True when it is *far*
         (``jump_m`` or more): a kidnapping candidate the caller holds back from the localizer, whose own
-        recovery would otherwise take the transport for a GPS bias change."""
+        recovery would otherwise take the transport for a GPS bias change. ``fix``: the fix itself, kept
+        in :attr:`confirmation` when it counts toward one."""
         c = self.conf
         if not c.enabled or (self.lost and not self.suspected):
             return False
         if self.suspected:
-            return self._confirming(t_s, offset_m)
+            return self._confirming(t_s, offset_m, fix)
         if offset_m is None or offset_m < c.jump_m:
             self._since, self._count, self.jump_m = None, 0, 0.0
             return False
@@ -132,7 +135,7 @@ class KidnapWatch:
             )
         return True
 
-    def _confirming(self, t_s: float, offset_m: float | None) -> bool:
+    def _confirming(self, t_s: float, offset_m: float | None, fix: object) -> bool:
         """A fix while suspected: a near one ends the suspicion (False: the caller uses it), a far one is held
         (True) and, taken at rest, counts toward the confirmation."""
         c = self.conf
@@ -149,12 +152,17 @@ class KidnapWatch:
             self._confirm.clear()  # the odometry says the chair moved: start again at rest
             self._moved_m = 0.0
             return True
-        self._confirm.append((t_s, offset_m))
-        dist = [d for _, d in self._confirm]
+        self._confirm.append((t_s, offset_m, fix))
+        dist = [d for _, d, _ in self._confirm]
         if max(dist) - min(dist) > c.consistent_m:
             self._confirm = self._confirm[1:]  # not one place yet: the oldest goes
         self.jump_m = max(self.jump_m, offset_m)
         return True
+
+    @property
+    def confirmation(self) -> list:
+        """The fixes (as given to :meth:`fix`) of the confirmation so far: taken at rest, in one place."""
+        return [f for _, _, f in self._confirm if f is not None]
 
     @property
     def confirmed(self) -> bool:

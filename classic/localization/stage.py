@@ -129,16 +129,17 @@ class Localization:
         return self._latest_fix is not None and self.watch.restart_due(t_s)
 
     def restart(self, t_s: float, heading_at: Callable[[float, float], float | None]) -> bool:
-        """§3.7.2 restart from the latest fix: the position from it, the heading ``heading_at(x, y)`` of that
+        """§3.7.2 restart from the latest fix: the position from it (with a confirmed transport, the median
+        of the confirmation's fixes at rest, :attr:`KidnapWatch.confirmation`), the heading ``heading_at(x, y)`` of that
         position (rad; None: acquired from GPS once driving); the odometry pose is not moved. True when the
         localizer restarted."""
-        fix = self._latest_fix
-        if not self.localizer.restart_from_gps(fix):
+        fix, at_rest = self._latest_fix, self.watch.confirmation
+        if not self.localizer.restart_from_gps(fix, at_rest=at_rest):
             return False
         p = self.localizer.estimate().pose
         theta = heading_at(p.x_m, p.y_m)
-        if theta is not None:  # the same fix again, now with the heading
-            self.localizer.restart_from_gps(fix, theta, self.watch.conf.restart_sigma_theta_rad)
+        if theta is not None:  # the same fixes again, now with the heading
+            self.localizer.restart_from_gps(fix, theta, self.watch.conf.restart_sigma_theta_rad, at_rest)
         self.watch.reset()
         if self.landmark is not None:
             self.landmark.forget_lines()  # followed in the odometry frame, which saw nothing of the transport
@@ -174,7 +175,7 @@ class Localization:
                 self._latest_fix = frame.gps
             if not self.watch.lost or self.watch.suspected:
                 offset = self.localizer.gps_offset_m(frame.gps) if frame.gps.has_fix else None
-                if not self.watch.fix(frame.gps.t_s, offset):  # a far fix is held: a kidnapping candidate
+                if not self.watch.fix(frame.gps.t_s, offset, frame.gps):  # a far fix is held: a kidnapping candidate
                     self.fixes += self.localizer.update_gps(frame.gps)
         self._withheld(frame.gps_withheld)
         self.estimate = self.localizer.estimate()
@@ -188,7 +189,7 @@ class Localization:
             return
         self._last_withheld = key
         if not self.watch.lost or self.watch.suspected:
-            far = self.watch.fix(fix.t_s, self.localizer.gps_offset_m(fix))
+            far = self.watch.fix(fix.t_s, self.localizer.gps_offset_m(fix), fix)
             if far and self.watch.suspected:
                 self._latest_fix = fix
 

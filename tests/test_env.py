@@ -9,11 +9,11 @@ import pickle
 import gymnasium
 import numpy as np
 import pytest
+from same import same
 
 import wheelenv  # noqa: F401  (registers wheelenv/Sidewalk-v0)
 from classic.errors import ConfigError
 from classic.types import Command
-from tests.same import same
 from wheelenv.env import EnvConf, SidewalkEnv
 from wheelenv.observation import AnchoredFrame
 from wheelenv.reward import PathTracker

@@ -9,9 +9,9 @@ import json
 
 import numpy as np
 import pytest
+from same import same
 
 from classic.errors import ConfigError
-from tests.same import same
 from train.failure_starts import (
     ZERO_DELTA,
     FailureStartConf,

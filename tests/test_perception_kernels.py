@@ -14,6 +14,7 @@ import classic.perception.ground_kernel as ground_kernel
 from classic.perception.conf import CurbConf
 from classic.perception.curb_steps import step_drops_reference
 from classic.perception.curbs import CurbDetector
+from classic.perception.edge_kernel import first_edge_run, first_edge_run_reference, run_stats, run_stats_reference
 from classic.perception.pair_lines import pair_lines, pair_lines_reference
 from classic.perception.step_kernel import step_drops
 
@@ -142,6 +143,48 @@ def test_curb_detection_with_the_kernels_equals_the_references(monkeypatch):
     monkeypatch.setattr(ground_fit, "pair_lines", pair_lines_reference)
     monkeypatch.setattr(ground_kernel, "available", False)
     monkeypatch.setattr(curbs, "step_drops", step_drops_reference)
+    monkeypatch.setattr(curbs, "first_edge_run", first_edge_run_reference)
+    monkeypatch.setattr(curbs, "run_stats", run_stats_reference)
     ref = [CurbDetector(GEOM).detect(s) for s in scans]
     for a, b in zip(fast, ref, strict=True):
         assert repr(a) == repr(b) and _same_bits(a.heights_m, b.heights_m)
+
+
+def _run_inputs(rng, n):
+    """A scan's beam classes (0 ground, ±1 off-level, 2 unknown) in runs, heights and lateral distances
+    (m) with invalid beams, NaN in a few, and infinite expected ranges."""
+    cls = np.repeat(rng.choice([-1, 0, 1, 2], size=n), rng.integers(1, 6, size=n))[:n].astype(np.int8)
+    valid = rng.random(n) > rng.choice([0.0, 0.1, 0.5, 1.0])
+    heights = np.where(valid, rng.normal(0.0, 0.1, n), np.nan)
+    r = rng.uniform(0.5, 4.0, n)
+    expected = np.where(rng.random(n) < 0.05, np.inf, rng.uniform(1.0, 3.0, n))
+    ay = rng.normal(0.0, 1.0, n)
+    ay[rng.random(n) < 0.1] = 0.0  # ties for the nearest beam
+    if rng.random() < 0.2:
+        ay[rng.integers(n)] = np.nan
+        heights[rng.integers(n)] = np.nan  # a NaN height on a valid beam: min / max propagate it
+    unknown = ~valid & (rng.random(n) < 0.5)
+    return cls, heights, r, expected, valid, ay, unknown
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_edge_kernels_match_the_numpy_references_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    found = resumed = runs = 0
+    for _ in range(300):
+        n = int(rng.choice([181, 30, 3, 1]))
+        cls, heights, r, expected, valid, ay, unknown = _run_inputs(rng, n)
+        for sign in (-1, 1):
+            fast = run_stats(cls, sign, heights, r, expected, valid, ay, unknown)
+            ref = run_stats_reference(cls, sign, heights, r, expected, valid, ay, unknown)
+            assert all(_same_bits(a, b) for a, b in zip(fast, ref, strict=True))
+            runs += len(fast[0])
+        off, ground = (cls == -1) | (cls == 1), cls == 0
+        ay_land, ay_haz = np.abs(rng.normal(0.0, 1.0, n)), np.abs(ay)
+        for beams in (0, 1, 3):
+            args = (off, ground, ay_land, ay_haz, float(rng.uniform(0.0, 1.0)), beams)
+            k = first_edge_run(*args)
+            assert k == first_edge_run_reference(*args)
+            found += k[0] >= 0
+            resumed += off.any() and k[0] < 0
+    assert runs > 1000 and found > 100 and resumed > 50  # both outcomes of the walk compared

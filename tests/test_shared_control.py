@@ -8,10 +8,10 @@ import pickle
 import gymnasium
 import numpy as np
 import pytest
+from same import same
 
 import wheelenv  # noqa: F401  (registers the envs)
 from policies.contract import OBS_SIZE
-from tests.same import same
 from wheelenv.env import SidewalkEnv
 from wheelenv.reward import TERMS
 from wheelenv.shared_control import SHARED_TERMS, SharedControlEnv, SharedRewardConf, make_policy

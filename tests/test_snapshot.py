@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from same import same
 
-from tests.same import same
 from wheelenv.env import SidewalkEnv
 from wheelenv.shared_control import SharedControlEnv
 from wheelenv.snapshot import SnapshotError, take

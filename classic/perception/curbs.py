@@ -40,6 +40,8 @@ import numpy as np
 from classic.errors import WheelnavError
 from classic.perception.conf import CurbConf
 from classic.perception.curb_steps import fitted_ground_below_chair, sunk_below_chair
+from classic.perception.edge_kernel import _has_run as _has_run  # re-export for tests
+from classic.perception.edge_kernel import first_edge_run, run_stats
 from classic.perception.ground_fit import GroundFit, _median, _run_bounds, fit_ground
 from classic.perception.ground_fit import _ground_from_line as _ground_from_line  # re-exports for tests
 from classic.perception.ground_fit import _main_run as _main_run
@@ -133,16 +135,6 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """(first, last) index pairs of the True runs of a 1-D boolean array."""
     s, e = _run_bounds(mask)
     return list(zip(s.tolist(), e.tolist(), strict=True))
-
-
-def _has_run(mask: np.ndarray, length: int) -> bool:
-    """Whether a 1-D boolean array holds a run of at least ``length`` True values."""
-    if length <= 1:
-        return bool(mask.any())
-    if len(mask) < length:
-        return False
-    cs = np.concatenate(([0], np.cumsum(mask)))
-    return bool((cs[length:] - cs[:-length] == length).any())
 
 
 def margins(den1_y: float | None, den2_y: float | None, geom: ScannerGeometry):
@@ -269,32 +261,15 @@ class CurbDetector:
         )
 
     def _obstacles(self, cls, heights, r, expected, valid, haz, unknown) -> list[Obstacle]:
+        """The runs of negative and positive beams as :class:`Obstacle` (edge False), by first beam; their
+        figures from :func:`classic.perception.edge_kernel.run_stats`."""
         out = []
+        ay = haz[:, 1]
         for sign, kind in ((-1, "negative"), (1, "positive")):
-            for a, b in _runs(cls == sign):
-                idx = slice(a, b + 1)
-                ay = haz[idx, 1]
-                near = a + int(np.argmin(np.abs(ay)))
-                ok = valid[idx]
-                hv = heights[idx][ok]
-                ext = (float(hv.min()) if sign < 0 else float(hv.max())) if len(hv) else -math.inf
-                jumps = np.abs(r[idx] - expected[idx])[ok]
-                out.append(
-                    Obstacle(
-                        kind,
-                        a,
-                        b,
-                        float(haz[near, 0]),
-                        float(haz[near, 1]),
-                        float(r[near]),
-                        ext,
-                        float(jumps.max()) if len(jumps) else math.inf,
-                        float(ay.min()),
-                        float(ay.max()),
-                        False,
-                        unknown=bool(unknown[idx].all()),
-                    )
-                )
+            stats = run_stats(cls, sign, heights, r, expected, valid, ay, unknown)
+            for a, b, near, ext, jump, lo, hi, unk in zip(*(x.tolist() for x in stats), strict=True):
+                hx, hy = float(haz[near, 0]), float(haz[near, 1])
+                out.append(Obstacle(kind, a, b, hx, hy, float(r[near]), ext, jump, lo, hi, False, unknown=unk))
         return sorted(out, key=lambda o: o.first_beam)
 
     def _side(self, order, cls, heights, haz, land, hit, valid, obstacles, unknown):
@@ -309,11 +284,9 @@ class CurbDetector:
         ay_haz = np.abs(haz[order, 1])
         ground = c == 0
         gpos = ground.nonzero()[0]
-        for k, last in _runs((c == -1) | (c == 1)):
+        k, last = first_edge_run((c == -1) | (c == 1), ground, ay_land, ay_haz, conf.edge_resume_m, conf.resume_beams)
+        if k >= 0:
             m = last + 1
-            ok = ground[m:] & (ay_land[m:] <= ay_haz[k:m].max() + conf.edge_resume_m)
-            if _has_run(ok, conf.resume_beams):
-                continue
             j = int(np.searchsorted(gpos, k)) - 1
             kg = int(gpos[j]) if j >= 0 else -1  # position of the last sidewalk-level beam before the run
             # the edge lies between where the last ground beam and the next one meet the ground;

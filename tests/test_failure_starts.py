@@ -167,3 +167,28 @@ def test_a_tiny_training_run_starts_from_the_set(conf, starts, tmp_path):
     s = train(run, out, vec="dummy")
     assert s["steps"] == 384  # training runs on the set (an untrained actor's residuals may steer clear)
     assert json.loads((out / "summary.json").read_text())["steps"] == 384
+    header = (out / "monitor.monitor.csv").read_text().splitlines()[1].split(",")
+    assert "failure_start" in header  # the monitor tells the failure-start episodes apart
+
+
+def test_the_stats_log_ordinary_and_failure_start_episodes_apart():
+    from types import SimpleNamespace
+
+    from train.callbacks import StatsCallback
+
+    logged = {}
+    cb = StatsCallback()
+    buf = [
+        {"success": 1.0, "fell": 0.0, "collided": 0.0, "episode_cost": 0.0, "failure_start": False},
+        {"success": 0.0, "fell": 1.0, "collided": 0.0, "episode_cost": 1.0, "failure_start": True},
+        {"success": 0.0, "fell": 0.0, "collided": 1.0, "episode_cost": 1.0, "failure_start": True},
+        {"success": 0.0, "fell": 0.0, "collided": 0.0, "episode_cost": 0.2, "failure_start": True},
+    ]
+    cb.init_callback(SimpleNamespace(ep_info_buffer=buf, logger=SimpleNamespace(record=logged.__setitem__)))
+    cb.num_timesteps = 0
+    cb._on_rollout_end()
+    assert logged["rollout/fell"] == 0.25 and logged["rollout/success"] == 0.25  # all four
+    assert logged["rollout/ordinary_success"] == 1.0 and logged["rollout/ordinary_episodes"] == 1
+    assert logged["rollout/failure_start_fell"] == pytest.approx(1 / 3)
+    assert logged["rollout/failure_start_collided"] == pytest.approx(1 / 3)
+    assert logged["rollout/failure_start_episodes"] == 3

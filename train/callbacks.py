@@ -13,7 +13,8 @@
   cbschaff/rsa ``ResidualPPOActor``: deterministic zero actions and no policy loss before
   ``policy_training_start``). ``lagrange.hold_during_warmup`` also holds λ there (rsa's
   ``lambda_training_start``).
-* :class:`StatsCallback`: env steps/s and the rolling success / fall / collision / cost of the episodes.
+* :class:`StatsCallback`: env steps/s and the rolling success / fall / collision / cost of the episodes
+  (with failure starts, of the ordinary and the failure-start episodes apart too).
 * :class:`ValidationCallback`: every N steps, deterministic episodes on users *not* trained on (the
   ``heldout`` pool) and fixed seeds, each run to its end (goal, fall, collision or the env's own time
   limit: truncation); the best (``validation.select_by``: mean raw return, or fewest falls + collisions
@@ -202,10 +203,19 @@ class StatsCallback(BaseCallback):
         if dt > 0:
             self.logger.record("time/env_steps_per_s", (self.num_timesteps - self._n0) / dt)
         buf = list(self.model.ep_info_buffer)
-        for key in ("success", "fell", "collided", "episode_cost"):
-            vals = [e[key] for e in buf if key in e]
-            if vals:
-                self.logger.record(f"rollout/{key}", float(np.mean(vals)))
+        # with failure starts, also apart: ordinary episodes (``rollout/ordinary_*``) and those started
+        # before the base's own events (``rollout/failure_start_*``: how many of those the policy avoids)
+        parts = {"": buf}
+        if any("failure_start" in e for e in buf):
+            parts["ordinary_"] = [e for e in buf if not e.get("failure_start")]
+            parts["failure_start_"] = [e for e in buf if e.get("failure_start")]
+        for prefix, episodes in parts.items():
+            for key in ("success", "fell", "collided", "episode_cost"):
+                vals = [e[key] for e in episodes if key in e]
+                if vals:
+                    self.logger.record(f"rollout/{prefix}{key}", float(np.mean(vals)))
+            if prefix:
+                self.logger.record(f"rollout/{prefix}episodes", len(episodes))
 
 
 def episode_step_cap(base) -> int:

@@ -318,4 +318,6 @@ class FailureStartWrapper(gym.Wrapper):
             info["failure_start"] = True
             if "episode_cost" in info:
                 info["episode_cost"] -= self._replay_cost
+        elif terminated or truncated:
+            info["failure_start"] = False  # at every episode's end: the monitor's column
         return obs, reward, terminated, truncated, info

@@ -508,7 +508,10 @@ def train(
         vec_env = LocalFirstVecEnv(fns, start_method="spawn")
     else:
         vec_env = DummyVecEnv(fns)
-    vec_env = VecMonitor(vec_env, str(out / "monitor"), info_keywords=("episode_cost", "success", "fell", "collided"))
+    keys = ("episode_cost", "success", "fell", "collided")
+    if conf.failure_starts.share > 0.0:  # the monitor and the stats tell failure-start episodes apart
+        keys += ("failure_start",)
+    vec_env = VecMonitor(vec_env, str(out / "monitor"), info_keywords=keys)
     tb = str(out / "tb") if importlib.util.find_spec("tensorboard") is not None else None
     formats = ["stdout", "csv"] + (["tensorboard"] if tb else [])
     try:

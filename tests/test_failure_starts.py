@@ -192,3 +192,19 @@ def test_the_stats_log_ordinary_and_failure_start_episodes_apart():
     assert logged["rollout/failure_start_fell"] == pytest.approx(1 / 3)
     assert logged["rollout/failure_start_collided"] == pytest.approx(1 / 3)
     assert logged["rollout/failure_start_episodes"] == 3
+
+
+def test_the_snapshot_cache_drops_the_least_recently_drawn_start(conf, starts):
+    from train.failure_starts import FailureStart, _Saved
+
+    env = FailureStartWrapper(RandomisedEnv(conf, 7), starts, share=1.0, seed=3, max_snapshots=2)
+    try:
+        a, b, c = (FailureStart(20_000 + k, "city-dense", 40, "fall", 10) for k in range(3))
+        saved = _Saved(None, np.zeros(1), {}, 0.0)
+        env._keep(a, saved)
+        env._keep(b, saved)
+        env._keep(a, env._saved.pop(a))  # a drawn again (as _restore does): b is now the least recent
+        env._keep(c, saved)
+        assert list(env._saved) == [a, c]
+    finally:
+        env.close()

@@ -26,7 +26,8 @@ from classic.perception.curb_margins import (
     frontal_view,
     margin_command,
 )
-from classic.perception.curbs import CurbDetector, CurbError, _has_run, _median, _runs
+from classic.perception.curbs import CurbDetector, CurbError, _median, _runs
+from classic.perception.edge_kernel import _has_run
 from classic.perception.ground_fit import GroundFit, _ground_from_line, _main_run, _tls_line
 from classic.perception.scanner import ScannerGeometry
 from classic.types import LaserScan

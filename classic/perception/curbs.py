@@ -40,7 +40,6 @@ import numpy as np
 from classic.errors import WheelnavError
 from classic.perception.conf import CurbConf
 from classic.perception.curb_steps import fitted_ground_below_chair, sunk_below_chair
-from classic.perception.edge_kernel import _has_run as _has_run  # re-export for tests
 from classic.perception.edge_kernel import first_edge_run, run_stats
 from classic.perception.ground_fit import GroundFit, _median, _run_bounds, fit_ground
 from classic.perception.ground_fit import _ground_from_line as _ground_from_line  # re-exports for tests
@@ -264,7 +263,7 @@ class CurbDetector:
         """The runs of negative and positive beams as :class:`Obstacle` (edge False), by first beam; their
         figures from :func:`classic.perception.edge_kernel.run_stats`."""
         out = []
-        ay = haz[:, 1]
+        ay = np.ascontiguousarray(haz[:, 1])  # once for both kinds (the kernel takes contiguous arrays)
         for sign, kind in ((-1, "negative"), (1, "positive")):
             stats = run_stats(cls, sign, heights, r, expected, valid, ay, unknown)
             for a, b, near, ext, jump, lo, hi, unk in zip(*(x.tolist() for x in stats), strict=True):

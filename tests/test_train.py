@@ -158,6 +158,7 @@ def test_validation_runs_each_episode_to_the_env_time_limit(tmp_path):
 
 
 def test_tiny_training_run_checkpoints_provenance_validation_and_resume(tmp_path):
+    from train.run_logs import read_progress
     from train.train import latest_checkpoint, train
 
     base = load_conf()
@@ -190,8 +191,14 @@ def test_tiny_training_run_checkpoints_provenance_validation_and_resume(tmp_path
     assert lam == pytest.approx(conf.lagrange.init - 2 * conf.lagrange.lr * conf.lagrange.cost_limit)
     with pytest.raises(ConfigError):
         train(conf, out, vec="dummy")  # would overwrite a trained model
+    first_part = (out / "progress.csv").read_text()
     s2 = train(dataclasses.replace(conf, total_steps=192), out, resume=True, vec="dummy")
     assert s2["steps"] == 192 and latest_checkpoint(out).name == "residual_192_steps.zip"
+    # the part before the resume is kept, and the run reads back as one table in step order
+    assert (out / "parts" / "0" / "progress.csv").read_text() == first_part
+    assert (out / "parts" / "0" / "monitor.monitor.csv").is_file() and (out / "parts" / "0" / "versions.yaml").is_file()
+    steps = [int(float(r["time/total_timesteps"])) for r in read_progress(out)]
+    assert steps == [64, 128, 192]
     assert json.loads((out / "lagrange.json").read_text())["lambda"] == pytest.approx(
         lam - conf.lagrange.lr * conf.lagrange.cost_limit
     )

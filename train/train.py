@@ -18,7 +18,8 @@ reward through a Lagrange multiplier adapted to a per-episode cost budget (:mod:
 (python and package versions, git commit, command line, ``last_line``: whether the chair's
 supervisor and limiter were in the loop, wheelenv.last_line), ``train.log``-able stdout, ``progress.csv``
 (SB3 logger; TensorBoard too when it is installed), ``checkpoints/``, ``best_model.zip`` (validation),
-``final_model.zip`` and ``validation.csv``.
+``final_model.zip`` and ``validation.csv``; a resumed run keeps each earlier part's logs in
+``parts/<k>/`` (:mod:`train.run_logs`).
 
 Over 500 lines on purpose: the training recipe (its configs, the randomised env, the PPO-Lagrangian loop,
 provenance) read as one procedure.
@@ -44,6 +45,7 @@ from classic.config import from_mapping, load_yaml, to_mapping
 from classic.errors import ConfigError
 from policies.residual import BASES, SPEC_KEY, ResidualConf, action_spec
 from train.failure_starts import FailureStartConf, FailureStartWrapper, load_starts, prepare_starts
+from train.run_logs import archive_logs
 
 log = logging.getLogger(__name__)
 
@@ -402,8 +404,13 @@ def zero_init_action_net(model) -> None:
         model.policy.action_net.bias.zero_()
 
 
+def checkpoint_steps(path: Path) -> int:
+    """The step count in a CheckpointCallback file's name (``residual_<steps>_steps.zip``)."""
+    return int(path.stem.split("_")[-2])
+
+
 def latest_checkpoint(out_dir: Path) -> Path | None:
-    ckpts = sorted((out_dir / "checkpoints").glob("residual_*_steps.zip"), key=lambda p: int(p.stem.split("_")[-2]))
+    ckpts = sorted((out_dir / "checkpoints").glob("residual_*_steps.zip"), key=checkpoint_steps)
     return ckpts[-1] if ckpts else None
 
 
@@ -494,6 +501,8 @@ def train(
     if not resume and (out / "final_model.zip").exists():
         raise ConfigError(f"{out} already holds a trained model; use --resume or another --out")
     conf = prepare_starts(conf, out)  # collects the failure-start set when one is asked for and absent
+    if ckpt is not None:  # SB3 reopens progress.csv and the monitor for writing: keep the parts before
+        archive_logs(out, checkpoint_steps(ckpt))
     save_provenance(conf, out)
     fns = [make_env(conf, rank) for rank in range(conf.n_envs)]
     if vec == "ray":

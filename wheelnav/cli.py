@@ -12,6 +12,9 @@ import os
 import sys
 
 from classic.errors import WheelnavError
+from train.threads import default_to_one_thread
+
+default_to_one_thread()  # before any command imports numpy: the parallelism is processes (train.threads)
 
 # name -> (module implementing add_arguments/run, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {

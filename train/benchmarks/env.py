@@ -22,7 +22,7 @@
   per CPU-second / the single env's: the scaling with two free cores (1.0 each: no contention
   between the processes themselves), which the wall-clock figure shows only on an idle machine.
 
-Every measurement runs in a spawned process with one BLAS/OpenMP thread (``THREAD_VARS`` = 1), the
+Every measurement runs in a spawned process with one BLAS/OpenMP thread (:func:`train.threads.one_thread_children`), the
 single env as each of the two vec workers, so the scaling figure compares like with like.
 Each figure is measured ``--repeats`` times; the best is reported (the median under ``*_median``),
 since other processes share the cores.
@@ -31,9 +31,7 @@ since other processes share the cores.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import multiprocessing as mp
-import os
 import queue
 import statistics
 import time
@@ -41,9 +39,7 @@ import time
 import numpy as np
 
 from classic.errors import ConfigError
-
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
-"""Set to 1 in every measuring process: one thread each, so two processes use the two cores cleanly."""
+from train.threads import one_thread_children
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -168,21 +164,6 @@ def _worker(scenario: str, user: str, steps: int, seed: int, barrier, results) -
     env.close()
 
 
-@contextlib.contextmanager
-def _one_thread_children():
-    """Spawned children get one thread each (numpy's BLAS, OpenMP): they read these when importing numpy."""
-    saved = {k: os.environ.get(k) for k in THREAD_VARS}
-    os.environ.update(dict.fromkeys(THREAD_VARS, "1"))
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
 def _collect(procs, results) -> list:
     """One result per process; a child that died without one is an error, not a hang."""
     out = []
@@ -203,7 +184,7 @@ def _vec_run(scenario: str, user: str, steps: int, seed: int) -> tuple[float, fl
     ctx = mp.get_context("spawn")
     barrier, results = ctx.Barrier(2), ctx.Queue()
     procs = [ctx.Process(target=_worker, args=(scenario, user, steps, seed + i, barrier, results)) for i in range(2)]
-    with _one_thread_children():
+    with one_thread_children():
         for proc in procs:
             proc.start()
     out = _collect(procs, results)
@@ -260,7 +241,7 @@ def measure(args: argparse.Namespace) -> dict:
     ctx = mp.get_context("spawn")
     results = ctx.Queue()
     proc = ctx.Process(target=_single, args=(args.scenario, args.user, args.steps, args.repeats, args.seed, results))
-    with _one_thread_children():
+    with one_thread_children():
         proc.start()
     [(runs, rss, (gps_us, odo_us))] = _collect([proc], results)
     env_rates, env_cpu, reset_ms, phys_rates, phys_cpu = (list(col) for col in zip(*runs, strict=True))

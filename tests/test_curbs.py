@@ -465,6 +465,33 @@ def test_frontal_drop_rule_on_synthetic_offsets():
         fd.update(g(0.0), math.nan, 0.0)
 
 
+def test_a_frontal_drop_hold_survives_the_wheels_jitter_of_a_chair_held_still():
+    """Held 0.8 m from a corner's curb, the wheels jitter ± 1 cm a scan and the fitted offset wavers by
+    2 cm. Counted as path length the jitter carried the wheels onto the level change the scan line had
+    seen (2.19 m back) and the waver read as a steep ramp's continuous ground: the hold cleared, with
+    the chair still 0.8 m short of the edge. Counted as signed advance the wheels stay put."""
+
+    def g(z):
+        return GroundFit(0.0, 1.8, 0.0, 0.0, 0.45, z, 100, 0.01, "fit")
+
+    def held(signed: bool) -> int:
+        """Scans the hold lasts (of 400)."""
+        fd = FrontalDropDetector(GEOM, CurbConf())
+        for _ in range(40):  # 4 m of level sidewalk at 0.1 m a scan
+            fd.update(g(0.0), 0.1, 0.0)
+        fd.update(g(-0.15), 0.1, 0.0)
+        for _ in range(14):  # on toward it, the drop under the scan line, to 0.8 m short of the edge
+            assert fd.update(g(-0.15), 0.1, 0.0).active
+        for k in range(400):
+            jitter = 0.01 if k % 2 else -0.01
+            if not fd.update(g(-0.128 if k % 2 else -0.148), 0.01, 0.0, jitter if signed else None).active:
+                return k
+        return 400
+
+    assert held(signed=True) == 400
+    assert held(signed=False) < 400  # the path-length reading of the same scans lets the chair go
+
+
 # --- margin command, config, errors ----------------------------------------------------------------
 
 

@@ -185,7 +185,7 @@ class FrontalDropDetector:
 
     def reset(self) -> None:
         self._s = 0.0  # scan-line travel (m)
-        self._odo = 0.0  # odometry travel (m)
+        self._odo = 0.0  # the wheels' advance along the track (m, signed)
         self._recent: collections.deque[tuple[float, float]] = collections.deque(maxlen=64)
         self._seen: collections.deque[tuple[float, float]] = collections.deque(maxlen=400)  # (odo, offset)
         self._profile: collections.deque[tuple[float, float]] = collections.deque(maxlen=400)  # (s, offset)
@@ -205,14 +205,23 @@ class FrontalDropDetector:
             self._active, self._drop if self._active else 0.0, self._distance if self._active else math.inf
         )
 
-    def update(self, ground: GroundFit, travel_m: float, turn_rad: float) -> FrontalDrop:
-        """One scan: its ground fit, the distance driven (m) and heading change (rad) since the last one."""
-        if not (math.isfinite(travel_m) and math.isfinite(turn_rad)):
-            raise ValueError(f"travel_m and turn_rad must be finite, got {travel_m!r}, {turn_rad!r}")
+    def update(
+        self, ground: GroundFit, travel_m: float, turn_rad: float, advance_m: float | None = None
+    ) -> FrontalDrop:
+        """One scan: its ground fit, the distance driven (m, path length) and heading change (rad) since
+        the last one, and the signed advance (m, forward +; None: ``travel_m``). Where the wheels are
+        along the track (for "the wheels have reached a level change the scan line saw") follows the
+        advance: a held chair's wheel jitter (path length adding up while it stands) or backing off
+        does not carry the wheels forward onto the level change (tests/test_curbs.py)."""
+        advance_m = travel_m if advance_m is None else advance_m
+        if not (math.isfinite(travel_m) and math.isfinite(turn_rad) and math.isfinite(advance_m)):
+            raise ValueError(
+                f"travel_m, turn_rad and advance_m must be finite, got {travel_m!r}, {turn_rad!r}, {advance_m!r}"
+            )
         conf = self.conf
         thr = conf.drop_threshold_m
         self._s += abs(travel_m) + self.look_ahead_m * abs(turn_rad)
-        self._odo += abs(travel_m)
+        self._odo += advance_m
         z = float(ground.offset_m)
         if ground.source != "fit":  # no ground line in this scan: it tells nothing (a hold stays)
             if self._active:

@@ -87,6 +87,7 @@ class Perception:
         self.laser_ok = False
         self._last_scan_t: float | None = None
         self._scan_travel_m = 0.0
+        self._scan_advance_m = 0.0  # signed (forward +)
         self._scan_turn_rad = 0.0
         self.forward_m = 0.0
         """Distance driven forward since the reset (m): the scan line has swept the ground that far
@@ -105,6 +106,7 @@ class Perception:
         if odometry is not None:
             self.forward_m += max(odometry.v_m_s, 0.0) * odometry.dt_s
             self._scan_travel_m += abs(odometry.v_m_s) * odometry.dt_s
+            self._scan_advance_m += odometry.v_m_s * odometry.dt_s
             self._scan_turn_rad += odometry.omega_rad_s * odometry.dt_s
         scan = frame.laser
         if scan is None or frame.t_s - scan.t_s > self.conf.laser_max_age_s:
@@ -115,8 +117,10 @@ class Perception:
             self._last_scan_t = scan.t_s
             self.scan = scan
             raw = self.detector.detect(scan)
-            self.frontal = self.frontal_detector.update(raw.ground, self._scan_travel_m, self._scan_turn_rad)
-            self._scan_travel_m = self._scan_turn_rad = 0.0
+            self.frontal = self.frontal_detector.update(
+                raw.ground, self._scan_travel_m, self._scan_turn_rad, self._scan_advance_m
+            )
+            self._scan_travel_m = self._scan_turn_rad = self._scan_advance_m = 0.0
             self.track_frontal_edge(odometry_pose)
             if self.frontal.active:
                 obs = frontal_view(raw, self.frontal, self.conf.curb)  # the tracker keeps its last values

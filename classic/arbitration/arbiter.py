@@ -158,28 +158,15 @@ def hazards_of(obs: CurbObservation | None) -> tuple[Hazard, ...]:
     )
 
 
-def corridor_half_m(geom: ScannerGeometry, conf: ArbiterConf) -> float:
-    """Lateral half-width (m) of the chair's path for raised obstacles: its half-width plus the margin."""
-    return geom.half_width_m + conf.corridor_margin_m
-
-
-def drop_corridor_half_m(geom: ScannerGeometry, conf: ArbiterConf) -> float:
-    """Lateral half-width (m) of the chair's path for drops (``ArbiterConf.drop_corridor_half_m``)."""
-    if conf.drop_corridor_half_m is not None:
-        return conf.drop_corridor_half_m
-    return corridor_half_m(geom, conf)
-
-
 def in_corridor(h: Hazard, geom: ScannerGeometry, conf: ArbiterConf) -> bool:
-    """True when the hazard lies ahead of the axle and overlaps the chair's path (a drop: the part of its
-    width a drop can catch, :func:`drop_corridor_half_m`)."""
-    half = drop_corridor_half_m(geom, conf) if h.kind == "negative" else corridor_half_m(geom, conf)
+    """True when the hazard lies ahead of the axle and overlaps the chair's swept width."""
+    half = geom.half_width_m + conf.corridor_margin_m
     return h.x_m > 0.0 and h.lateral_min_m <= half and h.lateral_max_m >= -half
 
 
 def spans_corridor(h: Hazard, geom: ScannerGeometry, conf: ArbiterConf) -> bool:
-    """True for a drop edge across the chair's whole path for drops (no side to turn away from)."""
-    half = drop_corridor_half_m(geom, conf)
+    """True for a drop edge across the chair's whole swept width (no side to turn away from)."""
+    half = geom.half_width_m + conf.corridor_margin_m
     return h.kind == "negative" and h.edge and h.lateral_min_m <= -half and h.lateral_max_m >= half
 
 
@@ -187,9 +174,7 @@ def nearest_in_corridor(hazards, geom: ScannerGeometry, conf: ArbiterConf, near_
     """The nearest hazard in the corridor (``near_only``: among those within their :func:`near_for`);
     the first of equally near ones. ``hazards``: a :class:`classic.types.HazardSet` or Hazards."""
     hz = HazardSet.of(hazards)
-    half = corridor_half_m(geom, conf)
-    if conf.drop_corridor_half_m is not None:  # drops: the part of the chair's width a drop can catch
-        half = np.where(hz.negative, drop_corridor_half_m(geom, conf), half)
+    half = geom.half_width_m + conf.corridor_margin_m
     x = hz.x_m
     ahead = (x > 0.0) & (hz.lateral_min_m <= half) & (hz.lateral_max_m >= -half)  # in_corridor
     if near_only:  # near_for of each
@@ -401,9 +386,7 @@ __all__ = [
     "arbitrate",
     "braking_distance_m",
     "clip_command",
-    "corridor_half_m",
     "curb_reflex",
-    "drop_corridor_half_m",
     "footprint_boxes",
     "hazard_points",
     "hazards_of",

@@ -51,11 +51,6 @@ class ArbiterConf:
     out of the corridor."""
     corridor_margin_m: float = 0.10
     """An obstacle is in the chair's path if it lies within its half-width plus this, laterally."""
-    drop_corridor_half_m: float | None = None
-    """Lateral half-width (m) of the path for drops (edges and holes) in the near reflex: what a drop can
-    catch is the drive wheels (outer faces at 0.315 m in wheelenv's URDF) and the castors (0.30 m), the
-    seat overhanging it harmlessly. None: the chair's half-width plus ``corridor_margin_m``, as for raised
-    obstacles. The swept guard keeps its own footprint and clearance."""
     reflex_omega_rad_s: float = 0.5
     """Yaw rate of the reactive turn away from a near obstacle (§C.4.4)."""
     near_speed_m_s: float = 0.4
@@ -131,7 +126,7 @@ class ArbiterConf:
             raise ConfigError(f"ArbiterConf.sweep_max_poses must be an integer >= 2, got {poses!r}")
         if self.deadband >= 1.0:
             raise ConfigError(f"ArbiterConf.deadband must be below 1, got {self.deadband}")
-        for name in ("stop_distance_m", "near_distance_m", "near_detour_m", "drop_corridor_half_m"):
+        for name in ("stop_distance_m", "near_distance_m", "near_detour_m"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"ArbiterConf.{name} must be None or > 0, got {value!r}")

@@ -20,6 +20,7 @@ from train.failure_starts import (
     load_starts,
     prepare_starts,
     save,
+    stale_starts,
 )
 from train.train import RandomisedEnv, load_conf
 
@@ -128,6 +129,20 @@ def test_share_zero_never_replays_and_a_set_of_another_config_is_refused(conf, s
     for bad in ({"share": 1.5}, {"lead_s": -1.0}, {"episodes": 0}):
         with pytest.raises(ConfigError):
             FailureStartConf(**bad)
+
+
+def test_a_set_that_no_longer_replays_as_collected_is_named_and_refused(conf, starts, tmp_path):
+    # the fingerprint sees the config only; a change to the simulator or the stack shows in the replay
+    assert stale_starts(conf, starts) == []
+    moved = dataclasses.replace(starts[0], event_tick=starts[0].event_tick + 1)  # as if the code had changed
+    relead = dataclasses.replace(starts[-1], start_tick=0)  # another lead: the same episode, not stale
+    assert stale_starts(conf, [moved, relead]) == [moved]
+    path = tmp_path / "fs.json"
+    save(path, [moved, *starts[1:]], conf, conf.failure_starts)
+    with pytest.raises(ConfigError, match=f"1 of the {len(starts)} .*no longer end as collected .*seeds {moved.seed}"):
+        prepare_starts(
+            dataclasses.replace(conf, failure_starts=dataclasses.replace(conf.failure_starts, path=str(path))), tmp_path
+        )
 
 
 def test_a_tiny_training_run_starts_from_the_set(conf, starts, tmp_path):

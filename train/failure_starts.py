@@ -105,22 +105,26 @@ def collect(conf, fconf: FailureStartConf, workers: int = 1, progress: bool = Fa
     """The base's first fall or collision on each of ``fconf.episodes`` training episodes (module docstring),
     in seed order. ``workers`` > 1 runs the episodes in that many spawned processes: an episode is a function
     of its reset seed alone, so the set is the same. ``progress``: a bar on stderr."""
+    seeds = range(fconf.seed, fconf.seed + fconf.episodes)
+    found = _first_events(conf, fconf, seeds, workers, progress, "failure starts")
+    return sorted((s for s in found.values() if s is not None), key=lambda s: s.seed)
+
+
+def _first_events(conf, fconf, seeds, workers: int, progress: bool, label: str) -> dict[int, FailureStart | None]:
+    """Each reset seed's first fall or collision under the zero residual (None: the episode had none)."""
     from train.evaluation.parallel import imap_progress
 
-    seeds = range(fconf.seed, fconf.seed + fconf.episodes)
     jobs = [(conf, fconf, seed) for seed in seeds]
-    starts: list[FailureStart] = []
-    done = 0
+    found: dict[int, FailureStart | None] = {}
     try:
-        for start in imap_progress(_first_event, jobs, workers, "failure starts", progress=progress):
-            done += 1
-            if start is not None:
-                starts.append(start)
-            if done % 20 == 0:
-                log.info("failure starts: %d / %d episodes, %d events", done, len(jobs), len(starts))
+        for seed, start in imap_progress(_seeded_first_event, jobs, workers, label, progress=progress):
+            found[seed] = start
+            if len(found) % 20 == 0:
+                events = sum(s is not None for s in found.values())
+                log.info("%s: %d / %d episodes, %d events", label, len(found), len(jobs), events)
     finally:
         _close_env()
-    return sorted(starts, key=lambda s: s.seed)
+    return found
 
 
 _ENV: tuple[object, object] | None = None
@@ -156,6 +160,25 @@ def _first_event(job) -> FailureStart | None:
             return FailureStart(seed, base.scenario.name, tick, kind, max(tick - lead, 0))
         if terminated or truncated:
             return None
+
+
+def stale_starts(conf, starts: list[FailureStart], workers: int = 1, progress: bool = False) -> list[FailureStart]:
+    """The starts whose episode no longer ends as it was collected: replayed from its reset seed with the
+    zero residual, its first fall or collision is not the recorded one (kind and tick). The config
+    fingerprint cannot see a change to the simulator or the stack's code; this replay can. Each episode
+    runs up to its event (about 10 s for 3,000 ticks), in ``workers`` processes."""
+    found = _first_events(conf, conf.failure_starts, [s.seed for s in starts], workers, progress, "checking starts")
+    return [s for s in starts if _outcome(found[s.seed]) != _outcome(s)]
+
+
+def _outcome(start: FailureStart | None) -> tuple | None:
+    """What a start's replay must reproduce (its start tick follows from the set's lead, not the episode)."""
+    return None if start is None else (start.seed, start.scenario, start.event_tick, start.event)
+
+
+def _seeded_first_event(job) -> tuple[int, FailureStart | None]:
+    """(reset seed, :func:`_first_event`): the pool yields in the order episodes finish."""
+    return job[2], _first_event(job)
 
 
 def save(path: str | Path, starts: list[FailureStart], conf, fconf: FailureStartConf) -> None:
@@ -194,7 +217,17 @@ def prepare_starts(conf, out_dir: Path):
         log.info("failure starts: collecting from %d episodes of the base into %s", fconf.episodes, path)
         path.parent.mkdir(parents=True, exist_ok=True)
         save(path, collect(conf, fconf, workers=conf.n_envs, progress=conf.progress_bar), conf, fconf)
-    starts = load_starts(path, conf)
+        starts = load_starts(path, conf)
+    else:
+        starts = load_starts(path, conf)
+        log.info("failure starts: checking that the %d in %s still end as collected", len(starts), path)
+        stale = stale_starts(conf, starts, workers=conf.n_envs, progress=conf.progress_bar)
+        if stale:
+            seeds = ", ".join(str(s.seed) for s in stale)
+            raise ConfigError(
+                f"failure starts: {len(stale)} of the {len(starts)} in {path} no longer end as collected (reset "
+                f"seeds {seeds}): the simulator or the stack changed since; delete the file to collect again"
+            )
     if not starts:
         raise ConfigError(f"failure starts: {path} holds no fall or collision; run more episodes or share 0")
     log.info("failure starts: %d in %s, %.0f %% of the episodes start from one", len(starts), path, 100 * fconf.share)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from classic.errors import ConfigError
-from train.evaluation.paired_ratio import paired_ratio, paired_ratios, ratio_of_sums
+from train.evaluation.paired_ratio import exact_ratio_interval, paired_ratio, paired_ratios, ratio_of_sums, ratio_table
 from train.evaluation.power import PowerConf, event_rows
 from train.evaluation.power_paired import episodes_needed, paired_pass_probability
 from wheelnav.cli import main
@@ -73,6 +73,35 @@ def test_no_reference_event_is_no_ratio_not_a_number_invented():
         paired_ratio([record("classical", 0), record("learned", 1)], "classical", "learned")
     with pytest.raises(ConfigError, match="no episodes of controller 'blend'"):
         paired_ratios(recs, "blend")
+
+
+def test_one_event_is_no_certainty_the_exact_interval_stays_wide():
+    # 0 events against the reference's 1 on 100 seeds: the resamples that hold the event give 0, the rest
+    # none, so the percentile bootstrap says [0, 0]; the table says too few events, the exact interval
+    # (Clopper-Pearson on the other's share of n = 1 event: [0, 0.975]) maps to R in [0, 39] at equal km
+    recs = [record("classical", s, int(s == 7)) for s in range(100)] + [record("learned", s) for s in range(100)]
+    r = paired_ratio(recs, "classical", "learned", n_boot=400)
+    assert r.ratio == 0.0 and r.ratio_ci == (0.0, 0.0) and r.undefined_resamples > 0.3 * 400
+    assert r.ratio_ci_exact == pytest.approx((0.0, 39.0))
+    assert "0.00 (too few events: " in ratio_table([r]) and "| [0.00, 39.00] |" in ratio_table([r])
+    lo, hi = exact_ratio_interval(1, 2.0, 1, 1.0)  # p in [0.0126, 0.9874] of n = 2, km ratio 2
+    assert lo == pytest.approx(2 * 0.01258 / (1 - 0.01258), rel=1e-3) and hi == pytest.approx(
+        2 * 0.98742 / 0.01258, rel=1e-3
+    )
+    assert exact_ratio_interval(0, 1.0, 0, 1.0) == (0.0, np.inf)
+    rng = np.random.default_rng(1)
+    for _ in range(50):  # the interval holds the point estimate
+        er, eo, kr, ko = *rng.integers(1, 30, 2), *rng.uniform(0.5, 5.0, 2)
+        lo, hi = exact_ratio_interval(int(er), kr, int(eo), ko)
+        assert lo <= (eo / ko) / (er / kr) <= hi
+
+
+def test_many_events_the_table_shows_the_bootstrap_interval():
+    recs = [record("classical", s, 1) for s in range(40)] + [record("learned", s, s % 2) for s in range(40)]
+    (r,) = paired_ratios(recs, "classical")
+    table = ratio_table([r])
+    assert "too few events" not in table and f"0.50 [{r.ratio_ci[0]:.2f}, {r.ratio_ci[1]:.2f}]" in table
+    assert r.ratio_ci_exact[0] < r.ratio_ci[0] <= 0.5 <= r.ratio_ci[1] < r.ratio_ci_exact[1]  # unpaired: wider
 
 
 def test_compare_prints_the_ratio_and_says_when_records_lack_distance(tmp_path, capsys):

@@ -14,7 +14,12 @@ fall or collision).
 
 A resample in which the reference has no event has no finite ratio: it counts as +inf when the other
 controller has one (the upper end is then honest about it) and is left out when neither has
-(``undefined_resamples`` says how many).
+(``undefined_resamples`` says how many). With few events the percentile bootstrap degenerates: 0 events
+against 1 gives [0, 0], every resample that has the one event giving 0 and the others none. Beside it
+stands the exact conditional interval of a ratio of two Poisson rates (Clopper-Pearson on the other
+controller's share of all events, given their total): it ignores the pairing, so it is wider than a
+paired interval can be, but it is never narrower than the evidence. When more than (1 - level) / 2 of
+the resamples have no ratio the bootstrap's interval is not reported (``ratio_table``: "too few events").
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from scipy import stats
 
 from classic.errors import ConfigError
 from train.evaluation.paired import PairedCount, by_controller, episode_events, had_event, sign_test_p
@@ -44,6 +50,8 @@ class PairedRatio:
     km_other: float
     ratio: float | None
     ratio_ci: tuple[float, float]
+    ratio_ci_exact: tuple[float, float]
+    """The exact conditional interval (unpaired, conservative; module docstring)."""
     level: float
     n_boot: int
     undefined_resamples: int
@@ -67,6 +75,26 @@ def ratio_of_sums(ev_ref: np.ndarray, km_ref: np.ndarray, ev_oth: np.ndarray, km
 def _rate(events: np.ndarray, km: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(km > 0, events / np.where(km > 0, km, 1.0), np.nan)
+
+
+def exact_ratio_interval(
+    events_reference: int, km_reference: float, events_other: int, km_other: float, level: float = 0.95
+) -> tuple[float, float]:
+    """The exact conditional ``level`` interval of (rate_other / rate_reference), events Poisson: given
+    n = both controllers' events, the other's count is Binomial(n, p) with p = R km_o / (R km_o + km_r);
+    Clopper-Pearson on p, mapped to R. (0, inf) when there is no event at all."""
+    n, x = int(events_reference + events_other), int(events_other)
+    if n == 0 or km_reference <= 0 or km_other <= 0:
+        return 0.0, float(np.inf)
+    a = (1.0 - level) / 2.0
+    p_lo = 0.0 if x == 0 else float(stats.beta.ppf(a, x, n - x + 1))
+    p_hi = 1.0 if x == n else float(stats.beta.ppf(1.0 - a, x + 1, n - x))
+    scale = km_reference / km_other
+
+    def to_ratio(p: float) -> float:
+        return float(np.inf) if p >= 1.0 else p / (1.0 - p) * scale
+
+    return to_ratio(p_lo), to_ratio(p_hi)
 
 
 def bootstrap_ratio(
@@ -128,6 +156,7 @@ def paired_ratio(
         km_other=float(total[3]),
         ratio=None if np.isnan(point) or np.isinf(point) else point,
         ratio_ci=ci,
+        ratio_ci_exact=exact_ratio_interval(int(total[0]), float(total[1]), int(total[2]), float(total[3]), level),
         level=level,
         n_boot=n_boot,
         undefined_resamples=undefined,
@@ -146,17 +175,25 @@ def paired_ratios(records: list[dict], reference: str, seed: int = 0) -> list[Pa
 
 
 def ratio_table(ratios: list[PairedRatio]) -> str:
-    """The ratios as a Markdown table (lower is safer; the issue's target: ≤ 0.5 with the upper end < 1)."""
+    """The ratios as a Markdown table (lower is safer; the issue's target: ≤ 0.5 with the upper end < 1).
+    The bootstrap's interval is replaced by "too few events" when too many of its resamples have no ratio
+    (module docstring); the exact interval stands beside it."""
     head = (
         "| controller | against | episodes (seeds) | falls + collisions | km | ratio per km [95 % CI, seeds] "
-        "| episodes with an event gained / lost | sign test p |\n" + "|---" * 8 + "|"
+        "| exact interval (unpaired) | episodes with an event gained / lost | sign test p |\n" + "|---" * 9 + "|"
     )
     rows = []
     for c in ratios:
         point = "-" if c.ratio is None else f"{c.ratio:.2f}"
+        if c.undefined_resamples > (1.0 - c.level) / 2.0 * c.n_boot:
+            share = 100.0 * c.undefined_resamples / c.n_boot
+            ci = f"(too few events: {share:.0f} % of the resamples have none)"
+        else:
+            ci = f"[{c.ratio_ci[0]:.2f}, {c.ratio_ci[1]:.2f}]"
+        lo, hi = c.ratio_ci_exact
         rows.append(
             f"| {c.other} | {c.reference} | {c.episodes} ({c.seeds}) | {c.events_other} vs {c.events_reference} "
-            f"| {c.km_other:.1f} vs {c.km_reference:.1f} | {point} [{c.ratio_ci[0]:.2f}, {c.ratio_ci[1]:.2f}] "
+            f"| {c.km_other:.1f} vs {c.km_reference:.1f} | {point} {ci} | [{lo:.2f}, {hi:.2f}] "
             f"| +{c.events.gained} / -{c.events.lost} | {c.events.p:.3g} |"
         )
     return "\n".join([head, *rows])

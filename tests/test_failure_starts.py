@@ -131,6 +131,20 @@ def test_share_zero_never_replays_and_a_set_of_another_config_is_refused(conf, s
             FailureStartConf(**bad)
 
 
+def test_a_stopped_collection_goes_on_from_its_partial_file(conf, starts, tmp_path):
+    partial = tmp_path / "fs.json.partial"
+    half = dataclasses.replace(conf.failure_starts, episodes=2)
+    first = collect(conf, half, partial=partial)  # as if stopped after 2 of the 4 episodes
+    assert first == [s for s in starts if s.seed < 20_002] and len(partial.read_text().splitlines()) == 1 + 2
+    with partial.open("a") as f:
+        f.write('{"seed": 20002, "sta')  # killed mid-write
+    assert collect(conf, conf.failure_starts, partial=partial) == starts  # the torn episode ran again
+    rows = [json.loads(line) for line in partial.read_text().splitlines()]
+    assert sorted(r["seed"] for r in rows[1:]) == [20_000, 20_001, 20_002, 20_003]
+    with pytest.raises(ConfigError, match="another config or search"):
+        collect(conf, dataclasses.replace(conf.failure_starts, seed=30_000), partial=partial)
+
+
 def test_a_set_that_no_longer_replays_as_collected_is_named_and_refused(conf, starts, tmp_path):
     # the fingerprint sees the config only; a change to the simulator or the stack shows in the replay
     assert stale_starts(conf, starts) == []

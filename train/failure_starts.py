@@ -101,17 +101,72 @@ def _event(info: dict) -> str | None:
     return "fall" if info.get("fall") else "collision" if info.get("collision") else None
 
 
-def collect(conf, fconf: FailureStartConf, workers: int = 1, progress: bool = False) -> list[FailureStart]:
+def collect(
+    conf, fconf: FailureStartConf, workers: int = 1, progress: bool = False, partial: str | Path | None = None
+) -> list[FailureStart]:
     """The base's first fall or collision on each of ``fconf.episodes`` training episodes (module docstring),
     in seed order. ``workers`` > 1 runs the episodes in that many spawned processes: an episode is a function
-    of its reset seed alone, so the set is the same. ``progress``: a bar on stderr."""
+    of its reset seed alone, so the set is the same. ``progress``: a bar on stderr. ``partial``: a JSON-lines
+    file each episode's outcome is appended to as it ends; a collection stopped and started again skips the
+    episodes it holds (a file of another config or search is refused)."""
     seeds = range(fconf.seed, fconf.seed + fconf.episodes)
-    found = _first_events(conf, fconf, seeds, workers, progress, "failure starts")
+    done = _read_partial(Path(partial), conf, fconf) if partial is not None and Path(partial).is_file() else {}
+    done = {seed: start for seed, start in done.items() if seed in seeds}
+    if done:
+        log.info("failure starts: %d of %d episodes already in %s", len(done), len(seeds), partial)
+    todo = [s for s in seeds if s not in done]
+    sink = _open_partial(Path(partial), conf, fconf, done) if partial is not None else None
+    try:
+        found = {**done, **_first_events(conf, fconf, todo, workers, progress, "failure starts", sink)}
+    finally:
+        if sink is not None:
+            sink.close()
     return sorted((s for s in found.values() if s is not None), key=lambda s: s.seed)
 
 
-def _first_events(conf, fconf, seeds, workers: int, progress: bool, label: str) -> dict[int, FailureStart | None]:
-    """Each reset seed's first fall or collision under the zero residual (None: the episode had none)."""
+def _partial_header(conf, fconf: FailureStartConf) -> dict:
+    return {"fingerprint": fingerprint(conf), "lead_s": fconf.lead_s, "seed": fconf.seed}
+
+
+def _read_partial(path: Path, conf, fconf: FailureStartConf) -> dict[int, FailureStart | None]:
+    """The outcomes already collected into ``path`` (a torn last line, from a kill mid-write, is dropped)."""
+    lines = path.read_text().splitlines()
+    try:
+        header = json.loads(lines[0]) if lines else None
+    except ValueError:
+        header = None
+    if header != _partial_header(conf, fconf):
+        raise ConfigError(f"failure starts: {path} was collected under another config or search; delete it")
+    done: dict[int, FailureStart | None] = {}
+    for number, line in enumerate(lines[1:], start=2):
+        try:
+            row = json.loads(line)
+            done[int(row["seed"])] = None if row["start"] is None else FailureStart(**row["start"])
+        except (ValueError, KeyError, TypeError) as exc:
+            if number == len(lines):
+                log.warning("failure starts: %s:%d is torn (%s); that episode runs again", path, number, exc)
+                continue
+            raise ConfigError(f"failure starts: {path}:{number}: not an episode outcome ({exc})") from exc
+    return done
+
+
+def _open_partial(path: Path, conf, fconf: FailureStartConf, done: dict[int, FailureStart | None]):
+    """``path`` rewritten as its header and the ``done`` outcomes (a torn line gone), open for appending."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rows = [_partial_header(conf, fconf)] + [_row(seed, start) for seed, start in sorted(done.items())]
+    path.write_text("".join(json.dumps(row) + "\n" for row in rows))
+    return path.open("a")
+
+
+def _row(seed: int, start: FailureStart | None) -> dict:
+    return {"seed": seed, "start": None if start is None else dataclasses.asdict(start)}
+
+
+def _first_events(
+    conf, fconf, seeds, workers: int, progress: bool, label: str, sink=None
+) -> dict[int, FailureStart | None]:
+    """Each reset seed's first fall or collision under the zero residual (None: the episode had none);
+    each outcome also appended to ``sink`` (an open text file) as it comes."""
     from train.evaluation.parallel import imap_progress
 
     jobs = [(conf, fconf, seed) for seed in seeds]
@@ -119,6 +174,9 @@ def _first_events(conf, fconf, seeds, workers: int, progress: bool, label: str) 
     try:
         for seed, start in imap_progress(_seeded_first_event, jobs, workers, label, progress=progress):
             found[seed] = start
+            if sink is not None:
+                sink.write(json.dumps(_row(seed, start)) + "\n")
+                sink.flush()
             if len(found) % 20 == 0:
                 events = sum(s is not None for s in found.values())
                 log.info("%s: %d / %d episodes, %d events", label, len(found), len(jobs), events)
@@ -216,7 +274,10 @@ def prepare_starts(conf, out_dir: Path):
     if not path.is_file():
         log.info("failure starts: collecting from %d episodes of the base into %s", fconf.episodes, path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        save(path, collect(conf, fconf, workers=conf.n_envs, progress=conf.progress_bar), conf, fconf)
+        partial = path.with_name(path.name + ".partial")
+        found = collect(conf, fconf, workers=conf.n_envs, progress=conf.progress_bar, partial=partial)
+        save(path, found, conf, fconf)
+        partial.unlink()
         starts = load_starts(path, conf)
     else:
         starts = load_starts(path, conf)

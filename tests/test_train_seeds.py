@@ -46,3 +46,20 @@ def test_the_v2_recipe_asks_for_failure_starts_the_pid_lagrangian_and_the_warmup
     assert conf.lagrange.method == "pid" and conf.lagrange.hold_during_warmup
     assert conf.ppo.critic_warmup_steps > 0 and conf.total_steps >= 2_000_000
     assert load_conf().failure_starts.share == 0.0 and load_conf().lagrange.method == "plain"  # run 8 unchanged
+
+
+def test_starts_only_collects_the_set_and_stops(tmp_path, capsys):
+    config = tiny_config(tmp_path)
+    data = yaml.safe_load(config.read_text())
+    data["failure_starts"] = {"share": 0.0}
+    config.write_text(yaml.safe_dump(data))
+    out = tmp_path / "recipe"
+    args = ["train", "--config", str(config), "--out", str(out), "--no-progress", "--starts-only"]
+    assert main(args) == 2 and "asks for no failure starts" in capsys.readouterr().err
+    data["failure_starts"] = {"share": 0.3, "episodes": 2, "seed": 20_000}
+    config.write_text(yaml.safe_dump(data))
+    # 3 s of the thesis line: no fall or collision, so the set is empty and the run stops with that said
+    assert main(args) == 2 and "holds no fall or collision" in capsys.readouterr().err
+    payload = json.loads((out / "failure_starts.json").read_text())
+    assert payload["episodes"] == 2 and payload["starts"] == []
+    assert not (out / "failure_starts.json.partial").exists() and not (out / "seed-0").exists()  # nothing trained

@@ -30,6 +30,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-validation", action="store_true", help="skip the held-out validation rounds")
+    parser.add_argument(
+        "--starts-only",
+        action="store_true",
+        help="collect (or check) the recipe's failure-start set into --out and stop; stopped, it goes on from there",
+    )
     add_backend_arguments(parser, "env 0 here, the others in SubprocVecEnv workers", "--n-envs")
 
 
@@ -53,9 +58,7 @@ def run_seeds(
 
     from train.train import latest_checkpoint, train
 
-    fs = conf.failure_starts
-    if fs.share > 0.0 and fs.path is None:
-        conf = dataclasses.replace(conf, failure_starts=dataclasses.replace(fs, path=str(out / "failure_starts.json")))
+    conf = shared_starts(conf, out)
     summaries = []
     for seed in seeds:
         run_dir = out / f"seed-{seed}"
@@ -64,6 +67,34 @@ def run_seeds(
         run = train(dataclasses.replace(conf, seed=seed), run_dir, resume=again, vec=vec, ray_address=ray_address)
         summaries.append({"seed": seed, **run})
     return summaries
+
+
+def shared_starts(conf, out: Path):
+    """``conf`` with a failure-start set that has no path placed in ``out`` (shared by the seeds)."""
+    import dataclasses
+
+    fs = conf.failure_starts
+    if fs.share > 0.0 and fs.path is None:
+        conf = dataclasses.replace(conf, failure_starts=dataclasses.replace(fs, path=str(out / "failure_starts.json")))
+    return conf
+
+
+def collect_starts(conf, out: Path) -> int:
+    """``--starts-only``: the recipe's failure-start set collected into ``out`` (or checked if present)."""
+    from classic.errors import ConfigError
+    from train.failure_starts import load_starts, prepare_starts
+
+    if conf.failure_starts.share <= 0.0:
+        raise ConfigError("--starts-only: the recipe asks for no failure starts (failure_starts.share is 0)")
+    conf = prepare_starts(shared_starts(conf, out), out)
+    starts = load_starts(conf.failure_starts.path, conf)
+    kinds = {k: sum(s.event == k for s in starts) for k in ("fall", "collision")}
+    print(
+        f"wheelnav train: {len(starts)} failure starts ({kinds['fall']} falls, {kinds['collision']} collisions) "
+        f"in {conf.failure_starts.path}",
+        flush=True,
+    )
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -83,6 +114,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("give --seed or --seeds, not both")
     out = Path(args.out or f"runs/residual-{datetime.now():%Y%m%d-%H%M%S}")
     check_backend_arguments(args)
+    if args.starts_only:
+        return collect_starts(conf, out)
     vec = "ray" if args.backend == "ray" else "subproc"
     if args.seeds is not None:
         print(f"wheelnav train: {conf.total_steps} steps x {len(args.seeds)} seeds -> {out}", flush=True)

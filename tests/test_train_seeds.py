@@ -48,6 +48,19 @@ def test_the_v2_recipe_asks_for_failure_starts_the_pid_lagrangian_and_the_warmup
     assert load_conf().failure_starts.share == 0.0 and load_conf().lagrange.method == "plain"  # run 8 unchanged
 
 
+def test_the_v3_recipe_is_v2_with_a_wider_failure_search_and_the_same_set_fingerprint():
+    import dataclasses
+
+    from train.failure_starts import fingerprint
+    from train.train import load_conf
+
+    v2 = load_conf(DEFAULT_CONFIG.parent / "residual_ppo_v2.yaml")
+    v3 = load_conf(DEFAULT_CONFIG.parent / "residual_ppo_v3.yaml")
+    assert v3.failure_starts.episodes == 2000 and v2.failure_starts.episodes == 400
+    assert dataclasses.replace(v3, failure_starts=v2.failure_starts) == v2  # nothing else changed
+    assert fingerprint(v3) == fingerprint(v2)
+
+
 def test_starts_only_collects_the_set_and_stops(tmp_path, capsys):
     config = tiny_config(tmp_path)
     data = yaml.safe_load(config.read_text())

@@ -36,9 +36,6 @@ closer that is already within it; points already under the footprint are ignored
 safe fraction of the command is kept (v and ω scaled together, then ω alone, then v alone, else a stop),
 ``active`` = obstacle.
 
-Reversing (the tilted laser does not look behind) is bounded before the guard by the ground the chair has
-stood on (:mod:`classic.arbitration.driven_ground`, ``reverse_room``): slowed to stop where it ends.
-
 The mixed command (§C.3): when a reflex (2 or 3) is active, the linear speed still comes from the
 source that would drive otherwise (navigator or joystick), capped by the reflex, while the angular
 speed comes from the reflex.

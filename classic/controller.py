@@ -28,7 +28,6 @@ from typing import NamedTuple
 import numpy as np
 
 from classic.arbitration.arbiter import Decision, arbitrate
-from classic.arbitration.driven_ground import DrivenGround
 from classic.arbitration.footprint import footprint_boxes, reach_radius_m
 from classic.controller_conf import ControllerConf
 from classic.errors import WheelnavError
@@ -99,8 +98,6 @@ class ClassicalController:
         """This tick's :meth:`Perception.drop_hazards` (all, not only ahead): what the arbiter was given
         (the shared-control contract's shield and observation reuse them)."""
         self.autonomy_command: Command = Command.stop("navigator")
-        self.driven = DrivenGround(footprint_boxes(self.conf.arbiter)[1][0])
-        """The ground the chair has stood on (odometry frame): how far a reverse command may go."""
         self.decision: Decision | None = None
         self._ready = False
         self._turn_reach_m = reach_radius_m(footprint_boxes(self.conf.arbiter)[0])
@@ -129,7 +126,6 @@ class ClassicalController:
         else:
             self.localization.reset(route.frame, start, t_s, path_xy=self.navigation.nav.points)
         self.perception.reset()
-        self.driven.reset()
         self.history.clear()
         self.guard_hazards = HazardSet.points(False, (), (), False, ())
         self.arbiter_drops = HazardSet.points(True, (), (), True, ())
@@ -158,7 +154,6 @@ class ClassicalController:
             self.autonomy_command = self.navigation.update(
                 frame, odometry, pose, self.perception, self.localization.fixes
             )
-        self.driven.update(odo_pose)
         self.guard_hazards = self.perception.guard_hazards(odo_pose)
         self.arbiter_drops = self.perception.drop_hazards(odo_pose, ahead_only=False)
         self.decision = arbitrate(
@@ -174,7 +169,6 @@ class ClassicalController:
             guard_hazards=self.guard_hazards,
             laser_ok=laser_ok,
             beside_seen=self.beside_seen,
-            reverse_room=self.reverse_room,
         )
         cmd = self.decision.command
         self.history.append(
@@ -207,7 +201,6 @@ class ClassicalController:
         if not self.localization.restart(t_s, self.navigation.bearing_near):
             return
         self.perception.reset()
-        self.driven.reset()  # its poses are where the chair stood before it was carried off
         before = self.nav_index
         self.navigation.rejoin(self.estimate.pose, None if start else self.conf.kidnap.rejoin_factor * jump_m)
         if start:
@@ -255,14 +248,6 @@ class ClassicalController:
     @property
     def nav_index(self) -> int:
         return self.navigation.index
-
-    @property
-    def reverse_room(self):
-        """The arbiter's ``reverse_room(v, ω)`` (m of ground stood on behind the chair along that arc, from
-        the odometry pose now); None when ``ArbiterConf.reverse_on_driven_ground`` is off."""
-        if not self.conf.arbiter.reverse_on_driven_ground:
-            return None
-        return lambda v_m_s, omega_rad_s: self.driven.reverse_room_m(self.odometry_pose, v_m_s, omega_rad_s)
 
     def drop_hazards(self, ahead_only: bool = True) -> HazardSet:
         """The drop hazards seen from the chair now (:meth:`Perception.drop_hazards`; the observation's

@@ -160,7 +160,6 @@ def shield(ctl: ClassicalController, frame: Frame, command: Command, drops=None)
         guard_hazards=ctl.guard_hazards,
         laser_ok=laser_ok,
         beside_seen=ctl.beside_seen,
-        reverse_room=ctl.reverse_room,
     )
 
 

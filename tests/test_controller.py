@@ -493,11 +493,7 @@ def test_reversing_into_a_remembered_hole_behind_is_refused_and_the_default_view
         return arbitrate(*args, **kwargs)
 
     monkeypatch.setattr(controller, "arbitrate", spy)
-    # the swept guard's own check: backing only over ground stood on (tests/test_driven_ground.py) would
-    # hold this chair, which has only turned on the spot, before the guard is reached
-    conf = from_mapping(
-        ControllerConf, {"mode": "manual", "path": "route", "arbiter": {"reverse_on_driven_ground": False}}
-    )
+    conf = from_mapping(ControllerConf, {"mode": "manual", "path": "route"})
     ctl = ClassicalController(conf)
     x, y, th = 0.0, 4.0, math.pi / 2
     ctl.reset(LINE, Pose2D(x, y, th), 0.0)

@@ -53,7 +53,6 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,21 +96,6 @@ def braking_distance_m(v_m_s: float, conf: ArbiterConf) -> float:
     """Distance (m) covered from ``v_m_s`` until stopped: reaction then constant deceleration."""
     v = max(v_m_s, 0.0)
     return v * conf.latency_s + v * v / (2.0 * conf.decel_m_s2)
-
-
-REVERSE_CREEP_M_S = 0.01
-"""A reverse speed at or below this (m/s) is a turn on the spot's creep (the navigator's -0.0 included): the
-driven-ground rule leaves it to the swept guard."""
-
-
-def reverse_speed_m_s(room_m: float, conf: ArbiterConf) -> float:
-    """Largest reverse speed (m/s, positive) from which the chair stops ``sweep_clearance_m`` short of the
-    end of ``room_m`` of known ground behind it (the :func:`approach_speed_m_s` root; 0 without room)."""
-    room = room_m - conf.sweep_clearance_m
-    if room <= 0.0:
-        return 0.0
-    b, tl = conf.decel_m_s2, conf.latency_s
-    return b * (-tl + math.sqrt(tl * tl + 2.0 * room / b))
 
 
 def near_distance_m(conf: ArbiterConf, geom: ScannerGeometry) -> float:
@@ -304,7 +288,6 @@ def arbitrate(
     laser_ok: bool = True,
     guard_hazards=(),
     beside_seen: bool = False,
-    reverse_room: Callable[[float, float], float] | None = None,
 ) -> Decision:
     """One Joymanuel tick: the highest active priority decides (module docstring), then the swept
     guard (:func:`swept_guard`, unless ``conf.swept_guard`` is False) checks the moving command.
@@ -316,9 +299,7 @@ def arbitrate(
     reflexes of the scan line do not act on); ``laser_ok`` False stops the chair. ``beside_seen``: the
     scan line has passed over the ground a turn on the spot sweeps since the start, so the drop memory
     knows the edges there (False, the default: a turn on the spot toward a drop's lower side is refused
-    like a driving one). ``reverse_room(v, ω)``: how far (m) the chair can back along that arc over ground
-    it has stood on (:meth:`classic.arbitration.driven_ground.DrivenGround.reverse_room_m`); a reverse
-    command is slowed to stop within it (None: not checked, the thesis' behaviour).
+    like a driving one).
     """
     if mode not in MODES:
         raise ConfigError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
@@ -330,7 +311,7 @@ def arbitrate(
         why = f"{obs.unknown_roi_beams} of {obs.roi_beams} ROI laser beams unknown (invalid): no curb detection"
         return Decision(Command.stop("no_laser"), "no_laser", (why,))
     hazards = HazardSet.concat(hazards_of(obs), extra_hazards)
-    d = _reflexes(mode, joystick, nav, obs, conf, curb_conf, geom, hazards, beside_seen, reverse_room)
+    d = _reflexes(mode, joystick, nav, obs, conf, curb_conf, geom, hazards, beside_seen)
     if not conf.swept_guard:
         return d
     out = swept_guard(d.command, HazardSet.concat(hazards, guard_hazards), conf)
@@ -350,7 +331,6 @@ def _reflexes(
     geom: ScannerGeometry,
     hazards,
     beside_seen: bool = False,
-    reverse_room: Callable[[float, float], float] | None = None,
 ) -> Decision:
     """The priorities 2-5 of the module docstring (estop and no_laser already handled)."""
     reasons: list[str] = []
@@ -374,21 +354,14 @@ def _reflexes(
     right_bad, left_bad, w_margin = violated_sides(obs, curb_conf)
     if base.v_m_s < 0.0:
         # reversing: the tilted laser does not look behind; the turn envelope of the curbs applies here,
-        # then the ground the chair has stood on bounds how far it may go, the swept guard (remembered
-        # drops, the obstacles beside) after
-        cmd, active = base, base_name
+        # the swept guard (remembered drops, the obstacles beside) after
+        cmd = base
         if right_bad or left_bad:
             w = max(cmd.omega_rad_s, 0.0) if right_bad and not left_bad else cmd.omega_rad_s
             w = min(w, 0.0) if left_bad and not right_bad else w
-            cmd, active = Command(cmd.v_m_s, w, "curb"), "curb"
-            reasons.append("reversing near an edge")
-        if reverse_room is not None:
-            room = reverse_room(cmd.v_m_s, cmd.omega_rad_s)
-            v_cap = reverse_speed_m_s(room, conf)
-            if -cmd.v_m_s > max(v_cap, REVERSE_CREEP_M_S):
-                cmd, active = Command(-v_cap, cmd.omega_rad_s, "obstacle"), "obstacle"
-                reasons.append(f"reversing onto ground not driven over ({room:.2f} m known)")
-        return Decision(clip_command(cmd, conf), active, tuple(reasons))
+            cmd = Command(cmd.v_m_s, w, "curb")
+            return Decision(clip_command(cmd, conf), "curb", (*reasons, "reversing near an edge"))
+        return Decision(base, base_name, tuple(reasons))
     hazard = nearest_in_corridor(hazards, geom, conf, near_only=True)
     if hazard is not None:
         out = obstacle_reflex(hazard, base, right_bad, left_bad, conf, geom, beside_seen)
@@ -424,7 +397,6 @@ __all__ = [
     "near_for",
     "nearest_in_corridor",
     "obstacle_reflex",
-    "reverse_speed_m_s",
     "spans_corridor",
     "stop_distance_m",
     "sweep_duration_s",

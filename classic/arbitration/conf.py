@@ -60,9 +60,6 @@ class ArbiterConf:
     # the swept-footprint guard (project addition, see swept_guard); defaults from wheelenv's URDF
     swept_guard: bool = True
     """Check every moving command's swept footprint against the hazards (False: the thesis' reflexes only)."""
-    reverse_on_driven_ground: bool = True
-    """Back up only over ground the chair has stood on (classic.arbitration.driven_ground; the laser does not
-    look behind): a reverse command slows to stop where that ground ends (False: the thesis' 0.3 m/s cap alone)."""
     rear_overhang_m: float = 0.25
     """How far the chair extends behind its axle (URDF chassis box: x from -0.25 to 0.85)."""
     front_half_width_m: float = 0.22

@@ -41,7 +41,8 @@ def drive(zf, xs, pitch_of=lambda x: 0.0, fd: FrontalDropDetector | None = None,
         r = np.minimum(r + rng.normal(0.0, noise, r.shape), GEOM.max_range_m)
         obs = det.detect(LaserScan(0.1 * k, GEOM.angles_rad, r, GEOM.max_range_m))
         offsets.append(obs.ground.offset_m)
-        states.append(fd.update(obs.ground, 0.0 if k == 0 else float(x - xs[k - 1]), 0.0))
+        step = 0.0 if k == 0 else float(x - xs[k - 1])  # driven forward: path length = advance
+        states.append(fd.update(obs.ground, step, 0.0, step))
     return np.array(offsets), states
 
 
@@ -180,19 +181,19 @@ CITY1_OFFSETS = (
 def test_measured_curb_cut_offsets_do_not_hold_but_a_step_does():
     fd = FrontalDropDetector(GEOM)
     for _ in range(20):
-        fd.update(_fit(0.0), 0.085, 0.0)
-    assert not any(fd.update(_fit(z), 0.085, 0.0).active for z in CITY1_OFFSETS)
+        fd.update(_fit(0.0), 0.085, 0.0, 0.085)
+    assert not any(fd.update(_fit(z), 0.085, 0.0, 0.085).active for z in CITY1_OFFSETS)
     old = old_rule()
-    assert any(old.update(_fit(z), 0.085, 0.0).active for z in (0.0,) * 20 + CITY1_OFFSETS)
+    assert any(old.update(_fit(z), 0.085, 0.0, 0.085).active for z in (0.0,) * 20 + CITY1_OFFSETS)
     for split in ((-0.05,), (-0.025, -0.05)):  # a 5 cm step seen in one scan, or over two
         fd = FrontalDropDetector(GEOM)
         for _ in range(20):
-            fd.update(_fit(0.0), 0.085, 0.0)
-        assert [fd.update(_fit(z), 0.085, 0.0).active for z in split][-1]
+            fd.update(_fit(0.0), 0.085, 0.0, 0.085)
+        assert [fd.update(_fit(z), 0.085, 0.0, 0.085).active for z in split][-1]
     fd = FrontalDropDetector(GEOM)  # up a ramp (offset up to +0.1), level on its top, then a 5 cm curb
     ups = tuple(0.01 * k for k in range(11)) + (0.0,) * 8
-    assert not any(fd.update(_fit(z), 0.085, 0.0).active for z in ups)
-    assert fd.update(_fit(-0.05), 0.085, 0.0).active
+    assert not any(fd.update(_fit(z), 0.085, 0.0, 0.085).active for z in ups)
+    assert fd.update(_fit(-0.05), 0.085, 0.0, 0.085).active
     fd = FrontalDropDetector(GEOM)  # no history at all (just reset): a fall counts as a step
-    assert not fd.update(_fit(-0.01), 0.0, 0.0).active
-    assert fd.update(_fit(-0.08), 0.08, 0.0).active
+    assert not fd.update(_fit(-0.01), 0.0, 0.0, 0.0).active
+    assert fd.update(_fit(-0.08), 0.08, 0.0, 0.08).active

@@ -399,7 +399,7 @@ def drive_frontal(zf, xs, pitch_of=lambda x: 0.0, yaws=None, noise=0.0, seed=0):
         r = cast_field(zf, x, yaw=yaw, pitch=pitch_of(x), z0=float(zf(np.array(x), np.array(0.0))))
         obs = det.detect(scan_of(r, rng, noise, t_s=0.1 * k))
         travel = 0.0 if k == 0 else x - xs[k - 1]
-        out.append((obs, fd.update(obs.ground, travel, 0.0 if k == 0 else yaw - yaws[k - 1])))
+        out.append((obs, fd.update(obs.ground, travel, 0.0 if k == 0 else yaw - yaws[k - 1], travel)))
     return out
 
 
@@ -453,16 +453,16 @@ def test_frontal_drop_rule_on_synthetic_offsets():
     conf = CurbConf()
     fd = FrontalDropDetector(GEOM, conf)
     # a 1:10 slope seen at 0.1 m per scan: 0.035 m per 0.35 m window, never a step
-    assert not any(fd.update(g(-0.01 * k), 0.1, 0.0).active for k in range(20))
+    assert not any(fd.update(g(-0.01 * k), 0.1, 0.0, 0.1).active for k in range(20))
     fd.reset()
     # up then an abrupt return to the level (the chair pitching at a ramp's foot): not a drop
-    assert not any(fd.update(g(z), 0.1, 0.0).active for z in (0.0, 0.05, 0.1, 0.14, 0.0, 0.0))
+    assert not any(fd.update(g(z), 0.1, 0.0, 0.1).active for z in (0.0, 0.05, 0.1, 0.14, 0.0, 0.0))
     # a step down within the window: a drop; turning in place moves the scan line too
-    assert fd.update(g(-0.1), 0.0, 0.1).active
-    assert fd.update(g(-0.11), 0.3, 0.0).distance_m == pytest.approx(fd.look_ahead_m - 0.3)
-    assert not fd.update(g(-0.02), 0.1, 0.0).active
+    assert fd.update(g(-0.1), 0.0, 0.1, 0.0).active
+    assert fd.update(g(-0.11), 0.3, 0.0, 0.3).distance_m == pytest.approx(fd.look_ahead_m - 0.3)
+    assert not fd.update(g(-0.02), 0.1, 0.0, 0.1).active
     with pytest.raises(ValueError):
-        fd.update(g(0.0), math.nan, 0.0)
+        fd.update(g(0.0), math.nan, 0.0, 0.0)
 
 
 def test_a_frontal_drop_hold_survives_the_wheels_jitter_of_a_chair_held_still():
@@ -478,13 +478,13 @@ def test_a_frontal_drop_hold_survives_the_wheels_jitter_of_a_chair_held_still():
         """Scans the hold lasts (of 400)."""
         fd = FrontalDropDetector(GEOM, CurbConf())
         for _ in range(40):  # 4 m of level sidewalk at 0.1 m a scan
-            fd.update(g(0.0), 0.1, 0.0)
-        fd.update(g(-0.15), 0.1, 0.0)
+            fd.update(g(0.0), 0.1, 0.0, 0.1)
+        fd.update(g(-0.15), 0.1, 0.0, 0.1)
         for _ in range(14):  # on toward it, the drop under the scan line, to 0.8 m short of the edge
-            assert fd.update(g(-0.15), 0.1, 0.0).active
+            assert fd.update(g(-0.15), 0.1, 0.0, 0.1).active
         for k in range(400):
             jitter = 0.01 if k % 2 else -0.01
-            if not fd.update(g(-0.128 if k % 2 else -0.148), 0.01, 0.0, jitter if signed else None).active:
+            if not fd.update(g(-0.128 if k % 2 else -0.148), 0.01, 0.0, jitter if signed else 0.01).active:
                 return k
         return 400
 

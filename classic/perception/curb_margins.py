@@ -205,15 +205,12 @@ class FrontalDropDetector:
             self._active, self._drop if self._active else 0.0, self._distance if self._active else math.inf
         )
 
-    def update(
-        self, ground: GroundFit, travel_m: float, turn_rad: float, advance_m: float | None = None
-    ) -> FrontalDrop:
+    def update(self, ground: GroundFit, travel_m: float, turn_rad: float, advance_m: float) -> FrontalDrop:
         """One scan: its ground fit, the distance driven (m, path length) and heading change (rad) since
-        the last one, and the signed advance (m, forward +; None: ``travel_m``). Where the wheels are
-        along the track (for "the wheels have reached a level change the scan line saw") follows the
-        advance: a held chair's wheel jitter (path length adding up while it stands) or backing off
-        does not carry the wheels forward onto the level change (tests/test_curbs.py)."""
-        advance_m = travel_m if advance_m is None else advance_m
+        the last one, and the signed advance (m, forward +). Where the wheels are along the track (for
+        "the wheels have reached a level change the scan line saw") follows the advance: a held chair's
+        wheel jitter (path length adding up while it stands) or backing off does not carry the wheels
+        forward onto the level change (tests/test_curbs.py)."""
         if not (math.isfinite(travel_m) and math.isfinite(turn_rad) and math.isfinite(advance_m)):
             raise ValueError(
                 f"travel_m, turn_rad and advance_m must be finite, got {travel_m!r}, {turn_rad!r}, {advance_m!r}"

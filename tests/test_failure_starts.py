@@ -141,6 +141,9 @@ def test_a_stopped_collection_goes_on_from_its_partial_file(conf, starts, tmp_pa
     assert collect(conf, conf.failure_starts, partial=partial) == starts  # the torn episode ran again
     rows = [json.loads(line) for line in partial.read_text().splitlines()]
     assert sorted(r["seed"] for r in rows[1:]) == [20_000, 20_001, 20_002, 20_003]
+    one = dataclasses.replace(conf.failure_starts, episodes=1)
+    assert collect(conf, one, partial=partial) == [s for s in starts if s.seed == 20_000]
+    assert len(partial.read_text().splitlines()) == 1 + 4  # a narrower search keeps the others' outcomes
     with pytest.raises(ConfigError, match="another config or search"):
         collect(conf, dataclasses.replace(conf.failure_starts, seed=30_000), partial=partial)
 
@@ -153,10 +156,28 @@ def test_a_set_that_no_longer_replays_as_collected_is_named_and_refused(conf, st
     assert stale_starts(conf, [moved, relead]) == [moved]
     path = tmp_path / "fs.json"
     save(path, [moved, *starts[1:]], conf, conf.failure_starts)
-    with pytest.raises(ConfigError, match=f"1 of the {len(starts)} .*no longer end as collected .*seeds {moved.seed}"):
-        prepare_starts(
-            dataclasses.replace(conf, failure_starts=dataclasses.replace(conf.failure_starts, path=str(path))), tmp_path
-        )
+    at = dataclasses.replace(conf, failure_starts=dataclasses.replace(conf.failure_starts, path=str(path)))
+    for _ in range(2):  # refused each time, not only the first
+        with pytest.raises(
+            ConfigError, match=f"1 of the {len(starts)} .*no longer end as collected .*seeds {moved.seed}"
+        ):
+            prepare_starts(at, tmp_path)
+
+
+def test_a_set_is_replayed_once_per_process_and_again_when_the_file_changes(conf, starts, tmp_path, monkeypatch):
+    import train.failure_starts as fs
+
+    calls = []
+    monkeypatch.setattr(fs, "stale_starts", lambda c, s, **kw: calls.append(len(s)) or [])
+    path = tmp_path / "fs.json"
+    save(path, starts, conf, conf.failure_starts)
+    at = dataclasses.replace(conf, failure_starts=dataclasses.replace(conf.failure_starts, path=str(path)))
+    prepare_starts(at, tmp_path)
+    prepare_starts(at, tmp_path)  # a second seed of `--seeds`: the same file, already replayed
+    assert calls == [len(starts)]
+    save(path, starts[:1], conf, conf.failure_starts)  # another set in its place
+    prepare_starts(at, tmp_path)
+    assert calls == [len(starts), 1]
 
 
 def test_a_tiny_training_run_starts_from_the_set(conf, starts, tmp_path):

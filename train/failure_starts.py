@@ -110,12 +110,12 @@ def collect(
     file each episode's outcome is appended to as it ends; a collection stopped and started again skips the
     episodes it holds (a file of another config or search is refused)."""
     seeds = range(fconf.seed, fconf.seed + fconf.episodes)
-    done = _read_partial(Path(partial), conf, fconf) if partial is not None and Path(partial).is_file() else {}
-    done = {seed: start for seed, start in done.items() if seed in seeds}
+    known = _read_partial(Path(partial), conf, fconf) if partial is not None and Path(partial).is_file() else {}
+    done = {seed: start for seed, start in known.items() if seed in seeds}
     if done:
         log.info("failure starts: %d of %d episodes already in %s", len(done), len(seeds), partial)
     todo = [s for s in seeds if s not in done]
-    sink = _open_partial(Path(partial), conf, fconf, done) if partial is not None else None
+    sink = _open_partial(Path(partial), conf, fconf, known) if partial is not None else None
     try:
         found = {**done, **_first_events(conf, fconf, todo, workers, progress, "failure starts", sink)}
     finally:
@@ -151,7 +151,8 @@ def _read_partial(path: Path, conf, fconf: FailureStartConf) -> dict[int, Failur
 
 
 def _open_partial(path: Path, conf, fconf: FailureStartConf, done: dict[int, FailureStart | None]):
-    """``path`` rewritten as its header and the ``done`` outcomes (a torn line gone), open for appending."""
+    """``path`` rewritten as its header and the ``done`` outcomes (a torn line gone, those of seeds outside
+    this search kept), open for appending."""
     path.parent.mkdir(parents=True, exist_ok=True)
     rows = [_partial_header(conf, fconf)] + [_row(seed, start) for seed, start in sorted(done.items())]
     path.write_text("".join(json.dumps(row) + "\n" for row in rows))
@@ -281,18 +282,30 @@ def prepare_starts(conf, out_dir: Path):
         starts = load_starts(path, conf)
     else:
         starts = load_starts(path, conf)
-        log.info("failure starts: checking that the %d in %s still end as collected", len(starts), path)
-        stale = stale_starts(conf, starts, workers=conf.n_envs, progress=conf.progress_bar)
+        stat = path.stat()
+        checked = (str(path.resolve()), stat.st_mtime_ns, stat.st_size, fingerprint(conf))
+        stale = [] if checked in _CHECKED else _check(conf, starts, path)
         if stale:
             seeds = ", ".join(str(s.seed) for s in stale)
             raise ConfigError(
                 f"failure starts: {len(stale)} of the {len(starts)} in {path} no longer end as collected (reset "
                 f"seeds {seeds}): the simulator or the stack changed since; delete the file to collect again"
             )
+        _CHECKED.add(checked)
     if not starts:
         raise ConfigError(f"failure starts: {path} holds no fall or collision; run more episodes or share 0")
     log.info("failure starts: %d in %s, %.0f %% of the episodes start from one", len(starts), path, 100 * fconf.share)
     return dataclasses.replace(conf, failure_starts=dataclasses.replace(fconf, path=str(path)))
+
+
+_CHECKED: set[tuple] = set()
+"""The sets this process has replayed already (path, mtime, size, config fingerprint): ``--seeds 0,1,2,3,4``
+checks its shared set once, not once per seed."""
+
+
+def _check(conf, starts: list[FailureStart], path: Path) -> list[FailureStart]:
+    log.info("failure starts: checking that the %d in %s still end as collected", len(starts), path)
+    return stale_starts(conf, starts, workers=conf.n_envs, progress=conf.progress_bar)
 
 
 @dataclass(frozen=True)
